@@ -1,0 +1,27 @@
+cmake_minimum_required(VERSION 3.25)
+project(fpc VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_C_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+# Every dependency of DESIGN.md is probed here, so a missing Debian package fails at
+# configure time with its name instead of deep inside a build.
+include(cmake/probes.cmake)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+
+enable_testing()
+add_subdirectory(src)
+add_subdirectory(tests)
+add_subdirectory(bench)

@@ -1,0 +1,6 @@
+# One library per module; lower layers never link upper ones:
+# core <- fusion/supervisor/data <- sim/learn/policy <- runtime <- eval/serve <- apps.
+add_subdirectory(core)
+add_subdirectory(fusion)
+add_subdirectory(supervisor)
+add_subdirectory(apps)

@@ -1,0 +1,24 @@
+#include <CLI/CLI.hpp>
+#include <exception>
+#include <iostream>
+
+#include "apps/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"fpc: FPC-VLA, a VLA policy with a failure-predicting VLM supervisor and dual-stream action fusion"};
+  app.require_subcommand(1);
+  fpc::apps::add_fuse_command(app);
+  fpc::apps::add_answer_command(app);
+  fpc::apps::add_prompt_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const fpc::apps::ExitStatus& e) {
+    return e.code;
+  } catch (const std::exception& e) {
+    std::cerr << "fpc: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,2 @@
+add_library(fpc_core chunk_history.cc)
+target_include_directories(fpc_core PUBLIC ${PROJECT_SOURCE_DIR}/src)

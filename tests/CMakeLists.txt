@@ -1,0 +1,18 @@
+include(GoogleTest)
+
+function(fpc_test name)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+fpc_test(chunk_history_test fpc_core)
+fpc_test(fusion_test fpc_fusion)
+fpc_test(answer_test fpc_supervisor)
+fpc_test(prompt_test fpc_supervisor)
+fpc_test(correction_test fpc_supervisor)
+
+# Cross-checks against independent Python/numpy implementations, and the CLI as a user runs it.
+add_test(NAME fusion_numpy_crosscheck
+         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/fusion_crosscheck.py $<TARGET_FILE:fpc>)
+add_test(NAME cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.py $<TARGET_FILE:fpc>)

@@ -1,0 +1,67 @@
+#!/usr/bin/python3
+"""The fpc command line as a user runs it: spellings, outputs and error reporting.
+Usage: cli_test.py PATH_TO_FPC."""
+import json
+import subprocess
+import sys
+
+FPC = sys.argv[1]
+failures = []
+
+
+def run(args, stdin=None):
+    return subprocess.run([FPC] + args, input=stdin, capture_output=True, text=True)
+
+
+def check(name, cond, detail=""):
+    if not cond:
+        failures.append(f"{name}: {detail}")
+
+
+r = run(["answer", "render", "0", "0.05", "0.2", "0"])
+check("render", r.returncode == 0 and r.stdout == "No. Move left. Small. Move up. Large.\n", r.stdout + r.stderr)
+r = run(["answer", "render", "0", "0.05", "0.2", "0", "--clause-order", "x,z,y,rz"])
+check("render order", r.stdout == "No. Move up. Large. Move left. Small.\n", r.stdout)
+r = run(["answer", "render", "--", "0.001", "-0.004", "0", "0.01"])
+check("render yes", r.stdout == "Yes.\n", r.stdout + r.stderr)
+
+r = run(["answer", "parse", "no. move UP.. large\nRotate counter-clockwise small"])
+check("parse rc", r.returncode == 0, r.stderr)
+if r.returncode == 0:
+    got = json.loads(r.stdout)
+    check("parse", got == {"approve": False, "delta": [0.0, 0.0, 0.1, 0.01],
+                           "clauses": ["Move up. Large.", "Rotate counterclockwise. Small."]}, r.stdout)
+r = run(["answer", "parse", "No. Move up. Large.", "--large-step", "0.05"])
+check("parse step", json.loads(r.stdout)["delta"] == [0.0, 0.0, 0.05, 0.0], r.stdout)
+r = run(["answer", "parse", "No. Move up. Large. Move down. Small."])
+check("parse reject", r.returncode == 1 and "two clauses on axis z" in r.stderr and r.stdout == "", r.stderr)
+r = run(["answer", "parse", "No. Move forward. Small.", "--directions", "paper"])
+check("parse disallowed", r.returncode == 1 and "not among the directions" in r.stderr, r.stderr)
+
+r = run(["prompt", "--instruction", "Put the spoon on the towel", "--event", "open", "--no-examples"])
+check("prompt", r.returncode == 0 and r.stdout.startswith("My task is to put the spoon on the towel. Should the "
+                                                           "robot arm open its gripper") and "Example" not in r.stdout,
+      r.stdout)
+r = run(["prompt", "--instruction", "x", "--event", "grasp"])
+check("prompt bad event", r.returncode != 0, r.stderr)
+
+chunk = {"chunk": [[1, 0, 0, 0, 0, 0, 0], [2, 0, 0, 0, 0, 0, 1]]}
+r = run(["fuse", "--method", "latest"], json.dumps(chunk) + "\n" + json.dumps(chunk) + "\n")
+lines = [json.loads(x) for x in r.stdout.splitlines()]
+check("fuse latest", lines == [{"t": 0, "action": [1.0, 0, 0, 0, 0, 0, 0]}, {"t": 1, "action": [1.0, 0, 0, 0, 0, 0, 0]}],
+      r.stdout)
+check("fuse key order", r.stdout.startswith('{"t":0,"action"'), r.stdout)
+for bad, why in [('{"chunk": [[1,2,3]]}', "expected 7 numbers"), ("not json", "not valid JSON"),
+                 ('{"chunks": []}', "field 'chunk'"), ('{"chunk": [[1,0,0,0,0,0,"a"]]}', "column 6"),
+                 (json.dumps({"chunk": chunk["chunk"] * 2}), "4 rows, but the first line had 2")]:
+    r = run(["fuse"], json.dumps(chunk) + "\n" + bad + "\n")
+    check(f"fuse bad line {bad}", r.returncode == 1 and "stdin line 2" in r.stderr and why in r.stderr, r.stderr)
+r = run(["fuse", "--method", "median"], "")
+check("fuse bad method", r.returncode != 0 and "median" in r.stderr, r.stderr)
+r = run(["fuse", "--beta", "1.0"], json.dumps(chunk) + "\n")
+check("fuse bad beta", r.returncode != 0 and "beta" in r.stderr, r.stderr)
+
+if failures:
+    print("\n".join(failures))
+    sys.exit(1)
+print("cli test: all checks passed")
