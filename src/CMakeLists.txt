@@ -3,4 +3,5 @@
 add_subdirectory(core)
 add_subdirectory(fusion)
 add_subdirectory(supervisor)
+add_subdirectory(data)
 add_subdirectory(apps)

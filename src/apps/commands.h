@@ -13,5 +13,7 @@ struct ExitStatus {
 void add_fuse_command(CLI::App& app);
 void add_answer_command(CLI::App& app);
 void add_prompt_command(CLI::App& app);
+void add_inspect_command(CLI::App& app);
+void add_gen_data_command(CLI::App& app);
 
 }  // namespace fpc::apps

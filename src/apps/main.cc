@@ -10,6 +10,8 @@ int main(int argc, char** argv) {
   fpc::apps::add_fuse_command(app);
   fpc::apps::add_answer_command(app);
   fpc::apps::add_prompt_command(app);
+  fpc::apps::add_inspect_command(app);
+  fpc::apps::add_gen_data_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

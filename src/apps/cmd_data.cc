@@ -1,0 +1,89 @@
+// fpc inspect and fpc gen-data [merge]: robot datasets in, the failure VQA dataset out.
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "apps/commands.h"
+#include "apps/language_options.h"
+#include "data/failure_dataset.h"
+#include "data/inspect.h"
+
+namespace fpc::apps {
+
+void add_inspect_command(CLI::App& app) {
+  struct Options {
+    std::string path, split, spec;
+    bool json = false;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand("inspect", "describe an RLDS dataset directory or an HDF5 file");
+  cmd->add_option("path", o->path, "RLDS dataset (version) directory or HDF5 file")->required();
+  cmd->add_option("--split", o->split, "split to read through (default: the first)");
+  cmd->add_option("--spec", o->spec, "dataset spec for the gripper (default: guessed from the name)");
+  cmd->add_flag("--json", o->json, "print JSON instead of text");
+  cmd->callback([o] {
+    const auto report = inspect_dataset(o->path, o->split, o->spec);
+    std::cout << (o->json ? report.dump(2) + "\n" : format_inspection(report));
+  });
+}
+
+void add_gen_data_command(CLI::App& app) {
+  struct Options {
+    GenDataOptions gen;
+    std::string delta = "action", format = "sharegpt", shard = "0/1";
+    bool no_examples = false, no_base_frame_note = false, quiet = false;
+    std::vector<std::string> merge_inputs;
+    std::string merge_out;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand("gen-data", "generate the failure prediction and correction dataset");
+  cmd->add_option("--rlds", o->gen.rlds_dir, "RLDS dataset version directory");
+  cmd->add_option("--hdf5", o->gen.hdf5_files, "HDF5 files (robomimic / LIBERO layout)")->expected(1, -1);
+  cmd->add_option("--spec", o->gen.spec, "dataset spec: bridge, fractal, libero, or a JSON file")
+      ->capture_default_str();
+  cmd->add_option("--split", o->gen.split, "split to read")->capture_default_str();
+  cmd->add_option("--out", o->gen.out, "output directory");
+  cmd->add_option("--camera", o->gen.camera, "camera (default: the spec's)");
+  cmd->add_option("--delta", o->delta, "action (the paper), state (pose difference) or cumulative")
+      ->capture_default_str();
+  cmd->add_option("--format", o->format, "sharegpt (LLaMA-Factory / ms-swift) or qwen (Qwen2.5-VL)")
+      ->capture_default_str();
+  cmd->add_flag("--no-examples", o->no_examples, "prompts without example samples (the paper's ablation)");
+  cmd->add_flag("--no-base-frame-note", o->no_base_frame_note, "prompts without the base-frame sentence");
+  cmd->add_option("--max-episodes", o->gen.max_episodes, "only the first N episodes of the split");
+  cmd->add_option("--shard", o->shard, "I/N: take episodes with index % N == I")->capture_default_str();
+  cmd->add_flag("--skip-corrupt", o->gen.skip_corrupt, "skip bad episodes (counted in stats.json) instead of failing");
+  cmd->add_option("--instruction", o->gen.instruction, "instruction for HDF5 files that have none");
+  cmd->add_option("--window", o->gen.labels.window, "frames k kept before each keyframe")->capture_default_str();
+  cmd->add_option("--delta-g", o->gen.labels.delta_g, "keyframe threshold on |g_t - g_{t-1}|")->capture_default_str();
+  cmd->add_flag("--quiet", o->quiet, "print nothing on success");
+
+  CLI::App* merge = cmd->add_subcommand("merge", "join the outputs of --shard runs into one directory");
+  merge->add_option("inputs", o->merge_inputs, "gen-data output directories")->required()->expected(1, -1);
+  merge->add_option("--out", o->merge_out, "merged output directory")->required();
+  merge->callback([o] {
+    const auto stats = merge_failure_datasets(o->merge_inputs, o->merge_out);
+    std::cout << "merged " << o->merge_inputs.size() << " outputs: " << stats["retained_frames"] << " records in "
+              << o->merge_out << "\n";
+  });
+
+  cmd->callback([o, cmd] {
+    if (cmd->got_subcommand("merge")) return;
+    if (o->gen.out.empty()) throw CLI::RequiredError("--out");
+    o->gen.labels.delta = parse_delta_mode(o->delta);
+    o->gen.format = parse_output_format(o->format);
+    o->gen.prompt.examples = !o->no_examples;
+    o->gen.prompt.base_frame_note = !o->no_base_frame_note;
+    std::tie(o->gen.shard_index, o->gen.shard_count) = parse_shard(o->shard);
+    const auto s = generate_failure_dataset(o->gen);
+    if (o->quiet) return;
+    std::cout << "gen-data: " << s["episodes_read"] << " episodes read (" << s["episodes_labelled"]
+              << " with keyframes, " << s["episodes_skipped"] << " skipped), " << s["keyframes"] << " keyframes, "
+              << s["retained_frames"] << " records (" << s["answers_yes"] << " Yes, " << s["answers_no"] << " No) -> "
+              << o->gen.out << "/fpc_failure.jsonl\n";
+  });
+}
+
+}  // namespace fpc::apps

@@ -1,0 +1,12 @@
+protobuf_generate(LANGUAGE cpp OUT_VAR FPC_PROTO_SRCS PROTOS proto/example.proto
+                  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+add_library(fpc_data_proto STATIC ${FPC_PROTO_SRCS})
+target_include_directories(fpc_data_proto PUBLIC ${PROJECT_BINARY_DIR}/src ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
+target_compile_options(fpc_data_proto PRIVATE -w)
+
+add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_dataset.cc
+                     hdf5_episodes.cc jpeg.cc inspect.cc)
+target_include_directories(fpc_data PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
+                      PRIVATE JPEG::JPEG ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})

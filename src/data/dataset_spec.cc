@@ -1,0 +1,186 @@
+#include "data/dataset_spec.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+
+namespace fpc {
+
+namespace {
+
+// The built-in presets, written as the same JSON a user would write for their own dataset.
+const char* kBridge = R"({
+  "name": "bridge",
+  "action": [{"key": "steps/action", "size": 7}],
+  "gripper": "open_is_one",
+  "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
+  "camera": "image_0",
+  "instruction": "steps/language_instruction"
+})";
+
+const char* kFractal = R"({
+  "name": "fractal",
+  "action": [{"key": "steps/action/world_vector", "size": 3},
+             {"key": "steps/action/rotation_delta", "size": 3},
+             {"key": "steps/action/gripper_closedness_action", "size": 1}],
+  "gripper": "relative",
+  "state": {"key": "steps/observation/base_pose_tool_reached", "size": 7, "offset": 0, "pose": "quaternion"},
+  "camera": "image",
+  "instruction": "steps/observation/natural_language_instruction"
+})";
+
+const char* kLibero = R"({
+  "name": "libero",
+  "action": [{"key": "steps/action", "size": 7}],
+  "gripper": "minus_one_open",
+  "state": {"key": "steps/observation/state", "size": 8, "offset": 0, "pose": "axis_angle"},
+  "camera": "image",
+  "instruction": "steps/language_instruction",
+  "hdf5": {"actions": "actions", "state": "obs/ee_states", "pose": "axis_angle", "camera": "agentview_rgb",
+           "rotate180": true}
+})";
+
+GripperConvention parse_gripper(const std::string& s, const std::string& where) {
+  if (s == "closed_is_one") return GripperConvention::kClosedIsOne;
+  if (s == "open_is_one") return GripperConvention::kOpenIsOne;
+  if (s == "minus_one_open") return GripperConvention::kMinusOneOpen;
+  if (s == "relative") return GripperConvention::kRelative;
+  throw DataError(where + ": field 'gripper': unknown convention '" + s +
+                  "' (expected closed_is_one, open_is_one, minus_one_open or relative)");
+}
+
+PoseFormat parse_pose(const std::string& s, const std::string& where) {
+  if (s == "euler") return PoseFormat::kEuler;
+  if (s == "quaternion") return PoseFormat::kQuaternion;
+  if (s == "axis_angle") return PoseFormat::kAxisAngle;
+  throw DataError(where + ": field 'pose': unknown format '" + s + "' (expected euler, quaternion or axis_angle)");
+}
+
+DatasetSpec parse_spec(const std::string& text, const std::string& where) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(where + ": not valid JSON (" + e.what() + ")");
+  }
+  DatasetSpec spec;
+  try {
+    spec.name = j.at("name").get<std::string>();
+    int total = 0;
+    for (const auto& part : j.at("action")) {
+      spec.action.push_back({part.at("key").get<std::string>(), part.at("size").get<int>()});
+      total += spec.action.back().size;
+    }
+    if (total != 7) throw DataError(where + ": field 'action': parts add up to " + std::to_string(total) + ", not 7");
+    spec.gripper = parse_gripper(j.value("gripper", "closed_is_one"), where);
+    if (j.contains("state")) {
+      const auto& s = j["state"];
+      spec.state_key = s.at("key").get<std::string>();
+      spec.state_size = s.at("size").get<int>();
+      spec.state_offset = s.value("offset", 0);
+      spec.state_pose = parse_pose(s.value("pose", "euler"), where);
+      const int needed = spec.state_pose == PoseFormat::kQuaternion ? 7 : 6;
+      if (spec.state_offset < 0 || spec.state_offset + needed > spec.state_size)
+        throw DataError(where + ": field 'state': a " + s.value("pose", "euler") + " pose needs " +
+                        std::to_string(needed) + " values from offset " + std::to_string(spec.state_offset) + " of " +
+                        std::to_string(spec.state_size));
+    }
+    spec.camera = j.value("camera", spec.camera);
+    spec.image_prefix = j.value("image_prefix", spec.image_prefix);
+    spec.instruction_key = j.value("instruction", spec.instruction_key);
+    if (j.contains("hdf5")) {
+      const auto& h = j["hdf5"];
+      spec.hdf5_actions = h.value("actions", spec.hdf5_actions);
+      spec.hdf5_state = h.value("state", spec.hdf5_state);
+      spec.hdf5_state_pose = parse_pose(h.value("pose", "axis_angle"), where);
+      spec.hdf5_camera = h.value("camera", spec.hdf5_camera);
+      spec.hdf5_rotate180 = h.value("rotate180", false);
+    }
+    if (j.contains("directions")) {
+      // {"+x": "forward", "-y": "right", ...}: overrides of the Table 1 words.
+      std::array<std::string, kDirections> words;
+      for (int s = 0; s < kDirections; ++s) words[s] = spec.language.directions.word(direction_of_slot(s));
+      static const char* names[kDirections] = {"+x", "-x", "+y", "-y", "+z", "-z", "+rz", "-rz"};
+      for (const auto& [k, v] : j["directions"].items()) {
+        const auto* it = std::find(std::begin(names), std::end(names), k);
+        if (it == std::end(names))
+          throw DataError(where + ": field 'directions': unknown key '" + k + "' (expected +x, -x, ... +rz, -rz)");
+        words[it - std::begin(names)] = v.get<std::string>();
+      }
+      try {
+        spec.language.directions = DirectionMap(words);
+      } catch (const std::invalid_argument& e) {
+        throw DataError(where + ": field 'directions': " + e.what());
+      }
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError(where + ": " + e.what());
+  }
+  return spec;
+}
+
+}  // namespace
+
+std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero"}; }
+
+DatasetSpec load_dataset_spec(const std::string& name_or_path) {
+  if (name_or_path == "bridge") return parse_spec(kBridge, "built-in spec 'bridge'");
+  if (name_or_path == "fractal") return parse_spec(kFractal, "built-in spec 'fractal'");
+  if (name_or_path == "libero") return parse_spec(kLibero, "built-in spec 'libero'");
+  if (!std::filesystem::exists(name_or_path))
+    throw DataError("dataset spec '" + name_or_path + "': neither a built-in (bridge, fractal, libero) nor a file");
+  return parse_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
+}
+
+std::string to_string(GripperConvention c) {
+  switch (c) {
+    case GripperConvention::kClosedIsOne:
+      return "closed_is_one";
+    case GripperConvention::kOpenIsOne:
+      return "open_is_one";
+    case GripperConvention::kMinusOneOpen:
+      return "minus_one_open";
+    case GripperConvention::kRelative:
+      return "relative";
+  }
+  return "?";
+}
+
+std::vector<double> DatasetSpec::convert_gripper(const std::vector<double>& raw) const {
+  std::vector<double> g(raw.size());
+  switch (gripper) {
+    case GripperConvention::kClosedIsOne:
+      for (std::size_t i = 0; i < raw.size(); ++i) g[i] = raw[i];
+      break;
+    case GripperConvention::kOpenIsOne:
+      for (std::size_t i = 0; i < raw.size(); ++i) g[i] = 1.0 - raw[i];
+      break;
+    case GripperConvention::kMinusOneOpen:
+      for (std::size_t i = 0; i < raw.size(); ++i) g[i] = (raw[i] + 1.0) / 2.0;
+      break;
+    case GripperConvention::kRelative: {
+      // |a| > 0.1 is a command (as OpenVLA's rel2abs conversion); before the first command the
+      // gripper is in the state opposite to it (a first "close" means it started open).
+      constexpr double kCommand = 0.1;
+      double state = 0.0;
+      for (double a : raw)
+        if (std::abs(a) > kCommand) {
+          state = a > 0 ? 0.0 : 1.0;
+          break;
+        }
+      for (std::size_t i = 0; i < raw.size(); ++i) {
+        if (raw[i] > kCommand) state = 1.0;
+        if (raw[i] < -kCommand) state = 0.0;
+        g[i] = state;
+      }
+      break;
+    }
+  }
+  return g;
+}
+
+}  // namespace fpc

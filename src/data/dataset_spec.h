@@ -1,0 +1,63 @@
+// A DatasetSpec says where a dataset family keeps what fpc needs and how its conventions map
+// onto the project's (DESIGN.md): which features make the 7-D action, what the gripper value
+// means, where the end-effector pose is, which camera, which instruction, which directions.
+// Specs are data (JSON); bridge, fractal and libero are built in.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "supervisor/language.h"
+
+namespace fpc {
+
+enum class GripperConvention {
+  kClosedIsOne,   // g = a (the project's own)
+  kOpenIsOne,     // g = 1 - a (Bridge / OXE)
+  kMinusOneOpen,  // a in [-1, 1], -1 open, +1 closed: g = (a + 1) / 2 (LIBERO)
+  kRelative,      // +1 close, -1 open, 0 keep (Fractal): integrated into an absolute state
+};
+
+enum class PoseFormat {
+  kEuler,       // x y z roll pitch yaw
+  kQuaternion,  // x y z qx qy qz qw
+  kAxisAngle,   // x y z rx ry rz
+};
+
+struct ActionPart {
+  std::string key;  // per-step feature, e.g. "steps/action/world_vector"
+  int size = 0;     // values per step taken from it
+};
+
+struct DatasetSpec {
+  std::string name;
+  std::vector<ActionPart> action;  // concatenated to 7 values per step
+  GripperConvention gripper = GripperConvention::kClosedIsOne;
+
+  std::string state_key;  // empty: the dataset has no end-effector pose
+  int state_size = 0;     // values per step in state_key
+  int state_offset = 0;   // index of x within a step's state
+  PoseFormat state_pose = PoseFormat::kEuler;
+
+  std::string camera = "image_0";                   // default camera name
+  std::string image_prefix = "steps/observation/";  // RLDS key of camera C: image_prefix + C
+  std::string instruction_key = "steps/language_instruction";
+  LanguageConfig language;  // direction words for this embodiment
+
+  // HDF5 (robomimic / LIBERO layout) keys, relative to data/demo_N.
+  std::string hdf5_actions = "actions";
+  std::string hdf5_state = "obs/ee_states";
+  PoseFormat hdf5_state_pose = PoseFormat::kAxisAngle;
+  std::string hdf5_camera = "agentview_rgb";
+  bool hdf5_rotate180 = false;  // LIBERO's HDF5 renders are upside down
+
+  // Gripper g in [0, 1], 1 = closed, for each step of one episode's raw gripper values.
+  std::vector<double> convert_gripper(const std::vector<double>& raw) const;
+};
+
+// "bridge", "fractal", "libero", or a path to a JSON spec file. Throws naming the file/field.
+DatasetSpec load_dataset_spec(const std::string& name_or_path);
+std::vector<std::string> builtin_spec_names();
+std::string to_string(GripperConvention c);
+
+}  // namespace fpc

@@ -1,0 +1,459 @@
+#include "data/failure_dataset.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "data/example.h"
+#include "data/hdf5_episodes.h"
+#include "data/rlds.h"
+#include "data/tfrecord.h"
+
+namespace fpc {
+
+namespace fs = std::filesystem;
+using ojson = nlohmann::ordered_json;
+
+OutputFormat parse_output_format(const std::string& name) {
+  if (name == "sharegpt") return OutputFormat::kShareGpt;
+  if (name == "qwen") return OutputFormat::kQwen;
+  throw std::invalid_argument("unknown output format '" + name + "' (expected sharegpt or qwen)");
+}
+
+std::pair<int, int> parse_shard(const std::string& spec) {
+  const auto slash = spec.find('/');
+  try {
+    if (slash != std::string::npos) {
+      std::size_t a = 0, b = 0;
+      const int i = std::stoi(spec.substr(0, slash), &a);
+      const int n = std::stoi(spec.substr(slash + 1), &b);
+      if (a == slash && b == spec.size() - slash - 1 && n >= 1 && i >= 0 && i < n) return {i, n};
+    }
+  } catch (const std::logic_error&) {
+  }
+  throw std::invalid_argument("--shard '" + spec + "': expected I/N with 0 <= I < N");
+}
+
+namespace {
+
+const char* kJsonl = "fpc_failure.jsonl";
+
+// The answer distribution and bookkeeping that end up in stats.json. Only counts and lists, so
+// shard outputs merge by summing.
+struct Stats {
+  std::int64_t episodes_read = 0, episodes_labelled = 0, episodes_without_keyframes = 0,
+               episodes_without_instruction = 0, episodes_skipped = 0, steps_read = 0, keyframes = 0,
+               retained_frames = 0, yes = 0, no = 0, pre_keyframe_frames = 0, pre_keyframe_yes = 0;
+  std::map<std::string, std::map<std::string, std::int64_t>> by_event;                        // event -> yes/no
+  std::map<std::string, std::map<std::string, std::map<std::string, std::int64_t>>> by_axis;  // axis -> dir -> mag
+  std::map<std::string, std::int64_t> answers;
+  ojson skipped = ojson::array();
+
+  void count(const FrameLabel& label, const Answer& answer, const std::string& text, const LanguageConfig& lang) {
+    ++retained_frames;
+    const bool yes = answer.approve;
+    (yes ? this->yes : no)++;
+    by_event[std::string(to_string(label.event))][yes ? "yes" : "no"]++;
+    if (label.step < label.keyframe) {
+      ++pre_keyframe_frames;
+      pre_keyframe_yes += yes;
+    }
+    for (int i = 0; i < kAxes; ++i) {
+      const AxisClause& c = answer.axes[i];
+      if (!c.present()) continue;
+      const Axis axis = static_cast<Axis>(i);
+      by_axis[std::string(axis_name(axis))][lang.directions.word({axis, c.sign})]
+             [c.magnitude == Magnitude::kLarge ? "large" : "small"]++;
+    }
+    answers[text]++;
+  }
+
+  ojson to_json() const {
+    ojson j;
+    j["episodes_read"] = episodes_read;
+    j["episodes_labelled"] = episodes_labelled;
+    j["episodes_without_keyframes"] = episodes_without_keyframes;
+    j["episodes_without_instruction"] = episodes_without_instruction;
+    j["episodes_skipped"] = episodes_skipped;
+    j["skipped"] = skipped;
+    j["steps_read"] = steps_read;
+    j["keyframes"] = keyframes;
+    j["retained_frames"] = retained_frames;
+    j["answers_yes"] = yes;
+    j["answers_no"] = no;
+    j["pre_keyframe_frames"] = pre_keyframe_frames;
+    j["pre_keyframe_yes"] = pre_keyframe_yes;
+    j["by_event"] = by_event;
+    j["by_axis"] = by_axis;
+    j["answers"] = answers;
+    return j;
+  }
+};
+
+class Writer {
+ public:
+  Writer(const GenDataOptions& o, const LanguageConfig& lang)
+      : options_(o), lang_(lang), out_(o.out), jsonl_((fs::path(o.out) / kJsonl).string()) {}
+
+  void episode(const Episode& ep, Stats& stats) {
+    const std::vector<FrameLabel> labels = label_episode(ep, options_.labels);
+    if (labels.empty()) {
+      ++stats.episodes_without_keyframes;
+      return;
+    }
+    ++stats.episodes_labelled;
+    int last_keyframe = -1;
+    for (const FrameLabel& label : labels) {
+      if (label.keyframe != last_keyframe) ++stats.keyframes;
+      last_keyframe = label.keyframe;
+      const Answer answer = classify_delta(label.delta, lang_);
+      const std::string text = render_answer(answer, lang_);
+      stats.count(label, answer, text, lang_);
+      const std::string image = write_image(ep, label.step);
+      write_record(ep, label, image, text);
+    }
+  }
+
+  void finish(const ojson& stats) {
+    ojson info;
+    if (options_.format == OutputFormat::kShareGpt)
+      info["fpc_failure"] = {
+          {"file_name", kJsonl},
+          {"formatting", "sharegpt"},
+          {"columns", {{"messages", "messages"}, {"images", "images"}}},
+          {"tags",
+           {{"role_tag", "role"}, {"content_tag", "content"}, {"user_tag", "user"}, {"assistant_tag", "assistant"}}}};
+    else
+      info["fpc_failure"] = {
+          {"file_name", kJsonl},
+          {"formatting", "sharegpt"},
+          {"columns", {{"messages", "conversations"}, {"images", "image"}}},
+          {"tags", {{"role_tag", "from"}, {"content_tag", "value"}, {"user_tag", "human"}, {"assistant_tag", "gpt"}}}};
+    write_file_atomic((fs::path(out_) / "dataset_info.json").string(), info.dump(2) + "\n");
+    write_file_atomic((fs::path(out_) / "stats.json").string(), stats.dump(2) + "\n");
+    jsonl_.commit();  // last: its presence marks a complete output
+  }
+
+ private:
+  std::string write_image(const Episode& ep, int step) {
+    const std::string& bytes = ep.images[step];
+    char name[96];
+    std::snprintf(name, sizeof name, "ep%06lld_t%04d_", static_cast<long long>(ep.index), step);
+    const std::string rel = "images/" + ep.dataset + "/" + ep.split + "/" + name + ep.camera + "." +
+                            std::string(image_extension(sniff_image(bytes)));
+    write_file_atomic((fs::path(out_) / rel).string(), bytes);
+    return rel;
+  }
+
+  void write_record(const Episode& ep, const FrameLabel& label, const std::string& image, const std::string& answer) {
+    const std::string prompt = build_prompt(ep.instruction, label.event, lang_, options_.prompt);
+    ojson meta = {{"dataset", ep.dataset},
+                  {"split", ep.split},
+                  {"file", ep.file},
+                  {"episode", ep.index},
+                  {"step", label.step},
+                  {"keyframe", label.keyframe},
+                  {"event", to_string(label.event)},
+                  {"delta", label.delta}};
+    ojson rec;
+    if (options_.format == OutputFormat::kShareGpt) {
+      rec["messages"] = ojson::array(
+          {{{"role", "user"}, {"content", "<image>" + prompt}}, {{"role", "assistant"}, {"content", answer}}});
+      rec["images"] = ojson::array({image});
+    } else {
+      rec["image"] = image;
+      rec["conversations"] =
+          ojson::array({{{"from", "human"}, {"value", "<image>\n" + prompt}}, {{"from", "gpt"}, {"value", answer}}});
+    }
+    rec["meta"] = std::move(meta);
+    line_.clear();
+    line_ = rec.dump();
+    line_ += '\n';
+    jsonl_.write(line_);
+  }
+
+  const GenDataOptions& options_;
+  const LanguageConfig& lang_;
+  std::string out_;
+  AtomicFile jsonl_;
+  std::string line_;
+};
+
+bool wanted(const GenDataOptions& o, std::int64_t index) {
+  if (o.max_episodes >= 0 && index >= o.max_episodes) return false;
+  return index % o.shard_count == o.shard_index;
+}
+
+void skip(Stats& stats, const std::string& file, std::int64_t record, std::int64_t episode, const std::string& why) {
+  ++stats.episodes_skipped;
+  stats.skipped.push_back({{"file", file}, {"record", record}, {"episode", episode}, {"reason", why}});
+}
+
+// Uses one decoded episode: counts it and writes its frames, or skips it when it has no instruction.
+void use_episode(Episode& ep, Writer& writer, Stats& stats) {
+  ++stats.episodes_read;
+  stats.steps_read += ep.steps();
+  if (ep.instruction.empty() || ep.instruction.find_first_not_of(" \t\r\n") == std::string::npos) {
+    ++stats.episodes_without_instruction;
+    return;
+  }
+  writer.episode(ep, stats);
+}
+
+void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, Writer& writer,
+                   Stats& stats, ojson& inputs) {
+  const RldsInfo info = read_rlds_info(o.rlds_dir);
+  const RldsSplit& split = info.split(o.split);
+  inputs.push_back({{"kind", "rlds"}, {"path", o.rlds_dir}, {"dataset", info.name}, {"split", split.name}});
+  std::int64_t total = split.episodes();
+  if (o.max_episodes >= 0) total = std::min(total, o.max_episodes);
+  Progress progress("gen-data " + info.name + "/" + split.name, "episodes", total);
+  ExampleRecord example;
+  Episode ep;
+  std::int64_t first_index = 0, seen = 0;
+  const bool need_state = o.labels.delta == DeltaMode::kState;
+  for (std::size_t f = 0; f < split.files.size(); ++f) {
+    const std::string& path = split.files[f];
+    const std::string file = fs::path(path).filename().string();
+    const std::int64_t expected = split.shard_lengths[f];
+    if (o.max_episodes >= 0 && first_index >= o.max_episodes) break;
+    std::optional<TFRecordReader> reader;
+    try {
+      reader.emplace(path);
+    } catch (const DataError& e) {
+      if (!o.skip_corrupt) throw;
+      for (std::int64_t r = 0; r < expected; ++r)
+        if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, e.what());
+      first_index += expected;
+      continue;
+    }
+    std::int64_t record = 0;
+    while (true) {
+      const std::int64_t index = first_index + record;
+      const bool mine = wanted(o, index);
+      std::string_view bytes;
+      try {
+        if (!reader->next(bytes, /*verify_data=*/mine)) break;
+      } catch (const DataError& e) {
+        if (!o.skip_corrupt) throw;
+        if (mine) skip(stats, file, record, index, e.what());
+        if (reader->resumable()) {
+          ++record;
+          continue;
+        }
+        // The framing is lost: the rest of this file cannot be read.
+        for (std::int64_t r = record + 1; r < expected; ++r)
+          if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, "after an unreadable record");
+        record = expected;
+        break;
+      }
+      if (mine) {
+        try {
+          example.parse(bytes, "'" + path + "' record " + std::to_string(record));
+          ep = Episode{};
+          decode_rlds_episode(example, spec, camera, need_state, ep);
+          ep.dataset = info.name;
+          ep.split = split.name;
+          ep.file = file;
+          ep.record = record;
+          ep.index = index;
+          use_episode(ep, writer, stats);
+        } catch (const DataError& e) {
+          if (!o.skip_corrupt) throw;
+          skip(stats, file, record, index, e.what());
+        }
+        progress.update(++seen);
+      }
+      ++record;
+      if (o.max_episodes >= 0 && first_index + record >= o.max_episodes) break;
+    }
+    const bool complete = o.max_episodes < 0 || first_index + expected <= o.max_episodes;
+    if (complete && record != expected) {
+      const std::string why = "'" + path + "' holds " + std::to_string(record) + " records, dataset_info.json says " +
+                              std::to_string(expected);
+      if (!o.skip_corrupt) throw DataError(why);
+      for (std::int64_t r = record; r < expected; ++r)
+        if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, why);
+    }
+    first_index += expected;
+  }
+  progress.finish();
+}
+
+void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, Writer& writer,
+                   Stats& stats, ojson& inputs) {
+  std::int64_t index = 0;
+  const bool need_state = o.labels.delta == DeltaMode::kState;
+  std::int64_t total = 0;
+  std::vector<std::int64_t> demos;
+  for (const std::string& path : o.hdf5_files) demos.push_back(count_hdf5_demos(path));
+  for (auto d : demos) total += d;
+  if (o.max_episodes >= 0) total = std::min(total, o.max_episodes);
+  Progress progress("gen-data hdf5", "episodes", total);
+  std::int64_t seen = 0;
+  for (std::size_t f = 0; f < o.hdf5_files.size(); ++f) {
+    const std::string& path = o.hdf5_files[f];
+    inputs.push_back({{"kind", "hdf5"}, {"path", path}, {"split", o.split}});
+    const std::string file = fs::path(path).filename().string();
+    for_each_hdf5_episode(
+        path, spec, camera, need_state, o.instruction, [&](std::int64_t demo) { return wanted(o, index + demo); },
+        [&](Episode& ep) {
+          ep.split = o.split;
+          ep.index = index + ep.record;
+          use_episode(ep, writer, stats);
+          progress.update(++seen);
+        },
+        [&](std::int64_t demo, const std::string& why) {
+          if (!o.skip_corrupt) throw DataError(why);
+          skip(stats, file, demo, index + demo, why);
+        });
+    index += demos[f];
+  }
+  progress.finish();
+}
+
+}  // namespace
+
+nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
+  if (o.out.empty()) throw std::invalid_argument("gen-data: --out is required");
+  if (o.rlds_dir.empty() == o.hdf5_files.empty())
+    throw std::invalid_argument("gen-data: give either --rlds DIR or --hdf5 FILE...");
+  if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
+    throw std::invalid_argument("gen-data: bad shard");
+  const DatasetSpec spec = load_dataset_spec(o.spec);
+  LanguageConfig lang = spec.language;
+  const std::string camera = o.camera.empty() ? (o.rlds_dir.empty() ? spec.hdf5_camera : spec.camera) : o.camera;
+  fs::create_directories(o.out);
+  fs::remove(fs::path(o.out) / kJsonl);  // a stale complete-looking output must not survive a failed rerun
+
+  Writer writer(o, lang);
+  Stats stats;
+  ojson inputs = ojson::array();
+  if (!o.rlds_dir.empty())
+    generate_rlds(o, spec, camera, writer, stats, inputs);
+  else
+    generate_hdf5(o, spec, camera, writer, stats, inputs);
+
+  ojson j;
+  j["inputs"] = inputs;
+  j["spec"] = spec.name;
+  j["camera"] = camera;
+  j["delta"] = to_string(o.labels.delta);
+  j["format"] = o.format == OutputFormat::kShareGpt ? "sharegpt" : "qwen";
+  j["examples"] = o.prompt.examples;
+  j["shard"] = std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count);
+  j.update(stats.to_json());
+  writer.finish(j);
+  return nlohmann::json::parse(j.dump());
+}
+
+namespace {
+
+// Sums two stats objects: numbers add, arrays concatenate, objects merge recursively; other
+// values must agree.
+void sum_into(ojson& a, const ojson& b, const std::string& path) {
+  for (auto it = b.begin(); it != b.end(); ++it) {
+    const std::string key = it.key();
+    if (!a.contains(key)) {
+      a[key] = it.value();
+      continue;
+    }
+    ojson& x = a[key];
+    const ojson& y = it.value();
+    if (x.is_number_integer() && y.is_number_integer())
+      x = x.get<std::int64_t>() + y.get<std::int64_t>();
+    else if (x.is_array() && y.is_array())
+      for (const auto& v : y) x.push_back(v);
+    else if (x.is_object() && y.is_object())
+      sum_into(x, y, path + key + "/");
+    else if (x != y)
+      throw DataError("gen-data merge: stats field '" + path + key + "' differs between inputs (" + x.dump() + " vs " +
+                      y.dump() + "): they were not made with the same options");
+  }
+}
+
+}  // namespace
+
+nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, const std::string& out) {
+  if (inputs.empty()) throw std::invalid_argument("gen-data merge: no inputs");
+  struct Line {
+    std::string dataset, split;
+    std::int64_t episode, step;
+    std::string text;
+  };
+  std::vector<Line> lines;
+  ojson stats, info;
+  std::vector<std::string> shards;
+  for (const std::string& in : inputs) {
+    const std::string jsonl = (fs::path(in) / kJsonl).string();
+    if (!fs::exists(jsonl))
+      throw DataError("gen-data merge: '" + in + "' has no " + kJsonl + " (not a finished gen-data output)");
+    std::ifstream f(jsonl);
+    std::string text;
+    std::int64_t n = 0;
+    while (std::getline(f, text)) {
+      ++n;
+      ojson rec;
+      try {
+        rec = ojson::parse(text);
+        const ojson& m = rec.at("meta");
+        lines.push_back({m.at("dataset").get<std::string>(), m.at("split").get<std::string>(),
+                         m.at("episode").get<std::int64_t>(), m.at("step").get<std::int64_t>(), text});
+      } catch (const nlohmann::json::exception& e) {
+        throw DataError("gen-data merge: '" + jsonl + "' line " + std::to_string(n) + ": " + e.what());
+      }
+      // The image: hard-linked (or copied) into the merged tree.
+      const ojson& images = rec.contains("images") ? rec["images"] : ojson::array({rec.value("image", "")});
+      for (const auto& rel : images) {
+        const fs::path src = fs::path(in) / rel.get<std::string>();
+        const fs::path dst = fs::path(out) / rel.get<std::string>();
+        if (fs::equivalent(fs::path(in), fs::path(out))) continue;
+        fs::create_directories(dst.parent_path());
+        const std::string tmp = dst.string() + ".tmp." + std::to_string(::getpid());
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        fs::create_hard_link(src, tmp, ec);
+        if (ec) fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
+        fs::rename(tmp, dst);
+      }
+    }
+    ojson s = ojson::parse(read_file((fs::path(in) / "stats.json").string()));
+    shards.push_back(s.value("shard", "?"));
+    s.erase("shard");
+    if (stats.is_null()) {
+      stats = s;
+      info = ojson::parse(read_file((fs::path(in) / "dataset_info.json").string()));
+    } else {
+      // inputs repeat per shard: keep one copy.
+      s.erase("inputs");
+      sum_into(stats, s, "");
+    }
+  }
+  std::stable_sort(lines.begin(), lines.end(), [](const Line& a, const Line& b) {
+    return std::tie(a.dataset, a.split, a.episode, a.step) < std::tie(b.dataset, b.split, b.episode, b.step);
+  });
+  fs::create_directories(out);
+  stats["merged_from"] = shards;
+  write_file_atomic((fs::path(out) / "dataset_info.json").string(), info.dump(2) + "\n");
+  write_file_atomic((fs::path(out) / "stats.json").string(), stats.dump(2) + "\n");
+  AtomicFile jsonl((fs::path(out) / kJsonl).string());
+  for (const Line& l : lines) {
+    jsonl.write(l.text);
+    jsonl.write("\n");
+  }
+  jsonl.commit();
+  return nlohmann::json::parse(stats.dump());
+}
+
+}  // namespace fpc

@@ -1,0 +1,54 @@
+// The failure prediction and correction dataset generator (paper Sec. 3.4): robot episodes in,
+// a VQA dataset out, one record per retained frame, in the form LLaMA-Factory / ms-swift
+// (ShareGPT "messages") or Qwen2.5-VL's own fine-tuning code ("conversations") read.
+//
+// Output directory:
+//   images/<dataset>/<split>/ep<episode:06d>_t<step:04d>_<camera>.jpg   source bytes, not re-encoded
+//   fpc_failure.jsonl   one record per retained frame
+//   dataset_info.json   a LLaMA-Factory registration entry for it
+//   stats.json          what was read, skipped and written, and the answer distribution
+// Every file is written atomically; fpc_failure.jsonl appears last, so its presence means done.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "data/dataset_spec.h"
+#include "data/failure_labels.h"
+#include "supervisor/prompt.h"
+
+namespace fpc {
+
+enum class OutputFormat { kShareGpt, kQwen };
+OutputFormat parse_output_format(const std::string& name);  // sharegpt | qwen
+
+struct GenDataOptions {
+  std::string rlds_dir;                 // an RLDS version directory, or
+  std::vector<std::string> hdf5_files;  // robomimic / LIBERO HDF5 files
+  std::string spec = "bridge";          // built-in name or spec file
+  std::string split = "train";
+  std::string out;
+  std::string camera;  // empty: the spec's default
+  LabelConfig labels;
+  PromptConfig prompt;
+  OutputFormat format = OutputFormat::kShareGpt;
+  std::int64_t max_episodes = -1;        // only episodes with index < max_episodes
+  int shard_index = 0, shard_count = 1;  // this process takes episodes with index % count == index
+  bool skip_corrupt = false;
+  std::string instruction;  // HDF5 files without one
+};
+
+// Runs the generator; returns stats.json's content. Throws DataError on bad input unless
+// skip_corrupt (then the bad episode is counted in stats and skipped).
+nlohmann::json generate_failure_dataset(const GenDataOptions& options);
+
+// Joins the outputs of `fpc gen-data --shard I/N` runs into one directory, identical to what a
+// single run would have written.
+nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, const std::string& out);
+
+// "I/N" -> (I, N); throws std::invalid_argument.
+std::pair<int, int> parse_shard(const std::string& spec);
+
+}  // namespace fpc

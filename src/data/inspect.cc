@@ -1,0 +1,233 @@
+#include "data/inspect.h"
+
+#include <H5Cpp.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <sstream>
+
+#include "core/error.h"
+#include "data/dataset_spec.h"
+#include "data/example.h"
+#include "data/hdf5_episodes.h"
+#include "data/rlds.h"
+#include "data/tfrecord.h"
+
+namespace fpc {
+
+namespace fs = std::filesystem;
+using ojson = nlohmann::ordered_json;
+
+std::string guess_spec(const std::string& name) {
+  if (name.rfind("bridge", 0) == 0) return "bridge";
+  if (name.rfind("fractal", 0) == 0) return "fractal";
+  if (name.find("libero") != std::string::npos || name.find("LIBERO") != std::string::npos) return "libero";
+  return "";
+}
+
+namespace {
+
+// A dataset directory with version subdirectories: the newest version that has dataset_info.json.
+std::string resolve_rlds_dir(const std::string& path) {
+  if (fs::exists(fs::path(path) / "dataset_info.json")) return path;
+  std::vector<std::string> versions;
+  if (fs::is_directory(path))
+    for (const auto& e : fs::directory_iterator(path))
+      if (e.is_directory() && fs::exists(e.path() / "dataset_info.json")) versions.push_back(e.path().string());
+  if (versions.empty())
+    throw DataError("'" + path + "' is neither an RLDS dataset directory (no dataset_info.json) nor an HDF5 file");
+  std::sort(versions.begin(), versions.end());
+  return versions.back();
+}
+
+struct Summary {
+  std::int64_t episodes = 0, steps = 0, min_steps = -1, max_steps = 0;
+  std::map<std::string, std::int64_t> instructions;
+  double raw_min = 1e300, raw_max = -1e300, g_min = 1e300, g_max = -1e300;
+  std::int64_t keyframes = 0;
+  void add(const Episode& ep, const std::vector<double>& raw) {
+    ++episodes;
+    steps += ep.steps();
+    min_steps = min_steps < 0 ? ep.steps() : std::min<std::int64_t>(min_steps, ep.steps());
+    max_steps = std::max<std::int64_t>(max_steps, ep.steps());
+    instructions[ep.instruction]++;
+    for (double r : raw) raw_min = std::min(raw_min, r), raw_max = std::max(raw_max, r);
+    for (const Action& a : ep.actions) g_min = std::min(g_min, a.gripper()), g_max = std::max(g_max, a.gripper());
+    for (int t = 1; t < ep.steps(); ++t)
+      if (std::abs(ep.actions[t].gripper() - ep.actions[t - 1].gripper()) > 0.5) ++keyframes;
+  }
+  ojson to_json(const DatasetSpec* spec) const {
+    ojson j;
+    j["episodes"] = episodes;
+    j["steps"] = steps;
+    j["steps_per_episode"] = {
+        {"min", min_steps}, {"mean", episodes ? double(steps) / episodes : 0.0}, {"max", max_steps}};
+    ojson ins = ojson::array();
+    std::vector<std::pair<std::int64_t, std::string>> sorted;
+    for (const auto& [k, v] : instructions) sorted.push_back({-v, k});
+    std::sort(sorted.begin(), sorted.end());
+    for (const auto& [n, k] : sorted) ins.push_back({{"text", k}, {"episodes", -n}});
+    j["instructions"] = ins;
+    if (spec) {
+      j["gripper"] = {{"spec", spec->name},    {"convention", to_string(spec->gripper)},
+                      {"raw_min", raw_min},    {"raw_max", raw_max},
+                      {"g_min", g_min},        {"g_max", g_max},
+                      {"keyframes", keyframes}};
+    }
+    return j;
+  }
+};
+
+ojson inspect_rlds(const std::string& path, const std::string& split_name, const std::string& spec_name) {
+  const std::string dir = resolve_rlds_dir(path);
+  const RldsInfo info = read_rlds_info(dir);
+  ojson j;
+  j["kind"] = "rlds";
+  j["path"] = dir;
+  j["name"] = info.name;
+  j["version"] = info.version;
+  ojson splits = ojson::array();
+  for (const auto& s : info.splits) {
+    ojson missing = ojson::array();
+    for (const auto& f : s.files)
+      if (!fs::exists(f)) missing.push_back(fs::path(f).filename().string());
+    splits.push_back({{"name", s.name},
+                      {"shards", s.files.size()},
+                      {"episodes", s.episodes()},
+                      {"bytes", s.num_bytes},
+                      {"missing_files", missing}});
+  }
+  j["splits"] = splits;
+  ojson features = ojson::array();
+  for (const auto& f : info.features)
+    features.push_back(
+        {{"name", f.name}, {"kind", f.kind}, {"dtype", f.dtype}, {"shape", f.shape}, {"encoding", f.encoding}});
+  j["features"] = features;
+
+  const std::string chosen = spec_name.empty() ? guess_spec(info.name) : spec_name;
+  if (info.splits.empty()) return j;
+  const RldsSplit& split = split_name.empty() ? info.splits.front() : info.split(split_name);
+  std::optional<DatasetSpec> spec;
+  if (!chosen.empty()) spec = load_dataset_spec(chosen);
+  Summary summary;
+  ExampleRecord example;
+  for (const auto& file : split.files) {
+    if (!fs::exists(file)) continue;
+    TFRecordReader reader(file);
+    std::string_view bytes;
+    while (reader.next(bytes)) {
+      example.parse(bytes, "'" + file + "' record " + std::to_string(reader.record_index()));
+      if (!spec) {
+        ++summary.episodes;
+        continue;
+      }
+      Episode ep;
+      const auto& gripper_part = spec->action.back();
+      const auto raw_values = example.floats(gripper_part.key);
+      std::vector<double> raw;
+      for (std::size_t i = gripper_part.size - 1; i < raw_values.size(); i += gripper_part.size)
+        raw.push_back(raw_values[i]);
+      decode_rlds_episode(example, *spec, spec->camera, false, ep);
+      ep.instruction = ep.instruction.empty() ? "(none)" : ep.instruction;
+      summary.add(ep, raw);
+    }
+  }
+  j["read"] = summary.to_json(spec ? &*spec : nullptr);
+  j["read"]["split"] = split.name;
+  return j;
+}
+
+ojson inspect_hdf5(const std::string& path, const std::string& spec_name) {
+  const DatasetSpec spec = load_dataset_spec(spec_name.empty() ? "libero" : spec_name);
+  ojson j;
+  j["kind"] = "hdf5";
+  j["path"] = path;
+  j["name"] = fs::path(path).stem().string();
+  j["demos"] = count_hdf5_demos(path);
+  Summary summary;
+  for_each_hdf5_episode(
+      path, spec, spec.hdf5_camera, false, "", [](std::int64_t) { return true; },
+      [&](Episode& ep) {
+        std::vector<double> raw;  // the converted value is what matters for HDF5
+        summary.add(ep, raw);
+      },
+      [](std::int64_t, const std::string& why) { throw DataError(why); });
+  j["read"] = summary.to_json(&spec);
+  return j;
+}
+
+}  // namespace
+
+ojson inspect_dataset(const std::string& path, const std::string& split, const std::string& spec) {
+  if (!fs::exists(path)) throw DataError("'" + path + "' does not exist");
+  if (fs::is_regular_file(path)) {
+    if (H5::H5File::isHdf5(path.c_str())) return inspect_hdf5(path, spec);
+    throw DataError("'" + path + "' is a file but not HDF5; give the RLDS dataset directory instead");
+  }
+  return inspect_rlds(path, split, spec);
+}
+
+std::string format_inspection(const ojson& r) {
+  std::ostringstream o;
+  o << (r["kind"] == "rlds" ? "RLDS dataset " : "HDF5 file ") << r["name"].get<std::string>();
+  if (r.contains("version")) o << " " << r["version"].get<std::string>();
+  o << "\n  path: " << r["path"].get<std::string>() << "\n";
+  if (r.contains("splits")) {
+    for (const auto& s : r["splits"]) {
+      o << "  split " << s["name"].get<std::string>() << ": " << s["episodes"] << " episodes in " << s["shards"]
+        << " shard(s), " << s["bytes"] << " bytes";
+      if (!s["missing_files"].empty()) o << "  MISSING: " << s["missing_files"].size() << " shard file(s)";
+      o << "\n";
+    }
+    o << "  features:\n";
+    for (const auto& f : r["features"]) {
+      std::string shape;
+      for (const auto& d : f["shape"]) shape += (shape.empty() ? "" : "x") + std::to_string(d.get<std::int64_t>());
+      char line[256];
+      std::snprintf(
+          line, sizeof line, "    %-42s %-7s %-8s %s%s\n", f["name"].get<std::string>().c_str(),
+          f["kind"].get<std::string>().c_str(), f["dtype"].get<std::string>().c_str(),
+          shape.empty() ? "scalar" : ("[" + shape + "]").c_str(),
+          f["encoding"] == "jpeg" || f["encoding"] == "png" ? (" " + f["encoding"].get<std::string>()).c_str() : "");
+      o << line;
+    }
+  } else {
+    o << "  demos: " << r["demos"] << "\n";
+  }
+  if (r.contains("read")) {
+    const auto& d = r["read"];
+    o << "  read" << (d.contains("split") ? " (split " + d["split"].get<std::string>() + ")" : "") << ": "
+      << d["episodes"] << " episodes";
+    if (d.contains("steps")) {
+      char line[160];
+      std::snprintf(line, sizeof line, ", %lld steps (per episode min %lld, mean %.1f, max %lld)",
+                    static_cast<long long>(d["steps"].get<std::int64_t>()),
+                    static_cast<long long>(d["steps_per_episode"]["min"].get<std::int64_t>()),
+                    d["steps_per_episode"]["mean"].get<double>(),
+                    static_cast<long long>(d["steps_per_episode"]["max"].get<std::int64_t>()));
+      o << line;
+    }
+    o << "\n";
+    if (d.contains("instructions")) {
+      o << "  instructions (" << d["instructions"].size() << " distinct):\n";
+      for (const auto& i : d["instructions"])
+        o << "    " << i["episodes"] << "x  " << i["text"].get<std::string>() << "\n";
+    }
+    if (d.contains("gripper")) {
+      const auto& g = d["gripper"];
+      char line[256];
+      std::snprintf(line, sizeof line,
+                    "  gripper (spec %s, %s): raw [%.3g, %.3g] -> g [%.3g, %.3g] (1 = closed); %lld keyframes "
+                    "(|dg| > 0.5)\n",
+                    g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(),
+                    g["raw_min"].get<double>(), g["raw_max"].get<double>(), g["g_min"].get<double>(),
+                    g["g_max"].get<double>(), static_cast<long long>(g["keyframes"].get<std::int64_t>()));
+      o << line;
+    }
+  }
+  return o.str();
+}
+
+}  // namespace fpc

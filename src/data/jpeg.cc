@@ -1,0 +1,103 @@
+#include "data/jpeg.h"
+
+#include <csetjmp>
+#include <cstdio>
+#include <cstdlib>
+// clang-format off
+#include <jpeglib.h>
+#include <jerror.h>
+// clang-format on
+
+#include "core/error.h"
+
+namespace fpc {
+
+namespace {
+struct ErrorManager {
+  jpeg_error_mgr mgr;
+  std::jmp_buf jump;
+  char message[JMSG_LENGTH_MAX];
+};
+
+void on_error(j_common_ptr info) {
+  auto* err = reinterpret_cast<ErrorManager*>(info->err);
+  (*info->err->format_message)(info, err->message);
+  std::longjmp(err->jump, 1);
+}
+void on_message(j_common_ptr, int) {}  // libjpeg's warnings are not errors here
+}  // namespace
+
+std::string encode_jpeg(const std::uint8_t* rgb, int width, int height, int quality, bool rotate180) {
+  jpeg_compress_struct c{};
+  ErrorManager err{};
+  c.err = jpeg_std_error(&err.mgr);
+  err.mgr.error_exit = on_error;
+  unsigned char* out = nullptr;
+  unsigned long size = 0;
+  std::vector<std::uint8_t> row(static_cast<std::size_t>(width) * 3);
+  if (setjmp(err.jump)) {
+    jpeg_destroy_compress(&c);
+    std::free(out);
+    throw std::runtime_error(std::string("JPEG encoding failed: ") + err.message);
+  }
+  jpeg_create_compress(&c);
+  jpeg_mem_dest(&c, &out, &size);
+  c.image_width = static_cast<JDIMENSION>(width);
+  c.image_height = static_cast<JDIMENSION>(height);
+  c.input_components = 3;
+  c.in_color_space = JCS_RGB;
+  jpeg_set_defaults(&c);
+  jpeg_set_quality(&c, quality, TRUE);
+  jpeg_start_compress(&c, TRUE);
+  while (c.next_scanline < c.image_height) {
+    const int y = static_cast<int>(c.next_scanline);
+    const std::uint8_t* src = rgb + static_cast<std::size_t>(rotate180 ? height - 1 - y : y) * width * 3;
+    if (rotate180) {
+      for (int x = 0; x < width; ++x)
+        for (int ch = 0; ch < 3; ++ch) row[static_cast<std::size_t>(x) * 3 + ch] = src[(width - 1 - x) * 3 + ch];
+    } else {
+      std::copy(src, src + static_cast<std::size_t>(width) * 3, row.begin());
+    }
+    JSAMPROW rows[1] = {row.data()};
+    jpeg_write_scanlines(&c, rows, 1);
+  }
+  jpeg_finish_compress(&c);
+  std::string bytes(reinterpret_cast<const char*>(out), size);
+  jpeg_destroy_compress(&c);
+  std::free(out);
+  return bytes;
+}
+
+RgbImage decode_jpeg(std::string_view bytes, const std::string& what) {
+  jpeg_decompress_struct d{};
+  ErrorManager err{};
+  d.err = jpeg_std_error(&err.mgr);
+  err.mgr.error_exit = on_error;
+  err.mgr.emit_message = on_message;
+  RgbImage image;
+  if (setjmp(err.jump)) {
+    jpeg_destroy_decompress(&d);
+    throw DataError(what + ": not a valid JPEG (" + err.message + ")");
+  }
+  jpeg_create_decompress(&d);
+  jpeg_mem_src(&d, reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<unsigned long>(bytes.size()));
+  jpeg_read_header(&d, TRUE);
+  d.out_color_space = JCS_RGB;
+  jpeg_start_decompress(&d);
+  image.width = static_cast<int>(d.output_width);
+  image.height = static_cast<int>(d.output_height);
+  image.pixels.resize(static_cast<std::size_t>(image.width) * image.height * 3);
+  while (d.output_scanline < d.output_height) {
+    JSAMPROW rows[1] = {image.pixels.data() + static_cast<std::size_t>(d.output_scanline) * image.width * 3};
+    jpeg_read_scanlines(&d, rows, 1);
+  }
+  if (err.mgr.num_warnings > 0) {
+    jpeg_destroy_decompress(&d);
+    throw DataError(what + ": corrupt JPEG data (" + std::to_string(err.mgr.num_warnings) + " warnings)");
+  }
+  jpeg_finish_decompress(&d);
+  jpeg_destroy_decompress(&d);
+  return image;
+}
+
+}  // namespace fpc

@@ -1,0 +1,238 @@
+#include "data/rlds.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/geometry.h"
+
+namespace fpc {
+
+namespace fs = std::filesystem;
+
+ImageFormat sniff_image(std::string_view b) {
+  if (b.size() >= 3 && static_cast<unsigned char>(b[0]) == 0xFF && static_cast<unsigned char>(b[1]) == 0xD8 &&
+      static_cast<unsigned char>(b[2]) == 0xFF)
+    return ImageFormat::kJpeg;
+  if (b.size() >= 8 && b.substr(0, 8) == std::string_view("\x89PNG\r\n\x1a\n", 8)) return ImageFormat::kPng;
+  return ImageFormat::kUnknown;
+}
+
+std::string_view image_extension(ImageFormat f) { return f == ImageFormat::kPng ? "png" : "jpg"; }
+
+std::int64_t RldsSplit::episodes() const {
+  std::int64_t n = 0;
+  for (auto l : shard_lengths) n += l;
+  return n;
+}
+
+const RldsSplit& RldsInfo::split(const std::string& want) const {
+  std::string known;
+  for (const auto& s : splits) {
+    if (s.name == want) return s;
+    known += (known.empty() ? "" : ", ") + s.name;
+  }
+  throw DataError("RLDS dataset '" + dir + "': no split '" + want + "' (splits: " + known + ")");
+}
+
+const RldsFeature* RldsInfo::feature(const std::string& name) const {
+  for (const auto& f : features)
+    if (f.name == name) return &f;
+  return nullptr;
+}
+
+namespace {
+
+nlohmann::json read_json(const std::string& path) {
+  try {
+    return nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError("'" + path + "': not valid JSON (" + e.what() + ")");
+  }
+}
+
+std::vector<std::int64_t> dims(const nlohmann::json& shape) {
+  std::vector<std::int64_t> d;
+  if (shape.contains("dimensions"))
+    for (const auto& x : shape["dimensions"])
+      d.push_back(x.is_string() ? std::stoll(x.get<std::string>()) : x.get<int64_t>());
+  return d;
+}
+
+// Walks tfds's serialized FeaturesDict tree, flattening names with '/'.
+void walk_features(const nlohmann::json& node, const std::string& prefix, std::vector<RldsFeature>& out) {
+  const std::string cls = node.value("pythonClassName", "");
+  if (node.contains("featuresDict")) {
+    for (const auto& [name, child] : node["featuresDict"]["features"].items())
+      walk_features(child, prefix.empty() ? name : prefix + "/" + name, out);
+    return;
+  }
+  if (node.contains("sequence")) {  // a Dataset feature (steps): its inner feature, same prefix
+    walk_features(node["sequence"]["feature"], prefix, out);
+    return;
+  }
+  RldsFeature f;
+  f.name = prefix;
+  if (node.contains("image")) {
+    f.kind = "image";
+    f.shape = dims(node["image"].value("shape", nlohmann::json::object()));
+    f.dtype = node["image"].value("dtype", "uint8");
+    f.encoding = node["image"].value("encodingFormat", "png");
+  } else if (node.contains("tensor")) {
+    f.kind = cls.find("Scalar") != std::string::npos ? "scalar" : "tensor";
+    f.shape = dims(node["tensor"].value("shape", nlohmann::json::object()));
+    f.dtype = node["tensor"].value("dtype", "?");
+    f.encoding = node["tensor"].value("encoding", "none");
+  } else if (node.contains("text") || cls.find("Text") != std::string::npos) {
+    f.kind = "text";
+    f.dtype = "string";
+  } else {
+    f.kind = cls.empty() ? "unknown" : cls.substr(cls.rfind('.') + 1);
+  }
+  out.push_back(std::move(f));
+}
+
+// tfds's template, e.g. "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}".
+std::string shard_name(std::string tmpl, const std::string& dataset, const std::string& split,
+                       const std::string& format, std::size_t shard, std::size_t shards) {
+  auto replace = [&](const std::string& key, const std::string& value) {
+    for (auto p = tmpl.find(key); p != std::string::npos; p = tmpl.find(key)) tmpl.replace(p, key.size(), value);
+  };
+  char xy[32];
+  std::snprintf(xy, sizeof xy, "%05zu-of-%05zu", shard, shards);
+  replace("{DATASET}", dataset);
+  replace("{SPLIT}", split);
+  replace("{FILEFORMAT}", format);
+  replace("{SHARD_X_OF_Y}", xy);
+  return tmpl;
+}
+
+}  // namespace
+
+RldsInfo read_rlds_info(const std::string& dir) {
+  RldsInfo info;
+  info.dir = dir;
+  const std::string info_path = (fs::path(dir) / "dataset_info.json").string();
+  if (!fs::exists(info_path))
+    throw DataError("'" + dir + "' is not an RLDS dataset version directory (no dataset_info.json)");
+  const nlohmann::json j = read_json(info_path);
+  try {
+    info.name = j.at("name").get<std::string>();
+    info.version = j.value("version", fs::path(dir).filename().string());
+    info.file_format = j.value("fileFormat", "tfrecord");
+    for (const auto& s : j.at("splits")) {
+      RldsSplit split;
+      split.name = s.at("name").get<std::string>();
+      for (const auto& l : s.at("shardLengths"))
+        split.shard_lengths.push_back(l.is_string() ? std::stoll(l.get<std::string>()) : l.get<std::int64_t>());
+      if (s.contains("numBytes"))
+        split.num_bytes = s["numBytes"].is_string() ? std::stoll(s["numBytes"].get<std::string>())
+                                                    : s["numBytes"].get<std::int64_t>();
+      const std::string tmpl = s.value("filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}");
+      for (std::size_t i = 0; i < split.shard_lengths.size(); ++i)
+        split.files.push_back(
+            (fs::path(dir) / shard_name(tmpl, info.name, split.name, info.file_format, i, split.shard_lengths.size()))
+                .string());
+      info.splits.push_back(std::move(split));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw DataError("'" + info_path + "': " + e.what());
+  } catch (const std::logic_error& e) {
+    throw DataError("'" + info_path + "': bad number (" + e.what() + ")");
+  }
+  const std::string features_path = (fs::path(dir) / "features.json").string();
+  if (fs::exists(features_path)) walk_features(read_json(features_path), "", info.features);
+  return info;
+}
+
+void decode_rlds_episode(ExampleRecord& ex, const DatasetSpec& spec, const std::string& camera, bool need_state,
+                         Episode& ep) {
+  const std::string& where = ex.where();
+  // Actions: the spec's parts, concatenated per step.
+  int steps = -1;
+  std::vector<std::span<const float>> parts;
+  for (const ActionPart& part : spec.action) {
+    const auto values = ex.floats(part.key);
+    if (values.size() % part.size != 0)
+      throw DataError(where + ": feature '" + part.key + "' has " + std::to_string(values.size()) +
+                      " values, not a multiple of " + std::to_string(part.size));
+    const int n = static_cast<int>(values.size() / part.size);
+    if (steps >= 0 && n != steps)
+      throw DataError(where + ": feature '" + part.key + "' has " + std::to_string(n) + " steps, expected " +
+                      std::to_string(steps));
+    steps = n;
+    parts.push_back(values);
+  }
+  if (steps <= 0) throw DataError(where + ": episode has no steps");
+  ep.actions.assign(steps, Action{});
+  std::vector<double> raw_gripper(steps);
+  for (int t = 0; t < steps; ++t) {
+    int col = 0;
+    for (std::size_t p = 0; p < parts.size(); ++p)
+      for (int i = 0; i < spec.action[p].size; ++i, ++col) {
+        const float v = parts[p][static_cast<std::size_t>(t) * spec.action[p].size + i];
+        if (!std::isfinite(v))
+          throw DataError(where + ": feature '" + spec.action[p].key + "' step " + std::to_string(t) +
+                          " is not finite");
+        ep.actions[t][col] = v;
+      }
+    raw_gripper[t] = ep.actions[t][kGripper];
+  }
+  const std::vector<double> g = spec.convert_gripper(raw_gripper);
+  for (int t = 0; t < steps; ++t) ep.actions[t][kGripper] = g[t];
+
+  // End-effector pose.
+  ep.states.clear();
+  if (!spec.state_key.empty() && ex.has(spec.state_key)) {
+    const auto s = ex.floats(spec.state_key);
+    if (s.size() != static_cast<std::size_t>(steps) * spec.state_size)
+      throw DataError(where + ": feature '" + spec.state_key + "' has " + std::to_string(s.size()) +
+                      " values, expected " + std::to_string(steps) + " steps x " + std::to_string(spec.state_size));
+    ep.states.resize(steps);
+    for (int t = 0; t < steps; ++t) {
+      const float* v = s.data() + static_cast<std::size_t>(t) * spec.state_size + spec.state_offset;
+      EePose& pose = ep.states[t];
+      pose.x = v[0];
+      pose.y = v[1];
+      pose.z = v[2];
+      switch (spec.state_pose) {
+        case PoseFormat::kEuler:
+          pose.yaw = v[5];
+          break;
+        case PoseFormat::kQuaternion:
+          pose.yaw = yaw_from_quaternion(v[3], v[4], v[5], v[6]);
+          break;
+        case PoseFormat::kAxisAngle:
+          pose.yaw = yaw_from_axis_angle(v[3], v[4], v[5]);
+          break;
+      }
+    }
+  } else if (need_state) {
+    throw DataError(where + ": missing feature '" + spec.state_key +
+                    "' (the end-effector pose that --delta state needs)");
+  }
+
+  // Camera images, moved out of the record.
+  const std::string image_key = spec.image_prefix + camera;
+  auto& images = ex.bytes(image_key);
+  if (images.size() != steps)
+    throw DataError(where + ": feature '" + image_key + "' has " + std::to_string(images.size()) + " images for " +
+                    std::to_string(steps) + " steps");
+  ep.camera = camera;
+  ep.images.resize(steps);
+  for (int t = 0; t < steps; ++t) {
+    if (sniff_image(images[t]) == ImageFormat::kUnknown)
+      throw DataError(where + ": feature '" + image_key + "' step " + std::to_string(t) +
+                      " is not a JPEG or PNG image");
+    ep.images[t].swap(*images.Mutable(t));
+  }
+
+  // Instruction (per step in RLDS; the first step's).
+  auto& text = ex.bytes(spec.instruction_key);
+  ep.instruction = text.empty() ? std::string() : text[0];
+}
+
+}  // namespace fpc

@@ -1,0 +1,103 @@
+#include "data/tfrecord.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "core/error.h"
+#include "data/crc32c.h"
+
+namespace fpc {
+
+MappedFile::MappedFile(const std::string& path) : path_(path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw DataError("cannot open '" + path + "': " + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    throw DataError("cannot stat '" + path + "': " + std::strerror(err));
+  }
+  size_ = static_cast<std::size_t>(st.st_size);
+  if (size_ > 0) {
+    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
+    if (p == MAP_FAILED) {
+      const int err = errno;
+      ::close(fd);
+      throw DataError("cannot map '" + path + "': " + std::strerror(err));
+    }
+    ::madvise(p, size_, MADV_SEQUENTIAL | MADV_WILLNEED);
+    data_ = static_cast<const char*>(p);
+  }
+  ::close(fd);
+}
+
+MappedFile::~MappedFile() {
+  if (data_) ::munmap(const_cast<char*>(data_), size_);
+}
+
+namespace {
+std::uint64_t load_u64(const char* p) {
+  std::uint64_t v;
+  std::memcpy(&v, p, 8);
+  return v;
+}
+std::uint32_t load_u32(const char* p) {
+  std::uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+}  // namespace
+
+TFRecordReader::TFRecordReader(const std::string& path) : file_(path) {}
+
+bool TFRecordReader::next(std::string_view& record, bool verify_data) {
+  const std::string_view bytes = file_.bytes();
+  if (pos_ == bytes.size()) return false;
+  offset_ = pos_;
+  ++index_;
+  auto where = [&] {
+    return "'" + file_.path() + "' record " + std::to_string(index_) + " at byte " + std::to_string(offset_);
+  };
+  resumable_ = false;
+  // A bad header loses the framing: the rest of the file cannot be read.
+  auto broken = [&](const std::string& why) {
+    pos_ = bytes.size();
+    throw DataError(where() + ": " + why);
+  };
+  const std::uint64_t left = bytes.size() - pos_;
+  if (left < 12) broken("truncated record header (" + std::to_string(left) + " bytes left, need 12)");
+  const char* p = bytes.data() + pos_;
+  const std::uint64_t length = load_u64(p);
+  if (masked_crc32c(p, 8) != load_u32(p + 8)) broken("length CRC mismatch (corrupt header)");
+  if (length > left - 12 || left - 12 - length < 4)
+    broken("truncated record (length " + std::to_string(length) + ", " + std::to_string(left - 12) + " bytes left)");
+  const char* data = p + 12;
+  pos_ += 12 + length + 4;
+  resumable_ = true;
+  if (verify_data && masked_crc32c(data, length) != load_u32(data + length))
+    throw DataError(where() + ": data CRC mismatch (corrupt record)");
+  record = std::string_view(data, length);
+  return true;
+}
+
+void TFRecordWriter::write(std::string_view record) {
+  char header[12];
+  const std::uint64_t length = record.size();
+  std::memcpy(header, &length, 8);
+  const std::uint32_t length_crc = masked_crc32c(header, 8);
+  std::memcpy(header + 8, &length_crc, 4);
+  const std::uint32_t data_crc = masked_crc32c(record.data(), record.size());
+  char footer[4];
+  std::memcpy(footer, &data_crc, 4);
+  file_.write(std::string_view(header, 12));
+  file_.write(record);
+  file_.write(std::string_view(footer, 4));
+  ++records_;
+}
+
+}  // namespace fpc
