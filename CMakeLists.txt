@@ -20,6 +20,10 @@ endif()
 include(cmake/probes.cmake)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports false -Wrestrict overlaps in std::string concatenation at -O3 (GCC PR 105329).
+  add_compile_options(-Wno-restrict)
+endif()
 
 enable_testing()
 add_subdirectory(src)

@@ -16,3 +16,9 @@ fpc_test(correction_test fpc_supervisor)
 add_test(NAME fusion_numpy_crosscheck
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/fusion_crosscheck.py $<TARGET_FILE:fpc>)
 add_test(NAME cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.py $<TARGET_FILE:fpc>)
+
+fpc_test(data_test fpc_data)
+target_include_directories(data_test PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(data_test PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})
+target_compile_definitions(data_test PRIVATE FPC_BRIDGE_DIR="${PROJECT_SOURCE_DIR}/data/rlds/bridge_dataset/1.0.0"
+                                             FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
