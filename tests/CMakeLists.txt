@@ -22,3 +22,5 @@ target_include_directories(data_test PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(data_test PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})
 target_compile_definitions(data_test PRIVATE FPC_BRIDGE_DIR="${PROJECT_SOURCE_DIR}/data/rlds/bridge_dataset/1.0.0"
                                              FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME gen_data_cli_test
+         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/gen_data_cli_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})

@@ -70,9 +70,10 @@ TEST(Crc32c, KnownVectorAndBothPathsAgree) {
   EXPECT_EQ(crc32c("123456789", 9), 0xE3069283u);
   EXPECT_EQ(crc32c_portable("123456789", 9), 0xE3069283u);
   std::mt19937 rng(1);
-  std::string buf(4099, '\0');
+  std::string buf(200003, '\0');
   for (auto& c : buf) c = static_cast<char>(rng());
-  for (std::size_t n : {0u, 1u, 7u, 8u, 9u, 63u, 64u, 1000u, 4099u})
+  // Sizes on both sides of the 3-stream split (4096) and its remainders.
+  for (std::size_t n : {0u, 1u, 7u, 8u, 9u, 63u, 64u, 1000u, 4095u, 4096u, 4099u, 8191u, 100000u, 200003u})
     EXPECT_EQ(crc32c(buf.data(), n), crc32c_portable(buf.data(), n)) << n;
 }
 

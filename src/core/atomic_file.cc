@@ -1,5 +1,6 @@
 #include "core/atomic_file.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -58,6 +59,49 @@ void AtomicFile::commit() {
 }
 
 void write_file_atomic(const std::string& path, std::string_view data) {
+#if defined(O_TMPFILE)
+  // An unnamed file in the target's directory, linked under its name once written: atomic like
+  // temp-then-rename, with one directory update instead of three.
+  const std::filesystem::path target(path);
+  const std::string dir = target.has_parent_path() ? target.parent_path().string() : ".";
+  int fd = ::open(dir.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0644);
+  if (fd < 0 && errno == ENOENT) {
+    std::filesystem::create_directories(dir);
+    fd = ::open(dir.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0644);
+  }
+  if (fd >= 0) {
+    const char* p = data.data();
+    std::size_t left = data.size();
+    while (left > 0) {
+      const ssize_t n = ::write(fd, p, left);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        ::close(fd);
+        fail("cannot write", path);
+      }
+      p += n;
+      left -= static_cast<std::size_t>(n);
+    }
+    const std::string proc = "/proc/self/fd/" + std::to_string(fd);
+    int rc = ::linkat(AT_FDCWD, proc.c_str(), AT_FDCWD, path.c_str(), AT_SYMLINK_FOLLOW);
+    if (rc != 0 && errno == EEXIST) {
+      // Replace atomically: link under a temporary name, then rename over the old file.
+      const std::string temp = temp_name(path);
+      rc = ::linkat(AT_FDCWD, proc.c_str(), AT_FDCWD, temp.c_str(), AT_SYMLINK_FOLLOW);
+      if (rc == 0 && std::rename(temp.c_str(), path.c_str()) != 0) {
+        std::remove(temp.c_str());
+        rc = -1;
+      }
+    }
+    const int err = errno;
+    ::close(fd);
+    if (rc == 0) return;
+    if (err != ENOENT && err != EPERM && err != EXDEV) {  // else: no /proc; fall back below
+      errno = err;
+      fail("cannot link into place", path);
+    }
+  }
+#endif
   AtomicFile f(path);
   f.write(data);
   f.commit();

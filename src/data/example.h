@@ -1,5 +1,8 @@
-// A tf.train.Example parsed with Debian's libprotobuf (schema: proto/example.proto), with typed
-// look-ups whose errors name the record and the feature key.
+// A tf.train.Example read through Debian's libprotobuf (schema: proto/example.proto), lazily:
+// the record's feature map is indexed with protobuf's wire-format reader, and only the features
+// asked for are parsed (as tensorflow::Feature messages). An RLDS episode carries every camera
+// and a language embedding per step, most of which a given job never looks at.
+// Typed look-ups throw DataError naming the record and the feature key.
 #pragma once
 
 #include <google/protobuf/arena.h>
@@ -8,6 +11,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "data/proto/example.pb.h"
 
@@ -15,22 +19,26 @@ namespace fpc {
 
 class ExampleRecord {
  public:
-  ExampleRecord();
-  // Parses one serialized Example; `where` (file and record) prefixes every error.
+  // Indexes one serialized Example (the bytes must outlive this record's use); `where` (file
+  // and record) prefixes every error. Throws DataError when the bytes are not an Example.
   void parse(std::string_view bytes, std::string where);
 
-  bool has(const std::string& key) const;
-  std::span<const float> floats(const std::string& key) const;
-  std::span<const std::int64_t> int64s(const std::string& key) const;
+  bool has(std::string_view key) const;
+  std::span<const float> floats(std::string_view key);
+  std::span<const std::int64_t> int64s(std::string_view key);
   // The bytes list of a feature, mutable so callers can move large values (images) out.
-  google::protobuf::RepeatedPtrField<std::string>& bytes(const std::string& key);
+  google::protobuf::RepeatedPtrField<std::string>& bytes(std::string_view key);
   const std::string& where() const { return where_; }
-  const tensorflow::Example& proto() const { return *example_; }
+  std::vector<std::string_view> keys() const;
 
  private:
-  const tensorflow::Feature& feature(const std::string& key, tensorflow::Feature::KindCase kind) const;
+  struct Entry {
+    std::string_view key, value;  // value: the serialized Feature
+    tensorflow::Feature* parsed = nullptr;
+  };
+  tensorflow::Feature& feature(std::string_view key, tensorflow::Feature::KindCase kind);
   google::protobuf::Arena arena_;
-  tensorflow::Example* example_ = nullptr;
+  std::vector<Entry> entries_;
   std::string where_;
 };
 

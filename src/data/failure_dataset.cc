@@ -156,30 +156,51 @@ class Writer {
     return rel;
   }
 
-  void write_record(const Episode& ep, const FrameLabel& label, const std::string& image, const std::string& answer) {
-    const std::string prompt = build_prompt(ep.instruction, label.event, lang_, options_.prompt);
-    ojson meta = {{"dataset", ep.dataset},
-                  {"split", ep.split},
-                  {"file", ep.file},
-                  {"episode", ep.index},
-                  {"step", label.step},
-                  {"keyframe", label.keyframe},
-                  {"event", to_string(label.event)},
-                  {"delta", label.delta}};
-    ojson rec;
-    if (options_.format == OutputFormat::kShareGpt) {
-      rec["messages"] = ojson::array(
-          {{{"role", "user"}, {"content", "<image>" + prompt}}, {{"role", "assistant"}, {"content", answer}}});
-      rec["images"] = ojson::array({image});
-    } else {
-      rec["image"] = image;
-      rec["conversations"] =
-          ojson::array({{{"from", "human"}, {"value", "<image>\n" + prompt}}, {{"from", "gpt"}, {"value", answer}}});
+  // The JSON line is assembled from pieces: the prompt (~1 kB) is the same for every frame of an
+  // episode and event, so it is built and JSON-escaped once. The result is exactly what dumping
+  // the whole record as one ordered JSON object would give.
+  const std::string& escaped_prompt(const Episode& ep, GripperEvent event) {
+    if (ep.index != prompt_episode_ || event != prompt_event_) {
+      const std::string prompt = build_prompt(ep.instruction, event, lang_, options_.prompt);
+      const bool sharegpt = options_.format == OutputFormat::kShareGpt;
+      prompt_json_ = ojson((sharegpt ? "<image>" : "<image>\n") + prompt).dump();
+      prompt_episode_ = ep.index;
+      prompt_event_ = event;
     }
-    rec["meta"] = std::move(meta);
+    return prompt_json_;
+  }
+
+  void write_record(const Episode& ep, const FrameLabel& label, const std::string& image, const std::string& answer) {
+    const ojson meta = {{"dataset", ep.dataset},
+                        {"split", ep.split},
+                        {"file", ep.file},
+                        {"episode", ep.index},
+                        {"step", label.step},
+                        {"keyframe", label.keyframe},
+                        {"event", to_string(label.event)},
+                        {"delta", label.delta}};
+    const std::string& prompt = escaped_prompt(ep, label.event);
     line_.clear();
-    line_ = rec.dump();
-    line_ += '\n';
+    if (options_.format == OutputFormat::kShareGpt) {
+      line_ += R"({"messages":[{"role":"user","content":)";
+      line_ += prompt;
+      line_ += R"(},{"role":"assistant","content":)";
+      line_ += ojson(answer).dump();
+      line_ += R"(}],"images":[)";
+      line_ += ojson(image).dump();
+      line_ += "]";
+    } else {
+      line_ += R"({"image":)";
+      line_ += ojson(image).dump();
+      line_ += R"(,"conversations":[{"from":"human","value":)";
+      line_ += prompt;
+      line_ += R"(},{"from":"gpt","value":)";
+      line_ += ojson(answer).dump();
+      line_ += "}]";
+    }
+    line_ += R"(,"meta":)";
+    line_ += meta.dump();
+    line_ += "}\n";
     jsonl_.write(line_);
   }
 
@@ -188,6 +209,9 @@ class Writer {
   std::string out_;
   AtomicFile jsonl_;
   std::string line_;
+  std::int64_t prompt_episode_ = -1;
+  GripperEvent prompt_event_ = GripperEvent::kClose;
+  std::string prompt_json_;
 };
 
 bool wanted(const GenDataOptions& o, std::int64_t index) {

@@ -1,0 +1,126 @@
+#!/usr/bin/python3
+"""`fpc inspect` and `fpc gen-data` as a user runs them, on the bundled Bridge shard, checked
+against the independent Python pipeline (bench/python_gen_data.py), plus the CLI's error paths
+on corrupted copies and an HDF5 file in LIBERO layout written with h5py.
+Usage: gen_data_cli_test.py PATH_TO_FPC SOURCE_DIR"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import h5py
+import numpy as np
+
+FPC, SRC = sys.argv[1], sys.argv[2]
+BRIDGE = os.path.join(SRC, "data", "rlds", "bridge_dataset", "1.0.0")
+SHARD = "bridge_dataset-train.tfrecord-00000-of-00001"
+failures = []
+
+
+def check(name, cond, detail=""):
+    if not cond:
+        failures.append(f"{name}: {detail}")
+
+
+def fpc(*args):
+    return subprocess.run([FPC] + list(args), capture_output=True, text=True)
+
+
+def read(path, mode="rb"):
+    with open(path, mode) as f:
+        return f.read()
+
+
+tmp = tempfile.mkdtemp(prefix="fpc_cli_")
+try:
+    r = fpc("inspect", BRIDGE)
+    check("inspect", r.returncode == 0 and "split train: 25 episodes" in r.stdout and "250 steps" in r.stdout
+          and "steps/observation/image_0" in r.stdout and "[64x64x3] jpeg" in r.stdout
+          and "8x  put carrot on plate" in r.stdout and "MISSING" in r.stdout, r.stdout + r.stderr)
+    r = fpc("inspect", BRIDGE, "--json")
+    check("inspect json", r.returncode == 0 and json.loads(r.stdout)["read"]["episodes"] == 25, r.stderr)
+    r = fpc("inspect", os.path.join(tmp, "nope"))
+    check("inspect missing", r.returncode == 1 and "does not exist" in r.stderr, r.stderr)
+
+    out = os.path.join(tmp, "fpc")
+    r = fpc("gen-data", "--rlds", BRIDGE, "--spec", "bridge", "--split", "train", "--out", out)
+    check("gen-data", r.returncode == 0 and "76 records" in r.stdout, r.stdout + r.stderr)
+    py = os.path.join(tmp, "py")
+    subprocess.run(["/usr/bin/python3", os.path.join(SRC, "bench", "python_gen_data.py"), BRIDGE, py], check=True,
+                   capture_output=True)
+    check("same records as the independent pipeline",
+          read(os.path.join(out, "fpc_failure.jsonl")) == read(os.path.join(py, "fpc_failure.jsonl")))
+    for line in read(os.path.join(out, "fpc_failure.jsonl"), "r").splitlines():
+        rel = json.loads(line)["images"][0]
+        check(f"image {rel}", read(os.path.join(out, rel)) == read(os.path.join(py, rel)))
+    stats = json.loads(read(os.path.join(out, "stats.json"), "r"))
+    check("stats", stats["retained_frames"] == 76 and stats["pre_keyframe_yes"] == 24, stats)
+    info = json.loads(read(os.path.join(out, "dataset_info.json"), "r"))
+    check("llama-factory entry", info["fpc_failure"]["columns"] == {"messages": "messages", "images": "images"}, info)
+
+    # Shards through the CLI, then merge.
+    for i in range(2):
+        r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, f"s{i}"), "--shard", f"{i}/2", "--quiet")
+        check(f"shard {i}", r.returncode == 0 and r.stdout == "", r.stdout + r.stderr)
+    r = fpc("gen-data", "merge", os.path.join(tmp, "s0"), os.path.join(tmp, "s1"), "--out", os.path.join(tmp, "m"))
+    check("merge", r.returncode == 0 and read(os.path.join(tmp, "m", "fpc_failure.jsonl")) ==
+          read(os.path.join(out, "fpc_failure.jsonl")), r.stderr)
+    r = fpc("gen-data", "merge", os.path.join(tmp, "nothing"), "--out", os.path.join(tmp, "m2"))
+    check("merge missing", r.returncode == 1 and "not a finished gen-data output" in r.stderr, r.stderr)
+
+    # A corrupted copy: exit 1 naming file, record and offset; nothing complete-looking left.
+    bad = os.path.join(tmp, "bad")
+    os.makedirs(bad)
+    for f in ("dataset_info.json", "features.json"):
+        shutil.copy(os.path.join(BRIDGE, f), bad)
+    data = bytearray(read(os.path.join(BRIDGE, SHARD)))
+    data[len(data) // 2] ^= 0xFF
+    open(os.path.join(bad, SHARD), "wb").write(bytes(data))
+    bad_out = os.path.join(tmp, "bad_out")
+    r = fpc("gen-data", "--rlds", bad, "--out", bad_out)
+    check("corrupt exit", r.returncode == 1 and SHARD in r.stderr and "CRC mismatch" in r.stderr
+          and "at byte" in r.stderr, r.stderr)
+    check("corrupt leaves no jsonl", not os.path.exists(os.path.join(bad_out, "fpc_failure.jsonl")))
+    r = fpc("gen-data", "--rlds", bad, "--out", bad_out, "--skip-corrupt", "--quiet")
+    stats = json.loads(read(os.path.join(bad_out, "stats.json"), "r")) if r.returncode == 0 else {}
+    check("skip-corrupt", r.returncode == 0 and stats.get("episodes_skipped") == 1, r.stderr)
+
+    r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "x"), "--delta", "sideways")
+    check("bad delta", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
+
+    # HDF5 in LIBERO layout, written with h5py.
+    h5 = os.path.join(tmp, "KITCHEN_SCENE1_put_the_black_bowl_on_the_plate_demo.hdf5")
+    with h5py.File(h5, "w") as f:
+        data = f.create_group("data")
+        data.attrs["problem_info"] = json.dumps({"language_instruction": "put the black bowl on the plate"})
+        for d in range(2):
+            g = data.create_group(f"demo_{d}")
+            T = 20
+            actions = np.zeros((T, 7))
+            actions[:, 0] = 0.03
+            actions[:, 6] = np.where(np.arange(T) < 10, -1.0, 1.0)
+            g["actions"] = actions
+            g["obs/agentview_rgb"] = np.full((T, 16, 16, 3), 90, np.uint8)
+            g["obs/ee_states"] = np.zeros((T, 6))
+    out_h5 = os.path.join(tmp, "h5")
+    r = fpc("gen-data", "--hdf5", h5, "--spec", "libero", "--delta", "cumulative", "--out", out_h5, "--quiet")
+    check("hdf5 run", r.returncode == 0, r.stderr)
+    if r.returncode == 0:
+        recs = [json.loads(x) for x in read(os.path.join(out_h5, "fpc_failure.jsonl"), "r").splitlines()]
+        check("hdf5 records", len(recs) == 8 and {x["meta"]["keyframe"] for x in recs} == {10}, recs[:1])
+        # cumulative: from t = 7 the arm moves 3 x 0.03 = 0.09 m forward before the keyframe.
+        by_step = {x["meta"]["step"]: x["messages"][1]["content"] for x in recs if x["meta"]["episode"] == 1}
+        check("hdf5 answers", by_step == {7: "No. Move forward. Small.", 8: "No. Move forward. Small.",
+                                          9: "No. Move forward. Small.", 10: "Yes."}, by_step)
+        check("hdf5 jpeg", read(os.path.join(out_h5, recs[0]["images"][0]))[:3] == b"\xff\xd8\xff")
+    r = fpc("inspect", h5)
+    check("inspect hdf5", r.returncode == 0 and "demos: 2" in r.stdout and "2 keyframes" in r.stdout, r.stdout + r.stderr)
+finally:
+    shutil.rmtree(tmp, ignore_errors=True)
+
+if failures:
+    print("\n".join(failures))
+    sys.exit(1)
+print("gen-data CLI test: all checks passed")
