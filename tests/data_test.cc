@@ -105,7 +105,8 @@ TEST(TFRecord, WriterOutputReadsBackIdenticallyAndAppearsOnlyOnCommit) {
     abandoned.write("never committed");
   }
   EXPECT_FALSE(fs::exists(dir / "y.tfrecord"));
-  for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos);
+  for (const auto& e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos);
 }
 
 TEST(TFRecord, IndependentPythonParserReadsWhatFpcWrites) {
@@ -128,8 +129,7 @@ TEST(TFRecord, IndependentPythonParserReadsWhatFpcWrites) {
   ASSERT_EQ(j["records"].size(), 2u);
   EXPECT_EQ(j["records"][0]["features"]["steps/action"], nlohmann::json({0.25, -1.5}));
   EXPECT_EQ(j["records"][0]["features"]["steps/is_first"], nlohmann::json({1}));
-  EXPECT_EQ(j["records"][0]["features"]["steps/language_instruction"],
-            nlohmann::json({"put the spoon on the towel"}));
+  EXPECT_EQ(j["records"][0]["features"]["steps/language_instruction"], nlohmann::json({"put the spoon on the towel"}));
   EXPECT_EQ(j["records"][1]["length"], 12);
 }
 
@@ -192,7 +192,8 @@ TEST(GenData, HandCheckedFramesInEachDeltaMode) {
   generate_failure_dataset(o);
   auto s = answers_by_frame(out / "state");
   // state_7 - state_4: dx 0.01631, dy 0.01070, dz -0.02374, dyaw 0.02431.
-  EXPECT_EQ(s[std::make_pair(5, 4)], "No. Move forward. Small. Move left. Small. Move down. Small. Rotate counterclockwise. Small.");
+  EXPECT_EQ(s[std::make_pair(5, 4)],
+            "No. Move forward. Small. Move left. Small. Move down. Small. Rotate counterclockwise. Small.");
   // state_6 - state_3 in episode 12: dx 0.00731, dy -0.00406, dz -0.03490, dyaw -0.04158.
   EXPECT_EQ(s[std::make_pair(12, 3)], "No. Move down. Small. Rotate clockwise. Small.");
 
@@ -282,9 +283,10 @@ TEST(GenData, ShardsMergeIntoTheSingleRunOutput) {
     for (const auto& r : read_jsonl(out / ("s" + std::to_string(i)) / "fpc_failure.jsonl"))
       EXPECT_EQ(r["meta"]["episode"].get<int>() % 3, i);
   }
-  const auto stats =
-      merge_failure_datasets({(out / "s0").string(), (out / "s1").string(), (out / "s2").string()}, (out / "m").string());
-  EXPECT_EQ(read_file((out / "m" / "fpc_failure.jsonl").string()), read_file((out / "all" / "fpc_failure.jsonl").string()));
+  const auto stats = merge_failure_datasets({(out / "s0").string(), (out / "s1").string(), (out / "s2").string()},
+                                            (out / "m").string());
+  EXPECT_EQ(read_file((out / "m" / "fpc_failure.jsonl").string()),
+            read_file((out / "all" / "fpc_failure.jsonl").string()));
   EXPECT_EQ(stats["retained_frames"], 76);
   EXPECT_EQ(stats["episodes_read"], 25);
   for (const auto& r : read_jsonl(out / "m" / "fpc_failure.jsonl"))

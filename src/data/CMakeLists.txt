@@ -6,7 +6,15 @@ target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)
 
 add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_dataset.cc
-                     hdf5_episodes.cc jpeg.cc inspect.cc)
-target_include_directories(fpc_data PRIVATE ${HDF5_INCLUDE_DIRS})
+                     hdf5_loader.cc jpeg.cc inspect.cc)
 target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
-                      PRIVATE JPEG::JPEG ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})
+                      PRIVATE JPEG::JPEG ${CMAKE_DL_LIBS})
+target_compile_definitions(fpc_data PRIVATE FPC_MODULE_DIR="${PROJECT_BINARY_DIR}")
+
+# HDF5 reading, loaded by fpc_data on first use (see hdf5_module.h).
+add_library(fpc_hdf5 MODULE hdf5_episodes.cc dataset_spec.cc jpeg.cc)
+target_include_directories(fpc_hdf5 PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(fpc_hdf5 PRIVATE fpc_supervisor fpc_core nlohmann_json::nlohmann_json JPEG::JPEG
+                      ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})
+set_target_properties(fpc_hdf5 PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
+add_dependencies(fpc_data fpc_hdf5)

@@ -254,7 +254,7 @@ void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::
     if (o.max_episodes >= 0 && first_index >= o.max_episodes) break;
     std::optional<TFRecordReader> reader;
     try {
-      reader.emplace(path);
+      reader.emplace(path, /*populate=*/o.shard_count == 1);  // a shard touches only its own records
     } catch (const DataError& e) {
       if (!o.skip_corrupt) throw;
       for (std::int64_t r = 0; r < expected; ++r)

@@ -1,5 +1,3 @@
-#include "data/hdf5_episodes.h"
-
 #include <H5Cpp.h>
 
 #include <algorithm>
@@ -9,6 +7,7 @@
 
 #include "core/error.h"
 #include "core/geometry.h"
+#include "data/hdf5_module.h"
 #include "data/jpeg.h"
 
 namespace fpc {
@@ -147,9 +146,7 @@ void read_demo(H5::Group& demo, const DatasetSpec& spec, const std::string& came
         encode_jpeg(pixels.data() + t * frame, static_cast<int>(d[2]), static_cast<int>(d[1]), 95, spec.hdf5_rotate180);
 }
 
-}  // namespace
-
-std::int64_t count_hdf5_demos(const std::string& path) {
+std::int64_t count_demos(const std::string& path) {
   H5::Exception::dontPrint();
   try {
     H5::H5File file(path, H5F_ACC_RDONLY);
@@ -159,10 +156,10 @@ std::int64_t count_hdf5_demos(const std::string& path) {
   }
 }
 
-void for_each_hdf5_episode(const std::string& path, const DatasetSpec& spec, const std::string& camera, bool need_state,
-                           const std::string& instruction_override, const std::function<bool(std::int64_t)>& want,
-                           const std::function<void(Episode&)>& use,
-                           const std::function<void(std::int64_t, const std::string&)>& bad) {
+void for_each_episode(const std::string& path, const DatasetSpec& spec, const std::string& camera, bool need_state,
+                      const std::string& instruction_override, const std::function<bool(std::int64_t)>& want,
+                      const std::function<void(Episode&)>& use,
+                      const std::function<void(std::int64_t, const std::string&)>& bad) {
   H5::Exception::dontPrint();
   std::vector<Demo> demos;
   std::string instruction;
@@ -197,4 +194,11 @@ void for_each_hdf5_episode(const std::string& path, const DatasetSpec& spec, con
   }
 }
 
+}  // namespace
+
 }  // namespace fpc
+
+extern "C" const fpc::Hdf5Api* fpc_hdf5_api() {
+  static const fpc::Hdf5Api api{&fpc::count_demos, &fpc::for_each_episode};
+  return &api;
+}

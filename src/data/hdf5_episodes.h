@@ -15,7 +15,9 @@
 
 namespace fpc {
 
+// These load the HDF5 module (data/hdf5_module.h) on first use.
 std::int64_t count_hdf5_demos(const std::string& path);
+bool is_hdf5_file(const std::string& path);  // by its signature; needs no module
 
 // Calls use(episode) for every demo (in numeric order of N) for which want(ordinal) is true;
 // episode.record is the demo's ordinal in the file. A demo with bad data calls bad(ordinal,

@@ -1,7 +1,5 @@
 #include "data/inspect.h"
 
-#include <H5Cpp.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -163,7 +161,7 @@ ojson inspect_hdf5(const std::string& path, const std::string& spec_name) {
 ojson inspect_dataset(const std::string& path, const std::string& split, const std::string& spec) {
   if (!fs::exists(path)) throw DataError("'" + path + "' does not exist");
   if (fs::is_regular_file(path)) {
-    if (H5::H5File::isHdf5(path.c_str())) return inspect_hdf5(path, spec);
+    if (is_hdf5_file(path)) return inspect_hdf5(path, spec);
     throw DataError("'" + path + "' is a file but not HDF5; give the RLDS dataset directory instead");
   }
   return inspect_rlds(path, split, spec);

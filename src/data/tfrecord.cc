@@ -13,7 +13,7 @@
 
 namespace fpc {
 
-MappedFile::MappedFile(const std::string& path) : path_(path) {
+MappedFile::MappedFile(const std::string& path, bool populate) : path_(path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw DataError("cannot open '" + path + "': " + std::strerror(errno));
   struct stat st {};
@@ -25,13 +25,13 @@ MappedFile::MappedFile(const std::string& path) : path_(path) {
   size_ = static_cast<std::size_t>(st.st_size);
   if (size_ > 0) {
     // MAP_POPULATE maps the (usually cached) file in one go instead of one page fault per page.
-    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE | (populate ? MAP_POPULATE : 0), fd, 0);
     if (p == MAP_FAILED) {
       const int err = errno;
       ::close(fd);
       throw DataError("cannot map '" + path + "': " + std::strerror(err));
     }
-    ::madvise(p, size_, MADV_SEQUENTIAL | MADV_WILLNEED);
+    ::madvise(p, size_, MADV_SEQUENTIAL);  // advice values are not flags: one call each
     data_ = static_cast<const char*>(p);
   }
   ::close(fd);
@@ -54,7 +54,7 @@ std::uint32_t load_u32(const char* p) {
 }
 }  // namespace
 
-TFRecordReader::TFRecordReader(const std::string& path) : file_(path) {}
+TFRecordReader::TFRecordReader(const std::string& path, bool populate) : file_(path, populate) {}
 
 bool TFRecordReader::next(std::string_view& record, bool verify_data) {
   const std::string_view bytes = file_.bytes();

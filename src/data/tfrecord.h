@@ -13,7 +13,9 @@ namespace fpc {
 
 class MappedFile {
  public:
-  explicit MappedFile(const std::string& path);  // throws DataError naming the file
+  // populate: map every page up front (fast for files read whole); otherwise pages fault in
+  // as they are touched (better when only some records are used). Throws DataError.
+  explicit MappedFile(const std::string& path, bool populate = true);
   ~MappedFile();
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
@@ -28,7 +30,7 @@ class MappedFile {
 
 class TFRecordReader {
  public:
-  explicit TFRecordReader(const std::string& path);
+  explicit TFRecordReader(const std::string& path, bool populate = true);
 
   // Reads the next record into `record` (a view into the mapped file) and returns true, or
   // returns false at the end of the file. verify_data = false skips the data CRC (the length CRC
