@@ -57,6 +57,11 @@ try:
         check(f"image {rel}", read(os.path.join(out, rel)) == read(os.path.join(py, rel)))
     stats = json.loads(read(os.path.join(out, "stats.json"), "r"))
     check("stats", stats["retained_frames"] == 76 and stats["pre_keyframe_yes"] == 24, stats)
+    import xml.etree.ElementTree as ET
+    svg = ET.parse(os.path.join(out, "preview.svg")).getroot()
+    images = [e for e in svg.iter() if e.tag.endswith("image")]
+    check("preview.svg", len(images) == 48 and all("base64," in (e.get("{http://www.w3.org/1999/xlink}href") or "")
+                                                     for e in images), len(images))
     info = json.loads(read(os.path.join(out, "dataset_info.json"), "r"))
     check("llama-factory entry", info["fpc_failure"]["columns"] == {"messages": "messages", "images": "images"}, info)
 

@@ -9,6 +9,7 @@
 #include "apps/language_options.h"
 #include "data/failure_dataset.h"
 #include "data/inspect.h"
+#include "data/preview.h"
 
 namespace fpc::apps {
 
@@ -33,7 +34,7 @@ void add_gen_data_command(CLI::App& app) {
   struct Options {
     GenDataOptions gen;
     std::string delta = "action", format = "sharegpt", shard = "0/1";
-    bool no_examples = false, no_base_frame_note = false, quiet = false;
+    bool no_examples = false, no_base_frame_note = false, quiet = false, no_preview = false;
     std::vector<std::string> merge_inputs;
     std::string merge_out;
   };
@@ -59,12 +60,14 @@ void add_gen_data_command(CLI::App& app) {
   cmd->add_option("--window", o->gen.labels.window, "frames k kept before each keyframe")->capture_default_str();
   cmd->add_option("--delta-g", o->gen.labels.delta_g, "keyframe threshold on |g_t - g_{t-1}|")->capture_default_str();
   cmd->add_flag("--quiet", o->quiet, "print nothing on success");
+  cmd->add_flag("--no-preview", o->no_preview, "do not write preview.svg (a contact sheet of keyframe windows)");
 
   CLI::App* merge = cmd->add_subcommand("merge", "join the outputs of --shard runs into one directory");
   merge->add_option("inputs", o->merge_inputs, "gen-data output directories")->required()->expected(1, -1);
   merge->add_option("--out", o->merge_out, "merged output directory")->required();
   merge->callback([o] {
     const auto stats = merge_failure_datasets(o->merge_inputs, o->merge_out);
+    write_failure_preview(o->merge_out);
     std::cout << "merged " << o->merge_inputs.size() << " outputs: " << stats["retained_frames"] << " records in "
               << o->merge_out << "\n";
   });
@@ -78,6 +81,7 @@ void add_gen_data_command(CLI::App& app) {
     o->gen.prompt.base_frame_note = !o->no_base_frame_note;
     std::tie(o->gen.shard_index, o->gen.shard_count) = parse_shard(o->shard);
     const auto s = generate_failure_dataset(o->gen);
+    if (!o->no_preview) write_failure_preview(o->gen.out);
     if (o->quiet) return;
     std::cout << "gen-data: " << s["episodes_read"] << " episodes read (" << s["episodes_labelled"]
               << " with keyframes, " << s["episodes_skipped"] << " skipped), " << s["keyframes"] << " keyframes, "
