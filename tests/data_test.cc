@@ -13,6 +13,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/geometry.h"
 #include "data/crc32c.h"
 #include "data/example.h"
 #include "data/failure_dataset.h"
@@ -514,6 +515,52 @@ TEST(GenData, RejectsBadOptions) {
   o.rlds_dir = kBridge;
   o.spec = "nonexistent_spec";
   EXPECT_THROW(generate_failure_dataset(o), DataError);
+}
+
+}  // namespace
+}  // namespace fpc
+
+namespace fpc {
+namespace {
+
+TEST(DatasetSpec, GripperConventionsMapToOneIsClosed) {
+  DatasetSpec spec = load_dataset_spec("bridge");
+  EXPECT_EQ(spec.convert_gripper({1.0, 0.56, 0.0}), (std::vector<double>{0.0, 1.0 - 0.56, 1.0}));
+  spec = load_dataset_spec("libero");
+  EXPECT_EQ(spec.convert_gripper({-1.0, 0.0, 1.0}), (std::vector<double>{0.0, 0.5, 1.0}));
+  spec = load_dataset_spec("fractal");
+  // Relative commands: 0 keeps the state, +1 closes, -1 opens; before the first command the
+  // gripper is in the opposite state of it.
+  EXPECT_EQ(spec.convert_gripper({0, 0, 1, 0, 0, -1, 0}), (std::vector<double>{0, 0, 1, 1, 1, 0, 0}));
+  EXPECT_EQ(spec.convert_gripper({0, -1, 0, 1}), (std::vector<double>{1, 0, 0, 1}));
+  EXPECT_EQ(spec.convert_gripper({0.05, -0.05}), (std::vector<double>{0, 0}));  // below the command threshold
+  EXPECT_EQ(spec.action.size(), 3u);
+  EXPECT_EQ(spec.camera, "image");
+}
+
+TEST(DatasetSpec, SpecFileErrorsNameTheField) {
+  const fs::path spec = temp_dir("specfile") / "s.json";
+  write_file_atomic(spec.string(), R"({"name": "x", "action": [{"key": "a", "size": 6}]})");
+  try {
+    load_dataset_spec(spec.string());
+    FAIL();
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("field 'action': parts add up to 6, not 7"), std::string::npos) << e.what();
+  }
+  write_file_atomic(spec.string(), R"({"name": "x", "action": [{"key": "a", "size": 7}], "gripper": "sticky"})");
+  EXPECT_THROW(load_dataset_spec(spec.string()), DataError);
+  write_file_atomic(spec.string(), R"({"name": "x", "action": [{"key": "a", "size": 7}], "directions": {"+y": "right",
+    "-y": "left"}})");
+  const DatasetSpec s = load_dataset_spec(spec.string());
+  EXPECT_EQ(s.language.directions.word({Axis::kY, +1}), "right");
+}
+
+TEST(Geometry, YawFromQuaternionAndAxisAngle) {
+  const double a = 0.7;
+  EXPECT_NEAR(yaw_from_quaternion(0, 0, std::sin(a / 2), std::cos(a / 2)), a, 1e-12);
+  EXPECT_NEAR(yaw_from_axis_angle(0, 0, a), a, 1e-12);
+  EXPECT_NEAR(yaw_from_axis_angle(0, 0, 0), 0, 1e-12);
+  EXPECT_NEAR(wrap_angle(3 * M_PI / 2), -M_PI / 2, 1e-12);
 }
 
 }  // namespace
