@@ -15,5 +15,6 @@ void add_answer_command(CLI::App& app);
 void add_prompt_command(CLI::App& app);
 void add_inspect_command(CLI::App& app);
 void add_gen_data_command(CLI::App& app);
+void add_sim_command(CLI::App& app);
 
 }  // namespace fpc::apps

@@ -5,11 +5,10 @@ target_include_directories(fpc_data_proto PUBLIC ${PROJECT_BINARY_DIR}/src ${CMA
 target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)
 
-add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_dataset.cc
-                     hdf5_loader.cc jpeg.cc inspect.cc preview.cc)
+add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_writer.cc failure_dataset.cc
+                     hdf5_loader.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc)
 target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
-                      PRIVATE JPEG::JPEG ${CMAKE_DL_LIBS})
-target_compile_definitions(fpc_data PRIVATE FPC_MODULE_DIR="${PROJECT_BINARY_DIR}")
+                      PRIVATE JPEG::JPEG PNG::PNG)
 
 # HDF5 reading, loaded by fpc_data on first use (see hdf5_module.h).
 add_library(fpc_hdf5 MODULE hdf5_episodes.cc dataset_spec.cc jpeg.cc)

@@ -44,6 +44,16 @@ const char* kLibero = R"({
            "rotate180": true}
 })";
 
+// Datasets written by `fpc sim record`: the project's own conventions.
+const char* kFpcSim = R"({
+  "name": "fpc_sim",
+  "action": [{"key": "steps/action", "size": 7}],
+  "gripper": "closed_is_one",
+  "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
+  "camera": "image_0",
+  "instruction": "steps/language_instruction"
+})";
+
 GripperConvention parse_gripper(const std::string& s, const std::string& where) {
   if (s == "closed_is_one") return GripperConvention::kClosedIsOne;
   if (s == "open_is_one") return GripperConvention::kOpenIsOne;
@@ -125,15 +135,24 @@ DatasetSpec parse_spec(const std::string& text, const std::string& where) {
 
 }  // namespace
 
-std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero"}; }
+std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero", "fpc_sim"}; }
 
 DatasetSpec load_dataset_spec(const std::string& name_or_path) {
   if (name_or_path == "bridge") return parse_spec(kBridge, "built-in spec 'bridge'");
   if (name_or_path == "fractal") return parse_spec(kFractal, "built-in spec 'fractal'");
   if (name_or_path == "libero") return parse_spec(kLibero, "built-in spec 'libero'");
+  if (name_or_path == "fpc_sim") return parse_spec(kFpcSim, "built-in spec 'fpc_sim'");
   if (!std::filesystem::exists(name_or_path))
-    throw DataError("dataset spec '" + name_or_path + "': neither a built-in (bridge, fractal, libero) nor a file");
+    throw DataError("dataset spec '" + name_or_path + "': neither a built-in (bridge, fractal, libero, fpc_sim) nor a file");
   return parse_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
+}
+
+std::string guess_spec(const std::string& name) {
+  if (name.rfind("bridge", 0) == 0) return "bridge";
+  if (name.rfind("fpc_sim", 0) == 0) return "fpc_sim";
+  if (name.rfind("fractal", 0) == 0) return "fractal";
+  if (name.find("libero") != std::string::npos || name.find("LIBERO") != std::string::npos) return "libero";
+  return "";
 }
 
 std::string to_string(GripperConvention c) {

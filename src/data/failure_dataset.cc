@@ -25,12 +25,6 @@ namespace fpc {
 namespace fs = std::filesystem;
 using ojson = nlohmann::ordered_json;
 
-OutputFormat parse_output_format(const std::string& name) {
-  if (name == "sharegpt") return OutputFormat::kShareGpt;
-  if (name == "qwen") return OutputFormat::kQwen;
-  throw std::invalid_argument("unknown output format '" + name + "' (expected sharegpt or qwen)");
-}
-
 std::pair<int, int> parse_shard(const std::string& spec) {
   const auto slash = spec.find('/');
   try {
@@ -47,37 +41,12 @@ std::pair<int, int> parse_shard(const std::string& spec) {
 
 namespace {
 
-const char* kJsonl = "fpc_failure.jsonl";
-
-// The answer distribution and bookkeeping that end up in stats.json. Only counts and lists, so
-// shard outputs merge by summing.
+// Episode bookkeeping for stats.json (the answer distribution is the writer's). Only counts and
+// lists, so shard outputs merge by summing.
 struct Stats {
   std::int64_t episodes_read = 0, episodes_labelled = 0, episodes_without_keyframes = 0,
-               episodes_without_instruction = 0, episodes_skipped = 0, steps_read = 0, keyframes = 0,
-               retained_frames = 0, yes = 0, no = 0, pre_keyframe_frames = 0, pre_keyframe_yes = 0;
-  std::map<std::string, std::map<std::string, std::int64_t>> by_event;                        // event -> yes/no
-  std::map<std::string, std::map<std::string, std::map<std::string, std::int64_t>>> by_axis;  // axis -> dir -> mag
-  std::map<std::string, std::int64_t> answers;
+               episodes_without_instruction = 0, episodes_skipped = 0, steps_read = 0, keyframes = 0;
   ojson skipped = ojson::array();
-
-  void count(const FrameLabel& label, const Answer& answer, const std::string& text, const LanguageConfig& lang) {
-    ++retained_frames;
-    const bool yes = answer.approve;
-    (yes ? this->yes : no)++;
-    by_event[std::string(to_string(label.event))][yes ? "yes" : "no"]++;
-    if (label.step < label.keyframe) {
-      ++pre_keyframe_frames;
-      pre_keyframe_yes += yes;
-    }
-    for (int i = 0; i < kAxes; ++i) {
-      const AxisClause& c = answer.axes[i];
-      if (!c.present()) continue;
-      const Axis axis = static_cast<Axis>(i);
-      by_axis[std::string(axis_name(axis))][lang.directions.word({axis, c.sign})]
-             [c.magnitude == Magnitude::kLarge ? "large" : "small"]++;
-    }
-    answers[text]++;
-  }
 
   ojson to_json() const {
     ojson j;
@@ -89,130 +58,38 @@ struct Stats {
     j["skipped"] = skipped;
     j["steps_read"] = steps_read;
     j["keyframes"] = keyframes;
-    j["retained_frames"] = retained_frames;
-    j["answers_yes"] = yes;
-    j["answers_no"] = no;
-    j["pre_keyframe_frames"] = pre_keyframe_frames;
-    j["pre_keyframe_yes"] = pre_keyframe_yes;
-    j["by_event"] = by_event;
-    j["by_axis"] = by_axis;
-    j["answers"] = answers;
     return j;
   }
 };
 
-class Writer {
- public:
-  Writer(const GenDataOptions& o, const LanguageConfig& lang)
-      : options_(o), lang_(lang), out_(o.out), jsonl_((fs::path(o.out) / kJsonl).string()) {}
-
-  void episode(const Episode& ep, Stats& stats) {
-    const std::vector<FrameLabel> labels = label_episode(ep, options_.labels);
-    if (labels.empty()) {
-      ++stats.episodes_without_keyframes;
-      return;
-    }
-    ++stats.episodes_labelled;
-    int last_keyframe = -1;
-    for (const FrameLabel& label : labels) {
-      if (label.keyframe != last_keyframe) ++stats.keyframes;
-      last_keyframe = label.keyframe;
-      const Answer answer = classify_delta(label.delta, lang_);
-      const std::string text = render_answer(answer, lang_);
-      stats.count(label, answer, text, lang_);
-      const std::string image = write_image(ep, label.step);
-      write_record(ep, label, image, text);
-    }
+// Labels an episode's retained frames and writes them.
+void write_episode(const Episode& ep, const LabelConfig& config, FailureWriter& writer, Stats& stats) {
+  const std::vector<FrameLabel> labels = label_episode(ep, config);
+  if (labels.empty()) {
+    ++stats.episodes_without_keyframes;
+    return;
   }
-
-  void finish(const ojson& stats) {
-    ojson info;
-    if (options_.format == OutputFormat::kShareGpt)
-      info["fpc_failure"] = {
-          {"file_name", kJsonl},
-          {"formatting", "sharegpt"},
-          {"columns", {{"messages", "messages"}, {"images", "images"}}},
-          {"tags",
-           {{"role_tag", "role"}, {"content_tag", "content"}, {"user_tag", "user"}, {"assistant_tag", "assistant"}}}};
-    else
-      info["fpc_failure"] = {
-          {"file_name", kJsonl},
-          {"formatting", "sharegpt"},
-          {"columns", {{"messages", "conversations"}, {"images", "image"}}},
-          {"tags", {{"role_tag", "from"}, {"content_tag", "value"}, {"user_tag", "human"}, {"assistant_tag", "gpt"}}}};
-    write_file_atomic((fs::path(out_) / "dataset_info.json").string(), info.dump(2) + "\n");
-    write_file_atomic((fs::path(out_) / "stats.json").string(), stats.dump(2) + "\n");
-    jsonl_.commit();  // last: its presence marks a complete output
+  ++stats.episodes_labelled;
+  int last_keyframe = -1;
+  for (const FrameLabel& label : labels) {
+    if (label.keyframe != last_keyframe) ++stats.keyframes;
+    last_keyframe = label.keyframe;
+    FailureRecord r;
+    r.dataset = ep.dataset;
+    r.split = ep.split;
+    r.file = ep.file;
+    r.camera = ep.camera;
+    r.instruction = ep.instruction;
+    r.episode = ep.index;
+    r.step = label.step;
+    r.keyframe = label.keyframe;
+    r.event = label.event;
+    r.delta = label.delta;
+    r.answer = classify_delta(label.delta, writer.language());
+    r.image = ep.images[label.step];
+    writer.add(r);
   }
-
- private:
-  std::string write_image(const Episode& ep, int step) {
-    const std::string& bytes = ep.images[step];
-    char name[96];
-    std::snprintf(name, sizeof name, "ep%06lld_t%04d_", static_cast<long long>(ep.index), step);
-    const std::string rel = "images/" + ep.dataset + "/" + ep.split + "/" + name + ep.camera + "." +
-                            std::string(image_extension(sniff_image(bytes)));
-    write_file_atomic((fs::path(out_) / rel).string(), bytes);
-    return rel;
-  }
-
-  // The JSON line is assembled from pieces: the prompt (~1 kB) is the same for every frame of an
-  // episode and event, so it is built and JSON-escaped once. The result is exactly what dumping
-  // the whole record as one ordered JSON object would give.
-  const std::string& escaped_prompt(const Episode& ep, GripperEvent event) {
-    if (ep.index != prompt_episode_ || event != prompt_event_) {
-      const std::string prompt = build_prompt(ep.instruction, event, lang_, options_.prompt);
-      const bool sharegpt = options_.format == OutputFormat::kShareGpt;
-      prompt_json_ = ojson((sharegpt ? "<image>" : "<image>\n") + prompt).dump();
-      prompt_episode_ = ep.index;
-      prompt_event_ = event;
-    }
-    return prompt_json_;
-  }
-
-  void write_record(const Episode& ep, const FrameLabel& label, const std::string& image, const std::string& answer) {
-    const ojson meta = {{"dataset", ep.dataset},
-                        {"split", ep.split},
-                        {"file", ep.file},
-                        {"episode", ep.index},
-                        {"step", label.step},
-                        {"keyframe", label.keyframe},
-                        {"event", to_string(label.event)},
-                        {"delta", label.delta}};
-    const std::string& prompt = escaped_prompt(ep, label.event);
-    line_.clear();
-    if (options_.format == OutputFormat::kShareGpt) {
-      line_ += R"({"messages":[{"role":"user","content":)";
-      line_ += prompt;
-      line_ += R"(},{"role":"assistant","content":)";
-      line_ += ojson(answer).dump();
-      line_ += R"(}],"images":[)";
-      line_ += ojson(image).dump();
-      line_ += "]";
-    } else {
-      line_ += R"({"image":)";
-      line_ += ojson(image).dump();
-      line_ += R"(,"conversations":[{"from":"human","value":)";
-      line_ += prompt;
-      line_ += R"(},{"from":"gpt","value":)";
-      line_ += ojson(answer).dump();
-      line_ += "}]";
-    }
-    line_ += R"(,"meta":)";
-    line_ += meta.dump();
-    line_ += "}\n";
-    jsonl_.write(line_);
-  }
-
-  const GenDataOptions& options_;
-  const LanguageConfig& lang_;
-  std::string out_;
-  AtomicFile jsonl_;
-  std::string line_;
-  std::int64_t prompt_episode_ = -1;
-  GripperEvent prompt_event_ = GripperEvent::kClose;
-  std::string prompt_json_;
-};
+}
 
 bool wanted(const GenDataOptions& o, std::int64_t index) {
   if (o.max_episodes >= 0 && index >= o.max_episodes) return false;
@@ -225,17 +102,17 @@ void skip(Stats& stats, const std::string& file, std::int64_t record, std::int64
 }
 
 // Uses one decoded episode: counts it and writes its frames, or skips it when it has no instruction.
-void use_episode(Episode& ep, Writer& writer, Stats& stats) {
+void use_episode(Episode& ep, const GenDataOptions& o, FailureWriter& writer, Stats& stats) {
   ++stats.episodes_read;
   stats.steps_read += ep.steps();
   if (ep.instruction.empty() || ep.instruction.find_first_not_of(" \t\r\n") == std::string::npos) {
     ++stats.episodes_without_instruction;
     return;
   }
-  writer.episode(ep, stats);
+  write_episode(ep, o.labels, writer, stats);
 }
 
-void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, Writer& writer,
+void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, FailureWriter& writer,
                    Stats& stats, ojson& inputs) {
   const RldsInfo info = read_rlds_info(o.rlds_dir);
   const RldsSplit& split = info.split(o.split);
@@ -292,7 +169,7 @@ void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::
           ep.file = file;
           ep.record = record;
           ep.index = index;
-          use_episode(ep, writer, stats);
+          use_episode(ep, o, writer, stats);
         } catch (const DataError& e) {
           if (!o.skip_corrupt) throw;
           skip(stats, file, record, index, e.what());
@@ -315,7 +192,7 @@ void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::
   progress.finish();
 }
 
-void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, Writer& writer,
+void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, FailureWriter& writer,
                    Stats& stats, ojson& inputs) {
   std::int64_t index = 0;
   const bool need_state = o.labels.delta == DeltaMode::kState;
@@ -335,7 +212,7 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
         [&](Episode& ep) {
           ep.split = o.split;
           ep.index = index + ep.record;
-          use_episode(ep, writer, stats);
+          use_episode(ep, o, writer, stats);
           progress.update(++seen);
         },
         [&](std::int64_t demo, const std::string& why) {
@@ -355,13 +232,24 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
     throw std::invalid_argument("gen-data: give either --rlds DIR or --hdf5 FILE...");
   if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
     throw std::invalid_argument("gen-data: bad shard");
-  const DatasetSpec spec = load_dataset_spec(o.spec);
+  std::string spec_name = o.spec;
+  if (spec_name.empty()) {
+    if (!o.rlds_dir.empty()) {
+      const std::string dataset = read_rlds_info(o.rlds_dir).name;
+      spec_name = guess_spec(dataset);
+      if (spec_name.empty())
+        throw DataError("gen-data: no built-in spec fits dataset '" + dataset + "'; pass --spec NAME|FILE.json");
+    } else {
+      spec_name = "libero";
+    }
+  }
+  const DatasetSpec spec = load_dataset_spec(spec_name);
   LanguageConfig lang = spec.language;
   const std::string camera = o.camera.empty() ? (o.rlds_dir.empty() ? spec.hdf5_camera : spec.camera) : o.camera;
   fs::create_directories(o.out);
-  fs::remove(fs::path(o.out) / kJsonl);  // a stale complete-looking output must not survive a failed rerun
+  fs::remove(fs::path(o.out) / kFailureJsonl);  // a stale complete-looking output must not survive a failed rerun
 
-  Writer writer(o, lang);
+  FailureWriter writer(o.out, o.format, o.prompt, lang);
   Stats stats;
   ojson inputs = ojson::array();
   if (!o.rlds_dir.empty())
@@ -374,10 +262,11 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   j["spec"] = spec.name;
   j["camera"] = camera;
   j["delta"] = to_string(o.labels.delta);
-  j["format"] = o.format == OutputFormat::kShareGpt ? "sharegpt" : "qwen";
+  j["format"] = to_string(o.format);
   j["examples"] = o.prompt.examples;
   j["shard"] = std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count);
   j.update(stats.to_json());
+  j.update(writer.answer_stats());
   writer.finish(j);
   return nlohmann::json::parse(j.dump());
 }
@@ -420,9 +309,9 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   ojson stats, info;
   std::vector<std::string> shards;
   for (const std::string& in : inputs) {
-    const std::string jsonl = (fs::path(in) / kJsonl).string();
+    const std::string jsonl = (fs::path(in) / kFailureJsonl).string();
     if (!fs::exists(jsonl))
-      throw DataError("gen-data merge: '" + in + "' has no " + kJsonl + " (not a finished gen-data output)");
+      throw DataError("gen-data merge: '" + in + "' has no " + std::string(kFailureJsonl) + " (not a finished gen-data output)");
     std::ifstream f(jsonl);
     std::string text;
     std::int64_t n = 0;
@@ -471,7 +360,7 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   stats["merged_from"] = shards;
   write_file_atomic((fs::path(out) / "dataset_info.json").string(), info.dump(2) + "\n");
   write_file_atomic((fs::path(out) / "stats.json").string(), stats.dump(2) + "\n");
-  AtomicFile jsonl((fs::path(out) / kJsonl).string());
+  AtomicFile jsonl((fs::path(out) / kFailureJsonl).string());
   for (const Line& l : lines) {
     jsonl.write(l.text);
     jsonl.write("\n");

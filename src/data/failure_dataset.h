@@ -17,17 +17,16 @@
 
 #include "data/dataset_spec.h"
 #include "data/failure_labels.h"
+#include "data/failure_writer.h"
 #include "supervisor/prompt.h"
 
 namespace fpc {
 
-enum class OutputFormat { kShareGpt, kQwen };
-OutputFormat parse_output_format(const std::string& name);  // sharegpt | qwen
 
 struct GenDataOptions {
   std::string rlds_dir;                 // an RLDS version directory, or
   std::vector<std::string> hdf5_files;  // robomimic / LIBERO HDF5 files
-  std::string spec = "bridge";          // built-in name or spec file
+  std::string spec;  // built-in name or spec file; empty: guessed from the dataset name (HDF5: libero)
   std::string split = "train";
   std::string out;
   std::string camera;  // empty: the spec's default

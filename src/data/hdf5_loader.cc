@@ -1,13 +1,9 @@
 // count_hdf5_demos / for_each_hdf5_episode forward to libfpc_hdf5.so, loaded on first use.
-#include <dlfcn.h>
-#include <unistd.h>
-
-#include <cstdlib>
-#include <filesystem>
-#include <mutex>
-#include <vector>
+#include <algorithm>
+#include <cstdio>
 
 #include "core/error.h"
+#include "core/module.h"
 #include "data/hdf5_episodes.h"
 #include "data/hdf5_module.h"
 
@@ -17,36 +13,11 @@ namespace {
 
 const Hdf5Api& api() {
   static const Hdf5Api* loaded = [] {
-    namespace fs = std::filesystem;
-    std::vector<std::string> candidates;
-    if (const char* env = std::getenv("FPC_HDF5_MODULE")) candidates.emplace_back(env);
-    std::error_code ec;
-    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-    if (!ec) {
-      candidates.push_back((exe.parent_path() / "libfpc_hdf5.so").string());
-      candidates.push_back((exe.parent_path().parent_path() / "libfpc_hdf5.so").string());
-      candidates.push_back((exe.parent_path().parent_path() / "lib" / "fpc" / "libfpc_hdf5.so").string());
+    try {
+      return reinterpret_cast<const Hdf5Api* (*)()>(load_module_entry("hdf5", "fpc_hdf5_api"))();
+    } catch (const std::runtime_error& e) {
+      throw DataError(std::string("HDF5 support: ") + e.what());
     }
-#ifdef FPC_MODULE_DIR
-    candidates.push_back(std::string(FPC_MODULE_DIR) + "/libfpc_hdf5.so");
-#endif
-    std::string tried, last_error;
-    for (const std::string& path : candidates) {
-      if (!fs::exists(path)) {
-        tried += (tried.empty() ? "" : ", ") + path;
-        continue;
-      }
-      if (void* handle = ::dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL)) {
-        if (auto* entry = reinterpret_cast<const Hdf5Api* (*)()>(::dlsym(handle, "fpc_hdf5_api"))) return entry();
-        last_error = path + " has no fpc_hdf5_api";
-      } else {
-        last_error = ::dlerror();
-      }
-      tried += (tried.empty() ? "" : ", ") + path;
-    }
-    throw DataError("HDF5 support module libfpc_hdf5.so not found or not loadable (tried: " + tried + ")" +
-                    (last_error.empty() ? "" : ": " + last_error));
-    return static_cast<const Hdf5Api*>(nullptr);
   }();
   return *loaded;
 }

@@ -18,13 +18,6 @@ namespace fpc {
 namespace fs = std::filesystem;
 using ojson = nlohmann::ordered_json;
 
-std::string guess_spec(const std::string& name) {
-  if (name.rfind("bridge", 0) == 0) return "bridge";
-  if (name.rfind("fractal", 0) == 0) return "fractal";
-  if (name.find("libero") != std::string::npos || name.find("LIBERO") != std::string::npos) return "libero";
-  return "";
-}
-
 namespace {
 
 // A dataset directory with version subdirectories: the newest version that has dataset_info.json.

@@ -14,7 +14,4 @@ nlohmann::ordered_json inspect_dataset(const std::string& path, const std::strin
                                        const std::string& spec = "");
 std::string format_inspection(const nlohmann::ordered_json& report);
 
-// The built-in spec that fits a dataset name (bridge_dataset -> bridge, ...), or "".
-std::string guess_spec(const std::string& dataset_name);
-
 }  // namespace fpc

@@ -1,0 +1,124 @@
+// fpc sim record | render | failures: the MuJoCo tabletop suite from the command line.
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "apps/commands.h"
+#include "core/atomic_file.h"
+#include "data/png.h"
+#include "sim/failures.h"
+#include "sim/recorder.h"
+
+namespace fpc::apps {
+
+namespace {
+
+std::vector<sim::TaskFamily> families_of(const std::string& task) {
+  if (task == "all") return sim::all_task_families();
+  return {sim::parse_task_family(task)};
+}
+
+void print_summary(const nlohmann::json& s) {
+  for (const auto& [task, v] : s["tasks"].items()) {
+    char line[200];
+    std::snprintf(line, sizeof line, "  %-11s %4d episodes  task success %5.1f%%  grasp success %5.1f%%  %.0f steps\n",
+                  task.c_str(), v["episodes"].get<int>(), 100 * v["task_success"].get<double>(),
+                  100 * v["grasp_success"].get<double>(), v["mean_steps"].get<double>());
+    std::cout << line;
+  }
+}
+
+}  // namespace
+
+void add_sim_command(CLI::App& app) {
+  CLI::App* sim_cmd = app.add_subcommand("sim", "the MuJoCo tabletop task suite");
+  sim_cmd->require_subcommand(1);
+
+  struct RecordArgs {
+    sim::RecordOptions o;
+    std::string task = "all", perturb = "0";
+    bool quiet = false;
+  };
+  auto r = std::make_shared<RecordArgs>();
+  CLI::App* record = sim_cmd->add_subcommand("record", "record expert episodes as an RLDS dataset");
+  record->add_option("--task", r->task, "pick_place, stack, put_in, drawer or all")->capture_default_str();
+  record->add_option("--episodes", r->o.episodes, "episodes per task family")->capture_default_str();
+  record->add_option("--seed", r->o.seed, "first seed (episode i uses seed + i)")->capture_default_str();
+  record->add_option("--out", r->o.out, "output RLDS dataset directory")->required();
+  record->add_flag("--variant", r->o.variant, "visual variants: lighting, table colour, camera jitter, distractors");
+  record->add_option("--noise", r->o.noise, "expert action noise (std, metres)")->capture_default_str();
+  record->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres before gripper changes (0: none)")
+      ->capture_default_str();
+  record->add_flag("--video", r->o.video, "also an MP4 per episode (videos/) and contact_sheet.png");
+  record->add_option("--jobs", r->o.jobs, "parallel episodes")->capture_default_str();
+  record->add_option("--size", r->o.image_size, "camera image size (square)")->capture_default_str();
+  record->add_flag("--quiet", r->quiet, "print nothing on success");
+  record->callback([r] {
+    r->o.families = families_of(r->task);
+    r->o.perturb = sim::parse_perturb(r->perturb);
+    const auto summary = sim::record_dataset(r->o);
+    if (r->quiet) return;
+    std::cout << "sim record: " << summary["episodes"] << " episodes -> " << r->o.out << "\n";
+    print_summary(summary);
+  });
+
+  struct RenderArgs {
+    std::string task = "pick_place", out, camera = "image_0";
+    std::uint64_t seed = 0;
+    int size = 256;
+    bool variant = false;
+  };
+  auto v = std::make_shared<RenderArgs>();
+  CLI::App* render = sim_cmd->add_subcommand("render", "render a task's initial scene to a PNG");
+  render->add_option("--task", v->task, "pick_place, stack, put_in or drawer")->capture_default_str();
+  render->add_option("--seed", v->seed, "scene seed")->capture_default_str();
+  render->add_option("--out", v->out, "PNG path")->required();
+  render->add_option("--camera", v->camera, "image_0, wrist or side")->capture_default_str();
+  render->add_option("--size", v->size, "image size (square, <= 640)")->capture_default_str();
+  render->add_flag("--variant", v->variant, "visual variant");
+  render->callback([v] {
+    const sim::World& w = sim::world();
+    sim::Scene scene(w);
+    const sim::TaskInstance task = sim::setup_task(scene, sim::parse_task_family(v->task), v->seed, v->variant);
+    const int camera = v->camera == "wrist" ? w.camera_wrist : v->camera == "side" ? w.camera_side : w.camera_image0;
+    if (v->camera != "wrist" && v->camera != "side" && v->camera != "image_0")
+      throw std::invalid_argument("--camera: expected image_0, wrist or side");
+    sim::Renderer renderer(w, v->size, v->size);
+    sim::Image image;
+    renderer.render(scene, camera, image);
+    write_file_atomic(v->out, encode_png(image.rgb.data(), image.width, image.height));
+    std::cout << task.instruction << " -> " << v->out << "\n";
+  });
+
+  struct FailureArgs {
+    sim::FailureOptions o;
+    std::string task = "all", perturb = "0.01:0.1";
+    bool no_examples = false, quiet = false;
+  };
+  auto f = std::make_shared<FailureArgs>();
+  CLI::App* failures =
+      sim_cmd->add_subcommand("failures", "annotated failure data: perturbed keyframes labelled by their outcome");
+  failures->add_option("--task", f->task, "pick_place, stack, put_in, drawer or all")->capture_default_str();
+  failures->add_option("--episodes", f->o.episodes, "episodes per task family")->capture_default_str();
+  failures->add_option("--seed", f->o.seed, "first seed")->capture_default_str();
+  failures->add_option("--out", f->o.out, "output directory (the gen-data record format)")->required();
+  failures->add_option("--perturb", f->perturb, "offset magnitudes MIN:MAX metres")->capture_default_str();
+  failures->add_option("--perturb-fraction", f->o.perturb_fraction, "fraction of keyframes perturbed")
+      ->capture_default_str();
+  failures->add_flag("--variant", f->o.variant, "visual variants");
+  failures->add_flag("--no-examples", f->no_examples, "prompts without example samples");
+  failures->add_option("--jobs", f->o.jobs, "parallel episodes")->capture_default_str();
+  failures->add_flag("--quiet", f->quiet, "print nothing on success");
+  failures->callback([f] {
+    f->o.families = families_of(f->task);
+    f->o.perturb = sim::parse_perturb(f->perturb);
+    f->o.prompt.examples = !f->no_examples;
+    const auto s = sim::generate_sim_failures(f->o);
+    if (f->quiet) return;
+    std::cout << "sim failures: " << s["retained_frames"] << " records (" << s["answers_yes"] << " Yes, "
+              << s["answers_no"] << " No) -> " << f->o.out << "/fpc_failure.jsonl\n";
+  });
+}
+
+}  // namespace fpc::apps

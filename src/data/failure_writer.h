@@ -1,0 +1,62 @@
+// Writes failure prediction and correction records (the VQA dataset of paper Sec. 3.4) in the
+// output layout of `fpc gen-data`: images/<dataset>/<split>/ep<episode>_t<step>_<camera>.<ext>,
+// fpc_failure.jsonl (ShareGPT or Qwen form), dataset_info.json (LLaMA-Factory) and stats.json,
+// counting the answer distribution as it goes. Both the generator over robot datasets and the
+// simulator's annotated failures write through it.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+
+#include "core/atomic_file.h"
+#include "supervisor/answer.h"
+#include "supervisor/prompt.h"
+
+namespace fpc {
+
+enum class OutputFormat { kShareGpt, kQwen };
+OutputFormat parse_output_format(const std::string& name);  // sharegpt | qwen
+std::string to_string(OutputFormat format);
+
+inline constexpr const char* kFailureJsonl = "fpc_failure.jsonl";
+
+struct FailureRecord {
+  std::string_view dataset, split, file, camera, instruction;
+  std::int64_t episode = 0;
+  int step = 0, keyframe = 0;
+  GripperEvent event = GripperEvent::kClose;
+  AxisDelta delta{};     // what meta.delta reports
+  Answer answer;         // what the assistant says
+  std::string_view image;  // encoded JPEG/PNG bytes, written as they are
+};
+
+class FailureWriter {
+ public:
+  FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language);
+  void add(const FailureRecord& record);
+  // The answer distribution so far: retained_frames, answers_yes/no, pre_keyframe_frames/yes,
+  // by_event, by_axis, answers (by text).
+  nlohmann::ordered_json answer_stats() const;
+  // Writes dataset_info.json and stats.json, then renames fpc_failure.jsonl into place (last, so
+  // its presence marks a complete output).
+  void finish(const nlohmann::ordered_json& stats);
+  const LanguageConfig& language() const { return language_; }
+
+ private:
+  const std::string& escaped_prompt(const FailureRecord& r);
+  std::string out_;
+  OutputFormat format_;
+  PromptConfig prompt_;
+  LanguageConfig language_;
+  AtomicFile jsonl_;
+  std::string line_, prompt_json_, prompt_key_;
+  std::int64_t frames_ = 0, yes_ = 0, no_ = 0, pre_keyframe_ = 0, pre_keyframe_yes_ = 0;
+  std::map<std::string, std::map<std::string, std::int64_t>> by_event_;
+  std::map<std::string, std::map<std::string, std::map<std::string, std::int64_t>>> by_axis_;
+  std::map<std::string, std::int64_t> answers_;
+};
+
+}  // namespace fpc

@@ -1,0 +1,11 @@
+// PNG encoding with libpng, for pictures a person looks at (renders, contact sheets, plots).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace fpc {
+
+std::string encode_png(const std::uint8_t* rgb, int width, int height);
+
+}  // namespace fpc

@@ -1,0 +1,200 @@
+#include "sim/failures.h"
+
+#include <atomic>
+#include <cmath>
+#include <condition_variable>
+#include <cstdlib>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <thread>
+
+#include "core/progress.h"
+#include "data/failure_writer.h"
+#include "data/jpeg.h"
+#include "data/preview.h"
+
+namespace fpc::sim {
+
+namespace {
+
+Action hold(const Scene& s, double g, double dz = 0, double dx = 0, double dy = 0) {
+  Action a;
+  a[kDx] = dx;
+  a[kDy] = dy;
+  a[kDz] = dz;
+  a.gripper() = g;
+  (void)s;
+  return a;
+}
+
+struct Labelled {
+  int step;
+  GripperEvent event;
+  AxisDelta correction;
+  bool success, perturbed;
+  std::string image;
+};
+
+struct EpisodeLabels {
+  TaskInstance task;
+  std::vector<Labelled> frames;
+};
+
+}  // namespace
+
+bool gripper_change_succeeds(Scene& probe, const TaskInstance& task, bool close) {
+  const World& w = probe.world();
+  if (close) {
+    const double drawer_before = probe.drawer_opening();
+    for (int i = 0; i < 5; ++i) probe.step(hold(probe, 1.0));
+    if (task.family == TaskFamily::kDrawer) {
+      const TaskGeometry g = task_geometry(probe, task);
+      for (int i = 0; i < 4; ++i) probe.step(hold(probe, 1.0, 0, 0.02 * g.pull_dir[0], 0.02 * g.pull_dir[1]));
+      return probe.fingers_hold(w.handle_geom) && probe.drawer_opening() - drawer_before > 0.03;
+    }
+    for (int i = 0; i < 3; ++i) probe.step(hold(probe, 1.0, 0.025));
+    const int b = task.target_block;
+    return probe.fingers_hold(w.block_geom[b]) && probe.body_pos(w.block_body[b])[2] - task.target_rest_z >= 0.03;
+  }
+  for (int i = 0; i < 4; ++i) probe.step(hold(probe, 0.0));
+  for (int i = 0; i < 3; ++i) probe.step(hold(probe, 0.0, 0.03));
+  probe.settle(0.5);
+  return task_done(probe, task);
+}
+
+nlohmann::json generate_sim_failures(const FailureOptions& o) {
+  if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures: no episodes");
+  if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
+    throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
+  if (o.jobs > 1 && !std::getenv("LP_NUM_THREADS")) setenv("LP_NUM_THREADS", "1", 0);
+  struct Job {
+    TaskFamily family;
+    std::uint64_t seed;
+  };
+  std::vector<Job> jobs;
+  for (TaskFamily f : o.families)
+    for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
+  const int n = static_cast<int>(jobs.size());
+  std::vector<std::optional<EpisodeLabels>> slots(n);
+  std::mutex mutex;
+  std::condition_variable ready;
+  std::atomic<int> next{0};
+  std::exception_ptr failure;
+  const World& w = world();
+
+  auto run = [&](const Job& job, Scene& scene, Renderer& renderer) {
+    EpisodeLabels out;
+    out.task = setup_task(scene, job.family, job.seed, o.variant);
+    Expert expert(out.task, ExpertConfig{}, job.seed);
+    Perturber perturber(o.perturb, job.seed + 1);
+    std::mt19937_64 rng(job.seed * 31 + 7);
+    std::uniform_real_distribution<double> u(0, 1);
+    Image image;
+    TaskMetrics metrics;
+    for (int t = 0; t < out.task.max_steps; ++t) {
+      const Action a = expert.act(scene);
+      if (std::abs(a.gripper() - scene.gripper_command()) > 0.5) {
+        Scene probe(scene);
+        const bool perturb = u(rng) < o.perturb_fraction;
+        std::array<double, 3> offset{0, 0, 0};
+        if (perturb) perturber.draw(offset);
+        probe.offset_target(offset[0], offset[1], offset[2]);
+        for (int k = 0; k < 2; ++k) probe.step(hold(probe, probe.gripper_command()));
+        renderer.render(probe, w.camera_image0, image);
+        const Pose nominal = scene.hand(), at = probe.hand();
+        Labelled l;
+        l.step = t;
+        l.event = a.gripper() > scene.gripper_command() ? GripperEvent::kClose : GripperEvent::kOpen;
+        l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
+                        std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
+        l.perturbed = perturb;
+        l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+        l.success = gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+        out.frames.push_back(std::move(l));
+      }
+      scene.step(a);
+      update_metrics(scene, out.task, t, metrics);
+      if (metrics.success && expert.phase() == ExpertPhase::kDone) break;
+    }
+    return out;
+  };
+  auto worker = [&] {
+    try {
+      Scene scene(w);
+      Renderer renderer(w, o.image_size, o.image_size);
+      for (int k = next++; k < n; k = next++) {
+        EpisodeLabels r = run(jobs[k], scene, renderer);
+        std::lock_guard<std::mutex> lock(mutex);
+        slots[k] = std::move(r);
+        ready.notify_all();
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!failure) failure = std::current_exception();
+      next = n;
+      ready.notify_all();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < std::max(1, o.jobs); ++j) threads.emplace_back(worker);
+
+  std::filesystem::create_directories(o.out);
+  std::filesystem::remove(std::filesystem::path(o.out) / kFailureJsonl);
+  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{});
+  Progress progress("sim failures", "episodes", n);
+  std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
+  for (int k = 0; k < n; ++k) {
+    EpisodeLabels e;
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      ready.wait(lock, [&] { return slots[k].has_value() || failure; });
+      if (failure && !slots[k]) break;
+      e = std::move(*slots[k]);
+      slots[k].reset();
+    }
+    const std::string file = "fpc sim " + to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
+    for (const Labelled& l : e.frames) {
+      FailureRecord r;
+      r.dataset = "fpc_sim";
+      r.split = "train";
+      r.file = file;
+      r.camera = "image_0";
+      r.instruction = e.task.instruction;
+      r.episode = k;
+      r.step = r.keyframe = l.step;
+      r.event = l.event;
+      r.delta = l.correction;
+      if (l.success) {
+        r.answer = Answer{};
+      } else {
+        r.answer = classify_delta(l.correction, writer.language());
+        r.answer.approve = false;
+      }
+      r.image = l.image;
+      writer.add(r);
+      ++keyframes;
+      perturbed += l.perturbed;
+      perturbed_yes += l.perturbed && l.success;
+      nominal_no += !l.perturbed && !l.success;
+    }
+    progress.update(k + 1);
+  }
+  for (auto& t : threads) t.join();
+  if (failure) std::rethrow_exception(failure);
+  progress.finish();
+  nlohmann::ordered_json stats;
+  stats["inputs"] = {{{"kind", "sim"}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
+  stats["perturb"] = {{"min", o.perturb.min}, {"max", o.perturb.max}, {"fraction", o.perturb_fraction}};
+  stats["examples"] = o.prompt.examples;
+  stats["keyframes"] = keyframes;
+  stats["perturbed_keyframes"] = perturbed;
+  stats["perturbed_but_succeeded"] = perturbed_yes;
+  stats["nominal_but_failed"] = nominal_no;
+  stats.update(writer.answer_stats());
+  writer.finish(stats);
+  write_failure_preview(o.out);
+  return nlohmann::json::parse(stats.dump());
+}
+
+}  // namespace fpc::sim

@@ -1,0 +1,38 @@
+// `fpc sim failures`: the paper's "annotated failure dataset generated in MuJoCo". At each
+// expert keyframe (a gripper change) the scene is copied; in the copy the hand is displaced by a
+// random offset (for a chosen fraction of keyframes), the camera image is taken, and the gripper
+// action is carried out in physics. The outcome labels the image: the grasp or release worked ->
+// "Yes."; it failed -> "No." with the correction back toward the nominal pose. The nominal
+// episode then goes on undisturbed. Records are written in the `fpc gen-data` format.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "sim/episode.h"
+#include "supervisor/prompt.h"
+
+namespace fpc::sim {
+
+struct FailureOptions {
+  std::vector<TaskFamily> families;
+  int episodes = 10;  // per family
+  std::uint64_t seed = 0;
+  bool variant = false;
+  PerturbConfig perturb{0.01, 0.1};
+  double perturb_fraction = 0.5;  // of keyframes displaced (the rest show the nominal pose)
+  std::string out;
+  PromptConfig prompt;
+  int jobs = 1;
+  int image_size = 128;
+};
+
+nlohmann::json generate_sim_failures(const FailureOptions& options);
+
+// The outcome test used for labelling: carries out the gripper change in `probe` and reports
+// whether the grasp (close) or the release (open) succeeded.
+bool gripper_change_succeeds(Scene& probe, const TaskInstance& task, bool close);
+
+}  // namespace fpc::sim

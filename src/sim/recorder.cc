@@ -1,0 +1,189 @@
+#include "sim/recorder.h"
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "core/atomic_file.h"
+#include "core/progress.h"
+#include "data/proto/example.pb.h"
+#include "data/rlds_writer.h"
+#include "sim/video.h"
+
+namespace fpc::sim {
+
+namespace fs = std::filesystem;
+
+nlohmann::json sim_features(int size, bool wrist) {
+  nlohmann::json obs = {
+      {"image_0", tfds_image(size, size, "Third-person camera RGB observation.")},
+      {"state", tfds_tensor({7}, "float32",
+                            "End-effector pose in the base frame [x, y, z, roll, pitch, yaw] and gripper closure "
+                            "(0 open, 1 closed).")}};
+  if (wrist) obs["image_1"] = tfds_image(size, size, "Wrist camera RGB observation.");
+  const nlohmann::json steps = {
+      {"observation", tfds_dict(obs)},
+      {"action", tfds_tensor({7}, "float32",
+                             "End-effector delta [dx, dy, dz, drx, dry, drz] in the base frame (m, rad) and "
+                             "absolute gripper command g (1 = closed).")},
+      {"language_instruction", tfds_text("Language instruction.")},
+      {"is_first", tfds_scalar("bool", "True on first step of the episode.")},
+      {"is_last", tfds_scalar("bool", "True on last step of the episode.")},
+      {"is_terminal", tfds_scalar("bool", "True on the last step if the task succeeded.")},
+      {"reward", tfds_scalar("float32", "1 while the task is accomplished, else 0.")},
+      {"discount", tfds_scalar("float32", "Discount, always 1.")}};
+  const nlohmann::json meta = {{"task", tfds_text("Task family.")},
+                               {"seed", tfds_scalar("int64", "Scene seed.")},
+                               {"variant", tfds_scalar("bool", "Visual variant (lighting, table, camera jitter).")},
+                               {"success", tfds_scalar("bool", "Task success.")},
+                               {"grasp_success", tfds_scalar("bool", "Grasp success.")},
+                               {"perturbations", tfds_scalar("int64", "Motion disturbances applied.")},
+                               {"episode_id", tfds_scalar("int64", "Episode index.")},
+                               {"file_path", tfds_text("Where the episode came from.")}};
+  return tfds_episode(steps, meta);
+}
+
+std::string serialize_episode(const EpisodeResult& e, int index) {
+  tensorflow::Example ex;
+  auto& f = *ex.mutable_features()->mutable_feature();
+  auto* image0 = f["steps/observation/image_0"].mutable_bytes_list();
+  auto* image1 = e.steps.empty() || e.steps[0].image_1.empty() ? nullptr : f["steps/observation/image_1"].mutable_bytes_list();
+  auto* state = f["steps/observation/state"].mutable_float_list();
+  auto* action = f["steps/action"].mutable_float_list();
+  auto* instruction = f["steps/language_instruction"].mutable_bytes_list();
+  auto* first = f["steps/is_first"].mutable_int64_list();
+  auto* last = f["steps/is_last"].mutable_int64_list();
+  auto* terminal = f["steps/is_terminal"].mutable_int64_list();
+  auto* reward = f["steps/reward"].mutable_float_list();
+  auto* discount = f["steps/discount"].mutable_float_list();
+  for (const StepRecord& s : e.steps) {
+    image0->add_value(s.image_0);
+    if (image1) image1->add_value(s.image_1);
+    for (double v : s.state) state->add_value(static_cast<float>(v));
+    for (double v : s.action.v) action->add_value(static_cast<float>(v));
+    instruction->add_value(e.task.instruction);
+    first->add_value(s.is_first);
+    last->add_value(s.is_last);
+    terminal->add_value(s.is_terminal);
+    reward->add_value(s.reward);
+    discount->add_value(1.0f);
+  }
+  f["episode_metadata/task"].mutable_bytes_list()->add_value(to_string(e.task.family));
+  f["episode_metadata/seed"].mutable_int64_list()->add_value(static_cast<std::int64_t>(e.task.seed));
+  f["episode_metadata/variant"].mutable_int64_list()->add_value(e.task.variant);
+  f["episode_metadata/success"].mutable_int64_list()->add_value(e.metrics.success);
+  f["episode_metadata/grasp_success"].mutable_int64_list()->add_value(e.metrics.grasped);
+  f["episode_metadata/perturbations"].mutable_int64_list()->add_value(e.perturbations);
+  f["episode_metadata/episode_id"].mutable_int64_list()->add_value(index);
+  f["episode_metadata/file_path"].mutable_bytes_list()->add_value("fpc sim " + to_string(e.task.family) + " seed " +
+                                                                   std::to_string(e.task.seed));
+  return ex.SerializeAsString();
+}
+
+nlohmann::json record_dataset(const RecordOptions& o) {
+  if (o.families.empty()) throw std::invalid_argument("sim record: no task families");
+  if (o.episodes < 1) throw std::invalid_argument("sim record: --episodes must be >= 1");
+  if (o.jobs > 1 && !std::getenv("LP_NUM_THREADS")) setenv("LP_NUM_THREADS", "1", 0);  // one core per job
+  struct Job {
+    TaskFamily family;
+    std::uint64_t seed;
+  };
+  std::vector<Job> jobs;
+  for (TaskFamily f : o.families)
+    for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
+  const int n = static_cast<int>(jobs.size());
+
+  struct Done {
+    std::string example;
+    TaskFamily family;
+    bool success, grasped;
+    int steps, perturbations;
+    std::vector<Image> frames;
+  };
+  std::vector<std::optional<Done>> slots(n);
+  std::mutex mutex;
+  std::condition_variable ready;
+  std::atomic<int> next{0};
+  std::exception_ptr failure;
+  const World& w = world();
+  auto worker = [&] {
+    try {
+      Scene scene(w);
+      Renderer renderer(w, o.image_size, o.image_size);
+      for (int k = next++; k < n; k = next++) {
+        EpisodeConfig c;
+        c.family = jobs[k].family;
+        c.seed = jobs[k].seed;
+        c.variant = o.variant;
+        c.expert.noise = o.noise;
+        c.perturb = o.perturb;
+        c.wrist_camera = o.wrist_camera;
+        c.keep_frames = o.video;
+        EpisodeResult r = run_expert_episode(c, scene, &renderer);
+        Done d{serialize_episode(r, k), r.task.family, r.metrics.success, r.metrics.grasped,
+               static_cast<int>(r.steps.size()), r.perturbations, std::move(r.frames)};
+        std::lock_guard<std::mutex> lock(mutex);
+        slots[k] = std::move(d);
+        ready.notify_all();
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!failure) failure = std::current_exception();
+      next = n;
+      ready.notify_all();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < std::max(1, o.jobs); ++j) threads.emplace_back(worker);
+
+  RldsWriter writer(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
+  Progress progress("sim record", "episodes", n);
+  std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
+  std::vector<Image> sheet_frames;
+  for (int k = 0; k < n; ++k) {
+    Done d;
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      ready.wait(lock, [&] { return slots[k].has_value() || failure; });
+      if (failure && !slots[k]) break;
+      d = std::move(*slots[k]);
+      slots[k].reset();
+    }
+    writer.write(d.example);
+    auto& pf = per_family[d.family];
+    pf[0]++;
+    pf[1] += d.success;
+    pf[2] += d.grasped;
+    pf[3] += d.steps;
+    if (o.video) {
+      char name[64];
+      std::snprintf(name, sizeof name, "videos/ep%06d_%s.mp4", k, to_string(d.family).c_str());
+      write_mp4((fs::path(o.out) / name).string(), d.frames, 10);
+      if (!d.frames.empty()) sheet_frames.push_back(d.frames[d.frames.size() / 2]);
+    }
+    progress.update(k + 1);
+  }
+  for (auto& t : threads) t.join();
+  if (failure) std::rethrow_exception(failure);
+  progress.finish();
+  writer.finish(sim_features(o.image_size, o.wrist_camera),
+                "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
+
+  nlohmann::json summary = {{"episodes", n}, {"seed", o.seed}, {"variant", o.variant}, {"noise", o.noise},
+                            {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}}};
+  for (const auto& [f, v] : per_family)
+    summary["tasks"][to_string(f)] = {{"episodes", v[0]},
+                                      {"task_success", static_cast<double>(v[1]) / v[0]},
+                                      {"grasp_success", static_cast<double>(v[2]) / v[0]},
+                                      {"mean_steps", static_cast<double>(v[3]) / v[0]}};
+  write_file_atomic((fs::path(o.out) / "fpc_sim_summary.json").string(), summary.dump(2) + "\n");
+  if (o.video && !sheet_frames.empty()) write_contact_sheet((fs::path(o.out) / "contact_sheet.png").string(), sheet_frames, 8);
+  return summary;
+}
+
+}  // namespace fpc::sim

@@ -1,0 +1,38 @@
+// `fpc sim record`: expert episodes of the task suite written as an RLDS dataset in the layout of
+// the bundled Bridge shard (and read back by fpc gen-data and any RLDS reader), with success
+// flags in the episode metadata; optionally an MP4 per episode and a contact sheet.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "sim/episode.h"
+
+namespace fpc::sim {
+
+struct RecordOptions {
+  std::vector<TaskFamily> families;
+  int episodes = 10;  // per family
+  std::uint64_t seed = 0;
+  bool variant = false;
+  double noise = 0.0;
+  PerturbConfig perturb{0, 0};
+  std::string out;
+  bool video = false;
+  int jobs = 1;
+  int image_size = 128;
+  bool wrist_camera = true;
+  std::int64_t episodes_per_shard = 100;
+};
+
+// Records the episodes (family-major, seeds seed .. seed+episodes-1 per family) and returns a
+// summary: per family the episodes, expert task and grasp success, steps.
+nlohmann::json record_dataset(const RecordOptions& options);
+
+// The tf.train.Example of one episode (steps/... and episode_metadata/... features).
+std::string serialize_episode(const EpisodeResult& episode, int index);
+nlohmann::json sim_features(int image_size, bool wrist_camera);
+
+}  // namespace fpc::sim
