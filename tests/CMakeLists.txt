@@ -24,3 +24,7 @@ target_compile_definitions(data_test PRIVATE FPC_BRIDGE_DIR="${PROJECT_SOURCE_DI
                                              FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME gen_data_cli_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/gen_data_cli_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+
+fpc_test(sim_test fpc_sim)
+target_compile_definitions(sim_test PRIVATE FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME sim_cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/sim_cli_test.py $<TARGET_FILE:fpc>)

@@ -17,6 +17,14 @@ def masked(data):
     return (((c >> 15) | (c << 17)) + 0xA282EAD8) & 0xFFFFFFFF
 
 
+def text_or_size(value):
+    """UTF-8 text as itself, other bytes (images) as "<N bytes>"."""
+    try:
+        return value.decode("utf-8")
+    except UnicodeDecodeError:
+        return f"<{len(value)} bytes>"
+
+
 def records(path):
     data = open(path, "rb").read()
     pos = 0
@@ -47,7 +55,7 @@ def main():
                 for key, f in ex.features.feature.items():
                     kind = f.WhichOneof("kind")
                     vals = list(getattr(f, kind).value)
-                    feats[key] = [v.decode() if isinstance(v, bytes) else v for v in vals]
+                    feats[key] = [text_or_size(v) if isinstance(v, bytes) else v for v in vals]
                 if feats:
                     rec["features"] = feats
             except Exception:

@@ -143,7 +143,8 @@ DatasetSpec load_dataset_spec(const std::string& name_or_path) {
   if (name_or_path == "libero") return parse_spec(kLibero, "built-in spec 'libero'");
   if (name_or_path == "fpc_sim") return parse_spec(kFpcSim, "built-in spec 'fpc_sim'");
   if (!std::filesystem::exists(name_or_path))
-    throw DataError("dataset spec '" + name_or_path + "': neither a built-in (bridge, fractal, libero, fpc_sim) nor a file");
+    throw DataError("dataset spec '" + name_or_path +
+                    "': neither a built-in (bridge, fractal, libero, fpc_sim) nor a file");
   return parse_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
 }
 

@@ -311,7 +311,8 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   for (const std::string& in : inputs) {
     const std::string jsonl = (fs::path(in) / kFailureJsonl).string();
     if (!fs::exists(jsonl))
-      throw DataError("gen-data merge: '" + in + "' has no " + std::string(kFailureJsonl) + " (not a finished gen-data output)");
+      throw DataError("gen-data merge: '" + in + "' has no " + std::string(kFailureJsonl) +
+                      " (not a finished gen-data output)");
     std::ifstream f(jsonl);
     std::string text;
     std::int64_t n = 0;

@@ -22,7 +22,6 @@
 
 namespace fpc {
 
-
 struct GenDataOptions {
   std::string rlds_dir;                 // an RLDS version directory, or
   std::vector<std::string> hdf5_files;  // robomimic / LIBERO HDF5 files

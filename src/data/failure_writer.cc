@@ -50,8 +50,8 @@ void FailureWriter::add(const FailureRecord& r) {
 
   // The record, assembled from pieces; exactly what dumping it as one ordered JSON object gives.
   const std::string answer = render_answer(r.answer, language_);
-  const ojson meta = {{"dataset", r.dataset}, {"split", r.split},          {"file", r.file},
-                      {"episode", r.episode}, {"step", r.step},            {"keyframe", r.keyframe},
+  const ojson meta = {{"dataset", r.dataset},        {"split", r.split}, {"file", r.file},
+                      {"episode", r.episode},        {"step", r.step},   {"keyframe", r.keyframe},
                       {"event", to_string(r.event)}, {"delta", r.delta}};
   const std::string& prompt = escaped_prompt(r);
   line_.clear();

@@ -28,8 +28,8 @@ struct FailureRecord {
   std::int64_t episode = 0;
   int step = 0, keyframe = 0;
   GripperEvent event = GripperEvent::kClose;
-  AxisDelta delta{};     // what meta.delta reports
-  Answer answer;         // what the assistant says
+  AxisDelta delta{};       // what meta.delta reports
+  Answer answer;           // what the assistant says
   std::string_view image;  // encoded JPEG/PNG bytes, written as they are
 };
 

@@ -24,8 +24,7 @@ std::string encode_png(const std::uint8_t* rgb, int width, int height) {
                  PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     png_set_compression_level(png, 6);
     std::vector<png_bytep> rows(static_cast<std::size_t>(height));
-    for (int y = 0; y < height; ++y)
-      rows[y] = const_cast<png_bytep>(rgb + static_cast<std::size_t>(y) * width * 3);
+    for (int y = 0; y < height; ++y) rows[y] = const_cast<png_bytep>(rgb + static_cast<std::size_t>(y) * width * 3);
     png_write_info(png, info);
     png_write_image(png, rows.data());
     png_write_end(png, nullptr);

@@ -97,8 +97,8 @@ void write_failure_preview(const std::string& out_dir, int max_windows) {
     const std::string image = sharegpt ? r["images"][0] : r["image"];
     const auto& m = r["meta"];
     counts[answer]++;
-    const std::string key = m["dataset"].get<std::string>() + " ep " + std::to_string(m["episode"].get<long>()) +
-                            " " + m["event"].get<std::string>() + " at t=" + std::to_string(m["keyframe"].get<int>());
+    const std::string key = m["dataset"].get<std::string>() + " ep " + std::to_string(m["episode"].get<long>()) + " " +
+                            m["event"].get<std::string>() + " at t=" + std::to_string(m["keyframe"].get<int>());
     if (key != current) {
       current = key;
       if (static_cast<int>(windows.size()) >= max_windows) continue;
@@ -125,7 +125,8 @@ void write_failure_preview(const std::string& out_dir, int max_windows) {
   svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" xmlns:xlink=\"http://www.w3.org/1999/xlink\" width=\"" << width
       << "\" height=\"" << height << "\" font-family=\"sans-serif\" font-size=\"11\">\n";
   svg << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  svg << "<text x=\"10\" y=\"24\" font-size=\"16\" font-weight=\"bold\">fpc gen-data: keyframe windows (outlined: "
+  svg << "<text x=\"10\" y=\"24\" font-size=\"16\" font-weight=\"bold\">fpc failure dataset: keyframe windows "
+         "(outlined: "
          "the keyframe) and their answers</text>\n";
   for (std::size_t w = 0; w < windows.size(); ++w) {
     const int x0 = 10 + static_cast<int>(w % 2) * (sheet_w / 2), y0 = 40 + static_cast<int>(w / 2) * row_h;
@@ -160,8 +161,8 @@ void write_failure_preview(const std::string& out_dir, int max_windows) {
     const bool yes = bars[b].first.rfind("Yes", 0) == 0;
     svg << "<rect x=\"10\" y=\"" << y << "\" width=\"" << w << "\" height=\"" << bar_h << "\" fill=\""
         << (yes ? "#2ca02c" : "#d62728") << "\"/>\n";
-    svg << "<text x=\"" << 16 + w << "\" y=\"" << y + 13 << "\">" << bars[b].second << "  "
-        << xml_escape(bars[b].first) << "</text>\n";
+    svg << "<text x=\"" << 16 + w << "\" y=\"" << y + 13 << "\">" << bars[b].second << "  " << xml_escape(bars[b].first)
+        << "</text>\n";
   }
   svg << "</svg>\n";
   write_file_atomic((fs::path(out_dir) / "preview.svg").string(), svg.str());

@@ -9,8 +9,7 @@ namespace fpc {
 
 namespace fs = std::filesystem;
 
-RldsWriter::RldsWriter(std::string dir, std::string name, std::string split, std::int64_t total,
-                       std::int64_t per_shard)
+RldsWriter::RldsWriter(std::string dir, std::string name, std::string split, std::int64_t total, std::int64_t per_shard)
     : dir_(std::move(dir)), name_(std::move(name)), split_(std::move(split)), total_(total), per_shard_(per_shard) {
   fs::create_directories(dir_);
   fs::remove(fs::path(dir_) / "dataset_info.json");  // the marker of a complete dataset
@@ -49,18 +48,17 @@ void RldsWriter::finish(const nlohmann::json& features, const std::string& descr
   write_file_atomic((fs::path(dir_) / "features.json").string(), features.dump(2) + "\n");
   nlohmann::json lengths = nlohmann::json::array();
   for (auto l : shard_lengths_) lengths.push_back(std::to_string(l));
-  const nlohmann::json info = {
-      {"name", name_},
-      {"version", "1.0.0"},
-      {"fileFormat", "tfrecord"},
-      {"moduleName", "fpc"},
-      {"description", description},
-      {"releaseNotes", {{"1.0.0", "Written by fpc."}}},
-      {"splits",
-       {{{"name", split_},
-         {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"},
-         {"numBytes", std::to_string(bytes_)},
-         {"shardLengths", lengths}}}}};
+  const nlohmann::json info = {{"name", name_},
+                               {"version", "1.0.0"},
+                               {"fileFormat", "tfrecord"},
+                               {"moduleName", "fpc"},
+                               {"description", description},
+                               {"releaseNotes", {{"1.0.0", "Written by fpc."}}},
+                               {"splits",
+                                {{{"name", split_},
+                                  {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"},
+                                  {"numBytes", std::to_string(bytes_)},
+                                  {"shardLengths", lengths}}}}};
   write_file_atomic((fs::path(dir_) / "dataset_info.json").string(), info.dump(2) + "\n");
 }
 

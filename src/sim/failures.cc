@@ -67,7 +67,6 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures: no episodes");
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
-  if (o.jobs > 1 && !std::getenv("LP_NUM_THREADS")) setenv("LP_NUM_THREADS", "1", 0);
   struct Job {
     TaskFamily family;
     std::uint64_t seed;
@@ -92,25 +91,38 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     std::uniform_real_distribution<double> u(0, 1);
     Image image;
     TaskMetrics metrics;
+    int keyframe = 0;
+    const double phase = u(rng);
     for (int t = 0; t < out.task.max_steps; ++t) {
       const Action a = expert.act(scene);
       if (std::abs(a.gripper() - scene.gripper_command()) > 0.5) {
-        Scene probe(scene);
-        const bool perturb = u(rng) < o.perturb_fraction;
-        std::array<double, 3> offset{0, 0, 0};
-        if (perturb) perturber.draw(offset);
-        probe.offset_target(offset[0], offset[1], offset[2]);
-        for (int k = 0; k < 2; ++k) probe.step(hold(probe, probe.gripper_command()));
-        renderer.render(probe, w.camera_image0, image);
-        const Pose nominal = scene.hand(), at = probe.hand();
+        // Which keyframes are displaced: spread evenly at the requested fraction, with a per-seed phase.
+        const bool perturb =
+            std::floor((keyframe + 1) * o.perturb_fraction + phase) > std::floor(keyframe * o.perturb_fraction + phase);
+        ++keyframe;
         Labelled l;
         l.step = t;
         l.event = a.gripper() > scene.gripper_command() ? GripperEvent::kClose : GripperEvent::kOpen;
-        l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
-                        std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
         l.perturbed = perturb;
-        l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
-        l.success = gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+        // A displaced keyframe should show a failure: offsets are redrawn (up to max_tries) until
+        // the gripper change fails in physics; if none does, the last one is labelled by its outcome.
+        for (int attempt = 0; attempt < (perturb ? o.max_tries : 1); ++attempt) {
+          Scene probe(scene);
+          std::array<double, 3> offset{0, 0, 0};
+          if (perturb) perturber.draw(offset);
+          probe.offset_target(offset[0], offset[1], offset[2]);
+          for (int k = 0; k < 2; ++k) probe.step(hold(probe, probe.gripper_command()));
+          renderer.render(probe, w.camera_image0, image);
+          const Pose nominal = scene.hand(), at = probe.hand();
+          l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
+                          std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
+          l.success = gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+          if (!perturb || !l.success) {
+            l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+            break;
+          }
+          l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+        }
         out.frames.push_back(std::move(l));
       }
       scene.step(a);

@@ -1,7 +1,8 @@
 // `fpc sim failures`: the paper's "annotated failure dataset generated in MuJoCo". At each
 // expert keyframe (a gripper change) the scene is copied; in the copy the hand is displaced by a
-// random offset (for a chosen fraction of keyframes), the camera image is taken, and the gripper
-// action is carried out in physics. The outcome labels the image: the grasp or release worked ->
+// random offset (for an evenly spread fraction of keyframes, redrawn until the change fails, so
+// the Yes/No mix follows the fraction), the camera image is taken, and the gripper action is
+// carried out in physics. The outcome labels the image: the grasp or release worked ->
 // "Yes."; it failed -> "No." with the correction back toward the nominal pose. The nominal
 // episode then goes on undisturbed. Records are written in the `fpc gen-data` format.
 #pragma once
@@ -23,6 +24,7 @@ struct FailureOptions {
   bool variant = false;
   PerturbConfig perturb{0.01, 0.1};
   double perturb_fraction = 0.5;  // of keyframes displaced (the rest show the nominal pose)
+  int max_tries = 8;              // offsets drawn per displaced keyframe until one makes it fail
   std::string out;
   PromptConfig prompt;
   int jobs = 1;

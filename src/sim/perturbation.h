@@ -22,7 +22,8 @@ PerturbConfig parse_perturb(const std::string& spec);
 
 class Perturber {
  public:
-  Perturber(const PerturbConfig& config, std::uint64_t seed) : config_(config), rng_(seed * 0x9E3779B97F4A7C15ull + 5) {}
+  Perturber(const PerturbConfig& config, std::uint64_t seed)
+      : config_(config), rng_(seed * 0x9E3779B97F4A7C15ull + 5) {}
   // Whether to disturb this eligible moment, and the offset (dx, dy, dz) if so.
   bool draw(std::array<double, 3>& offset);
   const PerturbConfig& config() const { return config_; }

@@ -1,5 +1,8 @@
 #include "sim/recorder.h"
 
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+
 #include <atomic>
 #include <condition_variable>
 #include <cstdlib>
@@ -52,7 +55,8 @@ std::string serialize_episode(const EpisodeResult& e, int index) {
   tensorflow::Example ex;
   auto& f = *ex.mutable_features()->mutable_feature();
   auto* image0 = f["steps/observation/image_0"].mutable_bytes_list();
-  auto* image1 = e.steps.empty() || e.steps[0].image_1.empty() ? nullptr : f["steps/observation/image_1"].mutable_bytes_list();
+  auto* image1 =
+      e.steps.empty() || e.steps[0].image_1.empty() ? nullptr : f["steps/observation/image_1"].mutable_bytes_list();
   auto* state = f["steps/observation/state"].mutable_float_list();
   auto* action = f["steps/action"].mutable_float_list();
   auto* instruction = f["steps/language_instruction"].mutable_bytes_list();
@@ -81,14 +85,22 @@ std::string serialize_episode(const EpisodeResult& e, int index) {
   f["episode_metadata/perturbations"].mutable_int64_list()->add_value(e.perturbations);
   f["episode_metadata/episode_id"].mutable_int64_list()->add_value(index);
   f["episode_metadata/file_path"].mutable_bytes_list()->add_value("fpc sim " + to_string(e.task.family) + " seed " +
-                                                                   std::to_string(e.task.seed));
-  return ex.SerializeAsString();
+                                                                  std::to_string(e.task.seed));
+  // Deterministic serialization: protobuf orders map entries by key instead of by hash (whose
+  // seed varies), so the same episode always gives the same bytes.
+  std::string bytes;
+  {
+    google::protobuf::io::StringOutputStream stream(&bytes);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    ex.SerializeToCodedStream(&coded);
+  }
+  return bytes;
 }
 
 nlohmann::json record_dataset(const RecordOptions& o) {
   if (o.families.empty()) throw std::invalid_argument("sim record: no task families");
   if (o.episodes < 1) throw std::invalid_argument("sim record: --episodes must be >= 1");
-  if (o.jobs > 1 && !std::getenv("LP_NUM_THREADS")) setenv("LP_NUM_THREADS", "1", 0);  // one core per job
   struct Job {
     TaskFamily family;
     std::uint64_t seed;
@@ -125,7 +137,7 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         c.wrist_camera = o.wrist_camera;
         c.keep_frames = o.video;
         EpisodeResult r = run_expert_episode(c, scene, &renderer);
-        Done d{serialize_episode(r, k), r.task.family, r.metrics.success, r.metrics.grasped,
+        Done d{serialize_episode(r, k),          r.task.family,   r.metrics.success,  r.metrics.grasped,
                static_cast<int>(r.steps.size()), r.perturbations, std::move(r.frames)};
         std::lock_guard<std::mutex> lock(mutex);
         slots[k] = std::move(d);
@@ -174,7 +186,10 @@ nlohmann::json record_dataset(const RecordOptions& o) {
   writer.finish(sim_features(o.image_size, o.wrist_camera),
                 "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
 
-  nlohmann::json summary = {{"episodes", n}, {"seed", o.seed}, {"variant", o.variant}, {"noise", o.noise},
+  nlohmann::json summary = {{"episodes", n},
+                            {"seed", o.seed},
+                            {"variant", o.variant},
+                            {"noise", o.noise},
                             {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}}};
   for (const auto& [f, v] : per_family)
     summary["tasks"][to_string(f)] = {{"episodes", v[0]},
@@ -182,7 +197,8 @@ nlohmann::json record_dataset(const RecordOptions& o) {
                                       {"grasp_success", static_cast<double>(v[2]) / v[0]},
                                       {"mean_steps", static_cast<double>(v[3]) / v[0]}};
   write_file_atomic((fs::path(o.out) / "fpc_sim_summary.json").string(), summary.dump(2) + "\n");
-  if (o.video && !sheet_frames.empty()) write_contact_sheet((fs::path(o.out) / "contact_sheet.png").string(), sheet_frames, 8);
+  if (o.video && !sheet_frames.empty())
+    write_contact_sheet((fs::path(o.out) / "contact_sheet.png").string(), sheet_frames, 8);
   return summary;
 }
 

@@ -3,7 +3,7 @@
 #include <dlfcn.h>
 
 #include <algorithm>
-
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
@@ -23,11 +23,13 @@ struct OSMesa {
 
 const OSMesa& osmesa() {
   static const OSMesa api = [] {
+    // llvmpipe's worker threads cost more than they give at 128x128 (1.2 ms a frame without them,
+    // 1.7 ms with two): render on the calling thread unless the user says otherwise.
+    setenv("LP_NUM_THREADS", "0", /*overwrite=*/0);
     void* h = nullptr;
     for (const char* name : {"libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"})
       if ((h = ::dlopen(name, RTLD_NOW | RTLD_GLOBAL))) break;
-    if (!h)
-      throw std::runtime_error(std::string("cannot load libOSMesa (Debian package libosmesa6): ") + ::dlerror());
+    if (!h) throw std::runtime_error(std::string("cannot load libOSMesa (Debian package libosmesa6): ") + ::dlerror());
     OSMesa a{};
     a.create = reinterpret_cast<decltype(a.create)>(::dlsym(h, "OSMesaCreateContextExt"));
     a.make_current = reinterpret_cast<decltype(a.make_current)>(::dlsym(h, "OSMesaMakeCurrent"));
@@ -50,7 +52,8 @@ struct Renderer::Impl {
   std::vector<unsigned char> pixels;
 };
 
-Renderer::Renderer(const World& world, int width, int height) : impl_(std::make_unique<Impl>()), width_(width), height_(height) {
+Renderer::Renderer(const World& world, int width, int height)
+    : impl_(std::make_unique<Impl>()), width_(width), height_(height) {
   const mjModel* m = world.model();
   if (width > m->vis.global.offwidth || height > m->vis.global.offheight)
     throw std::invalid_argument("renderer: " + std::to_string(width) + "x" + std::to_string(height) +

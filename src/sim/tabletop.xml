@@ -6,11 +6,11 @@
      basket (mocap bodies, placed per episode), and a cabinet whose drawer slides along -x. -->
 <mujoco model="fpc_tabletop">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" cone="elliptic" impratio="10" integrator="implicit"/>
+  <option timestep="0.002" cone="elliptic" impratio="10" integrator="Euler"/>
   <size nconmax="200" njmax="600"/>
   <visual>
     <global offwidth="640" offheight="640" fovy="45"/>
-    <quality shadowsize="0" offsamples="4"/>
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0.1 0.1 0.1"/>
     <map znear="0.01" zfar="10"/>
   </visual>

@@ -164,8 +164,8 @@ TaskInstance setup_task(Scene& scene, TaskFamily family, std::uint64_t seed, boo
     case TaskFamily::kDrawer: {
       const double cy = uniform(rng, -0.12, 0.12), cx = uniform(rng, 0.62, 0.66), yaw = uniform(rng, -0.2, 0.2);
       scene.place_mocap(w.cabinet_mocap, cx, cy, 0, yaw);
-      used.push_back({cx + 0.11, cy, 0.2});        // the cabinet
-      used.push_back({cx - 0.12, cy, 0.1});        // the drawer's travel and the hand's path
+      used.push_back({cx + 0.11, cy, 0.2});  // the cabinet
+      used.push_back({cx - 0.12, cy, 0.1});  // the drawer's travel and the hand's path
       n_distractors = variant ? 2 : 1;
       task.max_steps = 100;
       task.instruction = "open the drawer";

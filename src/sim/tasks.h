@@ -12,7 +12,7 @@
 namespace fpc::sim {
 
 enum class TaskFamily { kPickPlace, kStack, kPutIn, kDrawer };
-std::string to_string(TaskFamily family);        // pick_place, stack, put_in, drawer
+std::string to_string(TaskFamily family);          // pick_place, stack, put_in, drawer
 TaskFamily parse_task_family(const std::string&);  // throws std::invalid_argument
 const std::vector<TaskFamily>& all_task_families();
 
@@ -27,9 +27,9 @@ struct TaskInstance {
   std::uint64_t seed = 0;
   bool variant = false;
   std::string instruction;
-  int target_block = -1;  // the block to move (pick_place, stack, put_in)
-  int goal_block = -1;    // stack: the block to stack on
-  int goal_plate = -1;    // pick_place: the plate
+  int target_block = -1;     // the block to move (pick_place, stack, put_in)
+  int goal_block = -1;       // stack: the block to stack on
+  int goal_plate = -1;       // pick_place: the plate
   double target_rest_z = 0;  // the target's resting height at the start
   int max_steps = 120;
   std::vector<int> distractor_blocks;
@@ -41,8 +41,8 @@ struct TaskInstance {
 TaskInstance setup_task(Scene& scene, TaskFamily family, std::uint64_t seed, bool variant = false);
 
 struct TaskMetrics {
-  bool grasped = false;   // target lifted >= 3 cm while between the fingers (drawer: handle held), at any time
-  bool success = false;   // goal reached and released (latched)
+  bool grasped = false;  // target lifted >= 3 cm while between the fingers (drawer: handle held), at any time
+  bool success = false;  // goal reached and released (latched)
   int success_step = -1;
 };
 
@@ -52,8 +52,8 @@ bool task_done(const Scene& scene, const TaskInstance& task);  // the success co
 
 // Where the target (or the drawer handle) is and where it must go, for the expert and the oracle.
 struct TaskGeometry {
-  Pose grasp;                 // the hand pose that grasps the target / handle
-  Pose place;                 // the hand pose that releases it at the goal
+  Pose grasp;                            // the hand pose that grasps the target / handle
+  Pose place;                            // the hand pose that releases it at the goal
   std::array<double, 2> pull_dir{0, 0};  // drawer: unit pull direction in the xy plane
 };
 TaskGeometry task_geometry(const Scene& scene, const TaskInstance& task);

@@ -181,6 +181,11 @@ double Scene::body_yaw(int body) const {
 
 void Scene::place_block(int i, double x, double y, double yaw) {
   const World& w = *world_;
+  const int g = w.block_geom[i];
+  model_->geom_contype[g] = w.model()->geom_contype[g];
+  model_->geom_conaffinity[g] = w.model()->geom_conaffinity[g];
+  const int dof = model_->jnt_dofadr[model_->body_jntadr[w.block_body[i]]];
+  data_->qfrc_applied[dof + 2] = 0;
   double* q = data_->qpos + w.block_qpos[i];
   q[0] = x;
   q[1] = y;
@@ -189,18 +194,26 @@ void Scene::place_block(int i, double x, double y, double yaw) {
   q[4] = 0;
   q[5] = 0;
   q[6] = std::sin(yaw / 2);
-  const int dof = model_->jnt_dofadr[model_->body_jntadr[w.block_body[i]]];
   for (int k = 0; k < 6; ++k) data_->qvel[dof + k] = 0;
 }
 
+// A parked block floats out of view with its weight cancelled and its contacts off, so it costs
+// the solver nothing (8 of the 20 contacts of a pick_place scene otherwise).
 void Scene::park_block(int i) {
   const World& w = *world_;
+  const int g = w.block_geom[i];
+  model_->geom_contype[g] = 0;
+  model_->geom_conaffinity[g] = 0;
+  const int body = w.block_body[i];
+  const int dof = model_->jnt_dofadr[model_->body_jntadr[body]];
+  data_->qfrc_applied[dof + 2] = model_->body_mass[body] * -model_->opt.gravity[2];
   double* q = data_->qpos + w.block_qpos[i];
   q[0] = 3.0 + 0.2 * i;
   q[1] = -1.0;
-  q[2] = -0.75 + w.block_half[i] + 0.0005;
+  q[2] = -0.5;
   q[3] = 1;
   q[4] = q[5] = q[6] = 0;
+  for (int k = 0; k < 6; ++k) data_->qvel[dof + k] = 0;
 }
 
 void Scene::place_mocap(int mocap, double x, double y, double z, double yaw) {

@@ -85,7 +85,7 @@ class Scene {
   // Runs physics for `seconds` holding the current targets (settling at reset).
   void settle(double seconds);
 
-  Pose hand() const;          // measured end-effector pose
+  Pose hand() const;  // measured end-effector pose
   Pose hand_target() const { return target_; }
   double gripper_command() const { return gripper_; }
   double gripper_closure() const;  // measured, 0 open .. 1 closed
@@ -100,7 +100,7 @@ class Scene {
   std::array<double, 3> body_pos(int body) const;
   double body_yaw(int body) const;
   void place_block(int i, double x, double y, double yaw);  // resting on the table
-  void park_block(int i);                                     // off the table, out of view
+  void park_block(int i);                                   // off the table, out of view
   void place_mocap(int mocap, double x, double y, double z, double yaw);
   bool touching(int geom_a, int geom_b) const;
   bool fingers_hold(int geom) const;  // both fingers touch the geom

@@ -1,0 +1,67 @@
+#!/usr/bin/python3
+"""`fpc sim render | record | failures` as a user runs them. Usage: sim_cli_test.py PATH_TO_FPC"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+FPC = sys.argv[1]
+failures = []
+
+
+def check(name, cond, detail=""):
+    if not cond:
+        failures.append(f"{name}: {detail}")
+
+
+def fpc(*args):
+    return subprocess.run([FPC] + list(args), capture_output=True, text=True)
+
+
+tmp = tempfile.mkdtemp(prefix="fpc_sim_cli_")
+try:
+    png = os.path.join(tmp, "scene.png")
+    r = fpc("sim", "render", "--task", "drawer", "--seed", "4", "--out", png, "--size", "96")
+    check("render", r.returncode == 0 and "open the drawer" in r.stdout, r.stderr)
+    data = open(png, "rb").read() if os.path.exists(png) else b""
+    check("render png", data[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(data[16:20], "big") == 96, len(data))
+    r = fpc("sim", "render", "--task", "juggle", "--out", png)
+    check("render bad task", r.returncode != 0 and "juggle" in r.stderr, r.stderr)
+
+    out = os.path.join(tmp, "rec")
+    r = fpc("sim", "record", "--task", "pick_place", "--episodes", "2", "--seed", "3", "--out", out, "--video",
+            "--variant", "--noise", "0.002", "--size", "64")
+    check("record", r.returncode == 0 and "pick_place" in r.stdout and "task success" in r.stdout, r.stdout + r.stderr)
+    videos = sorted(os.listdir(os.path.join(out, "videos"))) if os.path.isdir(os.path.join(out, "videos")) else []
+    check("videos", videos == ["ep000000_pick_place.mp4", "ep000001_pick_place.mp4"], videos)
+    for v in videos:
+        head = open(os.path.join(out, "videos", v), "rb").read(12)
+        check(f"mp4 {v}", head[4:8] == b"ftyp", head)
+    check("contact sheet", open(os.path.join(out, "contact_sheet.png"), "rb").read(4) == b"\x89PNG")
+    summary = json.load(open(os.path.join(out, "fpc_sim_summary.json")))
+    check("summary", summary["tasks"]["pick_place"]["episodes"] == 2, summary)
+    info = json.load(open(os.path.join(out, "dataset_info.json")))
+    check("dataset_info", info["splits"][0]["shardLengths"] == ["2"], info)
+    r = fpc("inspect", out)
+    check("inspect", r.returncode == 0 and "fpc_sim" in r.stdout and "4 keyframes" in r.stdout, r.stdout + r.stderr)
+    r = fpc("gen-data", "--rlds", out, "--out", os.path.join(tmp, "vqa"), "--delta", "state", "--quiet")
+    check("gen-data on sim data", r.returncode == 0, r.stderr)
+
+    r = fpc("sim", "record", "--task", "all", "--episodes", "1", "--out", os.path.join(tmp, "bad"), "--perturb", "1:2")
+    check("bad perturb", r.returncode != 0 and "perturb" in r.stderr, r.stderr)
+
+    fo = os.path.join(tmp, "fail")
+    r = fpc("sim", "failures", "--task", "stack", "--episodes", "3", "--out", fo)
+    check("failures", r.returncode == 0 and "records" in r.stdout, r.stdout + r.stderr)
+    lines = open(os.path.join(fo, "fpc_failure.jsonl")).read().splitlines() if r.returncode == 0 else []
+    check("failures records", len(lines) == 6, len(lines))
+    check("failures preview", os.path.exists(os.path.join(fo, "preview.svg")))
+finally:
+    shutil.rmtree(tmp, ignore_errors=True)
+
+if failures:
+    print("\n".join(failures))
+    sys.exit(1)
+print("sim CLI test: all checks passed")

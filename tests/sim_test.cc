@@ -1,0 +1,235 @@
+// The MuJoCo tabletop suite: determinism, expert success, grasp stability, perturbation bounds,
+// recording read back through fpc's RLDS reader and by an independent Python parser, and the
+// annotated failure data.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "data/example.h"
+#include "data/failure_dataset.h"
+#include "data/jpeg.h"
+#include "data/rlds.h"
+#include "data/tfrecord.h"
+#include "sim/episode.h"
+#include "sim/failures.h"
+#include "sim/recorder.h"
+
+namespace fpc::sim {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("fpc_sim_test_" + std::to_string(::getpid())) / name;
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+TEST(Sim, SameSeedGivesIdenticalTrajectoriesAndImages) {
+  const World& w = world();
+  Scene a(w), b(w);
+  Renderer renderer(w, 64, 64);
+  EpisodeConfig c;
+  c.family = TaskFamily::kStack;
+  c.seed = 7;
+  c.variant = true;
+  c.expert.noise = 0.003;
+  c.perturb = parse_perturb("0.01:0.1");
+  const EpisodeResult r1 = run_expert_episode(c, a, &renderer);
+  const EpisodeResult r2 = run_expert_episode(c, b, &renderer);
+  ASSERT_EQ(r1.steps.size(), r2.steps.size());
+  for (std::size_t t = 0; t < r1.steps.size(); ++t) {
+    EXPECT_EQ(r1.steps[t].state, r2.steps[t].state) << t;
+    EXPECT_EQ(r1.steps[t].action, r2.steps[t].action) << t;
+    EXPECT_EQ(r1.steps[t].image_0, r2.steps[t].image_0) << t;
+  }
+  EXPECT_EQ(r1.task.instruction, r2.task.instruction);
+  c.seed = 8;
+  const EpisodeResult r3 = run_expert_episode(c, b, &renderer);
+  EXPECT_NE(r3.steps[0].state, r1.steps[0].state);
+}
+
+TEST(Sim, ExpertSucceedsOnEveryFamilyOver50Seeds) {
+  Scene scene(world());
+  for (TaskFamily f : all_task_families()) {
+    int task = 0, grasp = 0;
+    for (int seed = 0; seed < 50; ++seed) {
+      EpisodeConfig c;
+      c.family = f;
+      c.seed = static_cast<std::uint64_t>(seed);
+      const EpisodeResult r = run_expert_episode(c, scene, nullptr);
+      task += r.metrics.success;
+      grasp += r.metrics.grasped;
+    }
+    EXPECT_GE(task, 48) << to_string(f);  // >= 95%
+    EXPECT_GE(grasp, 48) << to_string(f);
+    std::printf("expert %-10s task %d/50 grasp %d/50\n", to_string(f).c_str(), task, grasp);
+  }
+}
+
+TEST(Sim, ClosedGraspHoldsForFiveSecondsWhileMoving) {
+  const World& w = world();
+  Scene scene(w);
+  const TaskInstance task = setup_task(scene, TaskFamily::kPickPlace, 3);
+  Expert expert(task, ExpertConfig{}, 3);
+  int t = 0;
+  while (expert.phase() != ExpertPhase::kCarry && t++ < 80) scene.step(expert.act(scene));
+  ASSERT_EQ(expert.phase(), ExpertPhase::kCarry);
+  const int geom = w.block_geom[task.target_block], body = w.block_body[task.target_block];
+  ASSERT_TRUE(scene.fingers_hold(geom));
+  // 50 control steps = 5 s: circles, up and down, and a turn, gripper closed.
+  for (int k = 0; k < 50; ++k) {
+    Action a;
+    a[kDx] = 0.02 * std::cos(k * 0.4);
+    a[kDy] = 0.02 * std::sin(k * 0.4);
+    a[kDz] = 0.01 * std::sin(k * 0.9);
+    a[kDrz] = 0.05;
+    a.gripper() = 1.0;
+    scene.step(a);
+    ASSERT_TRUE(scene.fingers_hold(geom)) << "dropped at step " << k;
+  }
+  EXPECT_GT(scene.body_pos(body)[2], task.target_rest_z + 0.05);
+  EXPECT_NEAR(scene.time(), 0.3 + 0.1 * (t + 50), 1e-6);
+}
+
+TEST(Sim, PerturbationMagnitudesStayInBounds) {
+  for (bool vertical : {false, true}) {
+    PerturbConfig c = parse_perturb("0.01:0.1");
+    c.vertical = vertical;
+    Perturber p(c, 42);
+    std::array<double, 3> o;
+    double lo = 1, hi = 0;
+    for (int i = 0; i < 2000; ++i) {
+      ASSERT_TRUE(p.draw(o));
+      const double m = std::sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
+      lo = std::min(lo, m);
+      hi = std::max(hi, m);
+      if (!vertical) EXPECT_EQ(o[2], 0.0);
+    }
+    EXPECT_GE(lo, 0.01 - 1e-12);
+    EXPECT_LE(hi, 0.1 + 1e-12);
+    EXPECT_LT(lo, 0.012);
+    EXPECT_GT(hi, 0.098);
+  }
+  EXPECT_THROW(parse_perturb("0.2:0.1"), std::invalid_argument);
+  EXPECT_THROW(parse_perturb("x"), std::invalid_argument);
+  EXPECT_FALSE(parse_perturb("0").enabled());
+}
+
+TEST(Sim, DisturbanceBeforeTheGraspMakesItFail) {
+  Scene scene(world());
+  int failed = 0;
+  for (int seed = 0; seed < 10; ++seed) {
+    EpisodeConfig c;
+    c.family = TaskFamily::kPickPlace;
+    c.seed = static_cast<std::uint64_t>(seed);
+    c.perturb = parse_perturb("0.06:0.1");
+    const EpisodeResult r = run_expert_episode(c, scene, nullptr);
+    EXPECT_GE(r.perturbations, 1);
+    failed += !r.metrics.success;
+  }
+  EXPECT_GE(failed, 5);  // a 6-10 cm offset at the grasp usually misses
+}
+
+TEST(Sim, RecordedDatasetReadsBackThroughFpcAndPython) {
+  const fs::path out = temp_dir("record");
+  RecordOptions o;
+  o.families = all_task_families();
+  o.episodes = 2;
+  o.seed = 5;
+  o.out = out.string();
+  o.jobs = 2;
+  o.image_size = 64;
+  o.episodes_per_shard = 3;
+  const auto summary = record_dataset(o);
+  EXPECT_EQ(summary["episodes"], 8);
+  for (const auto& [task, v] : summary["tasks"].items()) EXPECT_EQ(v["task_success"], 1.0) << task;
+
+  const RldsInfo info = read_rlds_info(out.string());
+  EXPECT_EQ(info.name, "fpc_sim");
+  const RldsSplit& train = info.split("train");
+  ASSERT_EQ(train.files.size(), 3u);  // 3 + 3 + 2 episodes
+  EXPECT_EQ(train.episodes(), 8);
+  ASSERT_NE(info.feature("steps/observation/image_0"), nullptr);
+  EXPECT_EQ(info.feature("steps/observation/image_0")->shape, (std::vector<std::int64_t>{64, 64, 3}));
+  const DatasetSpec spec = load_dataset_spec("fpc_sim");
+  ExampleRecord ex;
+  int episodes = 0;
+  for (const auto& file : train.files) {
+    TFRecordReader reader(file);
+    std::string_view rec;
+    while (reader.next(rec)) {
+      ex.parse(rec, file);
+      Episode ep;
+      decode_rlds_episode(ex, spec, "image_0", true, ep);
+      EXPECT_GT(ep.steps(), 10);
+      EXPECT_FALSE(ep.instruction.empty());
+      EXPECT_EQ(ex.int64s("episode_metadata/success")[0], 1);
+      EXPECT_EQ(ex.int64s("steps/is_first")[0], 1);
+      EXPECT_EQ(ex.int64s("steps/is_last").back(), 1);
+      const RgbImage img = decode_jpeg(ep.images[0], "image_0");
+      EXPECT_EQ(img.width, 64);
+      ++episodes;
+    }
+  }
+  EXPECT_EQ(episodes, 8);
+  // The independent parser (python3-crc32c, python3-protobuf) on the first shard.
+  const std::string cmd = std::string(FPC_PYTHON) + " " + FPC_SOURCE_DIR + "/tests/tfrecord_read.py " + train.files[0] +
+                          " " + FPC_SOURCE_DIR + "/src/data/proto/example.proto > " + (out / "py.json").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const auto py = nlohmann::json::parse(read_file((out / "py.json").string()));
+  ASSERT_EQ(py["records"].size(), 3u);
+  const auto& f0 = py["records"][0]["features"];
+  const std::size_t steps = f0["steps/is_first"].size();
+  EXPECT_EQ(f0["steps/action"].size(), steps * 7);
+  EXPECT_EQ(f0["steps/observation/state"].size(), steps * 7);
+  EXPECT_EQ(f0["episode_metadata/task"][0], "pick_place");
+
+  // gen-data takes it unchanged (spec guessed from the dataset name).
+  GenDataOptions g;
+  g.rlds_dir = out.string();
+  g.out = (out / "vqa").string();
+  const auto stats = generate_failure_dataset(g);
+  EXPECT_EQ(stats["episodes_read"], 8);
+  EXPECT_EQ(stats["keyframes"], 16);  // a close and an open per episode
+}
+
+TEST(Sim, FailureDataIsLabelledByOutcomeAndBalanced) {
+  const fs::path out = temp_dir("failures");
+  FailureOptions o;
+  o.families = {TaskFamily::kPickPlace, TaskFamily::kDrawer};
+  o.episodes = 6;
+  o.out = out.string();
+  o.image_size = 64;
+  const auto s = generate_sim_failures(o);
+  EXPECT_EQ(s["keyframes"], 24);
+  EXPECT_EQ(s["nominal_but_failed"], 0);  // the expert's own keyframes all work
+  const int yes = s["answers_yes"], no = s["answers_no"];
+  EXPECT_EQ(yes + no, 24);
+  EXPECT_GE(no, 8);
+  EXPECT_GE(yes, 8);
+  std::ifstream in(out / "fpc_failure.jsonl");
+  int lines = 0;
+  for (std::string line; std::getline(in, line); ++lines) {
+    const auto r = nlohmann::json::parse(line);
+    const std::string answer = r["messages"][1]["content"];
+    ASSERT_TRUE(parse_answer(answer, LanguageConfig{}).ok) << answer;
+    EXPECT_TRUE(fs::exists(out / r["images"][0].get<std::string>()));
+    if (answer != "Yes.") {
+      // The correction points back toward the nominal pose: the meta delta.
+      const ParseResult p = parse_answer(answer, LanguageConfig{});
+      const auto& d = r["meta"]["delta"];
+      for (int i = 0; i < 4; ++i)
+        if (p.answer.axes[i].present()) EXPECT_EQ(p.answer.axes[i].sign, d[i].get<double>() > 0 ? 1 : -1);
+    }
+  }
+  EXPECT_EQ(lines, 24);
+}
+
+}  // namespace
+}  // namespace fpc::sim
