@@ -109,7 +109,9 @@ TEST(Sim, PerturbationMagnitudesStayInBounds) {
       const double m = std::sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
       lo = std::min(lo, m);
       hi = std::max(hi, m);
-      if (!vertical) EXPECT_EQ(o[2], 0.0);
+      if (!vertical) {
+        EXPECT_EQ(o[2], 0.0);
+      }
     }
     EXPECT_GE(lo, 0.01 - 1e-12);
     EXPECT_LE(hi, 0.1 + 1e-12);
@@ -225,7 +227,9 @@ TEST(Sim, FailureDataIsLabelledByOutcomeAndBalanced) {
       const ParseResult p = parse_answer(answer, LanguageConfig{});
       const auto& d = r["meta"]["delta"];
       for (int i = 0; i < 4; ++i)
-        if (p.answer.axes[i].present()) EXPECT_EQ(p.answer.axes[i].sign, d[i].get<double>() > 0 ? 1 : -1);
+        if (p.answer.axes[i].present()) {
+          EXPECT_EQ(p.answer.axes[i].sign, d[i].get<double>() > 0 ? 1 : -1);
+        }
     }
   }
   EXPECT_EQ(lines, 24);

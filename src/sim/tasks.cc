@@ -50,8 +50,11 @@ void set_geom_color(mjModel* m, int geom, const float* rgba) { std::copy(rgba, r
 void apply_variant(Scene& scene, Rng& rng) {
   mjModel* m = scene.model();
   const World& w = scene.world();
-  const float table[4] = {static_cast<float>(uniform(rng, 0.45, 0.85)), static_cast<float>(uniform(rng, 0.4, 0.75)),
-                          static_cast<float>(uniform(rng, 0.35, 0.7)), 1};
+  // Table: wood to grey tones of varying brightness, never as saturated as the objects.
+  const double shade = uniform(rng, 0.4, 0.85);
+  const float table[4] = {static_cast<float>(shade + uniform(rng, -0.06, 0.06)),
+                          static_cast<float>(shade * 0.9 + uniform(rng, -0.06, 0.06)),
+                          static_cast<float>(shade * 0.75 + uniform(rng, -0.06, 0.06)), 1};
   std::copy(table, table + 4, m->mat_rgba + 4 * w.table_mat);
   const float light = static_cast<float>(uniform(rng, 0.3, 0.85));
   for (int k = 0; k < 3; ++k) m->light_diffuse[3 * w.key_light + k] = light;
