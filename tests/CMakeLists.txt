@@ -28,3 +28,6 @@ add_test(NAME gen_data_cli_test
 fpc_test(sim_test fpc_sim)
 target_compile_definitions(sim_test PRIVATE FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_test(NAME sim_cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/sim_cli_test.py $<TARGET_FILE:fpc>)
+
+fpc_test(learn_test fpc_learn fpc_sim)
+target_compile_definitions(learn_test PRIVATE FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

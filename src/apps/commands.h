@@ -16,5 +16,6 @@ void add_prompt_command(CLI::App& app);
 void add_inspect_command(CLI::App& app);
 void add_gen_data_command(CLI::App& app);
 void add_sim_command(CLI::App& app);
+void add_learn_commands(CLI::App& app);
 
 }  // namespace fpc::apps

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   fpc::apps::add_inspect_command(app);
   fpc::apps::add_gen_data_command(app);
   fpc::apps::add_sim_command(app);
+  fpc::apps::add_learn_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,6 +1,9 @@
 protobuf_generate(LANGUAGE cpp OUT_VAR FPC_PROTO_SRCS PROTOS proto/example.proto
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
-add_library(fpc_data_proto STATIC ${FPC_PROTO_SRCS})
+# Shared: the generated code registers example.proto in libprotobuf's global descriptor pool,
+# which must happen once per process even when the learn module (which needs it too) is loaded.
+add_library(fpc_data_proto SHARED ${FPC_PROTO_SRCS})
+set_target_properties(fpc_data_proto PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 target_include_directories(fpc_data_proto PUBLIC ${PROJECT_BINARY_DIR}/src ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)

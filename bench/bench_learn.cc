@@ -1,0 +1,61 @@
+// The embedded VLA: one chunk (batch 1, 16 x 7, 10 DDIM steps) per inference (goal <= 15 ms on
+// 2 cores), and training steps/s at batch 32. The network is freshly initialised: the compute
+// does not depend on the weights. Threads: FPC_THREADS or all cores.
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <thread>
+
+#include "learn/policy_model.h"
+
+namespace {
+
+using fpc::learn::PolicyConfig;
+using fpc::learn::PolicyNet;
+
+int threads() {
+  const char* t = std::getenv("FPC_THREADS");
+  return t ? std::atoi(t) : static_cast<int>(std::thread::hardware_concurrency());
+}
+
+void BM_PolicyChunkInference(benchmark::State& state) {
+  torch::set_num_threads(threads());
+  PolicyConfig c;
+  c.vocab = 64;
+  c.sample_steps = static_cast<int>(state.range(0));
+  PolicyNet net(c);
+  net->eval();
+  torch::NoGradGuard no_grad;
+  auto image = torch::rand({1, 3, c.image_size, c.image_size});
+  auto words = torch::randint(3, 64, {1, c.max_words}, torch::kInt64);
+  auto gen = at::detail::createCPUGenerator(1);
+  for (auto _ : state) benchmark::DoNotOptimize(net->sample(image, words, gen));
+  state.SetLabel(std::to_string(c.sample_steps) + " DDIM steps, " + std::to_string(threads()) + " threads");
+}
+BENCHMARK(BM_PolicyChunkInference)->Arg(10)->Arg(5)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_PolicyTrainStep(benchmark::State& state) {
+  torch::set_num_threads(threads());
+  PolicyConfig c;
+  c.vocab = 64;
+  PolicyNet net(c);
+  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(3e-4));
+  const int B = static_cast<int>(state.range(0));
+  auto image = torch::rand({B, 3, c.image_size, c.image_size});
+  auto words = torch::randint(3, 64, {B, c.max_words}, torch::kInt64);
+  auto chunks = torch::rand({B, c.horizon, 7}) * 2 - 1;
+  auto gen = at::detail::createCPUGenerator(1);
+  for (auto _ : state) {
+    auto loss = net->loss(image, words, chunks, gen);
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetLabel("batch " + std::to_string(B));
+}
+BENCHMARK(BM_PolicyTrainStep)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();

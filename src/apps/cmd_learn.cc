@@ -1,0 +1,70 @@
+// fpc train policy | supervisor, fpc eval-supervisor: the embedded models (libfpc_learn.so).
+#include <iostream>
+#include <memory>
+
+#include "apps/commands.h"
+#include "learn/learn_api.h"
+
+namespace fpc::apps {
+
+void add_learn_commands(CLI::App& app) {
+  CLI::App* train = app.add_subcommand("train", "train the embedded policy or supervisor (libtorch, CPU)");
+  train->require_subcommand(1);
+
+  auto p = std::make_shared<learn::TrainPolicyOptions>();
+  CLI::App* policy = train->add_subcommand("policy", "train the diffusion VLA on RLDS episodes");
+  policy->add_option("--data", p->data, "RLDS dataset directories")->required()->expected(1, -1);
+  policy->add_option("--out", p->out, "model directory")->required();
+  policy->add_option("--steps", p->steps, "optimisation steps")->capture_default_str();
+  policy->add_option("--batch", p->batch, "batch size")->capture_default_str();
+  policy->add_option("--seed", p->seed, "seed")->capture_default_str();
+  policy->add_option("--threads", p->threads, "torch threads (0: all cores)")->capture_default_str();
+  policy->add_option("--lr", p->lr, "learning rate")->capture_default_str();
+  policy->add_option("--spec", p->spec, "dataset spec (default: from the dataset name)");
+  policy->add_option("--camera", p->camera, "camera")->capture_default_str();
+  policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
+  policy->add_flag("--resume", p->resume, "continue from the model directory's checkpoint");
+  policy->callback([p] {
+    const auto r = learn::learn_api().train_policy(*p);
+    std::cout << "train policy: " << r["steps"] << " steps in " << r["wall_s"].get<double>() << " s, loss "
+              << r["final_loss"] << "; held-out open-loop pose RMSE " << r["held_out_pose_rmse"]
+              << ", gripper accuracy " << r["held_out_gripper_accuracy"] << " -> " << p->out << "\n";
+  });
+
+  auto s = std::make_shared<learn::TrainSupervisorOptions>();
+  CLI::App* sup = train->add_subcommand("supervisor", "train the supervisor on gen-data / sim failures records");
+  sup->add_option("--data", s->data, "VQA directories")->required()->expected(1, -1);
+  sup->add_option("--out", s->out, "model directory")->required();
+  sup->add_option("--steps", s->steps, "optimisation steps")->capture_default_str();
+  sup->add_option("--batch", s->batch, "batch size")->capture_default_str();
+  sup->add_option("--seed", s->seed, "seed")->capture_default_str();
+  sup->add_option("--threads", s->threads, "torch threads (0: all cores)")->capture_default_str();
+  sup->add_option("--lr", s->lr, "learning rate")->capture_default_str();
+  sup->add_option("--checkpoint-every", s->checkpoint_every, "steps between checkpoints")->capture_default_str();
+  sup->add_flag("--resume", s->resume, "continue from the model directory's checkpoint");
+  sup->callback([s] {
+    const auto r = learn::learn_api().train_supervisor(*s);
+    std::cout << "train supervisor: " << r["records"] << " records, " << r["steps"] << " steps in "
+              << r["wall_s"].get<double>() << " s, loss " << r["final_loss"] << " -> " << s->out << "\n";
+  });
+
+  auto e = std::make_shared<learn::EvalSupervisorOptions>();
+  CLI::App* eval = app.add_subcommand("eval-supervisor", "failure prediction and correction accuracy");
+  eval->add_option("--model", e->model, "supervisor model directory")->required();
+  eval->add_option("--data", e->data, "VQA directories")->required()->expected(1, -1);
+  eval->add_option("--out", e->out, "JSON path (default: MODEL/eval_<data>.json)");
+  eval->add_option("--threads", e->threads, "torch threads")->capture_default_str();
+  eval->callback([e] {
+    const auto r = learn::learn_api().eval_supervisor(*e);
+    std::printf("%-16s %8s %8s %10s %10s\n", "", "yes/no", "exact", "direction", "magnitude");
+    for (const char* k : {"supervisor", "always_yes", "majority_answer"}) {
+      const auto& m = r[k];
+      std::printf("%-16s %7.1f%% %7.1f%% %9.1f%% %9.1f%%\n", k, 100 * m["yes_no_accuracy"].get<double>(),
+                  100 * m["exact_match"].get<double>(), 100 * m["direction_accuracy"].get<double>(),
+                  100 * m["magnitude_accuracy"].get<double>());
+    }
+    std::cout << r["records"] << " records; written to " << r["written_to"].get<std::string>() << "\n";
+  });
+}
+
+}  // namespace fpc::apps

@@ -1,0 +1,80 @@
+// The embedded models' commands and backends, without libtorch types: libtorch costs 0.4 s to
+// load, so everything that needs it lives in the module libfpc_learn.so, reached through
+// learn_api() (loaded on first use, core/module.h). Tests link fpc_learn directly.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "core/action.h"
+
+namespace fpc::learn {
+
+struct TrainPolicyOptions {
+  std::vector<std::string> data;  // RLDS dataset directories
+  std::string out;
+  std::string spec;  // empty: from the dataset name
+  std::string camera = "image_0";
+  int steps = 4000, batch = 32, threads = 0;  // threads 0: all cores
+  std::uint64_t seed = 0;
+  double lr = 3e-4;
+  bool resume = false;
+  int checkpoint_every = 500;
+  double holdout = 0.1;  // fraction of episodes held out for the open-loop error
+  bool progress = true;
+};
+
+struct TrainSupervisorOptions {
+  std::vector<std::string> data;  // gen-data / sim failures output directories
+  std::string out;
+  int steps = 3000, batch = 64, threads = 0;
+  std::uint64_t seed = 0;
+  double lr = 1e-3;
+  bool resume = false;
+  int checkpoint_every = 500;
+  bool progress = true;
+};
+
+struct EvalSupervisorOptions {
+  std::string model;
+  std::vector<std::string> data;
+  std::string out;  // JSON path, empty: <model>/eval_<data name>.json
+  int threads = 0;
+};
+
+// A trained embedded VLA, ready to predict chunks.
+class PolicyBackend {
+ public:
+  virtual ~PolicyBackend() = default;
+  // image: height x width x 3 RGB (any size; resized), instruction; returns H actions in the
+  // project's conventions (gripper binarised), the first for the current step.
+  virtual std::vector<Action> predict(const std::uint8_t* rgb, int width, int height, const std::string& instruction,
+                                      std::uint64_t seed) = 0;
+  virtual int horizon() const = 0;
+};
+
+// A trained embedded supervisor: the answer text for (image, prompt).
+class SupervisorBackend {
+ public:
+  virtual ~SupervisorBackend() = default;
+  virtual std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) = 0;
+};
+
+struct LearnApi {
+  nlohmann::json (*train_policy)(const TrainPolicyOptions&);
+  nlohmann::json (*train_supervisor)(const TrainSupervisorOptions&);
+  nlohmann::json (*eval_supervisor)(const EvalSupervisorOptions&);
+  std::unique_ptr<PolicyBackend> (*load_policy)(const std::string& dir, int threads);
+  std::unique_ptr<PolicyBackend> (*load_torchscript_policy)(const std::string& path, int threads);
+  std::unique_ptr<SupervisorBackend> (*load_supervisor)(const std::string& dir, int threads);
+};
+
+// The API in the module (loads libfpc_learn.so on first call).
+const LearnApi& learn_api();
+
+}  // namespace fpc::learn
+
+extern "C" __attribute__((visibility("default"))) const fpc::learn::LearnApi* fpc_learn_api();

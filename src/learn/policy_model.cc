@@ -1,0 +1,194 @@
+#include "learn/policy_model.h"
+
+#include <cmath>
+
+namespace fpc::learn {
+
+nlohmann::json PolicyConfig::to_json() const {
+  return {{"image_size", image_size},
+          {"patch", patch},
+          {"width", width},
+          {"heads", heads},
+          {"vlm_layers", vlm_layers},
+          {"dit_layers", dit_layers},
+          {"max_words", max_words},
+          {"vocab", vocab},
+          {"horizon", horizon},
+          {"train_timesteps", train_timesteps},
+          {"sample_steps", sample_steps}};
+}
+
+PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
+  PolicyConfig c;
+  c.image_size = j.at("image_size");
+  c.patch = j.at("patch");
+  c.width = j.at("width");
+  c.heads = j.at("heads");
+  c.vlm_layers = j.at("vlm_layers");
+  c.dit_layers = j.at("dit_layers");
+  c.max_words = j.at("max_words");
+  c.vocab = j.at("vocab");
+  c.horizon = j.at("horizon");
+  c.train_timesteps = j.at("train_timesteps");
+  c.sample_steps = j.at("sample_steps");
+  return c;
+}
+
+DiffusionSchedule::DiffusionSchedule(int T) : timesteps(T) {
+  // alpha_bar(t) = f(t) / f(0), f(t) = cos^2(((t / T) + s) / (1 + s) * pi / 2), s = 0.008, with
+  // betas clipped at 0.999 as in the improved-DDPM paper.
+  std::vector<double> ab(T);
+  const double s = 0.008;
+  auto f = [&](double t) { return std::pow(std::cos((t / T + s) / (1 + s) * M_PI / 2), 2); };
+  double prod = 1.0;
+  for (int t = 0; t < T; ++t) {
+    const double beta = std::min(1.0 - f(t + 1) / f(t), 0.999);
+    prod *= 1.0 - beta;
+    ab[t] = prod;
+  }
+  alpha_bar = torch::tensor(std::vector<float>(ab.begin(), ab.end()));
+}
+
+torch::Tensor timestep_embedding(const torch::Tensor& t, int dim) {
+  const int half = dim / 2;
+  auto freqs = torch::exp(-std::log(10000.0) * torch::arange(half, torch::kFloat32) / half);
+  auto args = t.to(torch::kFloat32).unsqueeze(1) * freqs.unsqueeze(0);
+  return torch::cat({torch::cos(args), torch::sin(args)}, 1);
+}
+
+namespace {
+
+// A DiT block with AdaLN-Zero: the conditioning vector gives shift, scale and gate for the
+// attention and the MLP sub-blocks; gates start at zero so each block starts as the identity.
+class DitBlockImpl : public torch::nn::Module {
+ public:
+  DitBlockImpl(int width, int heads)
+      : norm1_(register_module("norm1",
+                               torch::nn::LayerNorm(torch::nn::LayerNormOptions({width}).elementwise_affine(false)))),
+        attention_(register_module("attention",
+                                   torch::nn::MultiheadAttention(torch::nn::MultiheadAttentionOptions(width, heads)))),
+        norm2_(register_module("norm2",
+                               torch::nn::LayerNorm(torch::nn::LayerNormOptions({width}).elementwise_affine(false)))),
+        mlp1_(register_module("mlp1", torch::nn::Linear(width, 4 * width))),
+        mlp2_(register_module("mlp2", torch::nn::Linear(4 * width, width))),
+        modulation_(register_module("modulation", torch::nn::Linear(width, 6 * width))) {
+    torch::nn::init::zeros_(modulation_->weight);
+    torch::nn::init::zeros_(modulation_->bias);
+  }
+  // x [B, H, d], c [B, d]
+  torch::Tensor forward(torch::Tensor x, const torch::Tensor& c) {
+    auto m = modulation_->forward(torch::silu(c)).unsqueeze(1).chunk(6, 2);
+    auto h = norm1_->forward(x) * (1 + m[1]) + m[0];
+    auto hs = h.transpose(0, 1);  // [H, B, d] for MultiheadAttention
+    auto attended = std::get<0>(attention_->forward(hs, hs, hs)).transpose(0, 1);
+    x = x + m[2] * attended;
+    h = norm2_->forward(x) * (1 + m[4]) + m[3];
+    x = x + m[5] * mlp2_->forward(torch::gelu(mlp1_->forward(h)));
+    return x;
+  }
+
+ private:
+  torch::nn::LayerNorm norm1_;
+  torch::nn::MultiheadAttention attention_;
+  torch::nn::LayerNorm norm2_;
+  torch::nn::Linear mlp1_, mlp2_, modulation_;
+};
+TORCH_MODULE(DitBlock);
+
+torch::nn::Sequential conv_encoder(int out_channels) {
+  // 96 -> 48 -> 24 -> 12 -> 8 (a 3x3 stride-1 pad-0 ... no: adaptive pool to the patch grid)
+  return torch::nn::Sequential(
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 3).stride(2).padding(1)), torch::nn::GELU(),
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 48, 3).stride(2).padding(1)), torch::nn::GELU(),
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(48, out_channels, 3).stride(2).padding(1)), torch::nn::GELU(),
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(out_channels, out_channels, 3).padding(1)));
+}
+
+}  // namespace
+
+PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.train_timesteps) {
+  const int d = c.width, grid = c.image_size / c.patch, tokens = grid * grid;
+  conv_encoder_ = register_module("conv_encoder", conv_encoder(64));
+  patch_encoder_ =
+      register_module("patch_encoder", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 64, c.patch).stride(c.patch)));
+  projector_ = register_module("projector", torch::nn::Linear(128, d));
+  word_embedding_ = register_module("word_embedding", torch::nn::Embedding(std::max(c.vocab, 3), d));
+  bos_ = register_parameter("bos", torch::randn({1, 1, d}) * 0.02);
+  cog_ = register_parameter("cog", torch::randn({1, 1, d}) * 0.02);
+  vlm_pos_ = register_parameter("vlm_pos", torch::randn({1, 1 + tokens + c.max_words + 1, d}) * 0.02);
+  vlm_ = register_module(
+      "vlm",
+      torch::nn::TransformerEncoder(torch::nn::TransformerEncoderOptions(
+          torch::nn::TransformerEncoderLayerOptions(d, c.heads).dim_feedforward(4 * d).dropout(0.0), c.vlm_layers)));
+  action_in_ = register_module("action_in", torch::nn::Linear(7, d));
+  action_pos_ = register_parameter("action_pos", torch::randn({1, c.horizon, d}) * 0.02);
+  time_mlp1_ = register_module("time_mlp1", torch::nn::Linear(d, d));
+  time_mlp2_ = register_module("time_mlp2", torch::nn::Linear(d, d));
+  cond_proj_ = register_module("cond_proj", torch::nn::Linear(d, d));
+  dit_blocks_ = register_module("dit_blocks", torch::nn::ModuleList());
+  for (int i = 0; i < c.dit_layers; ++i) dit_blocks_->push_back(DitBlock(d, c.heads));
+  final_norm_ =
+      register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d}).elementwise_affine(false)));
+  final_mod_ = register_module("final_mod", torch::nn::Linear(d, 2 * d));
+  action_out_ = register_module("action_out", torch::nn::Linear(d, 7));
+  torch::nn::init::zeros_(final_mod_->weight);
+  torch::nn::init::zeros_(final_mod_->bias);
+}
+
+torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words) {
+  const int grid = config_.image_size / config_.patch;
+  auto conv = torch::adaptive_avg_pool2d(conv_encoder_->forward(images), {grid, grid});  // [B, 64, g, g]
+  auto patches = patch_encoder_->forward(images);                                        // [B, 64, g, g]
+  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);             // [B, g*g, 128]
+  auto vision = projector_->forward(features);                                           // [B, g*g, d]
+  const auto B = images.size(0);
+  auto language = word_embedding_->forward(words);  // [B, W, d]
+  auto sequence = torch::cat({bos_.expand({B, 1, -1}), vision, language, cog_.expand({B, 1, -1})}, 1) + vlm_pos_;
+  // Padding words are masked out of attention.
+  auto pad = torch::cat(
+      {torch::zeros({B, 1 + vision.size(1)}, torch::kBool), words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
+  auto out = vlm_->forward(sequence.transpose(0, 1), {}, pad);  // [S, B, d]
+  return out[-1];                                               // the COG token: Z [B, d]
+}
+
+torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z) {
+  auto temb = time_mlp2_->forward(torch::silu(time_mlp1_->forward(timestep_embedding(t, config_.width))));
+  auto c = temb + cond_proj_->forward(z);
+  auto h = action_in_->forward(x) + action_pos_;
+  for (const auto& block : *dit_blocks_) h = block->as<DitBlock>()->forward(h, c);
+  auto m = final_mod_->forward(torch::silu(c)).unsqueeze(1).chunk(2, 2);
+  h = final_norm_->forward(h) * (1 + m[1]) + m[0];
+  return action_out_->forward(h);
+}
+
+torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& chunks,
+                                  torch::Generator& gen) {
+  const auto B = chunks.size(0);
+  auto z = cognition(images, words);
+  auto t = torch::randint(0, schedule_.timesteps, {B}, gen, torch::kInt64);
+  auto noise = torch::randn(chunks.sizes(), gen);
+  auto ab = schedule_.alpha_bar.index_select(0, t).view({B, 1, 1});
+  auto x = torch::sqrt(ab) * chunks + torch::sqrt(1 - ab) * noise;  // q-sampling (paper Eq. 3)
+  return torch::mse_loss(denoise(x, t, z), noise);
+}
+
+torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, torch::Generator& gen) {
+  const auto B = images.size(0);
+  auto z = cognition(images, words);
+  auto x = torch::randn({B, config_.horizon, 7}, gen);
+  const int T = schedule_.timesteps, steps = std::max(1, config_.sample_steps);
+  // DDIM (eta = 0) on an evenly spaced subsequence of the training timesteps.
+  std::vector<int> ts;
+  for (int i = 0; i < steps; ++i) ts.push_back(T - 1 - (i * T) / steps);
+  for (std::size_t i = 0; i < ts.size(); ++i) {
+    const int t = ts[i];
+    const float ab = schedule_.alpha_bar[t].item<float>();
+    const float ab_prev = i + 1 < ts.size() ? schedule_.alpha_bar[ts[i + 1]].item<float>() : 1.0f;
+    auto eps = denoise(x, torch::full({B}, t, torch::kInt64), z);
+    auto x0 = ((x - std::sqrt(1 - ab) * eps) / std::sqrt(ab)).clamp(-1.5, 1.5);
+    x = std::sqrt(ab_prev) * x0 + std::sqrt(1 - ab_prev) * eps;
+  }
+  return x;
+}
+
+}  // namespace fpc::learn

@@ -1,0 +1,74 @@
+// The embedded VLA (paper Sec. 3.2, small): a CogACT-style policy.
+//   vision:   two encoders over the image (a conv net and a ViT-style patch embedding), their
+//             patch features concatenated and linearly projected to width d (paper Eq. 1)
+//   language: word embeddings; a transformer over [BOS, vision tokens, language tokens, COG]
+//             whose output at COG is the cognition token Z (paper Eq. 2)
+//   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z, predicting the
+//             noise on an H x 7 chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4)
+// Only translation units that need libtorch include this header.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <nlohmann/json.hpp>
+
+namespace fpc::learn {
+
+struct PolicyConfig {
+  int image_size = 96;  // the network's input (images are resized)
+  int patch = 12;       // patch size: (96 / 12)^2 = 64 vision tokens
+  int width = 128;      // d
+  int heads = 4;
+  int vlm_layers = 2;
+  int dit_layers = 3;
+  int max_words = 16;
+  int vocab = 0;
+  int horizon = 16;  // H: current + 15 future actions
+  int train_timesteps = 100;
+  int sample_steps = 10;  // DDIM
+  nlohmann::json to_json() const;
+  static PolicyConfig from_json(const nlohmann::json& j);
+};
+
+// The DDPM noise schedule (cosine, Nichol & Dhariwal 2021).
+struct DiffusionSchedule {
+  explicit DiffusionSchedule(int timesteps);
+  torch::Tensor alpha_bar;  // [T], cumulative product of alphas
+  int timesteps;
+};
+
+class PolicyNetImpl : public torch::nn::Module {
+ public:
+  explicit PolicyNetImpl(const PolicyConfig& config);
+  // images [B, 3, S, S] float in [0, 1]; words [B, max_words] int64 -> Z [B, d]
+  torch::Tensor cognition(const torch::Tensor& images, const torch::Tensor& words);
+  // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> predicted noise [B, H, 7]
+  torch::Tensor denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z);
+  // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7].
+  torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& chunks,
+                     torch::Generator& generator);
+  // DDIM sampling (eta = 0) from Gaussian noise drawn with `generator`: normalised chunks.
+  torch::Tensor sample(const torch::Tensor& images, const torch::Tensor& words, torch::Generator& generator);
+  const PolicyConfig& config() const { return config_; }
+
+ private:
+  PolicyConfig config_;
+  DiffusionSchedule schedule_;
+  torch::nn::Sequential conv_encoder_{nullptr};
+  torch::nn::Conv2d patch_encoder_{nullptr};
+  torch::nn::Linear projector_{nullptr};
+  torch::nn::Embedding word_embedding_{nullptr};
+  torch::Tensor bos_, cog_, vlm_pos_;
+  torch::nn::TransformerEncoder vlm_{nullptr};
+  torch::nn::Linear action_in_{nullptr}, time_mlp1_{nullptr}, time_mlp2_{nullptr}, cond_proj_{nullptr};
+  torch::Tensor action_pos_;
+  torch::nn::ModuleList dit_blocks_{nullptr};
+  torch::nn::LayerNorm final_norm_{nullptr};
+  torch::nn::Linear final_mod_{nullptr}, action_out_{nullptr};
+};
+TORCH_MODULE(PolicyNet);
+
+// Timestep embedding: sinusoidal features [B, dim].
+torch::Tensor timestep_embedding(const torch::Tensor& t, int dim);
+
+}  // namespace fpc::learn

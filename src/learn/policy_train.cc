@@ -1,0 +1,265 @@
+// fpc train policy, and the embedded policy backend.
+#include <filesystem>
+#include <fstream>
+
+#include "core/error.h"
+#include "core/progress.h"
+#include "data/dataset_spec.h"
+#include "data/example.h"
+#include "data/jpeg.h"
+#include "data/rlds.h"
+#include "data/tfrecord.h"
+#include "learn/learn_api.h"
+#include "learn/normalizer.h"
+#include "learn/policy_model.h"
+#include "learn/tokenizer.h"
+#include "learn/torch_util.h"
+
+namespace fpc::learn {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct EpisodeData {
+  torch::Tensor images;  // [T, 3, S, S] uint8
+  std::vector<Action> actions;
+  std::string instruction;
+};
+
+std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
+  std::vector<EpisodeData> episodes;
+  for (const std::string& dir : o.data) {
+    const RldsInfo info = read_rlds_info(dir);
+    const std::string spec_name = o.spec.empty() ? guess_spec(info.name) : o.spec;
+    if (spec_name.empty()) throw DataError("train policy: no spec fits dataset '" + info.name + "'; pass --spec");
+    const DatasetSpec spec = load_dataset_spec(spec_name);
+    ExampleRecord ex;
+    for (const auto& split : info.splits) {
+      if (split.name != "train") continue;
+      for (const auto& file : split.files) {
+        TFRecordReader reader(file);
+        std::string_view rec;
+        while (reader.next(rec)) {
+          ex.parse(rec, "'" + file + "' record " + std::to_string(reader.record_index()));
+          Episode ep;
+          decode_rlds_episode(ex, spec, o.camera, false, ep);
+          EpisodeData e;
+          e.actions = ep.actions;
+          e.instruction = ep.instruction;
+          std::vector<torch::Tensor> frames;
+          for (int t = 0; t < ep.steps(); ++t) {
+            const RgbImage img = decode_jpeg(ep.images[t], ex.where() + " step " + std::to_string(t));
+            frames.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
+          }
+          e.images = torch::stack(frames);
+          episodes.push_back(std::move(e));
+        }
+      }
+    }
+  }
+  if (episodes.empty()) throw DataError("train policy: no episodes in the train splits of the given datasets");
+  return episodes;
+}
+
+// The chunk for step t: actions t .. t+H-1; past the end the arm stands still with its last gripper.
+torch::Tensor chunk_for(const EpisodeData& e, int t, int horizon, const ActionStatistics& stats) {
+  std::vector<float> v;
+  v.reserve(static_cast<std::size_t>(horizon) * 7);
+  for (int k = 0; k < horizon; ++k) {
+    Action a;
+    if (t + k < static_cast<int>(e.actions.size())) {
+      a = e.actions[t + k];
+    } else {
+      a.gripper() = e.actions.back().gripper();
+      for (int d = 0; d < kPoseDim; ++d) a[d] = 0;
+    }
+    const Action n = stats.normalize(a);
+    for (int d = 0; d < 7; ++d) v.push_back(static_cast<float>(n[d]));
+  }
+  return torch::tensor(v).view({horizon, 7});
+}
+
+class EmbeddedPolicy final : public PolicyBackend {
+ public:
+  EmbeddedPolicy(const std::string& dir, int threads) {
+    set_threads(threads);
+    const auto config = read_json_file((fs::path(dir) / "config.json").string());
+    config_ = PolicyConfig::from_json(config.at("model"));
+    tokenizer_ = Tokenizer::from_json(read_json_file((fs::path(dir) / "tokenizer.json").string()));
+    stats_ = ActionStatistics::from_json(read_json_file((fs::path(dir) / "dataset_statistics.json").string()));
+    net_ = PolicyNet(config_);
+    torch::load(net_, (fs::path(dir) / "model.pt").string());
+    net_->eval();
+  }
+  std::vector<Action> predict(const std::uint8_t* rgb, int width, int height, const std::string& instruction,
+                              std::uint64_t seed) override {
+    torch::NoGradGuard no_grad;
+    auto gen = at::detail::createCPUGenerator(seed);
+    auto image = image_tensor(rgb, width, height, config_.image_size).unsqueeze(0);
+    auto words = torch::tensor(tokenizer_.encode(instruction, config_.max_words), torch::kInt64).unsqueeze(0);
+    auto chunk = net_->sample(prepare_images(image, false, gen), words, gen)[0];
+    std::vector<Action> out(config_.horizon);
+    auto acc = chunk.accessor<float, 2>();
+    for (int k = 0; k < config_.horizon; ++k) {
+      Action n;
+      for (int d = 0; d < 7; ++d) n[d] = acc[k][d];
+      out[k] = stats_.unnormalize(n);
+    }
+    return out;
+  }
+  int horizon() const override { return config_.horizon; }
+
+ private:
+  PolicyConfig config_;
+  Tokenizer tokenizer_;
+  ActionStatistics stats_;
+  PolicyNet net_{nullptr};
+};
+
+}  // namespace
+
+nlohmann::json train_policy(const TrainPolicyOptions& o) {
+  if (o.out.empty()) throw std::invalid_argument("train policy: --out is required");
+  set_threads(o.threads);
+  torch::manual_seed(o.seed);
+  auto gen = at::detail::createCPUGenerator(o.seed);
+  fs::create_directories(o.out);
+  PolicyConfig config;
+  const auto t_start = std::chrono::steady_clock::now();
+
+  std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
+  // Hold out the last episodes (every 10th by default) for the open-loop error.
+  std::vector<int> train_ids, held_ids;
+  const int every = o.holdout > 0 ? std::max(2, static_cast<int>(std::lround(1.0 / o.holdout))) : 0;
+  for (int i = 0; i < static_cast<int>(episodes.size()); ++i)
+    ((every && i % every == every - 1) ? held_ids : train_ids).push_back(i);
+  if (train_ids.empty()) throw DataError("train policy: every episode was held out");
+
+  std::vector<Action> all_actions;
+  std::vector<std::string> instructions;
+  for (int i : train_ids) {
+    all_actions.insert(all_actions.end(), episodes[i].actions.begin(), episodes[i].actions.end());
+    instructions.push_back(episodes[i].instruction);
+  }
+  const bool resuming = o.resume && fs::exists(fs::path(o.out) / "checkpoint.pt");
+  Tokenizer tokenizer = resuming ? Tokenizer::from_json(read_json_file((fs::path(o.out) / "tokenizer.json").string()))
+                                 : Tokenizer::build(instructions);
+  ActionStatistics stats =
+      resuming ? ActionStatistics::from_json(read_json_file((fs::path(o.out) / "dataset_statistics.json").string()))
+               : ActionStatistics::compute(all_actions, static_cast<std::int64_t>(train_ids.size()));
+  config.vocab = tokenizer.size();
+
+  // Samples: (episode, step).
+  std::vector<std::pair<int, int>> samples;
+  for (int i : train_ids)
+    for (int t = 0; t < static_cast<int>(episodes[i].actions.size()); ++t) samples.push_back({i, t});
+  std::vector<torch::Tensor> words(episodes.size());
+  for (std::size_t i = 0; i < episodes.size(); ++i)
+    words[i] = torch::tensor(tokenizer.encode(episodes[i].instruction, config.max_words), torch::kInt64);
+
+  PolicyNet net(config);
+  torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
+  int start_step = 0;
+  const std::string log_path = (fs::path(o.out) / "train_log.jsonl").string();
+  if (resuming) {
+    torch::load(net, (fs::path(o.out) / "checkpoint.pt").string());
+    torch::load(optimizer, (fs::path(o.out) / "optimizer.pt").string());
+    start_step = read_json_file((fs::path(o.out) / "checkpoint.json").string()).at("step");
+  } else {
+    fs::remove(log_path);
+  }
+  const nlohmann::json full_config = {{"kind", "policy"},
+                                      {"model", config.to_json()},
+                                      {"train",
+                                       {{"data", o.data},
+                                        {"spec", o.spec},
+                                        {"camera", o.camera},
+                                        {"steps", o.steps},
+                                        {"batch", o.batch},
+                                        {"seed", o.seed},
+                                        {"lr", o.lr},
+                                        {"weight_decay", 1e-4},
+                                        {"holdout", o.holdout},
+                                        {"augment", "shift 4 px, brightness and contrast 10%"},
+                                        {"episodes_train", train_ids.size()},
+                                        {"episodes_held_out", held_ids.size()},
+                                        {"samples", samples.size()}}}};
+  write_json_atomic((fs::path(o.out) / "config.json").string(), full_config);
+  write_json_atomic((fs::path(o.out) / "tokenizer.json").string(), tokenizer.to_json());
+  write_json_atomic((fs::path(o.out) / "dataset_statistics.json").string(), stats.to_json("fpc_train"));
+
+  std::ofstream log(log_path, std::ios::app);
+  Progress progress("train policy", "steps", o.steps);
+  progress.update(start_step);
+  net->train();
+  double recent = 0;
+  int recent_n = 0;
+  auto save = [&](int step) {
+    save_atomic((fs::path(o.out) / "checkpoint.pt").string(), [&](const std::string& p) { torch::save(net, p); });
+    save_atomic((fs::path(o.out) / "optimizer.pt").string(), [&](const std::string& p) { torch::save(optimizer, p); });
+    write_json_atomic((fs::path(o.out) / "checkpoint.json").string(), {{"step", step}});
+  };
+  for (int step = start_step; step < o.steps; ++step) {
+    auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
+    std::vector<torch::Tensor> imgs, ws, chunks;
+    for (int b = 0; b < o.batch; ++b) {
+      const auto [e, t] = samples[idx[b].item<int64_t>()];
+      imgs.push_back(episodes[e].images[t]);
+      ws.push_back(words[e]);
+      chunks.push_back(chunk_for(episodes[e], t, config.horizon, stats));
+    }
+    auto images = prepare_images(torch::stack(imgs), true, gen);
+    auto loss = net->loss(images, torch::stack(ws), torch::stack(chunks), gen);
+    optimizer.zero_grad();
+    loss.backward();
+    torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
+    optimizer.step();
+    const double l = loss.item<double>();
+    recent += l;
+    ++recent_n;
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    log << nlohmann::json{{"step", step + 1}, {"loss", l}, {"wall_s", wall}}.dump() << "\n";
+    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) {
+      log.flush();
+      save(step + 1);
+    }
+    progress.update(step + 1);
+  }
+  progress.finish();
+  save_atomic((fs::path(o.out) / "model.pt").string(), [&](const std::string& p) { torch::save(net, p); });
+
+  // Open-loop error on held-out episodes: MSE of the first predicted action (unnormalised) and
+  // gripper accuracy, one DDIM sample per step.
+  net->eval();
+  torch::NoGradGuard no_grad;
+  double pose_se = 0, count = 0, gripper_ok = 0;
+  for (int i : held_ids) {
+    const auto& e = episodes[i];
+    for (int t = 0; t < static_cast<int>(e.actions.size()); ++t) {
+      auto g2 = at::detail::createCPUGenerator(o.seed + static_cast<std::uint64_t>(t));
+      auto pred = net->sample(prepare_images(e.images[t].unsqueeze(0), false, g2), words[i].unsqueeze(0), g2)[0][0];
+      Action n;
+      for (int d = 0; d < 7; ++d) n[d] = pred[d].item<float>();
+      const Action a = stats.unnormalize(n);
+      for (int d = 0; d < kPoseDim; ++d) pose_se += (a[d] - e.actions[t][d]) * (a[d] - e.actions[t][d]);
+      gripper_ok += (a.gripper() > 0.5) == (e.actions[t].gripper() > 0.5);
+      count += 1;
+    }
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  nlohmann::json result = {{"steps", o.steps},
+                           {"final_loss", recent_n ? recent / recent_n : 0.0},
+                           {"wall_s", wall},
+                           {"held_out_steps", count},
+                           {"held_out_pose_rmse", count ? std::sqrt(pose_se / (count * kPoseDim)) : 0.0},
+                           {"held_out_gripper_accuracy", count ? gripper_ok / count : 0.0}};
+  write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
+  return result;
+}
+
+std::unique_ptr<PolicyBackend> load_policy(const std::string& dir, int threads) {
+  return std::make_unique<EmbeddedPolicy>(dir, threads);
+}
+
+}  // namespace fpc::learn

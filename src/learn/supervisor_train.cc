@@ -1,0 +1,342 @@
+// The embedded supervisor (paper Sec. 3.5, small): a constrained decoder. A conv encoder over
+// the keyframe image, the instruction's words and the close/open question from the prompt feed
+// a Yes/No head and one head per axis over {none, +small, +large, -small, -large}; the answer
+// text is rendered by the foundation's renderer, so it always parses. fpc train supervisor,
+// fpc eval-supervisor, and the supervisor backend.
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <regex>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "data/jpeg.h"
+#include "learn/learn_api.h"
+#include "learn/tokenizer.h"
+#include "learn/torch_util.h"
+#include "supervisor/answer.h"
+
+namespace fpc::learn {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kImage = 96, kWords = 16, kClasses = 5;
+
+// Axis class <-> clause: 0 none, 1 +small, 2 +large, 3 -small, 4 -large.
+int axis_class(const AxisClause& c) {
+  if (!c.present()) return 0;
+  return (c.sign > 0 ? 1 : 3) + (c.magnitude == Magnitude::kLarge ? 1 : 0);
+}
+AxisClause clause_of(int k) {
+  if (k == 0) return {};
+  return {k <= 2 ? +1 : -1, (k == 2 || k == 4) ? Magnitude::kLarge : Magnitude::kSmall};
+}
+
+struct Prompt {
+  std::string instruction;
+  bool close = true;
+};
+// The instruction and event, read back from the prompt's first sentence.
+bool read_prompt(const std::string& text, Prompt& out) {
+  static const std::regex re(R"(My task is to (.*?)\. Should the robot arm (close|open) its gripper)");
+  std::smatch m;
+  if (!std::regex_search(text, m, re)) return false;
+  out.instruction = m[1];
+  out.close = m[2] == "close";
+  return true;
+}
+
+class SupervisorNetImpl : public torch::nn::Module {
+ public:
+  SupervisorNetImpl(int vocab) {
+    encoder_ = register_module(
+        "encoder",
+        torch::nn::Sequential(
+            torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 3).stride(2).padding(1)), torch::nn::GELU(),
+            torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 64, 3).stride(2).padding(1)), torch::nn::GELU(),
+            torch::nn::Conv2d(torch::nn::Conv2dOptions(64, 96, 3).stride(2).padding(1)), torch::nn::GELU(),
+            torch::nn::Conv2d(torch::nn::Conv2dOptions(96, 128, 3).stride(2).padding(1)), torch::nn::GELU()));
+    spatial_ = register_module("spatial", torch::nn::Linear(128 * 6 * 6, 256));
+    words_ = register_module("words", torch::nn::Embedding(std::max(vocab, 3), 64));
+    event_ = register_module("event", torch::nn::Embedding(2, 16));
+    trunk_ = register_module("trunk", torch::nn::Sequential(torch::nn::Linear(256 + 64 + 16, 256), torch::nn::GELU(),
+                                                            torch::nn::Linear(256, 256), torch::nn::GELU()));
+    yes_ = register_module("yes", torch::nn::Linear(256, 2));
+    axes_ = register_module("axes", torch::nn::Linear(256, 4 * kClasses));
+  }
+  // images [B,3,96,96] float, words [B,W] int64 (0 = pad), events [B] int64 -> (yes [B,2], axes [B,4,5])
+  std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& images, const torch::Tensor& words,
+                                                  const torch::Tensor& events) {
+    auto f = encoder_->forward(images).flatten(1);  // 6x6 spatial grid kept: where things are matters
+    auto v = torch::gelu(spatial_->forward(f));
+    auto mask = words.ne(0).to(torch::kFloat32).unsqueeze(2);  // mean over the real words
+    auto w = (words_->forward(words) * mask).sum(1) / mask.sum(1).clamp_min(1.0);
+    auto h = trunk_->forward(torch::cat({v, w, event_->forward(events)}, 1));
+    return {yes_->forward(h), axes_->forward(h).view({-1, 4, kClasses})};
+  }
+
+ private:
+  torch::nn::Sequential encoder_{nullptr}, trunk_{nullptr};
+  torch::nn::Linear spatial_{nullptr}, yes_{nullptr}, axes_{nullptr};
+  torch::nn::Embedding words_{nullptr}, event_{nullptr};
+};
+TORCH_MODULE(SupervisorNet);
+
+struct VqaSet {
+  torch::Tensor images;  // [N,3,96,96] uint8
+  std::vector<std::string> instructions, answers;
+  std::vector<int> events;  // 1 close, 0 open
+  std::vector<Answer> parsed;
+};
+
+VqaSet load_vqa(const std::vector<std::string>& dirs) {
+  VqaSet set;
+  std::vector<torch::Tensor> images;
+  const LanguageConfig lang;
+  for (const std::string& dir : dirs) {
+    const std::string path = (fs::path(dir) / "fpc_failure.jsonl").string();
+    std::ifstream in(path);
+    if (!in) throw DataError("'" + path + "': cannot open (not a gen-data / sim failures output)");
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+      const std::string where = "'" + path + "' line " + std::to_string(n);
+      nlohmann::json r;
+      try {
+        r = nlohmann::json::parse(line);
+      } catch (const nlohmann::json::exception& e) {
+        throw DataError(where + ": " + e.what());
+      }
+      const bool sharegpt = r.contains("messages");
+      const std::string prompt = sharegpt ? r["messages"][0]["content"] : r["conversations"][0]["value"];
+      const std::string answer = sharegpt ? r["messages"][1]["content"] : r["conversations"][1]["value"];
+      const std::string image = sharegpt ? r["images"][0] : r["image"];
+      Prompt p;
+      if (!read_prompt(prompt, p)) throw DataError(where + ": field 'content': not an fpc supervisor prompt");
+      const ParseResult parsed = parse_answer(answer, lang);
+      if (!parsed.ok) throw DataError(where + ": answer '" + answer + "': " + parsed.error);
+      const RgbImage img = decode_jpeg(read_file((fs::path(dir) / image).string()), (fs::path(dir) / image).string());
+      images.push_back(image_tensor(img.pixels.data(), img.width, img.height, kImage));
+      set.instructions.push_back(p.instruction);
+      set.events.push_back(p.close ? 1 : 0);
+      set.answers.push_back(answer);
+      set.parsed.push_back(parsed.answer);
+    }
+  }
+  if (images.empty()) throw DataError("no records in the given VQA directories");
+  set.images = torch::stack(images);
+  return set;
+}
+
+class EmbeddedSupervisor final : public SupervisorBackend {
+ public:
+  EmbeddedSupervisor(const std::string& dir, int threads) {
+    set_threads(threads);
+    tokenizer_ = Tokenizer::from_json(read_json_file((fs::path(dir) / "tokenizer.json").string()));
+    net_ = SupervisorNet(tokenizer_.size());
+    torch::load(net_, (fs::path(dir) / "model.pt").string());
+    net_->eval();
+  }
+  std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) override {
+    Prompt p;
+    if (!read_prompt(prompt, p)) p.instruction = prompt;  // a foreign prompt: use its words
+    return decode(torch::stack({image_tensor(rgb, width, height, kImage)}), {p.instruction}, {p.close ? 1 : 0})[0];
+  }
+  std::vector<std::string> decode(const torch::Tensor& images, const std::vector<std::string>& instructions,
+                                  const std::vector<int>& events) {
+    torch::NoGradGuard no_grad;
+    auto gen = at::detail::createCPUGenerator(0);
+    std::vector<torch::Tensor> ws;
+    for (const auto& s : instructions) ws.push_back(torch::tensor(tokenizer_.encode(s, kWords), torch::kInt64));
+    auto [yes, axes] = net_->forward(prepare_images(images, false, gen), torch::stack(ws),
+                                     torch::tensor(std::vector<int64_t>(events.begin(), events.end())));
+    auto approve = yes.argmax(1);
+    auto classes = axes.argmax(2);
+    std::vector<std::string> out;
+    const LanguageConfig lang;
+    for (int64_t b = 0; b < images.size(0); ++b) {
+      Answer a;
+      a.approve = approve[b].item<int64_t>() == 1;
+      if (!a.approve)
+        for (int i = 0; i < 4; ++i) a.axes[i] = clause_of(static_cast<int>(classes[b][i].item<int64_t>()));
+      out.push_back(render_answer(a, lang));
+    }
+    return out;
+  }
+
+ private:
+  Tokenizer tokenizer_;
+  SupervisorNet net_{nullptr};
+};
+
+}  // namespace
+
+nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
+  if (o.out.empty()) throw std::invalid_argument("train supervisor: --out is required");
+  set_threads(o.threads);
+  torch::manual_seed(o.seed);
+  auto gen = at::detail::createCPUGenerator(o.seed);
+  const auto t_start = std::chrono::steady_clock::now();
+  fs::create_directories(o.out);
+  VqaSet set = load_vqa(o.data);
+  const int N = static_cast<int>(set.answers.size());
+  const bool resuming = o.resume && fs::exists(fs::path(o.out) / "checkpoint.pt");
+  Tokenizer tokenizer = resuming ? Tokenizer::from_json(read_json_file((fs::path(o.out) / "tokenizer.json").string()))
+                                 : Tokenizer::build(set.instructions);
+  std::vector<torch::Tensor> ws;
+  for (const auto& s : set.instructions) ws.push_back(torch::tensor(tokenizer.encode(s, kWords), torch::kInt64));
+  auto words = torch::stack(ws);
+  auto events = torch::tensor(std::vector<int64_t>(set.events.begin(), set.events.end()));
+  std::vector<int64_t> yes_labels(N), axis_labels(static_cast<std::size_t>(N) * 4);
+  std::map<std::string, int> answer_counts;
+  for (int i = 0; i < N; ++i) {
+    yes_labels[i] = set.parsed[i].approve ? 1 : 0;
+    for (int a = 0; a < 4; ++a) axis_labels[static_cast<std::size_t>(i) * 4 + a] = axis_class(set.parsed[i].axes[a]);
+    answer_counts[set.answers[i]]++;
+  }
+  auto yes_t = torch::tensor(yes_labels), axes_t = torch::tensor(axis_labels).view({N, 4});
+  std::string majority;
+  int best = -1;
+  for (const auto& [a, n] : answer_counts)
+    if (n > best) best = n, majority = a;
+
+  SupervisorNet net(tokenizer.size());
+  torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
+  int start = 0;
+  const std::string log_path = (fs::path(o.out) / "train_log.jsonl").string();
+  if (resuming) {
+    torch::load(net, (fs::path(o.out) / "checkpoint.pt").string());
+    torch::load(optimizer, (fs::path(o.out) / "optimizer.pt").string());
+    start = read_json_file((fs::path(o.out) / "checkpoint.json").string()).at("step");
+  } else {
+    fs::remove(log_path);
+  }
+  write_json_atomic((fs::path(o.out) / "config.json").string(),
+                    {{"kind", "supervisor"},
+                     {"model",
+                      {{"image_size", kImage},
+                       {"max_words", kWords},
+                       {"vocab", tokenizer.size()},
+                       {"decoder", "constrained: Yes/No head + per-axis {none, +small, +large, -small, -large}"}}},
+                     {"train",
+                      {{"data", o.data},
+                       {"records", N},
+                       {"steps", o.steps},
+                       {"batch", o.batch},
+                       {"seed", o.seed},
+                       {"lr", o.lr},
+                       {"weight_decay", 1e-4},
+                       {"augment", "shift 4 px, brightness and contrast 10%"},
+                       {"majority_answer", majority}}}});
+  write_json_atomic((fs::path(o.out) / "tokenizer.json").string(), tokenizer.to_json());
+  std::ofstream log(log_path, std::ios::app);
+  Progress progress("train supervisor", "steps", o.steps);
+  net->train();
+  auto save = [&](int step) {
+    save_atomic((fs::path(o.out) / "checkpoint.pt").string(), [&](const std::string& p) { torch::save(net, p); });
+    save_atomic((fs::path(o.out) / "optimizer.pt").string(), [&](const std::string& p) { torch::save(optimizer, p); });
+    write_json_atomic((fs::path(o.out) / "checkpoint.json").string(), {{"step", step}});
+  };
+  double last = 0;
+  for (int step = start; step < o.steps; ++step) {
+    auto idx = torch::randint(0, N, {std::min(o.batch, N)}, gen, torch::kInt64);
+    auto images = prepare_images(set.images.index_select(0, idx), true, gen);
+    auto [yes, axes] = net->forward(images, words.index_select(0, idx), events.index_select(0, idx));
+    auto target_axes = axes_t.index_select(0, idx);
+    // Axis heads learn only from "No" records: a "Yes" says nothing about the axes.
+    auto no_mask = (yes_t.index_select(0, idx) == 0).to(torch::kFloat32);
+    auto axis_loss =
+        torch::nn::functional::cross_entropy(axes.reshape({-1, kClasses}), target_axes.reshape({-1}),
+                                             torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone))
+            .view({-1, 4})
+            .mean(1);
+    auto loss = torch::nn::functional::cross_entropy(yes, yes_t.index_select(0, idx)) +
+                (axis_loss * no_mask).sum() / no_mask.sum().clamp_min(1.0);
+    optimizer.zero_grad();
+    loss.backward();
+    optimizer.step();
+    last = loss.item<double>();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    log << nlohmann::json{{"step", step + 1}, {"loss", last}, {"wall_s", wall}}.dump() << "\n";
+    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) {
+      log.flush();
+      save(step + 1);
+    }
+    progress.update(step + 1);
+  }
+  progress.finish();
+  save_atomic((fs::path(o.out) / "model.pt").string(), [&](const std::string& p) { torch::save(net, p); });
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  const nlohmann::json result = {{"records", N}, {"steps", o.steps}, {"final_loss", last}, {"wall_s", wall}};
+  write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
+  return result;
+}
+
+nlohmann::json eval_supervisor(const EvalSupervisorOptions& o) {
+  EmbeddedSupervisor model(o.model, o.threads);
+  const auto config = read_json_file((fs::path(o.model) / "config.json").string());
+  const std::string majority = config["train"].value("majority_answer", "Yes.");
+  VqaSet set = load_vqa(o.data);
+  const int N = static_cast<int>(set.answers.size());
+  std::vector<std::string> predicted;
+  for (int start = 0; start < N; start += 256) {
+    const int n = std::min(256, N - start);
+    auto batch = model.decode(set.images.slice(0, start, start + n),
+                              {set.instructions.begin() + start, set.instructions.begin() + start + n},
+                              {set.events.begin() + start, set.events.begin() + start + n});
+    predicted.insert(predicted.end(), batch.begin(), batch.end());
+  }
+  const LanguageConfig lang;
+  // Scores of a list of answer texts against the references.
+  auto score = [&](const std::function<std::string(int)>& answer_of) {
+    int yes_no = 0, exact = 0, dir_total = 0, dir_ok = 0, mag_total = 0, mag_ok = 0, parse_fail = 0;
+    for (int i = 0; i < N; ++i) {
+      const std::string text = answer_of(i);
+      const ParseResult p = parse_answer(text, lang);
+      if (!p.ok) {
+        ++parse_fail;
+        continue;
+      }
+      const Answer& ref = set.parsed[i];
+      yes_no += p.answer.approve == ref.approve;
+      exact += text == set.answers[i];
+      if (ref.approve) continue;  // direction and magnitude are judged on "No" records
+      for (int a = 0; a < 4; ++a) {
+        ++dir_total;
+        const AxisClause& r = ref.axes[a];
+        const AxisClause& q = p.answer.axes[a];
+        dir_ok += (r.present() ? r.sign : 0) == (q.present() && !p.answer.approve ? q.sign : 0);
+        if (r.present()) {
+          ++mag_total;
+          mag_ok += q.present() && !p.answer.approve && q.sign == r.sign && q.magnitude == r.magnitude;
+        }
+      }
+    }
+    return nlohmann::json{{"yes_no_accuracy", static_cast<double>(yes_no) / N},
+                          {"exact_match", static_cast<double>(exact) / N},
+                          {"direction_accuracy", dir_total ? static_cast<double>(dir_ok) / dir_total : 0.0},
+                          {"magnitude_accuracy", mag_total ? static_cast<double>(mag_ok) / mag_total : 0.0},
+                          {"unparsable", parse_fail}};
+  };
+  nlohmann::json result = {{"model", o.model},
+                           {"data", o.data},
+                           {"records", N},
+                           {"supervisor", score([&](int i) { return predicted[i]; })},
+                           {"always_yes", score([](int) { return std::string("Yes."); })},
+                           {"majority_answer", score([&](int) { return majority; })},
+                           {"majority_answer_text", majority}};
+  std::string out = o.out;
+  if (out.empty())
+    out = (fs::path(o.model) / ("eval_" + fs::path(o.data.front()).filename().string() + ".json")).string();
+  write_json_atomic(out, result);
+  result["written_to"] = out;
+  return result;
+}
+
+std::unique_ptr<SupervisorBackend> load_supervisor(const std::string& dir, int threads) {
+  return std::make_unique<EmbeddedSupervisor>(dir, threads);
+}
+
+}  // namespace fpc::learn

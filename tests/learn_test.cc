@@ -1,0 +1,206 @@
+// The embedded models: training reduces the loss, save/load round-trips, DDIM is deterministic
+// per seed, normalisation round-trips, the supervisor's text always parses, TorchScript loads.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/atomic_file.h"
+#include "learn/learn_functions.h"
+#include "learn/normalizer.h"
+#include "learn/tokenizer.h"
+#include "sim/failures.h"
+#include "sim/recorder.h"
+#include "supervisor/answer.h"
+
+namespace fpc::learn {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path& work() {
+  static const fs::path p = [] {
+    const fs::path d = fs::temp_directory_path() / ("fpc_learn_test_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+  }();
+  return p;
+}
+
+// A tiny recorded dataset and a briefly trained policy, shared by the tests.
+const fs::path& tiny_policy() {
+  static const fs::path model = [] {
+    sim::RecordOptions r;
+    r.families = {sim::TaskFamily::kPickPlace, sim::TaskFamily::kDrawer};
+    r.episodes = 2;
+    r.out = (work() / "rlds").string();
+    r.image_size = 64;
+    r.wrist_camera = false;
+    sim::record_dataset(r);
+    TrainPolicyOptions o;
+    o.data = {r.out};
+    o.out = (work() / "policy").string();
+    o.steps = 60;
+    o.batch = 8;
+    o.checkpoint_every = 30;
+    o.holdout = 0.25;
+    o.threads = 1;  // ctest runs tests side by side: one thread each avoids oversubscription
+    train_policy(o);
+    return fs::path(o.out);
+  }();
+  return model;
+}
+
+std::vector<double> losses(const fs::path& log) {
+  std::ifstream in(log);
+  std::vector<double> v;
+  for (std::string line; std::getline(in, line);) v.push_back(nlohmann::json::parse(line)["loss"]);
+  return v;
+}
+
+std::vector<std::uint8_t> test_image(int size, int seed) {
+  std::vector<std::uint8_t> img(static_cast<std::size_t>(size) * size * 3);
+  unsigned s = static_cast<unsigned>(seed) * 2654435761u + 1;
+  for (auto& p : img) p = static_cast<std::uint8_t>((s = s * 1103515245u + 12345u) >> 24);
+  return img;
+}
+
+TEST(Learn, PolicyTrainingReducesTheLoss) {
+  const auto l = losses(tiny_policy() / "train_log.jsonl");
+  ASSERT_EQ(l.size(), 60u);
+  double first = 0, last = 0;
+  for (int i = 0; i < 15; ++i) first += l[i], last += l[l.size() - 1 - i];
+  EXPECT_LT(last, first * 0.8) << "first 15 " << first / 15 << ", last 15 " << last / 15;
+  for (const char* f : {"model.pt", "config.json", "dataset_statistics.json", "tokenizer.json", "train_log.jsonl"})
+    EXPECT_TRUE(fs::exists(tiny_policy() / f)) << f;
+  const auto config = nlohmann::json::parse(read_file((tiny_policy() / "config.json").string()));
+  EXPECT_EQ(config["model"]["horizon"], 16);
+  EXPECT_EQ(config["train"]["steps"], 60);
+}
+
+TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {
+  auto a = load_policy(tiny_policy().string(), 1);
+  auto b = load_policy(tiny_policy().string(), 1);
+  const auto img = test_image(128, 1);
+  const auto p1 = a->predict(img.data(), 128, 128, "put the red block on the white plate", 7);
+  const auto p2 = b->predict(img.data(), 128, 128, "put the red block on the white plate", 7);
+  const auto p3 = a->predict(img.data(), 128, 128, "put the red block on the white plate", 8);
+  ASSERT_EQ(p1.size(), 16u);
+  EXPECT_EQ(p1, p2);
+  EXPECT_NE(p1, p3);
+  for (const Action& x : p1) {
+    EXPECT_TRUE(x.gripper() == 0.0 || x.gripper() == 1.0);
+    for (int d = 0; d < 7; ++d) EXPECT_TRUE(std::isfinite(x[d]));
+  }
+}
+
+TEST(Learn, ResumeContinuesFromTheCheckpoint) {
+  TrainPolicyOptions o;
+  o.data = {(work() / "rlds").string()};
+  o.out = (work() / "resume").string();
+  o.steps = 10;
+  o.batch = 4;
+  o.checkpoint_every = 5;
+  o.threads = 1;
+  train_policy(o);
+  o.steps = 15;
+  o.resume = true;
+  train_policy(o);
+  EXPECT_EQ(losses(fs::path(o.out) / "train_log.jsonl").size(), 15u);
+}
+
+TEST(Learn, NormalisationRoundTrips) {
+  std::vector<Action> actions;
+  for (int i = 0; i < 200; ++i) {
+    Action a;
+    for (int d = 0; d < 6; ++d) a[d] = 0.01 * ((i * (d + 3)) % 17 - 8);
+    a.gripper() = i % 3 == 0 ? 1.0 : 0.0;
+    actions.push_back(a);
+  }
+  const ActionStatistics s = ActionStatistics::compute(actions, 4);
+  const ActionStatistics t = ActionStatistics::from_json(s.to_json("x"));
+  EXPECT_EQ(t.q01, s.q01);
+  EXPECT_EQ(t.mask, s.mask);
+  for (const Action& a : actions) {
+    const Action n = t.normalize(a);
+    const Action back = t.unnormalize(n);
+    for (int d = 0; d < 6; ++d) {
+      EXPECT_GE(n[d], -1.0);
+      EXPECT_LE(n[d], 1.0);
+      if (a[d] >= s.q01[d] && a[d] <= s.q99[d]) EXPECT_NEAR(back[d], a[d], 1e-12);
+    }
+    EXPECT_EQ(back.gripper(), a.gripper());
+  }
+  EXPECT_FALSE(s.mask[kGripper]);
+}
+
+TEST(Learn, TokenizerIsDeterministicAndPads) {
+  const Tokenizer t = Tokenizer::build({"put the red block on the plate", "Open the drawer."});
+  const Tokenizer u = Tokenizer::from_json(t.to_json());
+  EXPECT_EQ(t.encode("open the drawer", 5), u.encode("open the drawer", 5));
+  const auto ids = t.encode("Open THE drawer, now", 6);
+  EXPECT_EQ(ids.size(), 6u);
+  EXPECT_EQ(ids[3], Tokenizer::kUnk);
+  EXPECT_EQ(ids[5], Tokenizer::kPad);
+}
+
+TEST(Learn, SupervisorTextAlwaysParses) {
+  sim::FailureOptions f;
+  f.families = {sim::TaskFamily::kStack};
+  f.episodes = 3;
+  f.out = (work() / "fail").string();
+  f.image_size = 64;
+  sim::generate_sim_failures(f);
+  TrainSupervisorOptions o;
+  o.data = {f.out};
+  o.out = (work() / "supervisor").string();
+  o.steps = 30;
+  o.batch = 8;
+  o.threads = 1;
+  const auto r = train_supervisor(o);
+  EXPECT_EQ(r["records"], 6);
+  auto sup = load_supervisor(o.out, 1);
+  const LanguageConfig lang;
+  for (int i = 0; i < 20; ++i) {
+    const auto img = test_image(96, i);
+    const std::string prompt = "My task is to stack the red block on the blue block. Should the robot arm " +
+                               std::string(i % 2 ? "close" : "open") + " its gripper in the next step?";
+    const std::string text = sup->answer(img.data(), 96, 96, prompt);
+    EXPECT_TRUE(parse_answer(text, lang).ok) << text;
+  }
+  EvalSupervisorOptions e;
+  e.model = o.out;
+  e.data = {f.out};
+  e.threads = 1;
+  const auto ev = eval_supervisor(e);
+  EXPECT_EQ(ev["records"], 6);
+  EXPECT_EQ(ev["supervisor"]["unparsable"], 0);
+  EXPECT_TRUE(fs::exists(ev["written_to"].get<std::string>()));
+}
+
+TEST(Learn, TorchScriptPolicyFromPython) {
+  const std::string path = (work() / "policy_ts.pt").string();
+  const std::string cmd =
+      std::string(FPC_PYTHON) + " " + FPC_SOURCE_DIR + "/tests/export_torchscript.py " + path + " 5";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  auto p = load_torchscript_policy(path, 1);
+  std::vector<std::uint8_t> img(32 * 24 * 3, 51);  // 51 / 255 = 0.2
+  const auto a = p->predict(img.data(), 32, 24, "close the gripper on the block", 0);
+  ASSERT_EQ(a.size(), 5u);
+  EXPECT_EQ(p->horizon(), 5);
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_NEAR(a[k][0], 0.2, 1e-6);
+    EXPECT_NEAR(a[k][1], 0.01 * k, 1e-6);
+    EXPECT_NEAR(a[k][2], -0.02, 1e-6);
+    EXPECT_NEAR(a[k][5], 0.05, 1e-6);
+    EXPECT_EQ(a[k].gripper(), 1.0);
+  }
+  EXPECT_EQ(p->predict(img.data(), 32, 24, "open it", 0)[0].gripper(), 0.0);
+  EXPECT_THROW(load_torchscript_policy((work() / "missing.pt").string(), 1), std::exception);
+}
+
+}  // namespace
+}  // namespace fpc::learn
