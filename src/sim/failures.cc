@@ -1,14 +1,10 @@
 #include "sim/failures.h"
 
-#include <atomic>
 #include <cmath>
-#include <condition_variable>
 #include <cstdlib>
-#include <mutex>
-#include <optional>
 #include <random>
-#include <thread>
 
+#include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "data/failure_writer.h"
 #include "data/jpeg.h"
@@ -75,11 +71,6 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   for (TaskFamily f : o.families)
     for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
   const int n = static_cast<int>(jobs.size());
-  std::vector<std::optional<EpisodeLabels>> slots(n);
-  std::mutex mutex;
-  std::condition_variable ready;
-  std::atomic<int> next{0};
-  std::exception_ptr failure;
   const World& w = world();
 
   auto run = [&](const Job& job, Scene& scene, Renderer& renderer) {
@@ -117,12 +108,9 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
                           std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
           l.success = gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
-          if (!perturb || !l.success) {
-            l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
-            break;
-          }
-          l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+          if (!perturb || !l.success) break;
         }
+        l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
         out.frames.push_back(std::move(l));
       }
       scene.step(a);
@@ -131,69 +119,46 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     }
     return out;
   };
-  auto worker = [&] {
-    try {
-      Scene scene(w);
-      Renderer renderer(w, o.image_size, o.image_size);
-      for (int k = next++; k < n; k = next++) {
-        EpisodeLabels r = run(jobs[k], scene, renderer);
-        std::lock_guard<std::mutex> lock(mutex);
-        slots[k] = std::move(r);
-        ready.notify_all();
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(mutex);
-      if (!failure) failure = std::current_exception();
-      next = n;
-      ready.notify_all();
-    }
-  };
-  std::vector<std::thread> threads;
-  for (int j = 0; j < std::max(1, o.jobs); ++j) threads.emplace_back(worker);
-
   std::filesystem::create_directories(o.out);
   std::filesystem::remove(std::filesystem::path(o.out) / kFailureJsonl);
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{});
   Progress progress("sim failures", "episodes", n);
   std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
-  for (int k = 0; k < n; ++k) {
-    EpisodeLabels e;
-    {
-      std::unique_lock<std::mutex> lock(mutex);
-      ready.wait(lock, [&] { return slots[k].has_value() || failure; });
-      if (failure && !slots[k]) break;
-      e = std::move(*slots[k]);
-      slots[k].reset();
-    }
-    const std::string file = "fpc sim " + to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
-    for (const Labelled& l : e.frames) {
-      FailureRecord r;
-      r.dataset = "fpc_sim";
-      r.split = "train";
-      r.file = file;
-      r.camera = "image_0";
-      r.instruction = e.task.instruction;
-      r.episode = k;
-      r.step = r.keyframe = l.step;
-      r.event = l.event;
-      r.delta = l.correction;
-      if (l.success) {
-        r.answer = Answer{};
-      } else {
-        r.answer = classify_delta(l.correction, writer.language());
-        r.answer.approve = false;
-      }
-      r.image = l.image;
-      writer.add(r);
-      ++keyframes;
-      perturbed += l.perturbed;
-      perturbed_yes += l.perturbed && l.success;
-      nominal_no += !l.perturbed && !l.success;
-    }
-    progress.update(k + 1);
-  }
-  for (auto& t : threads) t.join();
-  if (failure) std::rethrow_exception(failure);
+  struct Worker {
+    Scene scene;
+    Renderer renderer;
+  };
+  ordered_parallel(
+      n, o.jobs, [&] { return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)}); },
+      [&](std::unique_ptr<Worker>& worker, int k) { return run(jobs[k], worker->scene, worker->renderer); },
+      [&](int k, EpisodeLabels&& e) {
+        const std::string file = "fpc sim " + to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
+        for (const Labelled& l : e.frames) {
+          FailureRecord r;
+          r.dataset = "fpc_sim";
+          r.split = "train";
+          r.file = file;
+          r.camera = "image_0";
+          r.instruction = e.task.instruction;
+          r.episode = k;
+          r.step = r.keyframe = l.step;
+          r.event = l.event;
+          r.delta = l.correction;
+          if (l.success) {
+            r.answer = Answer{};
+          } else {
+            r.answer = classify_delta(l.correction, writer.language());
+            r.answer.approve = false;
+          }
+          r.image = l.image;
+          writer.add(r);
+          ++keyframes;
+          perturbed += l.perturbed;
+          perturbed_yes += l.perturbed && l.success;
+          nominal_no += !l.perturbed && !l.success;
+        }
+        progress.update(k + 1);
+      });
   progress.finish();
   nlohmann::ordered_json stats;
   stats["inputs"] = {{{"kind", "sim"}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};

@@ -3,16 +3,12 @@
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 
-#include <atomic>
-#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
-#include <mutex>
-#include <optional>
-#include <thread>
 
 #include "core/atomic_file.h"
+#include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "data/proto/example.pb.h"
 #include "data/rlds_writer.h"
@@ -114,20 +110,21 @@ nlohmann::json record_dataset(const RecordOptions& o) {
     std::string example;
     TaskFamily family;
     bool success, grasped;
-    int steps, perturbations;
+    int steps;
     std::vector<Image> frames;
   };
-  std::vector<std::optional<Done>> slots(n);
-  std::mutex mutex;
-  std::condition_variable ready;
-  std::atomic<int> next{0};
-  std::exception_ptr failure;
+  struct Worker {
+    Scene scene;
+    Renderer renderer;
+  };
   const World& w = world();
-  auto worker = [&] {
-    try {
-      Scene scene(w);
-      Renderer renderer(w, o.image_size, o.image_size);
-      for (int k = next++; k < n; k = next++) {
+  RldsWriter writer(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
+  Progress progress("sim record", "episodes", n);
+  std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
+  std::vector<Image> sheet_frames;
+  ordered_parallel(
+      n, o.jobs, [&] { return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)}); },
+      [&](std::unique_ptr<Worker>& worker, int k) {
         EpisodeConfig c;
         c.family = jobs[k].family;
         c.seed = jobs[k].seed;
@@ -136,52 +133,25 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         c.perturb = o.perturb;
         c.wrist_camera = o.wrist_camera;
         c.keep_frames = o.video;
-        EpisodeResult r = run_expert_episode(c, scene, &renderer);
-        Done d{serialize_episode(r, k),          r.task.family,   r.metrics.success,  r.metrics.grasped,
-               static_cast<int>(r.steps.size()), r.perturbations, std::move(r.frames)};
-        std::lock_guard<std::mutex> lock(mutex);
-        slots[k] = std::move(d);
-        ready.notify_all();
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(mutex);
-      if (!failure) failure = std::current_exception();
-      next = n;
-      ready.notify_all();
-    }
-  };
-  std::vector<std::thread> threads;
-  for (int j = 0; j < std::max(1, o.jobs); ++j) threads.emplace_back(worker);
-
-  RldsWriter writer(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
-  Progress progress("sim record", "episodes", n);
-  std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
-  std::vector<Image> sheet_frames;
-  for (int k = 0; k < n; ++k) {
-    Done d;
-    {
-      std::unique_lock<std::mutex> lock(mutex);
-      ready.wait(lock, [&] { return slots[k].has_value() || failure; });
-      if (failure && !slots[k]) break;
-      d = std::move(*slots[k]);
-      slots[k].reset();
-    }
-    writer.write(d.example);
-    auto& pf = per_family[d.family];
-    pf[0]++;
-    pf[1] += d.success;
-    pf[2] += d.grasped;
-    pf[3] += d.steps;
-    if (o.video) {
-      char name[64];
-      std::snprintf(name, sizeof name, "videos/ep%06d_%s.mp4", k, to_string(d.family).c_str());
-      write_mp4((fs::path(o.out) / name).string(), d.frames, 10);
-      if (!d.frames.empty()) sheet_frames.push_back(d.frames[d.frames.size() / 2]);
-    }
-    progress.update(k + 1);
-  }
-  for (auto& t : threads) t.join();
-  if (failure) std::rethrow_exception(failure);
+        EpisodeResult r = run_expert_episode(c, worker->scene, &worker->renderer);
+        return Done{serialize_episode(r, k), r.task.family, r.metrics.success, r.metrics.grasped,
+                    static_cast<int>(r.steps.size()), std::move(r.frames)};
+      },
+      [&](int k, Done&& d) {
+        writer.write(d.example);
+        auto& pf = per_family[d.family];
+        pf[0]++;
+        pf[1] += d.success;
+        pf[2] += d.grasped;
+        pf[3] += d.steps;
+        if (o.video) {
+          char name[64];
+          std::snprintf(name, sizeof name, "videos/ep%06d_%s.mp4", k, to_string(d.family).c_str());
+          write_mp4((fs::path(o.out) / name).string(), d.frames, 10);
+          if (!d.frames.empty()) sheet_frames.push_back(d.frames[d.frames.size() / 2]);
+        }
+        progress.update(k + 1);
+      });
   progress.finish();
   writer.finish(sim_features(o.image_size, o.wrist_camera),
                 "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
