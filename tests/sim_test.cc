@@ -16,6 +16,7 @@
 #include "data/tfrecord.h"
 #include "sim/episode.h"
 #include "sim/failures.h"
+#include "sim/oracle.h"
 #include "sim/recorder.h"
 
 namespace fpc::sim {
@@ -95,6 +96,31 @@ TEST(Sim, ClosedGraspHoldsForFiveSecondsWhileMoving) {
   }
   EXPECT_GT(scene.body_pos(body)[2], task.target_rest_z + 0.05);
   EXPECT_NEAR(scene.time(), 0.3 + 0.1 * (t + 50), 1e-6);
+}
+
+TEST(Sim, OracleCorrectionPointsAtTheNextGripperPose) {
+  const World& w = world();
+  Scene scene(w);
+  const TaskInstance task = setup_task(scene, TaskFamily::kPickPlace, 11);
+  const TaskGeometry g = task_geometry(scene, task);
+  const AxisDelta d = oracle_correction(scene, task, GripperEvent::kClose);
+  const Pose h = scene.hand();
+  EXPECT_NEAR(d[0], g.grasp.x - h.x, 1e-12);
+  EXPECT_NEAR(d[2], g.grasp.z - h.z, 1e-12);
+  EXPECT_LT(d[2], -0.1);  // the hand starts 22 cm up: "Move down. Large."
+  EXPECT_FALSE(oracle_answer(scene, task, GripperEvent::kClose).approve);
+  // Run the expert to its grasp: there the oracle approves.
+  Expert expert(task, ExpertConfig{}, 11);
+  for (int t = 0; t < 80 && expert.phase() != ExpertPhase::kClose; ++t) scene.step(expert.act(scene));
+  ASSERT_EQ(expert.phase(), ExpertPhase::kClose);
+  EXPECT_TRUE(oracle_answer(scene, task, GripperEvent::kClose).approve)
+      << render_answer(oracle_answer(scene, task, GripperEvent::kClose), LanguageConfig{});
+  // Displaced by 5 cm along +x, it says move backward.
+  scene.offset_target(0.05, 0, 0);
+  scene.step(Action{});
+  const Answer a = oracle_answer(scene, task, GripperEvent::kClose);
+  EXPECT_FALSE(a.approve);
+  EXPECT_EQ(a.axes[0].sign, -1);
 }
 
 TEST(Sim, PerturbationMagnitudesStayInBounds) {
