@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces the shipped embedded models (models/policy, models/supervisor) from `fpc sim` data,
+# Trains the embedded models (WORK_DIR/models/policy, WORK_DIR/models/supervisor) from `fpc sim` data,
 # and measures them: the supervisor on held-out sim failures and, per gen-data delta mode, on
 # held-out gen-data records; the policy's open-loop error on held-out episodes.
 # Usage: scripts/train_models.sh [WORK_DIR=out/train_models] [FPC=build/fpc]
@@ -18,11 +18,11 @@ log "annotated failures"
 "$fpc" sim failures --task all --episodes 20 --seed 1000 --out "$work/fail_heldout" --jobs 2 --quiet
 
 log "training the supervisor"
-"$fpc" train supervisor --data "$work/fail_train" --out models/supervisor --steps 3000 --batch 64 --seed 0
-"$fpc" eval-supervisor --model models/supervisor --data "$work/fail_heldout" --out models/supervisor/eval_heldout.json
+"$fpc" train supervisor --data "$work/fail_train" --out "$work/models/supervisor" --steps 3000 --batch 64 --seed 0
+"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_heldout" --out "$work/models/supervisor/eval_heldout.json"
 
 log "training the policy"
-"$fpc" train policy --data "$work/sim_train" --out models/policy --steps 4000 --batch 32 --seed 0
+"$fpc" train policy --data "$work/sim_train" --out "$work/models/policy" --steps 4000 --batch 32 --seed 0
 
 log "supervisors per gen-data delta mode"
 for mode in action state cumulative; do
@@ -31,5 +31,5 @@ for mode in action state cumulative; do
   "$fpc" train supervisor --data "$work/gd_$mode" --out "$work/sup_$mode" --steps 2000 --batch 64 --seed 0
   "$fpc" eval-supervisor --model "$work/sup_$mode" --data "$work/gdh_$mode" --out "$work/sup_$mode/eval_heldout.json"
 done
-rm -f models/*/checkpoint.pt models/*/optimizer.pt models/*/checkpoint.json
+rm -f "$work"/models/*/checkpoint.pt "$work"/models/*/optimizer.pt "$work"/models/*/checkpoint.json
 log "done"

@@ -30,9 +30,9 @@ const fs::path& work() {
   return p;
 }
 
-// A tiny recorded dataset and a briefly trained policy, shared by the tests.
-const fs::path& tiny_policy() {
-  static const fs::path model = [] {
+// A tiny recorded dataset and a briefly trained policy, shared by the tests of one process.
+const fs::path& tiny_dataset() {
+  static const fs::path dir = [] {
     sim::RecordOptions r;
     r.families = {sim::TaskFamily::kPickPlace, sim::TaskFamily::kDrawer};
     r.episodes = 2;
@@ -40,8 +40,15 @@ const fs::path& tiny_policy() {
     r.image_size = 64;
     r.wrist_camera = false;
     sim::record_dataset(r);
+    return fs::path(r.out);
+  }();
+  return dir;
+}
+
+const fs::path& tiny_policy() {
+  static const fs::path model = [] {
     TrainPolicyOptions o;
-    o.data = {r.out};
+    o.data = {tiny_dataset().string()};
     o.out = (work() / "policy").string();
     o.steps = 60;
     o.batch = 8;
@@ -99,7 +106,7 @@ TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {
 
 TEST(Learn, ResumeContinuesFromTheCheckpoint) {
   TrainPolicyOptions o;
-  o.data = {(work() / "rlds").string()};
+  o.data = {tiny_dataset().string()};
   o.out = (work() / "resume").string();
   o.steps = 10;
   o.batch = 4;
@@ -130,7 +137,9 @@ TEST(Learn, NormalisationRoundTrips) {
     for (int d = 0; d < 6; ++d) {
       EXPECT_GE(n[d], -1.0);
       EXPECT_LE(n[d], 1.0);
-      if (a[d] >= s.q01[d] && a[d] <= s.q99[d]) EXPECT_NEAR(back[d], a[d], 1e-12);
+      if (a[d] >= s.q01[d] && a[d] <= s.q99[d]) {
+        EXPECT_NEAR(back[d], a[d], 1e-12);
+      }
     }
     EXPECT_EQ(back.gripper(), a.gripper());
   }

@@ -107,6 +107,8 @@ void add_sim_command(CLI::App& app) {
   failures->add_option("--perturb-fraction", f->o.perturb_fraction, "fraction of keyframes perturbed")
       ->capture_default_str();
   failures->add_flag("--variant", f->o.variant, "visual variants");
+  failures->add_option("--camera", f->o.camera, "the view recorded: image_0 (third person) or wrist")
+      ->capture_default_str();
   failures->add_flag("--no-examples", f->no_examples, "prompts without example samples");
   failures->add_option("--jobs", f->o.jobs, "parallel episodes")->capture_default_str();
   failures->add_flag("--quiet", f->quiet, "print nothing on success");

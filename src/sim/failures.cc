@@ -61,6 +61,8 @@ bool gripper_change_succeeds(Scene& probe, const TaskInstance& task, bool close)
 
 nlohmann::json generate_sim_failures(const FailureOptions& o) {
   if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures: no episodes");
+  if (o.camera != "image_0" && o.camera != "wrist")
+    throw std::invalid_argument("sim failures: --camera must be image_0 or wrist");
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
   struct Job {
@@ -72,6 +74,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
   const int n = static_cast<int>(jobs.size());
   const World& w = world();
+  const int camera = o.camera == "wrist" ? w.camera_wrist : w.camera_image0;
 
   auto run = [&](const Job& job, Scene& scene, Renderer& renderer) {
     EpisodeLabels out;
@@ -103,7 +106,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           if (perturb) perturber.draw(offset);
           probe.offset_target(offset[0], offset[1], offset[2]);
           for (int k = 0; k < 2; ++k) probe.step(hold(probe, probe.gripper_command()));
-          renderer.render(probe, w.camera_image0, image);
+          renderer.render(probe, camera, image);
           const Pose nominal = scene.hand(), at = probe.hand();
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
                           std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
@@ -129,7 +132,10 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     Renderer renderer;
   };
   ordered_parallel(
-      n, o.jobs, [&] { return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)}); },
+      n, o.jobs,
+      [&] {
+        return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)});
+      },
       [&](std::unique_ptr<Worker>& worker, int k) { return run(jobs[k], worker->scene, worker->renderer); },
       [&](int k, EpisodeLabels&& e) {
         const std::string file = "fpc sim " + to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
@@ -138,7 +144,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           r.dataset = "fpc_sim";
           r.split = "train";
           r.file = file;
-          r.camera = "image_0";
+          r.camera = o.camera;
           r.instruction = e.task.instruction;
           r.episode = k;
           r.step = r.keyframe = l.step;

@@ -29,6 +29,7 @@ struct FailureOptions {
   PromptConfig prompt;
   int jobs = 1;
   int image_size = 128;
+  std::string camera = "image_0";  // or "wrist": the view the supervisor is shown
 };
 
 nlohmann::json generate_sim_failures(const FailureOptions& options);
