@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Trains the embedded models (WORK_DIR/models/policy, WORK_DIR/models/supervisor) from `fpc sim` data,
-# and measures them: the supervisor on held-out sim failures and, per gen-data delta mode, on
-# held-out gen-data records; the policy's open-loop error on held-out episodes.
+# Trains the embedded models from `fpc sim` data and measures them: the supervisor on held-out
+# sim failures (wrist camera: the shipped models/supervisor; third-person camera: comparison) and,
+# per gen-data delta mode, on held-out gen-data records; the policy's open-loop error on held-out
+# episodes. Models land in WORK_DIR/models; copy WORK_DIR/models/supervisor to models/ to ship.
 # Usage: scripts/train_models.sh [WORK_DIR=out/train_models] [FPC=build/fpc]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,18 +11,24 @@ fpc=${2:-build/fpc}
 mkdir -p "$work"
 log() { echo "[$(date +%H:%M:%S)] $*"; }
 
-log "recording expert data"
+log "annotated failures (train: seeds 0-99 per family; held out: seeds 1000-1019)"
+for camera in wrist image_0; do
+  "$fpc" sim failures --task all --episodes 100 --seed 0 --camera $camera --out "$work/fail_${camera}_train" --jobs 2 --quiet
+  "$fpc" sim failures --task all --episodes 20 --seed 1000 --camera $camera --out "$work/fail_${camera}_heldout" --jobs 2 --quiet
+done
+log "supervisor on the wrist camera (shipped)"
+"$fpc" train supervisor --data "$work/fail_wrist_train" --out "$work/models/supervisor" --steps 3000 --batch 64 --seed 0
+"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_wrist_heldout" \
+    --out "$work/models/supervisor/eval_heldout.json"
+log "supervisor on the third-person camera (comparison)"
+"$fpc" train supervisor --data "$work/fail_image_0_train" --out "$work/sup_image_0" --steps 3000 --batch 64 --seed 0
+"$fpc" eval-supervisor --model "$work/sup_image_0" --data "$work/fail_image_0_heldout" \
+    --out "$work/sup_image_0/eval_heldout.json"
+
+log "expert demonstrations (train: seeds 0-49 per family; held out: seeds 1000-1009)"
 "$fpc" sim record --task all --episodes 50 --seed 0 --out "$work/sim_train" --jobs 2 --quiet
 "$fpc" sim record --task all --episodes 10 --seed 1000 --out "$work/sim_heldout" --jobs 2 --quiet
-log "annotated failures"
-"$fpc" sim failures --task all --episodes 100 --seed 0 --out "$work/fail_train" --jobs 2 --quiet
-"$fpc" sim failures --task all --episodes 20 --seed 1000 --out "$work/fail_heldout" --jobs 2 --quiet
-
-log "training the supervisor"
-"$fpc" train supervisor --data "$work/fail_train" --out "$work/models/supervisor" --steps 3000 --batch 64 --seed 0
-"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_heldout" --out "$work/models/supervisor/eval_heldout.json"
-
-log "training the policy"
+log "policy"
 "$fpc" train policy --data "$work/sim_train" --out "$work/models/policy" --steps 4000 --batch 32 --seed 0
 
 log "supervisors per gen-data delta mode"

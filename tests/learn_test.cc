@@ -190,6 +190,30 @@ TEST(Learn, SupervisorTextAlwaysParses) {
   EXPECT_TRUE(fs::exists(ev["written_to"].get<std::string>()));
 }
 
+TEST(Learn, ShippedSupervisorBeatsTheBaselinesOnFreshSimData) {
+  // Wrist-camera failure records from seeds the shipped model never saw.
+  sim::FailureOptions f;
+  f.families = sim::all_task_families();
+  f.episodes = 6;
+  f.seed = 5000;
+  f.camera = "wrist";
+  f.out = (work() / "fresh_wrist").string();
+  sim::generate_sim_failures(f);
+  EvalSupervisorOptions e;
+  e.model = std::string(FPC_SOURCE_DIR) + "/models/supervisor";
+  e.data = {f.out};
+  e.out = (work() / "fresh_eval.json").string();
+  e.threads = 1;
+  const auto r = eval_supervisor(e);
+  EXPECT_EQ(r["records"], 48);
+  const double sup = r["supervisor"]["yes_no_accuracy"], yes = r["always_yes"]["yes_no_accuracy"];
+  EXPECT_GE(sup, 0.8);
+  EXPECT_GE(sup, yes + 0.15);
+  EXPECT_GT(r["supervisor"]["exact_match"].get<double>(), r["majority_answer"]["exact_match"].get<double>());
+  std::printf("shipped supervisor on fresh data: yes/no %.3f (always yes %.3f), exact %.3f\n", sup, yes,
+              r["supervisor"]["exact_match"].get<double>());
+}
+
 TEST(Learn, TorchScriptPolicyFromPython) {
   const std::string path = (work() / "policy_ts.pt").string();
   const std::string cmd =
