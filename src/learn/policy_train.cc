@@ -216,8 +216,10 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
     optimizer.step();
     const double l = loss.item<double>();
-    recent += l;
-    ++recent_n;
+    if (o.steps - step <= 100) {  // the reported loss: the mean of the last 100 steps
+      recent += l;
+      ++recent_n;
+    }
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
     log << nlohmann::json{{"step", step + 1}, {"loss", l}, {"wall_s", wall}}.dump() << "\n";
     if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) {

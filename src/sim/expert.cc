@@ -114,9 +114,6 @@ Action Expert::act(const Scene& scene) {
       return toward(scene, scene.hand_target(), 0.0);
     case ExpertPhase::kRetreat: {
       Pose up = scene.hand_target();
-      if (drawer) {  // back off the handle before rising
-        up.x -= 0.0;
-      }
       up.z = std::max(up.z, 0.2);
       if (reached(scene, up, 0.02) || phase_steps_ > 15) {
         advance(ExpertPhase::kDone);

@@ -14,13 +14,13 @@ namespace fpc::sim {
 
 namespace {
 
-Action hold(const Scene& s, double g, double dz = 0, double dx = 0, double dy = 0) {
+// An action that keeps the gripper at g and moves the hand by (dx, dy, dz).
+Action hold(double g, double dz = 0, double dx = 0, double dy = 0) {
   Action a;
   a[kDx] = dx;
   a[kDy] = dy;
   a[kDz] = dz;
   a.gripper() = g;
-  (void)s;
   return a;
 }
 
@@ -43,18 +43,18 @@ bool gripper_change_succeeds(Scene& probe, const TaskInstance& task, bool close)
   const World& w = probe.world();
   if (close) {
     const double drawer_before = probe.drawer_opening();
-    for (int i = 0; i < 5; ++i) probe.step(hold(probe, 1.0));
+    for (int i = 0; i < 5; ++i) probe.step(hold(1.0));
     if (task.family == TaskFamily::kDrawer) {
       const TaskGeometry g = task_geometry(probe, task);
-      for (int i = 0; i < 4; ++i) probe.step(hold(probe, 1.0, 0, 0.02 * g.pull_dir[0], 0.02 * g.pull_dir[1]));
+      for (int i = 0; i < 4; ++i) probe.step(hold(1.0, 0, 0.02 * g.pull_dir[0], 0.02 * g.pull_dir[1]));
       return probe.fingers_hold(w.handle_geom) && probe.drawer_opening() - drawer_before > 0.03;
     }
-    for (int i = 0; i < 3; ++i) probe.step(hold(probe, 1.0, 0.025));
+    for (int i = 0; i < 3; ++i) probe.step(hold(1.0, 0.025));
     const int b = task.target_block;
     return probe.fingers_hold(w.block_geom[b]) && probe.body_pos(w.block_body[b])[2] - task.target_rest_z >= 0.03;
   }
-  for (int i = 0; i < 4; ++i) probe.step(hold(probe, 0.0));
-  for (int i = 0; i < 3; ++i) probe.step(hold(probe, 0.0, 0.03));
+  for (int i = 0; i < 4; ++i) probe.step(hold(0.0));
+  for (int i = 0; i < 3; ++i) probe.step(hold(0.0, 0.03));
   probe.settle(0.5);
   return task_done(probe, task);
 }
@@ -105,7 +105,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           std::array<double, 3> offset{0, 0, 0};
           if (perturb) perturber.draw(offset);
           probe.offset_target(offset[0], offset[1], offset[2]);
-          for (int k = 0; k < 2; ++k) probe.step(hold(probe, probe.gripper_command()));
+          for (int k = 0; k < 2; ++k) probe.step(hold(probe.gripper_command()));
           renderer.render(probe, camera, image);
           const Pose nominal = scene.hand(), at = probe.hand();
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,

@@ -123,7 +123,10 @@ nlohmann::json record_dataset(const RecordOptions& o) {
   std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
   std::vector<Image> sheet_frames;
   ordered_parallel(
-      n, o.jobs, [&] { return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)}); },
+      n, o.jobs,
+      [&] {
+        return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)});
+      },
       [&](std::unique_ptr<Worker>& worker, int k) {
         EpisodeConfig c;
         c.family = jobs[k].family;
@@ -134,7 +137,7 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         c.wrist_camera = o.wrist_camera;
         c.keep_frames = o.video;
         EpisodeResult r = run_expert_episode(c, worker->scene, &worker->renderer);
-        return Done{serialize_episode(r, k), r.task.family, r.metrics.success, r.metrics.grasped,
+        return Done{serialize_episode(r, k),          r.task.family,      r.metrics.success, r.metrics.grasped,
                     static_cast<int>(r.steps.size()), std::move(r.frames)};
       },
       [&](int k, Done&& d) {
