@@ -23,6 +23,8 @@ void add_learn_commands(CLI::App& app) {
   policy->add_option("--spec", p->spec, "dataset spec (default: from the dataset name)");
   policy->add_option("--camera", p->camera, "camera")->capture_default_str();
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
+  policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
+      ->capture_default_str();
   policy->add_flag("--resume", p->resume, "continue from the model directory's checkpoint");
   policy->callback([p] {
     const auto r = learn::learn_api().train_policy(*p);

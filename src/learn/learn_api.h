@@ -23,7 +23,8 @@ struct TrainPolicyOptions {
   double lr = 3e-4;
   bool resume = false;
   int checkpoint_every = 500;
-  double holdout = 0.1;  // fraction of episodes held out for the open-loop error
+  double holdout = 0.1;     // fraction of episodes held out for the open-loop error
+  double aux_weight = 1.0;  // auxiliary chunk regression from Z (0: diffusion loss only)
   bool progress = true;
 };
 

@@ -31,6 +31,7 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.horizon = j.at("horizon");
   c.train_timesteps = j.at("train_timesteps");
   c.sample_steps = j.at("sample_steps");
+  c.aux_weight = j.value("aux_weight", 0.0);
   return c;
 }
 
@@ -133,6 +134,7 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   action_out_ = register_module("action_out", torch::nn::Linear(d, 7));
   torch::nn::init::zeros_(final_mod_->weight);
   torch::nn::init::zeros_(final_mod_->bias);
+  aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
 }
 
 torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words) {
@@ -169,7 +171,10 @@ torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tens
   auto noise = torch::randn(chunks.sizes(), gen);
   auto ab = schedule_.alpha_bar.index_select(0, t).view({B, 1, 1});
   auto x = torch::sqrt(ab) * chunks + torch::sqrt(1 - ab) * noise;  // q-sampling (paper Eq. 3)
-  return torch::mse_loss(denoise(x, t, z), noise);
+  auto loss = torch::mse_loss(denoise(x, t, z), noise);
+  if (config_.aux_weight > 0)
+    loss = loss + config_.aux_weight * torch::mse_loss(aux_head_->forward(z).view_as(chunks), chunks);
+  return loss;
 }
 
 torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, torch::Generator& gen) {

@@ -26,6 +26,10 @@ struct PolicyConfig {
   int horizon = 16;  // H: current + 15 future actions
   int train_timesteps = 100;
   int sample_steps = 10;  // DDIM
+  // Weight of an auxiliary regression of the whole chunk from Z (0: the paper's diffusion loss
+  // alone). It gives the encoders a direct gradient, so Z carries the scene before the DiT has
+  // learned to read it; inference still samples with DDIM.
+  double aux_weight = 1.0;
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);
 };
@@ -64,7 +68,7 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::Tensor action_pos_;
   torch::nn::ModuleList dit_blocks_{nullptr};
   torch::nn::LayerNorm final_norm_{nullptr};
-  torch::nn::Linear final_mod_{nullptr}, action_out_{nullptr};
+  torch::nn::Linear final_mod_{nullptr}, action_out_{nullptr}, aux_head_{nullptr};
 };
 TORCH_MODULE(PolicyNet);
 

@@ -126,6 +126,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   auto gen = at::detail::createCPUGenerator(o.seed);
   fs::create_directories(o.out);
   PolicyConfig config;
+  config.aux_weight = o.aux_weight;
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
@@ -142,7 +143,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     all_actions.insert(all_actions.end(), episodes[i].actions.begin(), episodes[i].actions.end());
     instructions.push_back(episodes[i].instruction);
   }
-  const bool resuming = o.resume && fs::exists(fs::path(o.out) / "checkpoint.pt");
+  TrainingRun run(o.out, o.resume);
+  const bool resuming = run.resuming();
   Tokenizer tokenizer = resuming ? Tokenizer::from_json(read_json_file((fs::path(o.out) / "tokenizer.json").string()))
                                  : Tokenizer::build(instructions);
   ActionStatistics stats =
@@ -160,15 +162,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
 
   PolicyNet net(config);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
-  int start_step = 0;
-  const std::string log_path = (fs::path(o.out) / "train_log.jsonl").string();
-  if (resuming) {
-    torch::load(net, (fs::path(o.out) / "checkpoint.pt").string());
-    torch::load(optimizer, (fs::path(o.out) / "optimizer.pt").string());
-    start_step = read_json_file((fs::path(o.out) / "checkpoint.json").string()).at("step");
-  } else {
-    fs::remove(log_path);
-  }
+  const int start_step = run.restore(net.ptr(), optimizer);
   const nlohmann::json full_config = {{"kind", "policy"},
                                       {"model", config.to_json()},
                                       {"train",
@@ -189,17 +183,11 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   write_json_atomic((fs::path(o.out) / "tokenizer.json").string(), tokenizer.to_json());
   write_json_atomic((fs::path(o.out) / "dataset_statistics.json").string(), stats.to_json("fpc_train"));
 
-  std::ofstream log(log_path, std::ios::app);
   Progress progress("train policy", "steps", o.steps);
   progress.update(start_step);
   net->train();
   double recent = 0;
   int recent_n = 0;
-  auto save = [&](int step) {
-    save_atomic((fs::path(o.out) / "checkpoint.pt").string(), [&](const std::string& p) { torch::save(net, p); });
-    save_atomic((fs::path(o.out) / "optimizer.pt").string(), [&](const std::string& p) { torch::save(optimizer, p); });
-    write_json_atomic((fs::path(o.out) / "checkpoint.json").string(), {{"step", step}});
-  };
   for (int step = start_step; step < o.steps; ++step) {
     auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
     std::vector<torch::Tensor> imgs, ws, chunks;
@@ -220,12 +208,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       recent += l;
       ++recent_n;
     }
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-    log << nlohmann::json{{"step", step + 1}, {"loss", l}, {"wall_s", wall}}.dump() << "\n";
-    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) {
-      log.flush();
-      save(step + 1);
-    }
+    run.log(step + 1, l);
+    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) run.checkpoint(net.ptr(), optimizer, step + 1);
     progress.update(step + 1);
   }
   progress.finish();

@@ -182,7 +182,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   fs::create_directories(o.out);
   VqaSet set = load_vqa(o.data);
   const int N = static_cast<int>(set.answers.size());
-  const bool resuming = o.resume && fs::exists(fs::path(o.out) / "checkpoint.pt");
+  TrainingRun run(o.out, o.resume);
+  const bool resuming = run.resuming();
   Tokenizer tokenizer = resuming ? Tokenizer::from_json(read_json_file((fs::path(o.out) / "tokenizer.json").string()))
                                  : Tokenizer::build(set.instructions);
   std::vector<torch::Tensor> ws;
@@ -204,15 +205,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
 
   SupervisorNet net(tokenizer.size());
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
-  int start = 0;
-  const std::string log_path = (fs::path(o.out) / "train_log.jsonl").string();
-  if (resuming) {
-    torch::load(net, (fs::path(o.out) / "checkpoint.pt").string());
-    torch::load(optimizer, (fs::path(o.out) / "optimizer.pt").string());
-    start = read_json_file((fs::path(o.out) / "checkpoint.json").string()).at("step");
-  } else {
-    fs::remove(log_path);
-  }
+  const int start = run.restore(net.ptr(), optimizer);
   write_json_atomic((fs::path(o.out) / "config.json").string(),
                     {{"kind", "supervisor"},
                      {"model",
@@ -231,14 +224,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                        {"augment", "shift 4 px, brightness and contrast 10%"},
                        {"majority_answer", majority}}}});
   write_json_atomic((fs::path(o.out) / "tokenizer.json").string(), tokenizer.to_json());
-  std::ofstream log(log_path, std::ios::app);
   Progress progress("train supervisor", "steps", o.steps);
   net->train();
-  auto save = [&](int step) {
-    save_atomic((fs::path(o.out) / "checkpoint.pt").string(), [&](const std::string& p) { torch::save(net, p); });
-    save_atomic((fs::path(o.out) / "optimizer.pt").string(), [&](const std::string& p) { torch::save(optimizer, p); });
-    write_json_atomic((fs::path(o.out) / "checkpoint.json").string(), {{"step", step}});
-  };
   double last = 0;
   for (int step = start; step < o.steps; ++step) {
     auto idx = torch::randint(0, N, {std::min(o.batch, N)}, gen, torch::kInt64);
@@ -258,12 +245,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
     loss.backward();
     optimizer.step();
     last = loss.item<double>();
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-    log << nlohmann::json{{"step", step + 1}, {"loss", last}, {"wall_s", wall}}.dump() << "\n";
-    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) {
-      log.flush();
-      save(step + 1);
-    }
+    run.log(step + 1, last);
+    if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) run.checkpoint(net.ptr(), optimizer, step + 1);
     progress.update(step + 1);
   }
   progress.finish();

@@ -58,4 +58,38 @@ void write_json_atomic(const std::string& path, const nlohmann::json& j) { write
 
 nlohmann::json read_json_file(const std::string& path) { return nlohmann::json::parse(read_file(path)); }
 
+TrainingRun::TrainingRun(std::string dir, bool resume)
+    : dir_(std::move(dir)),
+      resuming_(resume && std::filesystem::exists(std::filesystem::path(dir_) / "checkpoint.pt")),
+      start_(std::chrono::steady_clock::now()) {
+  const std::string log = (std::filesystem::path(dir_) / "train_log.jsonl").string();
+  if (!resuming_) std::filesystem::remove(log);
+  log_.open(log, std::ios::app);
+}
+
+int TrainingRun::restore(const std::shared_ptr<torch::nn::Module>& net, torch::optim::Optimizer& optimizer) {
+  if (!resuming_) return 0;
+  const std::filesystem::path d(dir_);
+  torch::load(net, (d / "checkpoint.pt").string());
+  torch::load(optimizer, (d / "optimizer.pt").string());
+  return read_json_file((d / "checkpoint.json").string()).at("step");
+}
+
+void TrainingRun::checkpoint(const std::shared_ptr<torch::nn::Module>& net, const torch::optim::Optimizer& optimizer,
+                             int step) {
+  log_.flush();
+  const std::filesystem::path d(dir_);
+  save_atomic((d / "checkpoint.pt").string(), [&](const std::string& p) { torch::save(net, p); });
+  save_atomic((d / "optimizer.pt").string(), [&](const std::string& p) { torch::save(optimizer, p); });
+  write_json_atomic((d / "checkpoint.json").string(), {{"step", step}});
+}
+
+void TrainingRun::log(int step, double loss) {
+  log_ << nlohmann::json{{"step", step}, {"loss", loss}, {"wall_s", wall_seconds()}}.dump() << "\n";
+}
+
+double TrainingRun::wall_seconds() const {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
 }  // namespace fpc::learn

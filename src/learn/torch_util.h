@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <fstream>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -22,6 +23,26 @@ void set_threads(int threads);  // 0: all cores (libtorch's default is 1 here)
 // Runs save(temp_path) (e.g. torch::save), then renames the file into place.
 void save_atomic(const std::string& path, const std::function<void(const std::string&)>& save);
 void write_json_atomic(const std::string& path, const nlohmann::json& j);
+
+// A training run's files in its model directory: checkpoint.pt, optimizer.pt and
+// checkpoint.json (the step) for --resume, and train_log.jsonl (loss and wall time per step).
+class TrainingRun {
+ public:
+  // resume: continue from the directory's checkpoint if there is one; otherwise start afresh.
+  TrainingRun(std::string dir, bool resume);
+  bool resuming() const { return resuming_; }
+  // Loads the checkpoint into net and optimizer; returns the step to continue from (0 afresh).
+  int restore(const std::shared_ptr<torch::nn::Module>& net, torch::optim::Optimizer& optimizer);
+  void checkpoint(const std::shared_ptr<torch::nn::Module>& net, const torch::optim::Optimizer& optimizer, int step);
+  void log(int step, double loss);
+  double wall_seconds() const;
+
+ private:
+  std::string dir_;
+  bool resuming_;
+  std::ofstream log_;
+  std::chrono::steady_clock::time_point start_;
+};
 nlohmann::json read_json_file(const std::string& path);
 
 }  // namespace fpc::learn
