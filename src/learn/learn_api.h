@@ -24,7 +24,7 @@ struct TrainPolicyOptions {
   bool resume = false;
   int checkpoint_every = 500;
   double holdout = 0.1;     // fraction of episodes held out for the open-loop error
-  double aux_weight = 1.0;  // auxiliary chunk regression from Z (0: diffusion loss only)
+  double aux_weight = 0.0;  // auxiliary chunk regression from Z (0: diffusion loss only; 1 measured no better)
   bool progress = true;
 };
 

@@ -134,7 +134,7 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   action_out_ = register_module("action_out", torch::nn::Linear(d, 7));
   torch::nn::init::zeros_(final_mod_->weight);
   torch::nn::init::zeros_(final_mod_->bias);
-  aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
+  if (c.aux_weight > 0) aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
 }
 
 torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words) {

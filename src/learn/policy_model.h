@@ -29,7 +29,7 @@ struct PolicyConfig {
   // Weight of an auxiliary regression of the whole chunk from Z (0: the paper's diffusion loss
   // alone). It gives the encoders a direct gradient, so Z carries the scene before the DiT has
   // learned to read it; inference still samples with DDIM.
-  double aux_weight = 1.0;
+  double aux_weight = 0.0;
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);
 };
