@@ -25,6 +25,9 @@ void add_learn_commands(CLI::App& app) {
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
   policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
       ->capture_default_str();
+  policy->add_option("--prediction", p->prediction, "what the DiT predicts: epsilon (the paper) or sample (x0)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"epsilon", "sample"}));
   policy->add_flag("--resume", p->resume, "continue from the model directory's checkpoint");
   policy->callback([p] {
     const auto r = learn::learn_api().train_policy(*p);

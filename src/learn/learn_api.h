@@ -25,6 +25,7 @@ struct TrainPolicyOptions {
   int checkpoint_every = 500;
   double holdout = 0.1;     // fraction of episodes held out for the open-loop error
   double aux_weight = 0.0;  // auxiliary chunk regression from Z (0: diffusion loss only; 1 measured no better)
+  std::string prediction = "epsilon";  // what the DiT predicts: epsilon (the paper) or sample (x0)
   bool progress = true;
 };
 

@@ -1,6 +1,7 @@
 #include "learn/policy_model.h"
 
 #include <cmath>
+#include <stdexcept>
 
 namespace fpc::learn {
 
@@ -32,6 +33,9 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.train_timesteps = j.at("train_timesteps");
   c.sample_steps = j.at("sample_steps");
   c.aux_weight = j.value("aux_weight", 0.0);
+  c.prediction = j.value("prediction", "epsilon");
+  if (c.prediction != "epsilon" && c.prediction != "sample")
+    throw std::invalid_argument("policy config: prediction must be epsilon or sample");
   return c;
 }
 
@@ -171,7 +175,8 @@ torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tens
   auto noise = torch::randn(chunks.sizes(), gen);
   auto ab = schedule_.alpha_bar.index_select(0, t).view({B, 1, 1});
   auto x = torch::sqrt(ab) * chunks + torch::sqrt(1 - ab) * noise;  // q-sampling (paper Eq. 3)
-  auto loss = torch::mse_loss(denoise(x, t, z), noise);
+  const auto target = config_.prediction == "sample" ? chunks : noise;
+  auto loss = torch::mse_loss(denoise(x, t, z), target);
   if (config_.aux_weight > 0)
     loss = loss + config_.aux_weight * torch::mse_loss(aux_head_->forward(z).view_as(chunks), chunks);
   return loss;
@@ -189,8 +194,15 @@ torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Te
     const int t = ts[i];
     const float ab = schedule_.alpha_bar[t].item<float>();
     const float ab_prev = i + 1 < ts.size() ? schedule_.alpha_bar[ts[i + 1]].item<float>() : 1.0f;
-    auto eps = denoise(x, torch::full({B}, t, torch::kInt64), z);
-    auto x0 = ((x - std::sqrt(1 - ab) * eps) / std::sqrt(ab)).clamp(-1.5, 1.5);
+    auto out = denoise(x, torch::full({B}, t, torch::kInt64), z);
+    torch::Tensor x0, eps;
+    if (config_.prediction == "sample") {
+      x0 = out.clamp(-1.5, 1.5);
+      eps = (x - std::sqrt(ab) * x0) / std::sqrt(1 - ab);
+    } else {
+      eps = out;
+      x0 = ((x - std::sqrt(1 - ab) * eps) / std::sqrt(ab)).clamp(-1.5, 1.5);
+    }
     x = std::sqrt(ab_prev) * x0 + std::sqrt(1 - ab_prev) * eps;
   }
   return x;

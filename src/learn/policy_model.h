@@ -11,6 +11,7 @@
 #include <torch/torch.h>
 
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace fpc::learn {
 
@@ -30,6 +31,8 @@ struct PolicyConfig {
   // alone). It gives the encoders a direct gradient, so Z carries the scene before the DiT has
   // learned to read it; inference still samples with DDIM.
   double aux_weight = 0.0;
+  // What the DiT predicts: "epsilon" (the noise, paper Eq. 4) or "sample" (the clean chunk x0).
+  std::string prediction = "epsilon";
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);
 };

@@ -127,6 +127,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   fs::create_directories(o.out);
   PolicyConfig config;
   config.aux_weight = o.aux_weight;
+  config.prediction = o.prediction;
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
