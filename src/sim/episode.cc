@@ -4,6 +4,18 @@
 
 namespace fpc::sim {
 
+std::vector<EpisodeJob> episode_jobs(const std::vector<TaskFamily>& families, int episodes, std::uint64_t seed) {
+  std::vector<EpisodeJob> jobs;
+  for (TaskFamily f : families)
+    for (int i = 0; i < episodes; ++i) jobs.push_back({f, seed + static_cast<std::uint64_t>(i)});
+  return jobs;
+}
+
+std::unique_ptr<SimWorker> make_sim_worker(int image_size) {
+  const World& w = world();
+  return std::unique_ptr<SimWorker>(new SimWorker{Scene(w), Renderer(w, image_size, image_size)});
+}
+
 EpisodeResult run_expert_episode(const EpisodeConfig& c, Scene& scene, Renderer* renderer) {
   EpisodeResult r;
   r.task = setup_task(scene, c.family, c.seed, c.variant);

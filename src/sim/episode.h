@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,6 +42,20 @@ struct EpisodeResult {
   std::vector<Image> frames;  // image_0, when keep_frames
   int perturbations = 0;
 };
+
+// The episodes of a suite run, family-major: seeds seed .. seed+episodes-1 for each family.
+struct EpisodeJob {
+  TaskFamily family;
+  std::uint64_t seed;
+};
+std::vector<EpisodeJob> episode_jobs(const std::vector<TaskFamily>& families, int episodes, std::uint64_t seed);
+
+// What each worker thread of a suite run owns: a scene and a renderer (one OSMesa context).
+struct SimWorker {
+  Scene scene;
+  Renderer renderer;
+};
+std::unique_ptr<SimWorker> make_sim_worker(int image_size);
 
 // Runs one expert episode. With a renderer, steps carry JPEG images; without, only state.
 EpisodeResult run_expert_episode(const EpisodeConfig& config, Scene& scene, Renderer* renderer);

@@ -65,18 +65,12 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     throw std::invalid_argument("sim failures: --camera must be image_0 or wrist");
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
-  struct Job {
-    TaskFamily family;
-    std::uint64_t seed;
-  };
-  std::vector<Job> jobs;
-  for (TaskFamily f : o.families)
-    for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
+  const std::vector<EpisodeJob> jobs = episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
   const World& w = world();
   const int camera = o.camera == "wrist" ? w.camera_wrist : w.camera_image0;
 
-  auto run = [&](const Job& job, Scene& scene, Renderer& renderer) {
+  auto run = [&](const EpisodeJob& job, Scene& scene, Renderer& renderer) {
     EpisodeLabels out;
     out.task = setup_task(scene, job.family, job.seed, o.variant);
     Expert expert(out.task, ExpertConfig{}, job.seed);
@@ -127,16 +121,9 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{});
   Progress progress("sim failures", "episodes", n);
   std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
-  struct Worker {
-    Scene scene;
-    Renderer renderer;
-  };
   ordered_parallel(
-      n, o.jobs,
-      [&] {
-        return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)});
-      },
-      [&](std::unique_ptr<Worker>& worker, int k) { return run(jobs[k], worker->scene, worker->renderer); },
+      n, o.jobs, [&] { return make_sim_worker(o.image_size); },
+      [&](std::unique_ptr<SimWorker>& worker, int k) { return run(jobs[k], worker->scene, worker->renderer); },
       [&](int k, EpisodeLabels&& e) {
         const std::string file = "fpc sim " + to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
         for (const Labelled& l : e.frames) {

@@ -97,13 +97,7 @@ std::string serialize_episode(const EpisodeResult& e, int index) {
 nlohmann::json record_dataset(const RecordOptions& o) {
   if (o.families.empty()) throw std::invalid_argument("sim record: no task families");
   if (o.episodes < 1) throw std::invalid_argument("sim record: --episodes must be >= 1");
-  struct Job {
-    TaskFamily family;
-    std::uint64_t seed;
-  };
-  std::vector<Job> jobs;
-  for (TaskFamily f : o.families)
-    for (int i = 0; i < o.episodes; ++i) jobs.push_back({f, o.seed + static_cast<std::uint64_t>(i)});
+  const std::vector<EpisodeJob> jobs = episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
 
   struct Done {
@@ -113,21 +107,13 @@ nlohmann::json record_dataset(const RecordOptions& o) {
     int steps;
     std::vector<Image> frames;
   };
-  struct Worker {
-    Scene scene;
-    Renderer renderer;
-  };
-  const World& w = world();
   RldsWriter writer(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
   Progress progress("sim record", "episodes", n);
   std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
   std::vector<Image> sheet_frames;
   ordered_parallel(
-      n, o.jobs,
-      [&] {
-        return std::unique_ptr<Worker>(new Worker{Scene(w), Renderer(w, o.image_size, o.image_size)});
-      },
-      [&](std::unique_ptr<Worker>& worker, int k) {
+      n, o.jobs, [&] { return make_sim_worker(o.image_size); },
+      [&](std::unique_ptr<SimWorker>& worker, int k) {
         EpisodeConfig c;
         c.family = jobs[k].family;
         c.seed = jobs[k].seed;
