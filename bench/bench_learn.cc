@@ -18,35 +18,46 @@ int threads() {
   return t ? std::atoi(t) : static_cast<int>(std::thread::hardware_concurrency());
 }
 
-void BM_PolicyChunkInference(benchmark::State& state) {
-  torch::set_num_threads(threads());
+// The shipped policy's shape: two cameras and the state token.
+PolicyConfig shipped_config() {
   PolicyConfig c;
   c.vocab = 64;
+  c.cameras = {"image_0", "image_1"};
+  c.state = true;
+  c.state_mean.assign(fpc::learn::kStateDim, 0.0);
+  c.state_std.assign(fpc::learn::kStateDim, 1.0);
+  return c;
+}
+
+void BM_PolicyChunkInference(benchmark::State& state) {
+  torch::set_num_threads(threads());
+  PolicyConfig c = shipped_config();
   c.sample_steps = static_cast<int>(state.range(0));
   PolicyNet net(c);
   net->eval();
   torch::NoGradGuard no_grad;
-  auto image = torch::rand({1, 3, c.image_size, c.image_size});
+  auto image = torch::rand({1, 2, 3, c.image_size, c.image_size});
   auto words = torch::randint(3, 64, {1, c.max_words}, torch::kInt64);
+  auto proprio = torch::randn({1, fpc::learn::kStateDim});
   auto gen = at::detail::createCPUGenerator(1);
-  for (auto _ : state) benchmark::DoNotOptimize(net->sample(image, words, gen));
+  for (auto _ : state) benchmark::DoNotOptimize(net->sample(image, words, proprio, gen));
   state.SetLabel(std::to_string(c.sample_steps) + " DDIM steps, " + std::to_string(threads()) + " threads");
 }
-BENCHMARK(BM_PolicyChunkInference)->Arg(10)->Arg(5)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PolicyChunkInference)->Arg(10)->Arg(5)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_PolicyTrainStep(benchmark::State& state) {
   torch::set_num_threads(threads());
-  PolicyConfig c;
-  c.vocab = 64;
+  PolicyConfig c = shipped_config();
   PolicyNet net(c);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(3e-4));
   const int B = static_cast<int>(state.range(0));
-  auto image = torch::rand({B, 3, c.image_size, c.image_size});
+  auto image = torch::rand({B, 2, 3, c.image_size, c.image_size});
   auto words = torch::randint(3, 64, {B, c.max_words}, torch::kInt64);
+  auto proprio = torch::randn({B, fpc::learn::kStateDim});
   auto chunks = torch::rand({B, c.horizon, 7}) * 2 - 1;
   auto gen = at::detail::createCPUGenerator(1);
   for (auto _ : state) {
-    auto loss = net->loss(image, words, chunks, gen);
+    auto loss = net->loss(image, words, proprio, chunks, gen);
     opt.zero_grad();
     loss.backward();
     opt.step();

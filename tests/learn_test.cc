@@ -38,7 +38,7 @@ const fs::path& tiny_dataset() {
     r.episodes = 2;
     r.out = (work() / "rlds").string();
     r.image_size = 64;
-    r.wrist_camera = false;
+    r.wrist_camera = true;
     sim::record_dataset(r);
     return fs::path(r.out);
   }();
@@ -91,10 +91,21 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
 TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {
   auto a = load_policy(tiny_policy().string(), 1);
   auto b = load_policy(tiny_policy().string(), 1);
-  const auto img = test_image(128, 1);
-  const auto p1 = a->predict(img.data(), 128, 128, "put the red block on the white plate", 7);
-  const auto p2 = b->predict(img.data(), 128, 128, "put the red block on the white plate", 7);
-  const auto p3 = a->predict(img.data(), 128, 128, "put the red block on the white plate", 8);
+  const auto img = test_image(128, 1), wrist = test_image(128, 2);
+  ASSERT_EQ(a->cameras(), (std::vector<std::string>{"image_0", "image_1"}));
+  PolicyObservation obs;
+  obs.images = {img.data(), wrist.data()};
+  obs.width = obs.height = 128;
+  obs.pose = {0.5, 0.0, 0.2, 0.0};
+  obs.instruction = "put the red block on the white plate";
+  const auto p1 = a->predict(obs, 7);
+  const auto p2 = b->predict(obs, 7);
+  const auto p3 = a->predict(obs, 8);
+  obs.pose = {0.3, 0.2, 0.05, 1.0};
+  obs.gripper = 1;
+  EXPECT_NE(a->predict(obs, 7), p1) << "the state token is read";
+  obs.images.pop_back();
+  EXPECT_THROW(a->predict(obs, 7), std::invalid_argument);
   ASSERT_EQ(p1.size(), 16u);
   EXPECT_EQ(p1, p2);
   EXPECT_NE(p1, p3);
@@ -221,7 +232,12 @@ TEST(Learn, TorchScriptPolicyFromPython) {
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   auto p = load_torchscript_policy(path, 1);
   std::vector<std::uint8_t> img(32 * 24 * 3, 51);  // 51 / 255 = 0.2
-  const auto a = p->predict(img.data(), 32, 24, "close the gripper on the block", 0);
+  PolicyObservation obs;
+  obs.images = {img.data()};
+  obs.width = 32;
+  obs.height = 24;
+  obs.instruction = "close the gripper on the block";
+  const auto a = p->predict(obs, 0);
   ASSERT_EQ(a.size(), 5u);
   EXPECT_EQ(p->horizon(), 5);
   for (int k = 0; k < 5; ++k) {
@@ -231,7 +247,8 @@ TEST(Learn, TorchScriptPolicyFromPython) {
     EXPECT_NEAR(a[k][5], 0.05, 1e-6);
     EXPECT_EQ(a[k].gripper(), 1.0);
   }
-  EXPECT_EQ(p->predict(img.data(), 32, 24, "open it", 0)[0].gripper(), 0.0);
+  obs.instruction = "open it";
+  EXPECT_EQ(p->predict(obs, 0)[0].gripper(), 0.0);
   EXPECT_THROW(load_torchscript_policy((work() / "missing.pt").string(), 1), std::exception);
 }
 

@@ -21,7 +21,10 @@ void add_learn_commands(CLI::App& app) {
   policy->add_option("--threads", p->threads, "torch threads (0: all cores)")->capture_default_str();
   policy->add_option("--lr", p->lr, "learning rate")->capture_default_str();
   policy->add_option("--spec", p->spec, "dataset spec (default: from the dataset name)");
-  policy->add_option("--camera", p->camera, "camera")->capture_default_str();
+  policy->add_option("--cameras", p->cameras, "cameras the policy sees (image_0 third person, image_1 wrist)")
+      ->delimiter(',')
+      ->capture_default_str();
+  policy->add_flag("!--no-state", p->state, "no proprioceptive token (end-effector pose, last gripper command)");
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
   policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
       ->capture_default_str();

@@ -17,5 +17,6 @@ void add_inspect_command(CLI::App& app);
 void add_gen_data_command(CLI::App& app);
 void add_sim_command(CLI::App& app);
 void add_learn_commands(CLI::App& app);
+void add_runtime_commands(CLI::App& app);
 
 }  // namespace fpc::apps

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   fpc::apps::add_gen_data_command(app);
   fpc::apps::add_sim_command(app);
   fpc::apps::add_learn_commands(app);
+  fpc::apps::add_runtime_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

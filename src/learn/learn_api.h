@@ -3,6 +3,7 @@
 // learn_api() (loaded on first use, core/module.h). Tests link fpc_learn directly.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -17,7 +18,10 @@ struct TrainPolicyOptions {
   std::vector<std::string> data;  // RLDS dataset directories
   std::string out;
   std::string spec;  // empty: from the dataset name
-  std::string camera = "image_0";
+  // Cameras (RLDS observation keys) the policy sees; fpc_sim records image_0 (third person) and
+  // image_1 (wrist).
+  std::vector<std::string> cameras = {"image_0", "image_1"};
+  bool state = true;                          // a proprioceptive token (x, y, z, yaw, last gripper command)
   int steps = 4000, batch = 32, threads = 0;  // threads 0: all cores
   std::uint64_t seed = 0;
   double lr = 3e-4;
@@ -47,15 +51,26 @@ struct EvalSupervisorOptions {
   int threads = 0;
 };
 
-// A trained embedded VLA, ready to predict chunks.
+// What a policy sees at one step.
+struct PolicyObservation {
+  // One height x width x 3 RGB image per camera of PolicyBackend::cameras(), in that order
+  // (any size; resized).
+  std::vector<const std::uint8_t*> images;
+  int width = 0, height = 0;
+  std::array<double, 4> pose{};  // end-effector x, y, z, yaw in the base frame
+  double gripper = 0;            // the last executed gripper command (1 = closed)
+  std::string instruction;
+};
+
+// A trained VLA, ready to predict chunks.
 class PolicyBackend {
  public:
   virtual ~PolicyBackend() = default;
-  // image: height x width x 3 RGB (any size; resized), instruction; returns H actions in the
-  // project's conventions (gripper binarised), the first for the current step.
-  virtual std::vector<Action> predict(const std::uint8_t* rgb, int width, int height, const std::string& instruction,
-                                      std::uint64_t seed) = 0;
+  // Returns H actions in the project's conventions (gripper binarised), the first for the
+  // current step; `seed` draws the diffusion noise.
+  virtual std::vector<Action> predict(const PolicyObservation& observation, std::uint64_t seed) = 0;
   virtual int horizon() const = 0;
+  virtual std::vector<std::string> cameras() const = 0;  // image_0 (third person), image_1 (wrist)
 };
 
 // A trained embedded supervisor: the answer text for (image, prompt).

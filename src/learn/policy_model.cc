@@ -16,7 +16,13 @@ nlohmann::json PolicyConfig::to_json() const {
           {"vocab", vocab},
           {"horizon", horizon},
           {"train_timesteps", train_timesteps},
-          {"sample_steps", sample_steps}};
+          {"sample_steps", sample_steps},
+          {"aux_weight", aux_weight},
+          {"prediction", prediction},
+          {"cameras", cameras},
+          {"state", state},
+          {"state_mean", state_mean},
+          {"state_std", state_std}};
 }
 
 PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
@@ -34,6 +40,13 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.sample_steps = j.at("sample_steps");
   c.aux_weight = j.value("aux_weight", 0.0);
   c.prediction = j.value("prediction", "epsilon");
+  c.cameras = j.value("cameras", std::vector<std::string>{"image_0"});
+  c.state = j.value("state", false);
+  c.state_mean = j.value("state_mean", std::vector<double>{});
+  c.state_std = j.value("state_std", std::vector<double>{});
+  if (c.cameras.empty()) throw std::invalid_argument("policy config: no cameras");
+  if (c.state && (c.state_mean.size() != kStateDim || c.state_std.size() != kStateDim))
+    throw std::invalid_argument("policy config: state_mean / state_std must have 5 values");
   if (c.prediction != "epsilon" && c.prediction != "sample")
     throw std::invalid_argument("policy config: prediction must be epsilon or sample");
   return c;
@@ -100,6 +113,32 @@ class DitBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(DitBlock);
 
+// A pre-norm transformer block (libtorch 1.13's TransformerEncoderLayer is post-norm only): the
+// residual stream stays unnormalised, so the COG token's output keeps what the vision tokens add.
+class VlmBlockImpl : public torch::nn::Module {
+ public:
+  VlmBlockImpl(int width, int heads)
+      : norm1_(register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})))),
+        attention_(register_module("attention",
+                                   torch::nn::MultiheadAttention(torch::nn::MultiheadAttentionOptions(width, heads)))),
+        norm2_(register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})))),
+        mlp1_(register_module("mlp1", torch::nn::Linear(width, 4 * width))),
+        mlp2_(register_module("mlp2", torch::nn::Linear(4 * width, width))) {}
+  // x [S, B, d]; pad [B, S] (true: ignored)
+  torch::Tensor forward(torch::Tensor x, const torch::Tensor& pad) {
+    auto h = norm1_->forward(x);
+    x = x + std::get<0>(attention_->forward(h, h, h, pad));
+    return x + mlp2_->forward(torch::gelu(mlp1_->forward(norm2_->forward(x))));
+  }
+
+ private:
+  torch::nn::LayerNorm norm1_;
+  torch::nn::MultiheadAttention attention_;
+  torch::nn::LayerNorm norm2_;
+  torch::nn::Linear mlp1_, mlp2_;
+};
+TORCH_MODULE(VlmBlock);
+
 torch::nn::Sequential conv_encoder(int out_channels) {
   // 96 -> 48 -> 24 -> 12 -> 8 (a 3x3 stride-1 pad-0 ... no: adaptive pool to the patch grid)
   return torch::nn::Sequential(
@@ -112,7 +151,8 @@ torch::nn::Sequential conv_encoder(int out_channels) {
 }  // namespace
 
 PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.train_timesteps) {
-  const int d = c.width, grid = c.image_size / c.patch, tokens = grid * grid;
+  const int d = c.width, grid = c.image_size / c.patch, views = static_cast<int>(c.cameras.size());
+  const int tokens = views * grid * grid + (c.state ? 1 : 0);
   conv_encoder_ = register_module("conv_encoder", conv_encoder(64));
   patch_encoder_ =
       register_module("patch_encoder", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 64, c.patch).stride(c.patch)));
@@ -121,10 +161,11 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   bos_ = register_parameter("bos", torch::randn({1, 1, d}) * 0.02);
   cog_ = register_parameter("cog", torch::randn({1, 1, d}) * 0.02);
   vlm_pos_ = register_parameter("vlm_pos", torch::randn({1, 1 + tokens + c.max_words + 1, d}) * 0.02);
-  vlm_ = register_module(
-      "vlm",
-      torch::nn::TransformerEncoder(torch::nn::TransformerEncoderOptions(
-          torch::nn::TransformerEncoderLayerOptions(d, c.heads).dim_feedforward(4 * d).dropout(0.0), c.vlm_layers)));
+  view_embedding_ = register_parameter("view_embedding", torch::randn({views, 1, d}) * 0.02);
+  if (c.state) state_in_ = register_module("state_in", torch::nn::Linear(kStateDim, d));
+  vlm_ = register_module("vlm", torch::nn::ModuleList());
+  for (int i = 0; i < c.vlm_layers; ++i) vlm_->push_back(VlmBlock(d, c.heads));
+  vlm_norm_ = register_module("vlm_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})));
   action_in_ = register_module("action_in", torch::nn::Linear(7, d));
   action_pos_ = register_parameter("action_pos", torch::randn({1, c.horizon, d}) * 0.02);
   time_mlp1_ = register_module("time_mlp1", torch::nn::Linear(d, d));
@@ -141,20 +182,30 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   if (c.aux_weight > 0) aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
 }
 
-torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words) {
+torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words,
+                                       const torch::Tensor& state) {
   const int grid = config_.image_size / config_.patch;
-  auto conv = torch::adaptive_avg_pool2d(conv_encoder_->forward(images), {grid, grid});  // [B, 64, g, g]
-  auto patches = patch_encoder_->forward(images);                                        // [B, 64, g, g]
-  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);             // [B, g*g, 128]
-  auto vision = projector_->forward(features);                                           // [B, g*g, d]
-  const auto B = images.size(0);
-  auto language = word_embedding_->forward(words);  // [B, W, d]
-  auto sequence = torch::cat({bos_.expand({B, 1, -1}), vision, language, cog_.expand({B, 1, -1})}, 1) + vlm_pos_;
+  const auto B = images.size(0), V = images.size(1);
+  if (V != static_cast<int64_t>(config_.cameras.size()))
+    throw std::invalid_argument("policy: " + std::to_string(V) + " camera images for a model of " +
+                                std::to_string(config_.cameras.size()));
+  auto flat = images.flatten(0, 1);                                                    // [B*V, 3, S, S]
+  auto conv = torch::adaptive_avg_pool2d(conv_encoder_->forward(flat), {grid, grid});  // [B*V, 64, g, g]
+  auto patches = patch_encoder_->forward(flat);                                        // [B*V, 64, g, g]
+  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);           // [B*V, g*g, 128]
+  auto vision = (projector_->forward(features).view({B, V, grid * grid, -1}) + view_embedding_.unsqueeze(0))
+                    .flatten(1, 2);  // [B, V*g*g, d]
+  std::vector<torch::Tensor> parts = {bos_.expand({B, 1, -1}), vision};
+  if (config_.state) parts.push_back(state_in_->forward(state).unsqueeze(1));
+  const int64_t prefix = 1 + vision.size(1) + (config_.state ? 1 : 0);
+  parts.push_back(word_embedding_->forward(words));  // [B, W, d]
+  parts.push_back(cog_.expand({B, 1, -1}));
+  auto sequence = torch::cat(parts, 1) + vlm_pos_;
   // Padding words are masked out of attention.
-  auto pad = torch::cat(
-      {torch::zeros({B, 1 + vision.size(1)}, torch::kBool), words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
-  auto out = vlm_->forward(sequence.transpose(0, 1), {}, pad);  // [S, B, d]
-  return out[-1];                                               // the COG token: Z [B, d]
+  auto pad = torch::cat({torch::zeros({B, prefix}, torch::kBool), words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
+  auto x = sequence.transpose(0, 1);  // [S, B, d]
+  for (const auto& block : *vlm_) x = block->as<VlmBlock>()->forward(x, pad);
+  return vlm_norm_->forward(x[-1]);  // the COG token: Z [B, d]
 }
 
 torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z) {
@@ -167,10 +218,10 @@ torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor
   return action_out_->forward(h);
 }
 
-torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& chunks,
-                                  torch::Generator& gen) {
+torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
+                                  const torch::Tensor& chunks, torch::Generator& gen) {
   const auto B = chunks.size(0);
-  auto z = cognition(images, words);
+  auto z = cognition(images, words, state);
   auto t = torch::randint(0, schedule_.timesteps, {B}, gen, torch::kInt64);
   auto noise = torch::randn(chunks.sizes(), gen);
   auto ab = schedule_.alpha_bar.index_select(0, t).view({B, 1, 1});
@@ -182,9 +233,10 @@ torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tens
   return loss;
 }
 
-torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, torch::Generator& gen) {
+torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
+                                    torch::Generator& gen) {
   const auto B = images.size(0);
-  auto z = cognition(images, words);
+  auto z = cognition(images, words, state);
   auto x = torch::randn({B, config_.horizon, 7}, gen);
   const int T = schedule_.timesteps, steps = std::max(1, config_.sample_steps);
   // DDIM (eta = 0) on an evenly spaced subsequence of the training timesteps.

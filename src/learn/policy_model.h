@@ -1,8 +1,11 @@
 // The embedded VLA (paper Sec. 3.2, small): a CogACT-style policy.
-//   vision:   two encoders over the image (a conv net and a ViT-style patch embedding), their
-//             patch features concatenated and linearly projected to width d (paper Eq. 1)
-//   language: word embeddings; a transformer over [BOS, vision tokens, language tokens, COG]
-//             whose output at COG is the cognition token Z (paper Eq. 2)
+//   vision:   two encoders over each camera image (a conv net and a ViT-style patch embedding),
+//             their patch features concatenated and linearly projected to width d (paper Eq. 1),
+//             plus a learned view embedding per camera
+//   state:    optionally one proprioceptive token (end-effector x, y, z, yaw and the last gripper
+//             command, standardised), beyond the paper
+//   language: word embeddings; a pre-norm transformer over [BOS, vision tokens, state, language
+//             tokens, COG] whose output at COG is the cognition token Z (paper Eq. 2)
 //   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z, predicting the
 //             noise on an H x 7 chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4)
 // Only translation units that need libtorch include this header.
@@ -12,8 +15,11 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace fpc::learn {
+
+inline constexpr int kStateDim = 5;  // x, y, z, yaw, last gripper command
 
 struct PolicyConfig {
   int image_size = 96;  // the network's input (images are resized)
@@ -24,7 +30,10 @@ struct PolicyConfig {
   int dit_layers = 3;
   int max_words = 16;
   int vocab = 0;
-  int horizon = 16;  // H: current + 15 future actions
+  int horizon = 16;                                // H: current + 15 future actions
+  std::vector<std::string> cameras = {"image_0"};  // RLDS camera keys, one token set each
+  bool state = false;                              // a proprioceptive token
+  std::vector<double> state_mean, state_std;       // kStateDim each, when state
   int train_timesteps = 100;
   int sample_steps = 10;  // DDIM
   // Weight of an auxiliary regression of the whole chunk from Z (0: the paper's diffusion loss
@@ -47,15 +56,17 @@ struct DiffusionSchedule {
 class PolicyNetImpl : public torch::nn::Module {
  public:
   explicit PolicyNetImpl(const PolicyConfig& config);
-  // images [B, 3, S, S] float in [0, 1]; words [B, max_words] int64 -> Z [B, d]
-  torch::Tensor cognition(const torch::Tensor& images, const torch::Tensor& words);
+  // images [B, V, 3, S, S] float in [0, 1] (V cameras); words [B, max_words] int64; state
+  // [B, kStateDim] standardised (ignored unless config.state) -> Z [B, d]
+  torch::Tensor cognition(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state);
   // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> predicted noise [B, H, 7]
   torch::Tensor denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z);
   // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7].
-  torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& chunks,
-                     torch::Generator& generator);
+  torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
+                     const torch::Tensor& chunks, torch::Generator& generator);
   // DDIM sampling (eta = 0) from Gaussian noise drawn with `generator`: normalised chunks.
-  torch::Tensor sample(const torch::Tensor& images, const torch::Tensor& words, torch::Generator& generator);
+  torch::Tensor sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
+                       torch::Generator& generator);
   const PolicyConfig& config() const { return config_; }
 
  private:
@@ -65,8 +76,10 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::nn::Conv2d patch_encoder_{nullptr};
   torch::nn::Linear projector_{nullptr};
   torch::nn::Embedding word_embedding_{nullptr};
-  torch::Tensor bos_, cog_, vlm_pos_;
-  torch::nn::TransformerEncoder vlm_{nullptr};
+  torch::nn::Linear state_in_{nullptr};
+  torch::Tensor bos_, cog_, vlm_pos_, view_embedding_;
+  torch::nn::ModuleList vlm_{nullptr};
+  torch::nn::LayerNorm vlm_norm_{nullptr};
   torch::nn::Linear action_in_{nullptr}, time_mlp1_{nullptr}, time_mlp2_{nullptr}, cond_proj_{nullptr};
   torch::Tensor action_pos_;
   torch::nn::ModuleList dit_blocks_{nullptr};

@@ -22,18 +22,23 @@ namespace fs = std::filesystem;
 namespace {
 
 struct EpisodeData {
-  torch::Tensor images;  // [T, 3, S, S] uint8
+  torch::Tensor images;  // [T, V, 3, S, S] uint8
   std::vector<Action> actions;
+  std::vector<std::array<float, kStateDim>> states;  // raw: x, y, z, yaw, last gripper command
   std::string instruction;
 };
 
 std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
   std::vector<EpisodeData> episodes;
+  if (o.cameras.empty()) throw std::invalid_argument("train policy: no cameras");
   for (const std::string& dir : o.data) {
     const RldsInfo info = read_rlds_info(dir);
     const std::string spec_name = o.spec.empty() ? guess_spec(info.name) : o.spec;
     if (spec_name.empty()) throw DataError("train policy: no spec fits dataset '" + info.name + "'; pass --spec");
     const DatasetSpec spec = load_dataset_spec(spec_name);
+    if (o.state && spec.state_key.empty())
+      throw DataError("train policy: dataset '" + info.name + "' (spec " + spec_name +
+                      ") has no end-effector state; pass --no-state");
     ExampleRecord ex;
     for (const auto& split : info.splits) {
       if (split.name != "train") continue;
@@ -42,17 +47,36 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
         std::string_view rec;
         while (reader.next(rec)) {
           ex.parse(rec, "'" + file + "' record " + std::to_string(reader.record_index()));
-          Episode ep;
-          decode_rlds_episode(ex, spec, o.camera, false, ep);
           EpisodeData e;
-          e.actions = ep.actions;
-          e.instruction = ep.instruction;
-          std::vector<torch::Tensor> frames;
-          for (int t = 0; t < ep.steps(); ++t) {
-            const RgbImage img = decode_jpeg(ep.images[t], ex.where() + " step " + std::to_string(t));
-            frames.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
+          std::vector<std::vector<torch::Tensor>> views;
+          for (const std::string& camera : o.cameras) {
+            Episode ep;
+            decode_rlds_episode(ex, spec, camera, o.state, ep);
+            if (views.empty()) {
+              e.actions = ep.actions;
+              e.instruction = ep.instruction;
+              for (int t = 0; o.state && t < ep.steps(); ++t) {
+                const EePose& p = ep.states[t];
+                const float g = t > 0 ? static_cast<float>(ep.actions[t - 1].gripper()) : 0.0f;
+                e.states.push_back({static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z),
+                                    static_cast<float>(p.yaw), g});
+              }
+            }
+            std::vector<torch::Tensor> frames;
+            for (int t = 0; t < ep.steps(); ++t) {
+              const RgbImage img =
+                  decode_jpeg(ep.images[t], ex.where() + " field " + camera + " step " + std::to_string(t));
+              frames.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
+            }
+            views.push_back(std::move(frames));
           }
-          e.images = torch::stack(frames);
+          std::vector<torch::Tensor> steps;
+          for (std::size_t t = 0; t < e.actions.size(); ++t) {
+            std::vector<torch::Tensor> v;
+            for (const auto& frames : views) v.push_back(frames[t]);
+            steps.push_back(torch::stack(v));
+          }
+          e.images = torch::stack(steps);
           episodes.push_back(std::move(e));
         }
       }
@@ -60,6 +84,13 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
   }
   if (episodes.empty()) throw DataError("train policy: no episodes in the train splits of the given datasets");
   return episodes;
+}
+
+torch::Tensor state_tensor(const std::array<float, kStateDim>& raw, const PolicyConfig& c) {
+  std::vector<float> v(kStateDim);
+  for (int d = 0; d < kStateDim; ++d)
+    v[d] = static_cast<float>((raw[d] - c.state_mean[d]) / std::max(c.state_std[d], 1e-6));
+  return torch::tensor(v);
 }
 
 // The chunk for step t: actions t .. t+H-1; past the end the arm stands still with its last gripper.
@@ -92,13 +123,25 @@ class EmbeddedPolicy final : public PolicyBackend {
     torch::load(net_, (fs::path(dir) / "model.pt").string());
     net_->eval();
   }
-  std::vector<Action> predict(const std::uint8_t* rgb, int width, int height, const std::string& instruction,
-                              std::uint64_t seed) override {
+  std::vector<Action> predict(const PolicyObservation& obs, std::uint64_t seed) override {
+    if (obs.images.size() != config_.cameras.size())
+      throw std::invalid_argument("policy: " + std::to_string(obs.images.size()) + " camera images for a model of " +
+                                  std::to_string(config_.cameras.size()));
     torch::NoGradGuard no_grad;
     auto gen = at::detail::createCPUGenerator(seed);
-    auto image = image_tensor(rgb, width, height, config_.image_size).unsqueeze(0);
-    auto words = torch::tensor(tokenizer_.encode(instruction, config_.max_words), torch::kInt64).unsqueeze(0);
-    auto chunk = net_->sample(prepare_images(image, false, gen), words, gen)[0];
+    std::vector<torch::Tensor> views;
+    for (const std::uint8_t* rgb : obs.images)
+      views.push_back(image_tensor(rgb, obs.width, obs.height, config_.image_size));
+    auto images = prepare_images(torch::stack(views), false, gen).unsqueeze(0);
+    auto words = torch::tensor(tokenizer_.encode(obs.instruction, config_.max_words), torch::kInt64).unsqueeze(0);
+    torch::Tensor state;
+    if (config_.state)
+      state = state_tensor(
+                  {static_cast<float>(obs.pose[0]), static_cast<float>(obs.pose[1]), static_cast<float>(obs.pose[2]),
+                   static_cast<float>(obs.pose[3]), static_cast<float>(obs.gripper)},
+                  config_)
+                  .unsqueeze(0);
+    auto chunk = net_->sample(images, words, state, gen)[0];
     std::vector<Action> out(config_.horizon);
     auto acc = chunk.accessor<float, 2>();
     for (int k = 0; k < config_.horizon; ++k) {
@@ -109,6 +152,7 @@ class EmbeddedPolicy final : public PolicyBackend {
     return out;
   }
   int horizon() const override { return config_.horizon; }
+  std::vector<std::string> cameras() const override { return config_.cameras; }
 
  private:
   PolicyConfig config_;
@@ -128,6 +172,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   PolicyConfig config;
   config.aux_weight = o.aux_weight;
   config.prediction = o.prediction;
+  config.cameras = o.cameras;
+  config.state = o.state;
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
@@ -152,6 +198,28 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       resuming ? ActionStatistics::from_json(read_json_file((fs::path(o.out) / "dataset_statistics.json").string()))
                : ActionStatistics::compute(all_actions, static_cast<std::int64_t>(train_ids.size()));
   config.vocab = tokenizer.size();
+  if (config.state) {  // standardisation of the proprioceptive token, from the training episodes
+    if (resuming) {
+      const auto saved =
+          PolicyConfig::from_json(read_json_file((fs::path(o.out) / "config.json").string()).at("model"));
+      config.state_mean = saved.state_mean;
+      config.state_std = saved.state_std;
+    } else {
+      std::vector<double> sum(kStateDim, 0), sq(kStateDim, 0);
+      double n = 0;
+      for (int i : train_ids)
+        for (const auto& st : episodes[i].states) {
+          for (int d = 0; d < kStateDim; ++d) sum[d] += st[d], sq[d] += static_cast<double>(st[d]) * st[d];
+          n += 1;
+        }
+      config.state_mean.resize(kStateDim);
+      config.state_std.resize(kStateDim);
+      for (int d = 0; d < kStateDim; ++d) {
+        config.state_mean[d] = sum[d] / n;
+        config.state_std[d] = std::sqrt(std::max(sq[d] / n - config.state_mean[d] * config.state_mean[d], 0.0));
+      }
+    }
+  }
 
   // Samples: (episode, step).
   std::vector<std::pair<int, int>> samples;
@@ -169,7 +237,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                       {"train",
                                        {{"data", o.data},
                                         {"spec", o.spec},
-                                        {"camera", o.camera},
+                                        {"cameras", o.cameras},
+                                        {"state", o.state},
                                         {"steps", o.steps},
                                         {"batch", o.batch},
                                         {"seed", o.seed},
@@ -191,15 +260,18 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   int recent_n = 0;
   for (int step = start_step; step < o.steps; ++step) {
     auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
-    std::vector<torch::Tensor> imgs, ws, chunks;
+    std::vector<torch::Tensor> imgs, ws, chunks, states;
     for (int b = 0; b < o.batch; ++b) {
       const auto [e, t] = samples[idx[b].item<int64_t>()];
       imgs.push_back(episodes[e].images[t]);
       ws.push_back(words[e]);
       chunks.push_back(chunk_for(episodes[e], t, config.horizon, stats));
+      if (config.state) states.push_back(state_tensor(episodes[e].states[t], config));
     }
-    auto images = prepare_images(torch::stack(imgs), true, gen);
-    auto loss = net->loss(images, torch::stack(ws), torch::stack(chunks), gen);
+    auto batch_images = torch::stack(imgs);  // [B, V, 3, S, S]
+    auto images = prepare_images(batch_images.flatten(0, 1), true, gen).view(batch_images.sizes());
+    auto loss = net->loss(images, torch::stack(ws), config.state ? torch::stack(states) : torch::Tensor(),
+                          torch::stack(chunks), gen);
     optimizer.zero_grad();
     loss.backward();
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
@@ -225,7 +297,9 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     const auto& e = episodes[i];
     for (int t = 0; t < static_cast<int>(e.actions.size()); ++t) {
       auto g2 = at::detail::createCPUGenerator(o.seed + static_cast<std::uint64_t>(t));
-      auto pred = net->sample(prepare_images(e.images[t].unsqueeze(0), false, g2), words[i].unsqueeze(0), g2)[0][0];
+      auto pred =
+          net->sample(prepare_images(e.images[t], false, g2).unsqueeze(0), words[i].unsqueeze(0),
+                      config.state ? state_tensor(e.states[t], config).unsqueeze(0) : torch::Tensor(), g2)[0][0];
       Action n;
       for (int d = 0; d < 7; ++d) n[d] = pred[d].item<float>();
       const Action a = stats.unnormalize(n);

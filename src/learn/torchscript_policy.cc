@@ -25,8 +25,11 @@ class TorchScriptPolicy final : public PolicyBackend {
     module_.eval();
     path_ = path;
   }
-  std::vector<Action> predict(const std::uint8_t* rgb, int width, int height, const std::string& instruction,
-                              std::uint64_t) override {
+  std::vector<Action> predict(const PolicyObservation& obs, std::uint64_t) override {
+    if (obs.images.size() != 1) throw std::invalid_argument("TorchScript policy: expects exactly one camera image");
+    const std::uint8_t* rgb = obs.images[0];
+    const int width = obs.width, height = obs.height;
+    const std::string& instruction = obs.instruction;
     torch::NoGradGuard no_grad;
     auto image = torch::from_blob(const_cast<std::uint8_t*>(rgb), {height, width, 3}, torch::kUInt8)
                      .permute({2, 0, 1})
@@ -52,6 +55,7 @@ class TorchScriptPolicy final : public PolicyBackend {
     return actions;
   }
   int horizon() const override { return horizon_; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
 
  private:
   torch::jit::script::Module module_;

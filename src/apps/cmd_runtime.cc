@@ -1,0 +1,211 @@
+// fpc eval, fpc demo, fpc serve-supervisor: the closed loop (runtime/).
+#include <csignal>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "apps/commands.h"
+#include "apps/language_options.h"
+#include "learn/learn_api.h"
+#include "runtime/eval.h"
+#include "runtime/supervisor_client.h"
+#include "sim/failures.h"
+#include "sim/recorder.h"
+
+namespace fpc::apps {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::vector<sim::TaskFamily> parse_families(const std::string& spec) {
+  if (spec == "all") return sim::all_task_families();
+  std::vector<sim::TaskFamily> out;
+  std::stringstream ss(spec);
+  for (std::string t; std::getline(ss, t, ',');) out.push_back(sim::parse_task_family(t));
+  return out;
+}
+
+// The shipped models: ./models, else next to the executable (build/../models).
+std::string models_dir() {
+  if (fs::exists("models/supervisor/config.json") || fs::exists("models/policy/config.json")) return "models";
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    for (const fs::path& d : {exe.parent_path() / "models", exe.parent_path().parent_path() / "models"})
+      if (fs::exists(d / "supervisor" / "config.json") || fs::exists(d / "policy" / "config.json")) return d.string();
+  }
+  return "models";
+}
+
+struct RuntimeOptions {
+  runtime::EvalOptions eval;
+  LanguageOptions language;
+  std::string tasks = "all", perturb = "0", mode = "hold", on_failure = "fail-open", fusion = "dual-stream";
+  bool no_examples = false;
+};
+
+void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
+  auto& o = r->eval;
+  auto& c = o.controller;
+  cmd->add_option("--tasks", r->tasks, "task families: all or a comma list of pick_place, stack, put_in, drawer")
+      ->capture_default_str();
+  cmd->add_option("--trials", o.trials, "trials per task family and configuration")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "scene seed of trial 0 (trial i: seed + i)")->capture_default_str();
+  cmd->add_option("--policy", o.policy, "policy: model directory, TorchScript .pt file, or expert");
+  cmd->add_option("--supervisor", o.supervisor, "supervisor backend: embedded, oracle or openai")
+      ->capture_default_str();
+  cmd->add_option("--supervisor-model", o.supervisor_model, "embedded supervisor model directory");
+  cmd->add_option("--supervisor-camera", c.supervisor_camera, "camera the supervisor sees: image_1 (wrist) or image_0")
+      ->capture_default_str();
+  cmd->add_option("--url", o.openai.base_url, "openai backend: base URL (POST URL/chat/completions)")
+      ->capture_default_str();
+  cmd->add_option("--model", o.openai.model, "openai backend: model name")->capture_default_str();
+  cmd->add_option("--api-key-env", o.openai.api_key_env, "openai backend: environment variable with the API key")
+      ->capture_default_str();
+  cmd->add_option("--timeout", o.openai.timeout_s, "openai backend: seconds per attempt")->capture_default_str();
+  cmd->add_option("--retries", o.openai.retries, "openai backend: further attempts")->capture_default_str();
+  cmd->add_option("--on-failure", r->on_failure, "supervisor failure: fail-open (execute) or fail-safe (hold, stop)")
+      ->capture_default_str();
+  cmd->add_option("--correction-mode", r->mode, "paper (Algorithm 2) or hold (keep the gripper, ask again)")
+      ->capture_default_str();
+  cmd->add_option("--max-retries", c.max_retries, "hold mode: Nos in a row before the change goes ahead")
+      ->capture_default_str();
+  cmd->add_option("--lookahead", c.lookahead, "query the supervisor up to this many steps early (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--replan", c.replan, "query the policy every N steps")->capture_default_str();
+  cmd->add_option("--fusion", r->fusion, "fusion method of the base configuration")->capture_default_str();
+  cmd->add_option("--alpha", c.fusion.alpha, "fusion alpha")->capture_default_str();
+  cmd->add_option("--lambda", c.fusion.lambda, "fusion lambda")->capture_default_str();
+  cmd->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres for +perturb configurations")
+      ->capture_default_str();
+  cmd->add_option("--max-translation", c.safety.max_translation, "safety: metres per step and axis")
+      ->capture_default_str();
+  cmd->add_option("--debounce", c.safety.debounce_steps, "safety: steps between gripper changes")
+      ->capture_default_str();
+  cmd->add_option("--out", o.out, "output directory");
+  cmd->add_option("--jobs", o.jobs, "episodes in parallel")->capture_default_str();
+  cmd->add_option("--threads", o.threads, "torch threads per job (0: cores / jobs)")->capture_default_str();
+  cmd->add_option("--expert-noise", o.expert_noise, "policy expert: action noise (m)")->capture_default_str();
+  cmd->add_flag("--variant", o.variant, "visual variants (lighting, table, camera)");
+  cmd->add_flag("--record", o.record, "write every episode as RLDS under OUT/rlds/CONFIG");
+  cmd->add_option("--sheets", o.sheets, "contact sheets in the report")->capture_default_str();
+  r->language.add_to(*cmd);
+}
+
+void resolve(RuntimeOptions* r) {
+  auto& o = r->eval;
+  o.families = parse_families(r->tasks);
+  o.perturb = sim::parse_perturb(r->perturb);
+  o.controller.mode = runtime::parse_correction_mode(r->mode);
+  o.controller.on_failure = runtime::parse_failure_policy(r->on_failure);
+  o.controller.fusion.method = parse_fusion_method(r->fusion);
+  r->language.resolve();
+  o.controller.language = r->language.language;
+  o.controller.steps = r->language.correction;
+}
+
+void print_results(const nlohmann::json& results, const std::string& out) {
+  std::cout << runtime::results_markdown(results) << "report: " << (fs::path(out) / "report.html").string() << "\n";
+}
+
+// Trains the default models with the commands of models/README.md (when the demo finds none).
+void train_default_models(const std::string& dir) {
+  const fs::path d(dir), work = d / "_training";
+  std::cerr << "demo: no shipped models in " << dir << "; training them (about 30 minutes on 2 cores)\n";
+  if (!fs::exists(d / "policy" / "model.pt")) {
+    sim::RecordOptions rec;
+    rec.families = sim::all_task_families();
+    rec.episodes = 50;
+    rec.out = (work / "sim_train").string();
+    rec.jobs = 2;
+    sim::record_dataset(rec);
+    learn::TrainPolicyOptions p;
+    p.data = {rec.out};
+    p.out = (d / "policy").string();
+    learn::learn_api().train_policy(p);
+  }
+  if (!fs::exists(d / "supervisor" / "model.pt")) {
+    sim::FailureOptions f;
+    f.families = sim::all_task_families();
+    f.episodes = 100;
+    f.camera = "wrist";
+    f.out = (work / "fail_wrist_train").string();
+    f.jobs = 2;
+    sim::generate_sim_failures(f);
+    learn::TrainSupervisorOptions s;
+    s.data = {f.out};
+    s.out = (d / "supervisor").string();
+    learn::learn_api().train_supervisor(s);
+  }
+}
+
+}  // namespace
+
+void add_runtime_commands(CLI::App& app) {
+  {
+    auto r = std::make_shared<RuntimeOptions>();
+    r->eval.configs = {"fpc", "no-supervisor", "no-correction", "no-examples", "latest", "mean", "no-decay"};
+    CLI::App* cmd = app.add_subcommand("eval", "closed-loop evaluation: tasks x trials x configurations, report");
+    cmd->add_option("--configs", r->eval.configs,
+                    "configurations: fpc, no-supervisor, no-correction, no-examples, latest, mean, no-decay, act, "
+                    "adaptive, each with optional +perturb, +oracle, +paper, +hold, +lookahead")
+        ->delimiter(',')
+        ->capture_default_str();
+    add_controller_options(cmd, r.get());
+    cmd->get_option("--out")->required();
+    cmd->callback([r] {
+      const std::string models = models_dir();
+      if (r->eval.policy == "models/policy") r->eval.policy = models + "/policy";
+      if (r->eval.supervisor_model == "models/supervisor") r->eval.supervisor_model = models + "/supervisor";
+      resolve(r.get());
+      print_results(runtime::run_eval(r->eval), r->eval.out);
+    });
+  }
+  {
+    auto r = std::make_shared<RuntimeOptions>();
+    r->eval.trials = 6;
+    r->eval.jobs = 2;
+    r->eval.out = "results/demo";
+    r->eval.configs = {"fpc", "no-supervisor"};
+    r->eval.title = "fpc demo";
+    CLI::App* cmd =
+        app.add_subcommand("demo", "the main job: FPC against the same policy without the supervisor, with a report");
+    add_controller_options(cmd, r.get());
+    cmd->callback([r] {
+      const std::string models = models_dir();
+      if (!fs::exists(fs::path(models) / "policy" / "model.pt") ||
+          !fs::exists(fs::path(models) / "supervisor" / "model.pt"))
+        train_default_models(models);
+      if (r->eval.policy == "models/policy") r->eval.policy = models + "/policy";
+      if (r->eval.supervisor_model == "models/supervisor") r->eval.supervisor_model = models + "/supervisor";
+      resolve(r.get());
+      std::cout << "fpc demo: " << r->eval.trials << " trials per task family, FPC vs no supervisor, policy "
+                << r->eval.policy << ", supervisor " << r->eval.supervisor_model << "\n";
+      print_results(runtime::run_eval(r->eval), r->eval.out);
+    });
+  }
+  {
+    auto s = std::make_shared<runtime::ServeOptions>();
+    s->model_dir = "models/supervisor";
+    CLI::App* cmd = app.add_subcommand(
+        "serve-supervisor", "serve the embedded supervisor behind an OpenAI-compatible POST /v1/chat/completions");
+    cmd->add_option("--model", s->model_dir, "supervisor model directory")->capture_default_str();
+    cmd->add_option("--host", s->host, "address to listen on")->capture_default_str();
+    cmd->add_option("--port", s->port, "port (0: any free port)")->capture_default_str();
+    cmd->add_option("--threads", s->threads, "torch threads (0: all cores)")->capture_default_str();
+    cmd->add_option("--name", s->model_name, "model name reported by /v1/models")->capture_default_str();
+    cmd->callback([s] {
+      if (s->model_dir == "models/supervisor") s->model_dir = models_dir() + "/supervisor";
+      std::signal(SIGINT, [](int) { runtime::stop_server(); });
+      std::signal(SIGTERM, [](int) { runtime::stop_server(); });
+      runtime::serve_supervisor(*s, [&](int port) {
+        std::cout << "serve-supervisor: " << s->model_dir << " on http://" << s->host << ":" << port << "/v1"
+                  << std::endl;
+      });
+    });
+  }
+}
+
+}  // namespace fpc::apps

@@ -1,0 +1,74 @@
+// `fpc eval`: the closed loop over task families x trials x configurations, seeds shared across
+// configurations (so rows are paired), with the paper's tables (Table 3: Grasp / Task success
+// per task; Table 6: the ablations), 95% confidence intervals, supervisor statistics, step
+// latency split into keyframe and non-keyframe steps, and an HTML report.
+//
+// Configurations: a base name and optional +modifiers.
+//   fpc            dual-stream fusion + supervisor + correction + prompt examples
+//   no-supervisor  the same policy and fusion, no supervisor
+//   no-correction  the supervisor predicts failure only (its clauses are dropped)
+//   no-examples    the prompt without its example samples
+//   latest, mean, no-decay, act, adaptive   fpc with another fusion method
+//   +perturb       motion disturbance at keyframes (--perturb); +oracle  the oracle supervisor;
+//   +paper / +hold correction mode;  +lookahead  early supervisor queries
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "runtime/controller.h"
+#include "runtime/supervisor_client.h"
+#include "sim/perturbation.h"
+#include "sim/tasks.h"
+
+namespace fpc::runtime {
+
+struct EvalOptions {
+  std::vector<sim::TaskFamily> families;
+  int trials = 24;  // per family and configuration
+  std::vector<std::string> configs = {"fpc", "no-supervisor"};
+  sim::PerturbConfig perturb{0, 0};     // for +perturb configurations; when set, fpc+perturb and
+                                        // no-supervisor+perturb are added if missing
+  std::string supervisor = "embedded";  // embedded | oracle | openai
+  std::string supervisor_model = "models/supervisor";
+  OpenAiOptions openai;
+  std::string policy = "models/policy";  // a model directory, a TorchScript .pt file, or "expert"
+  double expert_noise = 0.0;
+  ControllerConfig controller;  // the base every configuration starts from
+  std::uint64_t seed = 100000;  // trial i uses scene seed seed + i (away from training seeds)
+  std::string out;
+  int jobs = 1;
+  int threads = 0;  // torch threads per job (0: cores / jobs)
+  int image_size = 128;
+  bool variant = false;
+  bool record = false;  // write every episode as RLDS under OUT/rlds/CONFIG
+  int sheets = 4;       // contact sheets in the report
+  bool progress = true;
+  std::string title = "fpc eval";
+};
+
+// A configuration name resolved against the base controller config.
+struct EvalConfig {
+  std::string name;
+  ControllerConfig controller;
+  bool supervised = true;
+  bool perturb = false;
+  std::string supervisor;  // backend for this configuration
+};
+EvalConfig resolve_config(const std::string& name, const EvalOptions& options);  // throws std::invalid_argument
+
+// Runs the evaluation, writes OUT/results.json, episodes.csv, results.md and report.html, and
+// returns results.json's content.
+nlohmann::json run_eval(const EvalOptions& options);
+
+// Markdown tables of a results.json (what fpc eval prints).
+std::string results_markdown(const nlohmann::json& results);
+// The HTML report (tables, bar charts with error bars, latency plot, contact sheets).
+std::string results_html(const nlohmann::json& results);
+
+// Wilson score interval for k successes in n trials (95%).
+std::pair<double, double> wilson_interval(int k, int n);
+
+}  // namespace fpc::runtime

@@ -1,0 +1,262 @@
+// The tables and the HTML report of a results.json (runtime/eval.h). The same table model renders
+// to Markdown (printed, results.md) and to HTML (report.html, with inline SVG charts).
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "runtime/eval.h"
+
+namespace fpc::runtime {
+
+namespace {
+
+struct Table {
+  std::string title;
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+};
+
+std::string pct(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f", 100 * v);
+  return b;
+}
+std::string num(double v, const char* fmt = "%.2f") {
+  char b[32];
+  std::snprintf(b, sizeof b, fmt, v);
+  return b;
+}
+std::string rate_ci(const nlohmann::json& r) {
+  return pct(r["rate"]) + " [" + pct(r["ci95"][0]) + ", " + pct(r["ci95"][1]) + "]";
+}
+std::string signed_points(double v) {
+  if (std::abs(v) < 5e-4) return "0.0";
+  return (v > 0 ? "+" : "") + pct(v);
+}
+
+std::vector<std::string> config_order(const nlohmann::json& r) {
+  std::vector<std::string> order;
+  for (const auto& c : r["config_order"]) order.push_back(c);
+  return order;
+}
+
+std::vector<Table> tables(const nlohmann::json& r) {
+  std::vector<Table> out;
+  const auto order = config_order(r);
+  const auto& tasks = r["options"]["tasks"];
+  Table t3{"Grasp and Task success per task, % (paper Table 3 form)", {"Configuration"}, {}};
+  for (const auto& task : tasks) {
+    t3.header.push_back(task.get<std::string>() + " Grasp");
+    t3.header.push_back(task.get<std::string>() + " Task");
+  }
+  t3.header.push_back("Average Task [95% CI]");
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    std::vector<std::string> row{name};
+    for (const auto& task : tasks) {
+      row.push_back(pct(c["tasks"][task.get<std::string>()]["grasp"]["rate"]));
+      row.push_back(pct(c["tasks"][task.get<std::string>()]["task"]["rate"]));
+    }
+    row.push_back(rate_ci(c["average"]["task"]));
+    t3.rows.push_back(row);
+  }
+  out.push_back(t3);
+
+  Table t6{"Ablations: average task success, % (paper Table 6 form)",
+           {"Configuration", "Task success [95% CI]", "Grasp success", "Paired difference vs fpc [95% CI]"},
+           {}};
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    std::string diff = "-";
+    const std::string key = "fpc vs " + name;
+    if (r["comparisons"].contains(key) && !r["comparisons"][key].is_null()) {
+      const auto& d = r["comparisons"][key];
+      // Reported as config - fpc, so a worse ablation reads negative.
+      diff = signed_points(-d["difference"].get<double>()) + " [" + signed_points(-d["ci95"][1].get<double>()) + ", " +
+             signed_points(-d["ci95"][0].get<double>()) + "]";
+    }
+    if (name == "fpc") diff = "(reference)";
+    t6.rows.push_back({name, rate_ci(c["average"]["task"]), pct(c["average"]["grasp"]["rate"]), diff});
+  }
+  out.push_back(t6);
+
+  Table sup{"Supervisor and latency",
+            {"Configuration", "Calls / episode", "Corrections / episode", "Yes", "No + correction", "No (bare)",
+             "Malformed", "Failed", "Step latency ms (mean / p95)", "Keyframe latency ms (mean / p95)"},
+            {}};
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    auto kind = [&](const char* k) { return std::to_string(c["answers"].value(k, 0)); };
+    const auto& ln = c["latency"]["non_keyframe"];
+    const auto& lk = c["latency"]["keyframe"];
+    sup.rows.push_back({name, num(c["supervisor_calls_per_episode"]), num(c["corrections_per_episode"]), kind("yes"),
+                        kind("no_correction"), kind("no_bare"), kind("malformed"), kind("failed"),
+                        num(ln["mean_ms"], "%.1f") + " / " + num(ln["p95_ms"], "%.1f"),
+                        lk["steps"].get<int>() ? num(lk["mean_ms"], "%.1f") + " / " + num(lk["p95_ms"], "%.1f") : "-"});
+  }
+  out.push_back(sup);
+  return out;
+}
+
+std::vector<std::string> findings(const nlohmann::json& r) {
+  std::vector<std::string> lines;
+  for (const auto& [key, d] : r["comparisons"].items()) {
+    if (d.is_null() || (key != "fpc vs no-supervisor" && key != "fpc+perturb vs no-supervisor+perturb")) continue;
+    lines.push_back(key + ": " + signed_points(d["difference"]) + " points of task success [95% CI " +
+                    signed_points(d["ci95"][0]) + ", " + signed_points(d["ci95"][1]) + "], " +
+                    std::to_string(d["a_only"].get<int>()) + " trials won, " + std::to_string(d["b_only"].get<int>()) +
+                    " lost, over " + std::to_string(d["pairs"].get<int>()) + " paired trials");
+  }
+  if (r.contains("disturbance_drop"))
+    lines.push_back("drop under motion disturbance: " + pct(r["disturbance_drop"]["no-supervisor"]) +
+                    " points without the supervisor, " + pct(r["disturbance_drop"]["fpc"]) + " points with FPC");
+  return lines;
+}
+
+std::string escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else if (c == '"')
+      o += "&quot;";
+    else
+      o += c;
+  }
+  return o;
+}
+
+// Bars with 95% error bars, one per configuration (value and interval in [0, 1]).
+std::string bar_chart(const std::string& title, const std::vector<std::string>& labels,
+                      const std::vector<double>& values, const std::vector<std::pair<double, double>>& ci,
+                      double max_value, const std::string& unit, bool percent) {
+  const int bar = 46, gap = 22, left = 50, top = 30, height = 220;
+  const int width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
+  std::ostringstream s;
+  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
+    << "' font-family='sans-serif' font-size='11'>";
+  s << "<text x='" << left << "' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  auto y = [&](double v) { return top + height - v / max_value * height; };
+  for (int i = 0; i <= 4; ++i) {
+    const double v = max_value * i / 4;
+    s << "<line x1='" << left << "' x2='" << width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
+      << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>"
+      << (percent ? pct(v) : num(v, "%.0f")) << "</text>";
+  }
+  s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
+    << ")' text-anchor='middle'>" << escape(unit) << "</text>";
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    const double x = left + gap / 2.0 + static_cast<double>(i) * (bar + gap);
+    const double v = std::isfinite(values[i]) ? values[i] : 0;
+    s << "<rect x='" << x << "' y='" << y(v) << "' width='" << bar << "' height='" << top + height - y(v) << "' fill='"
+      << (labels[i].rfind("fpc", 0) == 0 ? "#2b6cb0" : "#a0aec0") << "'/>";
+    if (i < ci.size()) {
+      const double cx = x + bar / 2.0;
+      s << "<line x1='" << cx << "' x2='" << cx << "' y1='" << y(ci[i].first) << "' y2='" << y(ci[i].second)
+        << "' stroke='#222' stroke-width='1.5'/>";
+      for (double e : {ci[i].first, ci[i].second})
+        s << "<line x1='" << cx - 6 << "' x2='" << cx + 6 << "' y1='" << y(e) << "' y2='" << y(e)
+          << "' stroke='#222' stroke-width='1.5'/>";
+    }
+    s << "<text x='" << x + bar / 2.0 << "' y='" << y(v) - 4 << "' text-anchor='middle'>"
+      << (percent ? pct(v) : num(v, "%.1f")) << "</text>";
+    s << "<text x='" << x + bar / 2.0 << "' y='" << top + height + 14 << "' text-anchor='end' transform='rotate(-35 "
+      << x + bar / 2.0 << " " << top + height + 14 << ")'>" << escape(labels[i]) << "</text>";
+  }
+  s << "</svg>";
+  return s.str();
+}
+
+}  // namespace
+
+std::string results_markdown(const nlohmann::json& r) {
+  std::ostringstream s;
+  for (const Table& t : tables(r)) {
+    s << "### " << t.title << "\n\n|";
+    for (const auto& h : t.header) s << ' ' << h << " |";
+    s << "\n|";
+    for (std::size_t i = 0; i < t.header.size(); ++i) s << (i ? " ---: |" : " --- |");
+    s << '\n';
+    for (const auto& row : t.rows) {
+      s << '|';
+      for (const auto& cell : row) s << ' ' << cell << " |";
+      s << '\n';
+    }
+    s << '\n';
+  }
+  for (const auto& line : findings(r)) s << "- " << line << '\n';
+  return s.str();
+}
+
+std::string results_html(const nlohmann::json& r) {
+  std::ostringstream s;
+  const auto order = config_order(r);
+  s << "<!DOCTYPE html><html><head><meta charset='utf-8'><title>fpc eval report</title><style>"
+       "body{font-family:sans-serif;margin:24px;color:#1a202c;max-width:1400px}"
+       "table{border-collapse:collapse;margin:8px 0 20px}td,th{border:1px solid #cbd5e0;padding:4px 8px;"
+       "text-align:right}th{background:#edf2f7}td:first-child,th:first-child{text-align:left}"
+       ".charts{display:flex;flex-wrap:wrap;gap:24px}img{max-width:100%;border:1px solid #cbd5e0}"
+       "</style></head><body>";
+  s << "<h1>fpc eval report</h1><p>Policy <code>" << escape(r["options"]["policy"].get<std::string>())
+    << "</code>, supervisor <code>" << escape(r["options"]["supervisor"].get<std::string>()) << "</code>, "
+    << r["options"]["trials"] << " trials per task and configuration (scene seeds from " << r["options"]["seed"]
+    << ", shared across configurations), correction mode " << escape(r["options"]["correction_mode"].get<std::string>())
+    << ", motion disturbance " << num(r["options"]["perturb"]["min"], "%.3g") << "-"
+    << num(r["options"]["perturb"]["max"], "%.3g") << " m on +perturb configurations.</p><ul>";
+  for (const auto& line : findings(r)) s << "<li>" << escape(line) << "</li>";
+  s << "</ul><div class='charts'>";
+  std::vector<double> values, lat_step, lat_key;
+  std::vector<std::pair<double, double>> ci;
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    values.push_back(c["average"]["task"]["rate"]);
+    ci.push_back({c["average"]["task"]["ci95"][0], c["average"]["task"]["ci95"][1]});
+    lat_step.push_back(c["latency"]["non_keyframe"]["mean_ms"]);
+    lat_key.push_back(c["latency"]["keyframe"]["mean_ms"]);
+  }
+  s << bar_chart("Average task success (95% CI)", order, values, ci, 1.0, "task success %", true);
+  for (const auto& task : r["options"]["tasks"]) {
+    std::vector<double> v;
+    std::vector<std::pair<double, double>> tci;
+    for (const auto& name : order) {
+      const auto& t = r["configs"][name]["tasks"][task.get<std::string>()]["task"];
+      v.push_back(t["rate"]);
+      tci.push_back({t["ci95"][0], t["ci95"][1]});
+    }
+    s << bar_chart(task.get<std::string>() + ": task success (95% CI)", order, v, tci, 1.0, "task success %", true);
+  }
+  double max_lat = 1;
+  for (double v : lat_step) max_lat = std::max(max_lat, v);
+  for (double v : lat_key) max_lat = std::max(max_lat, v);
+  max_lat = std::ceil(max_lat / 10) * 10;
+  s << bar_chart("Mean step latency, non-keyframe steps (ms)", order, lat_step, {}, max_lat, "ms", false);
+  s << bar_chart("Mean step latency, keyframe steps (ms)", order, lat_key, {}, max_lat, "ms", false);
+  s << "</div>";
+  for (const Table& t : tables(r)) {
+    s << "<h2>" << escape(t.title) << "</h2><table><tr>";
+    for (const auto& h : t.header) s << "<th>" << escape(h) << "</th>";
+    s << "</tr>";
+    for (const auto& row : t.rows) {
+      s << "<tr>";
+      for (const auto& cell : row) s << "<td>" << escape(cell) << "</td>";
+      s << "</tr>";
+    }
+    s << "</table>";
+  }
+  if (!r["sheets"].empty()) {
+    s << "<h2>Episodes (third-person camera, 8 frames from start to end)</h2>";
+    for (const auto& sh : r["sheets"])
+      s << "<h3>" << escape(sh["title"].get<std::string>()) << "</h3><img src='"
+        << escape(sh["file"].get<std::string>()) << "' alt='contact sheet'>";
+  }
+  s << "<p>Files: results.json, results.md, episodes.csv, episodes.jsonl.</p></body></html>\n";
+  return s.str();
+}
+
+}  // namespace fpc::runtime

@@ -1,0 +1,69 @@
+// Supervisor backends as the runtime sees them: (image, prompt) in, answer text or an error out.
+// Every answer, local or remote, goes through the same parser (supervisor/answer.h).
+//   embedded  the models issue's small supervisor (libfpc_learn.so)
+//   openai    an OpenAI-compatible chat-completions server (vLLM, SGLang, llama.cpp, Ollama, or
+//             `fpc serve-supervisor`): the image as a base64 JPEG data URL plus the prompt text
+//   oracle    the sim's privileged ideal correction (runtime/sim_env.h)
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "runtime/env.h"
+#include "supervisor/prompt.h"
+
+namespace fpc::runtime {
+
+struct SupervisorQuery {
+  const Frame* image = nullptr;  // the keyframe image from the supervisor's camera
+  std::string prompt;
+  std::string instruction;
+  GripperEvent event = GripperEvent::kClose;
+};
+
+struct SupervisorReply {
+  bool ok = false;    // transport worked and text came back
+  std::string text;   // the answer text (parsed by the caller)
+  std::string error;  // why not, when !ok (timeout, connection refused, HTTP status, ...)
+};
+
+class Supervisor {
+ public:
+  virtual ~Supervisor() = default;
+  // Never throws for transport failures; bounded by the backend's timeout.
+  virtual SupervisorReply ask(const SupervisorQuery& query) = 0;
+};
+
+struct OpenAiOptions {
+  std::string base_url = "http://127.0.0.1:8000/v1";  // .../v1; POST {base_url}/chat/completions
+  std::string model = "fpc-supervisor";
+  std::string api_key_env = "OPENAI_API_KEY";  // read at construction; empty or unset: no header
+  double timeout_s = 10.0;                     // per attempt: connect, send and receive
+  int retries = 1;                             // further attempts after a failed one
+  int max_tokens = 64;
+  int jpeg_quality = 90;
+};
+
+std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options);
+// The embedded supervisor in the model directory (loads libfpc_learn.so).
+std::unique_ptr<Supervisor> make_embedded_supervisor(const std::string& model_dir, int threads);
+
+// The JSON body of a chat-completions request for (image, prompt), and the answer text of a
+// response body (throws std::runtime_error naming what is missing).
+std::string chat_request_body(const OpenAiOptions& options, const Frame& image, const std::string& prompt);
+std::string chat_response_text(const std::string& body);
+
+struct ServeOptions {
+  std::string model_dir;
+  std::string host = "127.0.0.1";
+  int port = 8000;
+  int threads = 0;
+  std::string model_name = "fpc-supervisor";
+};
+// `fpc serve-supervisor`: the embedded supervisor behind POST /v1/chat/completions (and GET
+// /v1/models, GET /health). Blocks until stop_server() or a signal; `on_ready` gets the bound port.
+void serve_supervisor(const ServeOptions& options, const std::function<void(int)>& on_ready = {});
+void stop_server();
+
+}  // namespace fpc::runtime

@@ -1,0 +1,368 @@
+// The closed loop on real MuJoCo physics: safety limits, supervisor backends (embedded, oracle,
+// openai over a real socket to `fpc serve-supervisor`'s server), supervisor failures under
+// fail-open and fail-safe, malformed answers, and fpc eval's outputs.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <thread>
+
+#include "core/atomic_file.h"
+#include "runtime/controller.h"
+#include "runtime/eval.h"
+#include "runtime/safety.h"
+#include "runtime/sim_env.h"
+#include "runtime/supervisor_client.h"
+#include "sim/episode.h"
+
+namespace fpc::runtime {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kSupervisor = std::string(FPC_SOURCE_DIR) + "/models/supervisor";
+const std::string kPolicy = std::string(FPC_SOURCE_DIR) + "/models/policy";
+
+fs::path work() {
+  static const fs::path d = [] {
+    fs::path p = fs::temp_directory_path() / ("fpc_runtime_test_" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    fs::create_directories(p);
+    return p;
+  }();
+  return d;
+}
+
+sim::SimWorker& worker() {
+  static std::unique_ptr<sim::SimWorker> w = sim::make_sim_worker(128);
+  return *w;
+}
+
+ControllerConfig expert_config() {
+  ControllerConfig c;
+  c.fusion.method = FusionMethod::kLatest;  // the expert's chunk is not a plan
+  return c;
+}
+
+TEST(Safety, NonFiniteHoldsClampsBoundsAndDebounces) {
+  SafetyConfig sc;
+  sc.debounce_steps = 3;
+  SafetyLayer s(sc);
+  Workspace ws;
+  ws.lo = {0, 0, 0};
+  ws.hi = {1, 1, 0.5};
+  Action a;
+  a[0] = std::numeric_limits<double>::quiet_NaN();
+  a.gripper() = 1;
+  Action out = s.apply(a, 0, {0.5, 0.5, 0.2}, ws);
+  EXPECT_EQ(out, Action{});
+  EXPECT_EQ(s.events().non_finite, 1);
+  a = Action{};
+  a[0] = 0.5;
+  a[2] = 0.4;  // clamped to 0.1, then bounded by z <= 0.5 from 0.45
+  a[5] = -2;
+  out = s.apply(a, 1, {0.5, 0.5, 0.45}, ws);
+  EXPECT_DOUBLE_EQ(out[0], 0.1);
+  EXPECT_NEAR(out[2], 0.05, 1e-12);
+  EXPECT_DOUBLE_EQ(out[5], -0.5);
+  EXPECT_EQ(s.events().clamped, 1);
+  EXPECT_EQ(s.events().workspace, 1);
+  a = Action{};
+  a.gripper() = 1;
+  EXPECT_EQ(s.apply(a, 2, {0.5, 0.5, 0.2}, ws).gripper(), 1.0);
+  a.gripper() = 0;
+  EXPECT_EQ(s.apply(a, 3, {0.5, 0.5, 0.2}, ws).gripper(), 1.0) << "debounced";
+  EXPECT_EQ(s.events().debounced, 1);
+  EXPECT_EQ(s.apply(a, 5, {0.5, 0.5, 0.2}, ws).gripper(), 0.0);
+}
+
+// A policy that emits NaN chunks.
+class NanPolicy final : public learn::PolicyBackend {
+ public:
+  std::vector<Action> predict(const learn::PolicyObservation& obs, std::uint64_t) override {
+    EXPECT_EQ(obs.images.size(), 1u);
+    std::vector<Action> chunk(8);
+    for (auto& a : chunk) a[0] = a.gripper() = std::numeric_limits<double>::quiet_NaN();
+    return chunk;
+  }
+  int horizon() const override { return 8; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+};
+
+TEST(Runtime, NanPolicyIsHeldBySafety) {
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 3);
+  const sim::Pose before = worker().scene.hand_target();
+  NanPolicy policy;
+  ControllerConfig c;
+  EpisodeLog log = run_episode(env, policy, nullptr, c);
+  EXPECT_EQ(log.steps, env.max_steps());
+  EXPECT_EQ(log.safety.non_finite, log.steps);
+  const sim::Pose after = worker().scene.hand_target();
+  EXPECT_DOUBLE_EQ(before.x, after.x);
+  EXPECT_DOUBLE_EQ(before.z, after.z);
+  EXPECT_FALSE(log.outcome.success);
+}
+
+TEST(Runtime, OracleCorrectsDisturbedGrasps) {
+  // Expert policy, motion disturbance at every keyframe: without a supervisor the displaced
+  // grasps fail more often than with the oracle's corrections (hold mode).
+  int with = 0, without = 0, calls = 0, corrections = 0;
+  for (std::uint64_t seed = 0; seed < 6; ++seed) {
+    for (bool supervised : {false, true}) {
+      SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, seed, false, {0.03, 0.06});
+      auto policy = make_expert_policy(env, 16, 0.0, seed);
+      auto oracle = make_oracle_supervisor(env, LanguageConfig{});
+      ControllerConfig c = expert_config();
+      c.steps.small_step = 0.03;
+      c.max_retries = 4;
+      EpisodeLog log = run_episode(env, *policy, supervised ? oracle.get() : nullptr, c);
+      EXPECT_GE(log.disturbances, 1);
+      (supervised ? with : without) += log.outcome.grasped;
+      if (supervised) {
+        calls += static_cast<int>(log.calls.size());
+        corrections += log.corrections;
+      }
+    }
+  }
+  EXPECT_GT(calls, 6);
+  EXPECT_GT(corrections, 0);
+  EXPECT_GT(with, without) << "grasped with the oracle " << with << "/6, without " << without << "/6";
+}
+
+TEST(Runtime, EmbeddedSupervisorAnswersParse) {
+  ASSERT_TRUE(fs::exists(kSupervisor + "/model.pt")) << "the shipped supervisor";
+  auto supervisor = make_embedded_supervisor(kSupervisor, 1);
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kStack, 11);
+  auto policy = make_expert_policy(env, 16, 0.0, 11);
+  EpisodeLog log = run_episode(env, *policy, supervisor.get(), expert_config());
+  ASSERT_GE(log.calls.size(), 2u);
+  for (const auto& call : log.calls) {
+    EXPECT_NE(call.kind, AnswerKind::kMalformed) << call.text;
+    EXPECT_NE(call.kind, AnswerKind::kFailed) << call.text;
+  }
+  EXPECT_EQ(log.supervisor_failures, 0);
+}
+
+TEST(Runtime, ShippedPolicyRunsAnEpisode) {
+  ASSERT_TRUE(fs::exists(kPolicy + "/model.pt")) << "the shipped policy";
+  auto policy = learn::learn_api().load_policy(kPolicy, 1);
+  auto supervisor = make_embedded_supervisor(kSupervisor, 1);
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 100001);
+  ControllerConfig c;
+  c.lookahead = 4;
+  EpisodeLog log = run_episode(env, *policy, supervisor.get(), c);
+  EXPECT_GT(log.steps, 5);
+  EXPECT_EQ(log.safety.non_finite, 0);
+  for (const auto& t : log.timing) EXPECT_GT(t.policy_s, 0);
+}
+
+// Answers that do not parse are counted and handled like failures.
+class ScriptedSupervisor final : public Supervisor {
+ public:
+  explicit ScriptedSupervisor(std::string text) : text_(std::move(text)) {}
+  SupervisorReply ask(const SupervisorQuery& q) override {
+    EXPECT_NE(q.image, nullptr);
+    EXPECT_NE(q.prompt.find(q.instruction), std::string::npos);
+    return {true, text_, ""};
+  }
+
+ private:
+  std::string text_;
+};
+
+TEST(Runtime, MalformedAnswersAreCountedFailOpenAndFailSafe) {
+  ScriptedSupervisor sloppy("Perhaps nudge it a bit?");
+  for (FailurePolicy p : {FailurePolicy::kFailOpen, FailurePolicy::kFailSafe}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 2);
+    auto policy = make_expert_policy(env, 16, 0.0, 2);
+    ControllerConfig c = expert_config();
+    c.on_failure = p;
+    EpisodeLog log = run_episode(env, *policy, &sloppy, c);
+    ASSERT_GE(log.calls.size(), 1u);
+    EXPECT_EQ(log.calls[0].kind, AnswerKind::kMalformed);
+    if (p == FailurePolicy::kFailOpen) {
+      EXPECT_FALSE(log.stopped);
+      EXPECT_TRUE(log.outcome.success) << "the fused actions executed";
+      EXPECT_EQ(log.supervisor_failures, static_cast<int>(log.calls.size()));
+    } else {
+      EXPECT_TRUE(log.stopped);
+      EXPECT_EQ(log.supervisor_failures, 1);
+      EXPECT_EQ(log.steps, log.calls[0].step + 1);
+    }
+  }
+}
+
+// The server of `fpc serve-supervisor` on a free port, in this process.
+class Server {
+ public:
+  Server() {
+    ServeOptions o;
+    o.model_dir = kSupervisor;
+    o.port = 0;
+    o.threads = 1;
+    thread_ = std::thread([this, o] { serve_supervisor(o, [this](int p) { port_ = p; }); });
+    for (int i = 0; i < 400 && port_ == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ~Server() { stop(); }
+  void stop() {
+    stop_server();
+    if (thread_.joinable()) thread_.join();
+  }
+  int port() const { return port_; }
+
+ private:
+  std::atomic<int> port_{0};
+  std::thread thread_;
+};
+
+// Stops the server after its first answer: the supervisor dies mid-episode.
+class KillAfterFirst final : public Supervisor {
+ public:
+  KillAfterFirst(Supervisor& inner, Server& server) : inner_(inner), server_(server) {}
+  SupervisorReply ask(const SupervisorQuery& q) override {
+    SupervisorReply r = inner_.ask(q);
+    if (++calls_ == 1) server_.stop();
+    return r;
+  }
+
+ private:
+  Supervisor& inner_;
+  Server& server_;
+  int calls_ = 0;
+};
+
+TEST(Runtime, OpenAiBackendAgainstServeSupervisor) {
+  Server server;
+  ASSERT_GT(server.port(), 0);
+  OpenAiOptions o;
+  o.base_url = "http://127.0.0.1:" + std::to_string(server.port()) + "/v1";
+  o.timeout_s = 5;
+  auto remote = make_openai_supervisor(o);
+  auto local = make_embedded_supervisor(kSupervisor, 1);
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPutIn, 5);
+  auto policy = make_expert_policy(env, 16, 0.0, 5);
+  EpisodeLog log = run_episode(env, *policy, remote.get(), expert_config());
+  ASSERT_GE(log.calls.size(), 2u);
+  EXPECT_EQ(log.supervisor_failures, 0);
+  // The remote answers are the embedded model's, through JPEG: they parse.
+  for (const auto& call : log.calls)
+    EXPECT_TRUE(call.kind == AnswerKind::kYes || call.kind == AnswerKind::kNoCorrection ||
+                call.kind == AnswerKind::kNoBare)
+        << call.text;
+  (void)local;
+}
+
+TEST(Runtime, ServerKilledMidEpisodeFailOpenFinishesFailSafeStops) {
+  for (FailurePolicy p : {FailurePolicy::kFailOpen, FailurePolicy::kFailSafe}) {
+    Server server;
+    ASSERT_GT(server.port(), 0);
+    OpenAiOptions o;
+    o.base_url = "http://127.0.0.1:" + std::to_string(server.port()) + "/v1";
+    o.timeout_s = 1;
+    o.retries = 1;
+    auto remote = make_openai_supervisor(o);
+    KillAfterFirst dying(*remote, server);
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 7);
+    auto policy = make_expert_policy(env, 16, 0.0, 7);
+    ControllerConfig c = expert_config();
+    c.on_failure = p;
+    const auto t0 = std::chrono::steady_clock::now();
+    EpisodeLog log = run_episode(env, *policy, &dying, c);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ASSERT_GE(log.calls.size(), 2u);
+    EXPECT_NE(log.calls[0].kind, AnswerKind::kFailed);
+    EXPECT_EQ(log.calls[1].kind, AnswerKind::kFailed) << log.calls[1].text;
+    EXPECT_NE(log.calls[1].text.find("chat/completions"), std::string::npos) << log.calls[1].text;
+    EXPECT_LT(s, 30.0) << "bounded by timeout x attempts per call";
+    if (p == FailurePolicy::kFailOpen) {
+      EXPECT_FALSE(log.stopped);
+      EXPECT_TRUE(log.outcome.success) << "the episode finished on the fused actions";
+    } else {
+      EXPECT_TRUE(log.stopped);
+      EXPECT_FALSE(log.outcome.success);
+      EXPECT_EQ(log.steps, log.calls[1].step + 1);
+    }
+  }
+}
+
+TEST(Runtime, UnreachableServerFailsWithinTheTimeout) {
+  OpenAiOptions o;
+  o.base_url = "http://127.0.0.1:9/v1";  // discard port: connection refused
+  o.timeout_s = 0.5;
+  o.retries = 2;
+  auto remote = make_openai_supervisor(o);
+  Frame f{4, 4, std::vector<std::uint8_t>(48, 100)};
+  SupervisorQuery q;
+  q.image = &f;
+  q.prompt = "p";
+  const auto t0 = std::chrono::steady_clock::now();
+  const SupervisorReply r = remote->ask(q);
+  EXPECT_FALSE(r.ok);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+}
+
+TEST(Runtime, ChatBodiesRoundTrip) {
+  OpenAiOptions o;
+  Frame f{8, 8, std::vector<std::uint8_t>(192, 30)};
+  const auto body = nlohmann::json::parse(chat_request_body(o, f, "Is it right?"));
+  EXPECT_EQ(body["temperature"], 0);
+  const auto& content = body["messages"][0]["content"];
+  EXPECT_EQ(content[0]["image_url"]["url"].get<std::string>().rfind("data:image/jpeg;base64,", 0), 0u);
+  EXPECT_EQ(content[1]["text"], "Is it right?");
+  EXPECT_EQ(chat_response_text(R"({"choices":[{"message":{"role":"assistant","content":"Yes."}}]})"), "Yes.");
+  EXPECT_THROW(chat_response_text(R"({"choices":[]})"), std::runtime_error);
+  EXPECT_THROW(chat_response_text("<html>"), std::runtime_error);
+}
+
+TEST(Runtime, LookaheadAsksEarly) {
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  auto policy = make_expert_policy(env, 16, 0.0, 4);
+  auto supervisor = make_embedded_supervisor(kSupervisor, 1);
+  ControllerConfig c = expert_config();
+  c.lookahead = 3;
+  EpisodeLog log = run_episode(env, *policy, supervisor.get(), c);
+  ASSERT_GE(log.calls.size(), 1u);
+  EXPECT_EQ(log.supervisor_failures, 0);
+  // The expert's chunk repeats its current gripper, so nothing is predicted ahead: no early call.
+  EXPECT_EQ(log.early_used, 0);
+}
+
+TEST(Eval, WritesTablesReportAndRlds) {
+  EvalOptions o;
+  o.families = {sim::TaskFamily::kPickPlace, sim::TaskFamily::kDrawer};
+  o.trials = 2;
+  o.configs = {"fpc", "no-supervisor"};
+  o.perturb = {0.03, 0.06};
+  o.supervisor = "oracle";
+  o.policy = "expert";
+  o.controller.fusion.method = FusionMethod::kLatest;
+  o.out = (work() / "eval").string();
+  o.record = true;
+  o.sheets = 2;
+  o.progress = false;
+  const nlohmann::json r = run_eval(o);
+  for (const char* f : {"results.json", "results.md", "episodes.csv", "episodes.jsonl", "report.html"})
+    EXPECT_TRUE(fs::exists(fs::path(o.out) / f)) << f;
+  ASSERT_TRUE(r["configs"].contains("fpc+perturb"));
+  EXPECT_EQ(r["configs"]["fpc"]["episodes"], 4);
+  EXPECT_DOUBLE_EQ(r["configs"]["no-supervisor"]["average"]["task"]["rate"], 1.0) << "the expert";
+  EXPECT_TRUE(r["comparisons"].contains("fpc vs no-supervisor"));
+  EXPECT_TRUE(r.contains("disturbance_drop"));
+  const std::string html = read_file((fs::path(o.out) / "report.html").string());
+  EXPECT_NE(html.find("<svg"), std::string::npos);
+  EXPECT_NE(html.find("Table 3"), std::string::npos);
+  for (const auto& s : r["sheets"]) EXPECT_TRUE(fs::exists(fs::path(o.out) / s["file"].get<std::string>()));
+  EXPECT_TRUE(fs::exists(fs::path(o.out) / "rlds" / "fpc" / "dataset_info.json"));
+  EXPECT_EQ(resolve_config("no-decay+perturb+paper", o).controller.fusion.method, FusionMethod::kNoDecay);
+  EXPECT_THROW(resolve_config("fpc+bogus", o), std::invalid_argument);
+  const auto [lo, hi] = wilson_interval(5, 10);
+  EXPECT_NEAR(lo, 0.2366, 1e-3);
+  EXPECT_NEAR(hi, 0.7634, 1e-3);
+}
+
+}  // namespace
+}  // namespace fpc::runtime
