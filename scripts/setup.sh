@@ -18,8 +18,8 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   # serving and remote policies
   libcpp-httplib-dev libwebsocketpp-dev libasio-dev libmsgpack-cxx-dev libssl-dev zlib1g-dev
-  # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev
+  # tests and benchmarks; headless Chromium renders the eval report in a test
+  libgtest-dev libgmock-dev libbenchmark-dev chromium
   # Debian's python for cross-checks and TorchScript export tests
   python3 python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c
 )

@@ -35,3 +35,5 @@ target_compile_definitions(learn_test PRIVATE FPC_PYTHON="${FPC_PYTHON}" FPC_SOU
 fpc_test(runtime_test fpc_runtime)
 target_compile_definitions(runtime_test PRIVATE FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(runtime_test fpc_learn_module)
+add_test(NAME eval_cli_test
+         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval_cli_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})

@@ -25,6 +25,7 @@ void add_learn_commands(CLI::App& app) {
       ->delimiter(',')
       ->capture_default_str();
   policy->add_flag("!--no-state", p->state, "no proprioceptive token (end-effector pose, last gripper command)");
+  policy->add_flag("!--no-keypoints", p->keypoints, "no spatial-softmax / state shortcut into Z (the paper's Z alone)");
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
   policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
       ->capture_default_str();

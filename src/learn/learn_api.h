@@ -22,14 +22,15 @@ struct TrainPolicyOptions {
   // image_1 (wrist).
   std::vector<std::string> cameras = {"image_0", "image_1"};
   bool state = true;                          // a proprioceptive token (x, y, z, yaw, last gripper command)
+  bool keypoints = true;                      // spatial-softmax keypoints and the state added to Z (beyond the paper)
   int steps = 4000, batch = 32, threads = 0;  // threads 0: all cores
   std::uint64_t seed = 0;
-  double lr = 3e-4;
+  double lr = 1e-3;  // peak; 3e-4 measured too slow for 4000 steps
   bool resume = false;
   int checkpoint_every = 500;
   double holdout = 0.1;     // fraction of episodes held out for the open-loop error
   double aux_weight = 0.0;  // auxiliary chunk regression from Z (0: diffusion loss only; 1 measured no better)
-  std::string prediction = "epsilon";  // what the DiT predicts: epsilon (the paper) or sample (x0)
+  std::string prediction = "sample";  // what the DiT predicts: sample (x0, measured better) or epsilon (the paper)
   bool progress = true;
 };
 

@@ -21,6 +21,7 @@ nlohmann::json PolicyConfig::to_json() const {
           {"prediction", prediction},
           {"cameras", cameras},
           {"state", state},
+          {"keypoints", keypoints},
           {"state_mean", state_mean},
           {"state_std", state_std}};
 }
@@ -42,6 +43,7 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.prediction = j.value("prediction", "epsilon");
   c.cameras = j.value("cameras", std::vector<std::string>{"image_0"});
   c.state = j.value("state", false);
+  c.keypoints = j.value("keypoints", false);
   c.state_mean = j.value("state_mean", std::vector<double>{});
   c.state_std = j.value("state_std", std::vector<double>{});
   if (c.cameras.empty()) throw std::invalid_argument("policy config: no cameras");
@@ -166,6 +168,11 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   vlm_ = register_module("vlm", torch::nn::ModuleList());
   for (int i = 0; i < c.vlm_layers; ++i) vlm_->push_back(VlmBlock(d, c.heads));
   vlm_norm_ = register_module("vlm_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})));
+  if (c.keypoints) {
+    keypoint_proj_ = register_module("keypoint_proj", torch::nn::Linear(views * 64 * 2, d));
+    keypoint_temperature_ = register_parameter("keypoint_temperature", torch::ones({1}));
+    if (c.state) state_proj_ = register_module("state_proj", torch::nn::Linear(kStateDim, d));
+  }
   action_in_ = register_module("action_in", torch::nn::Linear(7, d));
   action_pos_ = register_parameter("action_pos", torch::randn({1, c.horizon, d}) * 0.02);
   time_mlp1_ = register_module("time_mlp1", torch::nn::Linear(d, d));
@@ -189,10 +196,11 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
   if (V != static_cast<int64_t>(config_.cameras.size()))
     throw std::invalid_argument("policy: " + std::to_string(V) + " camera images for a model of " +
                                 std::to_string(config_.cameras.size()));
-  auto flat = images.flatten(0, 1);                                                    // [B*V, 3, S, S]
-  auto conv = torch::adaptive_avg_pool2d(conv_encoder_->forward(flat), {grid, grid});  // [B*V, 64, g, g]
-  auto patches = patch_encoder_->forward(flat);                                        // [B*V, 64, g, g]
-  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);           // [B*V, g*g, 128]
+  auto flat = images.flatten(0, 1);                                           // [B*V, 3, S, S]
+  auto maps = conv_encoder_->forward(flat);                                   // [B*V, 64, h, w]
+  auto conv = torch::adaptive_avg_pool2d(maps, {grid, grid});                 // [B*V, 64, g, g]
+  auto patches = patch_encoder_->forward(flat);                               // [B*V, 64, g, g]
+  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);  // [B*V, g*g, 128]
   auto vision = (projector_->forward(features).view({B, V, grid * grid, -1}) + view_embedding_.unsqueeze(0))
                     .flatten(1, 2);  // [B, V*g*g, d]
   std::vector<torch::Tensor> parts = {bos_.expand({B, 1, -1}), vision};
@@ -205,7 +213,17 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
   auto pad = torch::cat({torch::zeros({B, prefix}, torch::kBool), words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
   auto x = sequence.transpose(0, 1);  // [S, B, d]
   for (const auto& block : *vlm_) x = block->as<VlmBlock>()->forward(x, pad);
-  return vlm_norm_->forward(x[-1]);  // the COG token: Z [B, d]
+  auto z = vlm_norm_->forward(x[-1]);  // the COG token: Z [B, d]
+  if (!config_.keypoints) return z;
+  // Spatial softmax: per channel, the expected (x, y) of its activation over the map, in [-1, 1].
+  const auto h = maps.size(2), w = maps.size(3);
+  auto attention = torch::softmax(maps.flatten(2) / keypoint_temperature_, 2);  // [B*V, 64, h*w]
+  auto ys = torch::linspace(-1, 1, h).view({h, 1}).expand({h, w}).reshape({1, 1, h * w});
+  auto xs = torch::linspace(-1, 1, w).view({1, w}).expand({h, w}).reshape({1, 1, h * w});
+  auto keypoints = torch::cat({(attention * xs).sum(2), (attention * ys).sum(2)}, 1).view({B, -1});  // [B, V*128]
+  z = z + keypoint_proj_->forward(keypoints);
+  if (config_.state) z = z + state_proj_->forward(state);
+  return z;
 }
 
 torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z) {

@@ -6,6 +6,10 @@
 //             command, standardised), beyond the paper
 //   language: word embeddings; a pre-norm transformer over [BOS, vision tokens, state, language
 //             tokens, COG] whose output at COG is the cognition token Z (paper Eq. 2)
+//   shortcut: Z also receives, additively, the conv maps' spatial-softmax keypoints (where each
+//             feature fires, Levine et al. 2016) and the state, beyond the paper: a from-scratch
+//             transformer learns to attend to a few-pixel block slowly, and the DiT then sees
+//             an almost constant Z (measured, docs/paper-notes.md)
 //   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z, predicting the
 //             noise on an H x 7 chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4)
 // Only translation units that need libtorch include this header.
@@ -33,6 +37,7 @@ struct PolicyConfig {
   int horizon = 16;                                // H: current + 15 future actions
   std::vector<std::string> cameras = {"image_0"};  // RLDS camera keys, one token set each
   bool state = false;                              // a proprioceptive token
+  bool keypoints = false;                          // the spatial-softmax / state shortcut into Z
   std::vector<double> state_mean, state_std;       // kStateDim each, when state
   int train_timesteps = 100;
   int sample_steps = 10;  // DDIM
@@ -76,7 +81,8 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::nn::Conv2d patch_encoder_{nullptr};
   torch::nn::Linear projector_{nullptr};
   torch::nn::Embedding word_embedding_{nullptr};
-  torch::nn::Linear state_in_{nullptr};
+  torch::nn::Linear state_in_{nullptr}, keypoint_proj_{nullptr}, state_proj_{nullptr};
+  torch::Tensor keypoint_temperature_;
   torch::Tensor bos_, cog_, vlm_pos_, view_embedding_;
   torch::nn::ModuleList vlm_{nullptr};
   torch::nn::LayerNorm vlm_norm_{nullptr};

@@ -174,6 +174,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   config.prediction = o.prediction;
   config.cameras = o.cameras;
   config.state = o.state;
+  config.keypoints = o.keypoints;
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
@@ -239,10 +240,12 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                         {"spec", o.spec},
                                         {"cameras", o.cameras},
                                         {"state", o.state},
+                                        {"keypoints", o.keypoints},
                                         {"steps", o.steps},
                                         {"batch", o.batch},
                                         {"seed", o.seed},
                                         {"lr", o.lr},
+                                        {"lr_schedule", "linear warm-up 100 steps, cosine decay to 10%"},
                                         {"weight_decay", 1e-4},
                                         {"holdout", o.holdout},
                                         {"augment", "shift 4 px, brightness and contrast 10%"},
@@ -272,6 +275,11 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     auto images = prepare_images(batch_images.flatten(0, 1), true, gen).view(batch_images.sizes());
     auto loss = net->loss(images, torch::stack(ws), config.state ? torch::stack(states) : torch::Tensor(),
                           torch::stack(chunks), gen);
+    // Learning rate: linear warm-up over the first 100 steps, then cosine decay to 10%.
+    const double warm = std::min(1.0, (step + 1) / 100.0);
+    const double cosine = 0.55 + 0.45 * std::cos(M_PI * step / std::max(1, o.steps));
+    for (auto& group : optimizer.param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(o.lr * warm * cosine);
     optimizer.zero_grad();
     loss.backward();
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);

@@ -147,7 +147,7 @@ std::string bar_chart(const std::string& title, const std::vector<std::string>& 
     const double v = max_value * i / 4;
     s << "<line x1='" << left << "' x2='" << width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
       << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>"
-      << (percent ? pct(v) : num(v, "%.0f")) << "</text>";
+      << (percent ? pct(v) : num(v, "%.3g")) << "</text>";
   }
   s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
     << ")' text-anchor='middle'>" << escape(unit) << "</text>";

@@ -1,0 +1,126 @@
+#!/usr/bin/python3
+"""`fpc eval`, `fpc serve-supervisor` and the report as a user runs them: an eval against the
+oracle, the openai backend against a real `fpc serve-supervisor` process over a socket, the
+server killed, and report.html rendered by headless Chromium (Debian's chromium).
+Usage: eval_cli_test.py PATH_TO_FPC SOURCE_DIR"""
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import zlib
+
+FPC, SRC = sys.argv[1], sys.argv[2]
+failures = []
+
+
+def check(name, cond, detail=""):
+    if not cond:
+        failures.append(f"{name}: {detail}")
+
+
+def fpc(*args, timeout=600):
+    return subprocess.run([FPC] + list(args), capture_output=True, text=True, timeout=timeout)
+
+
+def png_pixels(path):
+    """(width, height, distinct colours in a sample of rows) of an 8-bit RGB/RGBA PNG."""
+    data = open(path, "rb").read()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG"
+    pos, idat, w, h, ctype = 8, b"", 0, 0, 0
+    while pos < len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            w, h, ctype = int.from_bytes(body[0:4], "big"), int.from_bytes(body[4:8], "big"), body[9]
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    raw = zlib.decompress(idat)
+    bpp = 4 if ctype == 6 else 3
+    stride = w * bpp + 1
+    colours = set()
+    for y in range(0, h, max(1, h // 50)):  # filter bytes ignored: a row's raw bytes still vary with content
+        row = raw[y * stride + 1:(y + 1) * stride]
+        colours.update(row[i:i + 3] for i in range(0, len(row), bpp * 7))
+    return w, h, len(colours)
+
+
+tmp = tempfile.mkdtemp(prefix="fpc_eval_cli_")
+server = None
+try:
+    out = os.path.join(tmp, "oracle")
+    r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "oracle", "--tasks", "pick_place,drawer",
+            "--trials", "2", "--configs", "fpc,no-supervisor", "--perturb", "0.03:0.06", "--out", out, "--jobs", "2")
+    check("eval oracle", r.returncode == 0 and "Table 3" in r.stdout and "report:" in r.stdout, r.stdout + r.stderr)
+    res = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
+    check("configs", list(res.get("config_order", [])) == ["fpc", "no-supervisor", "no-supervisor+perturb",
+                                                            "fpc+perturb"], res.get("config_order"))
+    rows = open(os.path.join(out, "episodes.csv")).read().splitlines() if r.returncode == 0 else []
+    check("csv", len(rows) == 1 + 2 * 2 * 4, len(rows))
+
+    r = fpc("eval", "--policy", "expert", "--configs", "fpc+sideways", "--out", os.path.join(tmp, "bad"))
+    check("bad config", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
+    r = fpc("eval", "--policy", os.path.join(tmp, "nowhere"), "--configs", "fpc", "--out", os.path.join(tmp, "bad"))
+    check("bad policy", r.returncode != 0 and "nowhere" in r.stderr, r.stderr)
+
+    # The openai backend against a real server process.
+    server = subprocess.Popen([FPC, "serve-supervisor", "--model", os.path.join(SRC, "models", "supervisor"),
+                               "--port", "0", "--threads", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = server.stdout.readline()
+    m = re.search(r"http://127\.0\.0\.1:(\d+)/v1", line)
+    check("serve-supervisor starts", m is not None, line + (server.stderr.read() if m is None else ""))
+    if m:
+        url = f"http://127.0.0.1:{m.group(1)}/v1"
+        out2 = os.path.join(tmp, "openai")
+        r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "openai", "--url", url,
+                "--tasks", "stack", "--trials", "2", "--configs", "fpc", "--out", out2)
+        check("eval openai", r.returncode == 0, r.stdout + r.stderr)
+        if r.returncode == 0:
+            c = json.load(open(os.path.join(out2, "results.json")))["configs"]["fpc"]
+            check("openai calls", c["supervisor_calls_per_episode"] >= 1 and c["supervisor_failures"] == 0, c)
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=10)
+        check("server stops on SIGTERM", server.returncode == 0, server.returncode)
+        server = None
+        # The server is gone: fail-open finishes the episodes, fail-safe stops them.
+        for policy, want_stopped in (("fail-open", 0), ("fail-safe", 2)):
+            out3 = os.path.join(tmp, policy)
+            t0 = time.time()
+            r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "openai", "--url", url,
+                    "--timeout", "0.5", "--retries", "0", "--on-failure", policy, "--tasks", "stack", "--trials", "2",
+                    "--configs", "fpc", "--out", out3)
+            check(f"{policy} runs", r.returncode == 0, r.stderr)
+            if r.returncode == 0:
+                c = json.load(open(os.path.join(out3, "results.json")))["configs"]["fpc"]
+                check(f"{policy} counted", c["supervisor_failures"] >= 2 and c["stopped"] == want_stopped, c)
+                if policy == "fail-open":
+                    check("fail-open finishes", c["average"]["task"]["rate"] == 1.0, c["average"])
+            check(f"{policy} bounded", time.time() - t0 < 60, time.time() - t0)
+
+    # The report in headless Chromium.
+    chromium = shutil.which("chromium")
+    check("chromium installed (scripts/setup.sh)", chromium is not None)
+    if chromium and os.path.exists(os.path.join(out, "report.html")):
+        shot = os.path.join(tmp, "report.png")
+        r = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                            "--window-size=1400,1800", f"--screenshot={shot}",
+                            "file://" + os.path.join(out, "report.html")], capture_output=True, text=True, timeout=120)
+        check("screenshot", os.path.exists(shot), r.stderr[-500:])
+        if os.path.exists(shot):
+            w, h, colours = png_pixels(shot)
+            check("screenshot size", (w, h) == (1400, 1800), (w, h))
+            check("report drew charts and tables", colours > 20, colours)
+finally:
+    if server:
+        server.kill()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+if failures:
+    print("\n".join(failures))
+    sys.exit(1)
+print("eval cli: ok")
