@@ -25,11 +25,12 @@ log "supervisor on the third-person camera (comparison)"
 "$fpc" eval-supervisor --model "$work/sup_image_0" --data "$work/fail_image_0_heldout" \
     --out "$work/sup_image_0/eval_heldout.json"
 
-log "expert demonstrations (train: seeds 0-49 per family; held out: seeds 1000-1009)"
-"$fpc" sim record --task all --episodes 50 --seed 0 --out "$work/sim_train" --jobs 2 --quiet
+log "expert demonstrations (train: seeds 0-199 per family; held out: seeds 1000-1009)"
+"$fpc" sim record --task all --episodes 200 --seed 0 --out "$work/sim_train" --jobs 2 --quiet
 "$fpc" sim record --task all --episodes 10 --seed 1000 --out "$work/sim_heldout" --jobs 2 --quiet
 log "policy"
 "$fpc" train policy --data "$work/sim_train" --out "$work/models/policy" --steps 4000 --batch 32 --seed 0
+"$fpc" eval --policy "$work/models/policy" --tasks all --trials 6 --configs no-supervisor --out "$work/policy_check" --jobs 2
 
 log "supervisors per gen-data delta mode"
 for mode in action state cumulative; do

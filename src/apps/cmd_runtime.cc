@@ -117,7 +117,7 @@ void train_default_models(const std::string& dir) {
   if (!fs::exists(d / "policy" / "model.pt")) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
-    rec.episodes = 50;
+    rec.episodes = 200;
     rec.out = (work / "sim_train").string();
     rec.jobs = 2;
     sim::record_dataset(rec);
