@@ -96,6 +96,10 @@ void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
 
 void resolve(RuntimeOptions* r) {
   auto& o = r->eval;
+  // The defaults name the shipped models wherever they are (./models or next to the executable).
+  const std::string models = models_dir();
+  if (o.policy == "models/policy") o.policy = models + "/policy";
+  if (o.supervisor_model == "models/supervisor") o.supervisor_model = models + "/supervisor";
   o.families = parse_families(r->tasks);
   o.perturb = sim::parse_perturb(r->perturb);
   o.controller.mode = runtime::parse_correction_mode(r->mode);
@@ -156,9 +160,6 @@ void add_runtime_commands(CLI::App& app) {
     add_controller_options(cmd, r.get());
     cmd->get_option("--out")->required();
     cmd->callback([r] {
-      const std::string models = models_dir();
-      if (r->eval.policy == "models/policy") r->eval.policy = models + "/policy";
-      if (r->eval.supervisor_model == "models/supervisor") r->eval.supervisor_model = models + "/supervisor";
       resolve(r.get());
       print_results(runtime::run_eval(r->eval), r->eval.out);
     });
@@ -178,8 +179,6 @@ void add_runtime_commands(CLI::App& app) {
       if (!fs::exists(fs::path(models) / "policy" / "model.pt") ||
           !fs::exists(fs::path(models) / "supervisor" / "model.pt"))
         train_default_models(models);
-      if (r->eval.policy == "models/policy") r->eval.policy = models + "/policy";
-      if (r->eval.supervisor_model == "models/supervisor") r->eval.supervisor_model = models + "/supervisor";
       resolve(r.get());
       std::cout << "fpc demo: " << r->eval.trials << " trials per task family, FPC vs no supervisor, policy "
                 << r->eval.policy << ", supervisor " << r->eval.supervisor_model << "\n";
