@@ -18,12 +18,16 @@ int threads() {
   return t ? std::atoi(t) : static_cast<int>(std::thread::hardware_concurrency());
 }
 
-// The shipped policy's shape: two cameras and the state token.
+// The shipped policy's shape: two cameras, the state token, keypoints, FiLM, 4 x 4 patches.
 PolicyConfig shipped_config() {
   PolicyConfig c;
   c.vocab = 64;
   c.cameras = {"image_0", "image_1"};
   c.state = true;
+  c.keypoints = true;
+  c.film = true;
+  c.patch = 24;
+  c.repeats = 4;
   c.state_mean.assign(fpc::learn::kStateDim, 0.0);
   c.state_std.assign(fpc::learn::kStateDim, 1.0);
   return c;
@@ -35,7 +39,7 @@ void BM_PolicyChunkInference(benchmark::State& state) {
   c.sample_steps = static_cast<int>(state.range(0));
   PolicyNet net(c);
   net->eval();
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;
   auto image = torch::rand({1, 2, 3, c.image_size, c.image_size});
   auto words = torch::randint(3, 64, {1, c.max_words}, torch::kInt64);
   auto proprio = torch::randn({1, fpc::learn::kStateDim});
@@ -48,10 +52,12 @@ BENCHMARK(BM_PolicyChunkInference)->Arg(10)->Arg(5)->Arg(1)->Unit(benchmark::kMi
 void BM_PolicyTrainStep(benchmark::State& state) {
   torch::set_num_threads(threads());
   PolicyConfig c = shipped_config();
+  c.patch = static_cast<int>(state.range(1));
+  if (state.range(2) == 1) c.cameras = {"image_1"};
   PolicyNet net(c);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(3e-4));
   const int B = static_cast<int>(state.range(0));
-  auto image = torch::rand({B, 2, 3, c.image_size, c.image_size});
+  auto image = torch::rand({B, static_cast<int64_t>(c.cameras.size()), 3, c.image_size, c.image_size});
   auto words = torch::randint(3, 64, {B, c.max_words}, torch::kInt64);
   auto proprio = torch::randn({B, fpc::learn::kStateDim});
   auto chunks = torch::rand({B, c.horizon, 7}) * 2 - 1;
@@ -63,9 +69,15 @@ void BM_PolicyTrainStep(benchmark::State& state) {
     opt.step();
   }
   state.SetItemsProcessed(state.iterations());
-  state.SetLabel("batch " + std::to_string(B));
+  state.SetLabel("batch " + std::to_string(B) + ", patch " + std::to_string(c.patch) + ", " +
+                 std::to_string(c.cameras.size()) + " camera(s)");
 }
-BENCHMARK(BM_PolicyTrainStep)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PolicyTrainStep)
+    ->Args({32, 24, 2})
+    ->Args({32, 12, 2})
+    ->Args({32, 24, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 

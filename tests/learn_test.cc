@@ -10,6 +10,7 @@
 #include "core/atomic_file.h"
 #include "learn/learn_functions.h"
 #include "learn/normalizer.h"
+#include "learn/policy_model.h"
 #include "learn/tokenizer.h"
 #include "sim/failures.h"
 #include "sim/recorder.h"
@@ -86,6 +87,28 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
   const auto config = nlohmann::json::parse(read_file((tiny_policy() / "config.json").string()));
   EXPECT_EQ(config["model"]["horizon"], 16);
   EXPECT_EQ(config["train"]["steps"], 60);
+  EXPECT_EQ(config["model"]["film"], true);
+  EXPECT_EQ(config["model"]["repeats"], 2);
+  // FiLM starts as the identity (zero weights) and must have been trained through the encoder.
+  PolicyNet net(PolicyConfig::from_json(config["model"]));
+  torch::load(net, (tiny_policy() / "model.pt").string());
+  EXPECT_GT(net->named_parameters()["film.weight"].abs().sum().item<double>(), 0.0);
+}
+
+TEST(Learn, PolicyConfigRejectsBadValuesAndReadsOldConfigs) {
+  PolicyConfig c;
+  c.vocab = 10;
+  auto j = c.to_json();
+  j.erase("film");
+  j.erase("repeats");
+  const PolicyConfig old = PolicyConfig::from_json(j);
+  EXPECT_FALSE(old.film);
+  EXPECT_EQ(old.repeats, 1);
+  j["patch"] = 10;  // does not divide 96
+  EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);
+  j["patch"] = 24;
+  j["repeats"] = 0;
+  EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);
 }
 
 TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {

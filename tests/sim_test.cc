@@ -55,6 +55,33 @@ TEST(Sim, SameSeedGivesIdenticalTrajectoriesAndImages) {
   EXPECT_NE(r3.steps[0].state, r1.steps[0].state);
 }
 
+TEST(Sim, DartRecordingLabelsTheCleanExpertActionWhileTheNoisyOneExecutes) {
+  const World& w = world();
+  Scene a(w), b(w);
+  EpisodeConfig c;
+  c.family = TaskFamily::kPickPlace;
+  c.seed = 3;
+  c.expert.noise = 0.01;
+  c.expert.noise_in_contact = true;
+  c.label_clean = true;
+  const EpisodeResult clean = run_expert_episode(c, a, nullptr);
+  c.label_clean = false;
+  const EpisodeResult executed = run_expert_episode(c, b, nullptr);
+  // The same noisy motion either way; only the recorded label differs.
+  ASSERT_EQ(clean.steps.size(), executed.steps.size());
+  int differ = 0;
+  for (std::size_t t = 0; t < clean.steps.size(); ++t) {
+    EXPECT_EQ(clean.steps[t].state, executed.steps[t].state) << t;
+    const Action& l = clean.steps[t].action;
+    // A clean label obeys the expert's step limits; a noisy one does not always.
+    EXPECT_LE(std::sqrt(l[kDx] * l[kDx] + l[kDy] * l[kDy] + l[kDz] * l[kDz]), c.expert.max_step + 1e-9) << t;
+    EXPECT_LE(std::abs(l[kDrz]), c.expert.max_yaw_step + 1e-9) << t;
+    EXPECT_EQ(l.gripper(), executed.steps[t].action.gripper()) << t;
+    differ += l != executed.steps[t].action;
+  }
+  EXPECT_EQ(differ, static_cast<int>(clean.steps.size()));
+}
+
 TEST(Sim, ExpertSucceedsOnEveryFamilyOver50Seeds) {
   Scene scene(world());
   for (TaskFamily f : all_task_families()) {

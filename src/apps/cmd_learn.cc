@@ -26,6 +26,13 @@ void add_learn_commands(CLI::App& app) {
       ->capture_default_str();
   policy->add_flag("!--no-state", p->state, "no proprioceptive token (end-effector pose, last gripper command)");
   policy->add_flag("!--no-keypoints", p->keypoints, "no spatial-softmax / state shortcut into Z (the paper's Z alone)");
+  policy->add_flag("!--no-film", p->film, "no instruction modulation (FiLM) of the conv encoder");
+  policy->add_option("--patch", p->patch, "vision token patch size at 96 px (12: 8 x 8 tokens per camera)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({8, 12, 16, 24, 32, 48}));
+  policy->add_option("--repeats", p->repeats, "diffusion samples per cognition token and step (CogACT)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
   policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
       ->capture_default_str();

@@ -86,7 +86,8 @@ void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--out", o.out, "output directory");
   cmd->add_option("--jobs", o.jobs, "episodes in parallel")->capture_default_str();
-  cmd->add_option("--threads", o.threads, "torch threads per job (0: cores / jobs)")->capture_default_str();
+  cmd->add_option("--threads", o.threads, "torch threads (0: one; batch-1 inference is fastest on one)")
+      ->capture_default_str();
   cmd->add_option("--expert-noise", o.expert_noise, "policy expert: action noise (m)")->capture_default_str();
   cmd->add_flag("--variant", o.variant, "visual variants (lighting, table, camera)");
   cmd->add_flag("--record", o.record, "write every episode as RLDS under OUT/rlds/CONFIG");

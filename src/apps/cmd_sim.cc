@@ -37,7 +37,7 @@ void add_sim_command(CLI::App& app) {
 
   struct RecordArgs {
     sim::RecordOptions o;
-    std::string task = "all", perturb = "0";
+    std::string task = "all", perturb = "0", label = "clean";
     bool quiet = false;
   };
   auto r = std::make_shared<RecordArgs>();
@@ -48,6 +48,10 @@ void add_sim_command(CLI::App& app) {
   record->add_option("--out", r->o.out, "output RLDS dataset directory")->required();
   record->add_flag("--variant", r->o.variant, "visual variants: lighting, table colour, camera jitter, distractors");
   record->add_option("--noise", r->o.noise, "expert action noise (std, metres)")->capture_default_str();
+  record->add_option("--label", r->label, "with --noise, the recorded action: clean (DART) or executed")
+      ->capture_default_str();
+  record->add_flag("--noise-in-contact", r->o.noise_in_contact,
+                   "noise in the contact phases too (default: approach, lift, carry and retreat only)");
   record->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres before gripper changes (0: none)")
       ->capture_default_str();
   record->add_flag("--video", r->o.video, "also an MP4 per episode (videos/) and contact_sheet.png");
@@ -57,6 +61,9 @@ void add_sim_command(CLI::App& app) {
   record->callback([r] {
     r->o.families = families_of(r->task);
     r->o.perturb = sim::parse_perturb(r->perturb);
+    if (r->label != "clean" && r->label != "executed")
+      throw std::invalid_argument("--label: expected clean or executed, got '" + r->label + "'");
+    r->o.label_clean = r->label == "clean";
     const auto summary = sim::record_dataset(r->o);
     if (r->quiet) return;
     std::cout << "sim record: " << summary["episodes"] << " episodes -> " << r->o.out << "\n";

@@ -22,6 +22,8 @@ nlohmann::json PolicyConfig::to_json() const {
           {"cameras", cameras},
           {"state", state},
           {"keypoints", keypoints},
+          {"film", film},
+          {"repeats", repeats},
           {"state_mean", state_mean},
           {"state_std", state_std}};
 }
@@ -44,6 +46,12 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.cameras = j.value("cameras", std::vector<std::string>{"image_0"});
   c.state = j.value("state", false);
   c.keypoints = j.value("keypoints", false);
+  c.film = j.value("film", false);
+  c.repeats = j.value("repeats", 1);
+  if (c.repeats < 1) throw std::invalid_argument("policy config: repeats must be >= 1");
+  if (c.patch < 1 || c.image_size % c.patch != 0)
+    throw std::invalid_argument("policy config: patch " + std::to_string(c.patch) + " does not divide image_size " +
+                                std::to_string(c.image_size));
   c.state_mean = j.value("state_mean", std::vector<double>{});
   c.state_std = j.value("state_std", std::vector<double>{});
   if (c.cameras.empty()) throw std::invalid_argument("policy config: no cameras");
@@ -141,8 +149,11 @@ class VlmBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(VlmBlock);
 
+// Channels of the conv encoder's layers that FiLM modulates (the outputs of its 2nd and 3rd convs).
+constexpr int kFilmChannels[2] = {48, 64};
+
+// 96 -> 48 -> 24 -> 12 -> 12 (then adaptive pooling to the patch grid)
 torch::nn::Sequential conv_encoder(int out_channels) {
-  // 96 -> 48 -> 24 -> 12 -> 8 (a 3x3 stride-1 pad-0 ... no: adaptive pool to the patch grid)
   return torch::nn::Sequential(
       torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 3).stride(2).padding(1)), torch::nn::GELU(),
       torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 48, 3).stride(2).padding(1)), torch::nn::GELU(),
@@ -156,6 +167,11 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   const int d = c.width, grid = c.image_size / c.patch, views = static_cast<int>(c.cameras.size());
   const int tokens = views * grid * grid + (c.state ? 1 : 0);
   conv_encoder_ = register_module("conv_encoder", conv_encoder(64));
+  if (c.film) {  // zero-initialised: the encoder starts unmodulated
+    film_ = register_module("film", torch::nn::Linear(d, 2 * (kFilmChannels[0] + kFilmChannels[1])));
+    torch::nn::init::zeros_(film_->weight);
+    torch::nn::init::zeros_(film_->bias);
+  }
   patch_encoder_ =
       register_module("patch_encoder", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 64, c.patch).stride(c.patch)));
   projector_ = register_module("projector", torch::nn::Linear(128, d));
@@ -196,8 +212,25 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
   if (V != static_cast<int64_t>(config_.cameras.size()))
     throw std::invalid_argument("policy: " + std::to_string(V) + " camera images for a model of " +
                                 std::to_string(config_.cameras.size()));
-  auto flat = images.flatten(0, 1);                                           // [B*V, 3, S, S]
-  auto maps = conv_encoder_->forward(flat);                                   // [B*V, 64, h, w]
+  auto flat = images.flatten(0, 1);                 // [B*V, 3, S, S]
+  auto embedded = word_embedding_->forward(words);  // [B, W, d]
+  torch::Tensor maps;
+  if (config_.film) {
+    // The instruction as the mean of its word embeddings; per channel (1 + gamma) and beta.
+    auto keep = words.ne(0).unsqueeze(2).to(torch::kFloat32);
+    auto sentence = (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);
+    auto mod = film_->forward(sentence).repeat_interleave(V, 0);  // [B*V, 2 * (48 + 64)]
+    auto parts = mod.split({kFilmChannels[0], kFilmChannels[0], kFilmChannels[1], kFilmChannels[1]}, 1);
+    auto film = [&](const torch::Tensor& x, int k) {
+      return x * (1 + parts[2 * k].view({-1, x.size(1), 1, 1})) + parts[2 * k + 1].view({-1, x.size(1), 1, 1});
+    };
+    auto x = conv_encoder_->at<torch::nn::Conv2dImpl>(0).forward(flat);
+    x = conv_encoder_->at<torch::nn::Conv2dImpl>(2).forward(torch::gelu(x));
+    x = conv_encoder_->at<torch::nn::Conv2dImpl>(4).forward(torch::gelu(film(x, 0)));
+    maps = conv_encoder_->at<torch::nn::Conv2dImpl>(6).forward(torch::gelu(film(x, 1)));  // [B*V, 64, h, w]
+  } else {
+    maps = conv_encoder_->forward(flat);  // [B*V, 64, h, w]
+  }
   auto conv = torch::adaptive_avg_pool2d(maps, {grid, grid});                 // [B*V, 64, g, g]
   auto patches = patch_encoder_->forward(flat);                               // [B*V, 64, g, g]
   auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);  // [B*V, g*g, 128]
@@ -206,7 +239,7 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
   std::vector<torch::Tensor> parts = {bos_.expand({B, 1, -1}), vision};
   if (config_.state) parts.push_back(state_in_->forward(state).unsqueeze(1));
   const int64_t prefix = 1 + vision.size(1) + (config_.state ? 1 : 0);
-  parts.push_back(word_embedding_->forward(words));  // [B, W, d]
+  parts.push_back(embedded);
   parts.push_back(cog_.expand({B, 1, -1}));
   auto sequence = torch::cat(parts, 1) + vlm_pos_;
   // Padding words are masked out of attention.
@@ -237,9 +270,15 @@ torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor
 }
 
 torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
-                                  const torch::Tensor& chunks, torch::Generator& gen) {
-  const auto B = chunks.size(0);
+                                  const torch::Tensor& clean_chunks, torch::Generator& gen) {
   auto z = cognition(images, words, state);
+  // CogACT's repeated diffusion: several noise draws per cognition token, cheap next to the VLM.
+  torch::Tensor chunks = clean_chunks;
+  if (config_.repeats > 1) {
+    z = z.repeat_interleave(config_.repeats, 0);
+    chunks = clean_chunks.repeat_interleave(config_.repeats, 0);
+  }
+  const auto B = chunks.size(0);
   auto t = torch::randint(0, schedule_.timesteps, {B}, gen, torch::kInt64);
   auto noise = torch::randn(chunks.sizes(), gen);
   auto ab = schedule_.alpha_bar.index_select(0, t).view({B, 1, 1});

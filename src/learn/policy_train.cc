@@ -127,7 +127,7 @@ class EmbeddedPolicy final : public PolicyBackend {
     if (obs.images.size() != config_.cameras.size())
       throw std::invalid_argument("policy: " + std::to_string(obs.images.size()) + " camera images for a model of " +
                                   std::to_string(config_.cameras.size()));
-    torch::NoGradGuard no_grad;
+    c10::InferenceMode inference;  // no autograd bookkeeping at all (cheaper than NoGradGuard)
     auto gen = at::detail::createCPUGenerator(seed);
     std::vector<torch::Tensor> views;
     for (const std::uint8_t* rgb : obs.images)
@@ -175,6 +175,12 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   config.cameras = o.cameras;
   config.state = o.state;
   config.keypoints = o.keypoints;
+  config.film = o.film;
+  config.patch = o.patch;
+  config.repeats = o.repeats;
+  if (config.image_size % config.patch != 0)
+    throw std::invalid_argument("train policy: --patch " + std::to_string(o.patch) + " does not divide " +
+                                std::to_string(config.image_size));
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
@@ -241,6 +247,9 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                         {"cameras", o.cameras},
                                         {"state", o.state},
                                         {"keypoints", o.keypoints},
+                                        {"film", o.film},
+                                        {"patch", o.patch},
+                                        {"repeats", o.repeats},
                                         {"steps", o.steps},
                                         {"batch", o.batch},
                                         {"seed", o.seed},

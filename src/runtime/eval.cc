@@ -197,8 +197,9 @@ nlohmann::json run_eval(const EvalOptions& o) {
                                 "': no config.json (train one with "
                                 "fpc train supervisor, or pass --supervisor-model)");
   fs::create_directories(o.out);
-  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const int threads = o.threads > 0 ? o.threads : std::max(1, cores / o.jobs);
+  // Batch-1 inference is dispatch-bound: one torch thread is faster than two (bench_learn: 13.6
+  // vs 17-19 ms a chunk on the 2-core machine), so parallel episodes, not threads, use the cores.
+  const int threads = o.threads > 0 ? o.threads : 1;
   // Check the policy loads before starting workers (a clear error, once).
   if (o.policy != "expert") load_policy_backend(o.policy, threads);
 

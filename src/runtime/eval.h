@@ -40,7 +40,7 @@ struct EvalOptions {
   std::uint64_t seed = 100000;  // trial i uses scene seed seed + i (away from training seeds)
   std::string out;
   int jobs = 1;
-  int threads = 0;  // torch threads per job (0: cores / jobs)
+  int threads = 0;  // torch threads per job (0: one, the fastest for batch-1 inference)
   int image_size = 128;
   bool variant = false;
   bool record = false;  // write every episode as RLDS under OUT/rlds/CONFIG

@@ -37,14 +37,15 @@ EpisodeResult run_expert_episode(const EpisodeConfig& c, Scene& scene, Renderer*
       }
     }
     s.state = scene.state();
-    s.action = expert.act(scene);
+    const Action executed = expert.act(scene);
+    s.action = c.label_clean ? expert.clean_action() : executed;
     // Motion disturbance on the step before a gripper change: the change then happens off-pose.
     std::array<double, 3> offset;
-    if (std::abs(s.action.gripper() - scene.gripper_command()) > 0.5 && perturber.draw(offset)) {
+    if (std::abs(executed.gripper() - scene.gripper_command()) > 0.5 && perturber.draw(offset)) {
       scene.offset_target(offset[0], offset[1], offset[2]);
       ++r.perturbations;
     }
-    scene.step(s.action);
+    scene.step(executed);
     update_metrics(scene, r.task, t, r.metrics);
     s.reward = task_done(scene, r.task) ? 1.0f : 0.0f;
     s.is_first = t == 0;

@@ -25,6 +25,9 @@ struct EpisodeConfig {
   bool keep_frames = false;  // keep the raw image_0 frames (video, contact sheets)
   int jpeg_quality = 90;
   int hold_steps = 1;  // steps recorded after the expert is done
+  // With expert noise: record the clean action (DART: the noisy one executes, the label is what
+  // the expert would have done) or the executed noisy one.
+  bool label_clean = true;
 };
 
 struct StepRecord {

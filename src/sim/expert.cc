@@ -30,13 +30,16 @@ Action Expert::toward(const Scene& scene, const Pose& goal, double g) {
   a[kDy] = d[1] * scale;
   a[kDz] = d[2] * scale;
   a[kDrz] = std::clamp(std::remainder(goal.yaw - t.yaw, 2 * M_PI), -config_.max_yaw_step, config_.max_yaw_step);
-  if (config_.noise > 0) {
+  a.gripper() = g;
+  clean_ = a;
+  const bool transit = phase_ == ExpertPhase::kApproach || phase_ == ExpertPhase::kLift ||
+                       phase_ == ExpertPhase::kCarry || phase_ == ExpertPhase::kRetreat;
+  if (config_.noise > 0 && (transit || config_.noise_in_contact)) {
     a[kDx] += config_.noise * noise_(rng_);
     a[kDy] += config_.noise * noise_(rng_);
     a[kDz] += config_.noise * noise_(rng_);
     a[kDrz] += 5 * config_.noise * noise_(rng_);
   }
-  a.gripper() = g;
   return a;
 }
 

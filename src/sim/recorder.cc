@@ -119,6 +119,8 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         c.seed = jobs[k].seed;
         c.variant = o.variant;
         c.expert.noise = o.noise;
+        c.label_clean = o.label_clean;
+        c.expert.noise_in_contact = o.noise_in_contact;
         c.perturb = o.perturb;
         c.wrist_camera = o.wrist_camera;
         c.keep_frames = o.video;
@@ -149,6 +151,8 @@ nlohmann::json record_dataset(const RecordOptions& o) {
                             {"seed", o.seed},
                             {"variant", o.variant},
                             {"noise", o.noise},
+                            {"label", o.label_clean ? "clean" : "executed"},
+                            {"noise_phases", o.noise_in_contact ? "all" : "transit"},
                             {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}}};
   for (const auto& [f, v] : per_family)
     summary["tasks"][to_string(f)] = {{"episodes", v[0]},

@@ -18,6 +18,9 @@ struct RecordOptions {
   std::uint64_t seed = 0;
   bool variant = false;
   double noise = 0.0;
+  bool label_clean = true;
+  bool noise_in_contact = false;  // noise in the contact phases too (default: transit only)  // with noise: label each
+                                  // step with the clean expert action (DART)
   PerturbConfig perturb{0, 0};
   std::string out;
   bool video = false;
