@@ -1,6 +1,7 @@
 // The embedded VLA: one chunk (batch 1, 16 x 7, 10 DDIM steps) per inference (goal <= 15 ms on
 // 2 cores), and training steps/s at batch 32. The network is freshly initialised: the compute
-// does not depend on the weights. Threads: FPC_THREADS or all cores.
+// does not depend on the weights. Threads: FPC_THREADS or all cores (the runtime uses one:
+// batch-1 inference is dispatch-bound, FPC_THREADS=1 measures what it gets).
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -18,11 +19,11 @@ int threads() {
   return t ? std::atoi(t) : static_cast<int>(std::thread::hardware_concurrency());
 }
 
-// The shipped policy's shape: two cameras, the state token, keypoints, FiLM, 4 x 4 patches.
+// The shipped policy's shape: the wrist camera, the state token, keypoints, FiLM, 4 x 4 patches.
 PolicyConfig shipped_config() {
   PolicyConfig c;
   c.vocab = 64;
-  c.cameras = {"image_0", "image_1"};
+  c.cameras = {"image_1"};
   c.state = true;
   c.keypoints = true;
   c.film = true;
@@ -40,7 +41,7 @@ void BM_PolicyChunkInference(benchmark::State& state) {
   PolicyNet net(c);
   net->eval();
   c10::InferenceMode inference;
-  auto image = torch::rand({1, 2, 3, c.image_size, c.image_size});
+  auto image = torch::rand({1, static_cast<int64_t>(c.cameras.size()), 3, c.image_size, c.image_size});
   auto words = torch::randint(3, 64, {1, c.max_words}, torch::kInt64);
   auto proprio = torch::randn({1, fpc::learn::kStateDim});
   auto gen = at::detail::createCPUGenerator(1);
@@ -53,7 +54,7 @@ void BM_PolicyTrainStep(benchmark::State& state) {
   torch::set_num_threads(threads());
   PolicyConfig c = shipped_config();
   c.patch = static_cast<int>(state.range(1));
-  if (state.range(2) == 1) c.cameras = {"image_1"};
+  if (state.range(2) == 2) c.cameras = {"image_0", "image_1"};
   PolicyNet net(c);
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(3e-4));
   const int B = static_cast<int>(state.range(0));
@@ -73,9 +74,9 @@ void BM_PolicyTrainStep(benchmark::State& state) {
                  std::to_string(c.cameras.size()) + " camera(s)");
 }
 BENCHMARK(BM_PolicyTrainStep)
+    ->Args({32, 24, 1})
     ->Args({32, 24, 2})
     ->Args({32, 12, 2})
-    ->Args({32, 24, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

@@ -2,7 +2,7 @@
 # Trains the embedded models from `fpc sim` data and measures them: the supervisor on held-out
 # sim failures (wrist camera: the shipped models/supervisor; third-person camera: comparison) and,
 # per gen-data delta mode, on held-out gen-data records; the policy's open-loop error on held-out
-# episodes. Models land in WORK_DIR/models; copy WORK_DIR/models/supervisor to models/ to ship.
+# episodes. Models land in WORK_DIR/models; copy them to models/ to ship.
 # Usage: scripts/train_models.sh [WORK_DIR=out/train_models] [FPC=build/fpc]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,8 +28,10 @@ log "supervisor on the third-person camera (comparison)"
 log "expert demonstrations (train: seeds 0-199 per family; held out: seeds 1000-1009)"
 "$fpc" sim record --task all --episodes 200 --seed 0 --out "$work/sim_train" --jobs 2 --quiet
 "$fpc" sim record --task all --episodes 10 --seed 1000 --out "$work/sim_heldout" --jobs 2 --quiet
-log "policy"
-"$fpc" train policy --data "$work/sim_train" --out "$work/models/policy" --steps 4000 --batch 32 --seed 0
+log "DART demonstrations for the policy (noisy transit, clean labels; seeds 0-199 per family)"
+"$fpc" sim record --task all --episodes 200 --seed 0 --noise 0.01 --out "$work/sim_dart" --jobs 2 --quiet
+log "policy (the shipped recipe: wrist camera, 6500 steps)"
+"$fpc" train policy --data "$work/sim_dart" --out "$work/models/policy" --cameras image_1 --steps 6500 --batch 32 --seed 0
 "$fpc" eval --policy "$work/models/policy" --tasks all --trials 6 --configs no-supervisor --out "$work/policy_check" --jobs 2
 
 log "supervisors per gen-data delta mode"

@@ -115,9 +115,9 @@ TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {
   auto a = load_policy(tiny_policy().string(), 1);
   auto b = load_policy(tiny_policy().string(), 1);
   const auto img = test_image(128, 1), wrist = test_image(128, 2);
-  ASSERT_EQ(a->cameras(), (std::vector<std::string>{"image_0", "image_1"}));
+  ASSERT_EQ(a->cameras(), (std::vector<std::string>{"image_1"}));
   PolicyObservation obs;
-  obs.images = {img.data(), wrist.data()};
+  obs.images = {wrist.data()};
   obs.width = obs.height = 128;
   obs.pose = {0.5, 0.0, 0.2, 0.0};
   obs.instruction = "put the red block on the white plate";
@@ -127,7 +127,7 @@ TEST(Learn, SaveLoadRoundTripsAndDdimIsDeterministicPerSeed) {
   obs.pose = {0.3, 0.2, 0.05, 1.0};
   obs.gripper = 1;
   EXPECT_NE(a->predict(obs, 7), p1) << "the state token is read";
-  obs.images.pop_back();
+  obs.images.push_back(img.data());  // a second camera for a one-camera model
   EXPECT_THROW(a->predict(obs, 7), std::invalid_argument);
   ASSERT_EQ(p1.size(), 16u);
   EXPECT_EQ(p1, p2);

@@ -123,6 +123,7 @@ void train_default_models(const std::string& dir) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
     rec.episodes = 200;
+    rec.noise = 0.01;  // DART: noisy transit, clean labels (models/README.md)
     rec.out = (work / "sim_train").string();
     rec.jobs = 2;
     sim::record_dataset(rec);

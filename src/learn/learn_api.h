@@ -19,14 +19,15 @@ struct TrainPolicyOptions {
   std::string out;
   std::string spec;  // empty: from the dataset name
   // Cameras (RLDS observation keys) the policy sees; fpc_sim records image_0 (third person) and
-  // image_1 (wrist).
-  std::vector<std::string> cameras = {"image_0", "image_1"};
+  // image_1 (wrist). The wrist camera alone measured better than both, at 0.7x the step cost
+  // (docs/paper-notes.md); Bridge-style datasets without a wrist view need --cameras image_0.
+  std::vector<std::string> cameras = {"image_1"};
   bool state = true;      // a proprioceptive token (x, y, z, yaw, last gripper command)
   bool keypoints = true;  // spatial-softmax keypoints and the state added to Z (beyond the paper)
   bool film = true;       // the instruction modulates the conv encoder (FiLM, beyond the paper)
   int patch = 24;         // patch size of the vision tokens at 96 px: 24 -> 4 x 4 per camera
   int repeats = 2;        // diffusion samples per cognition token per step (CogACT's repeated diffusion)
-  int steps = 4000, batch = 32, threads = 0;  // threads 0: all cores
+  int steps = 6500, batch = 32, threads = 0;  // the shipped policy's 6500; threads 0: all cores
   std::uint64_t seed = 0;
   double lr = 1e-3;  // peak; 3e-4 measured too slow for 4000 steps
   bool resume = false;
