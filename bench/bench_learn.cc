@@ -28,7 +28,7 @@ PolicyConfig shipped_config() {
   c.keypoints = true;
   c.film = true;
   c.patch = 24;
-  c.repeats = 4;
+  c.repeats = 2;
   c.state_mean.assign(fpc::learn::kStateDim, 0.0);
   c.state_std.assign(fpc::learn::kStateDim, 1.0);
   return c;

@@ -7,7 +7,6 @@
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
-#include <thread>
 
 #include "core/atomic_file.h"
 #include "core/ordered_parallel.h"
@@ -197,8 +196,9 @@ nlohmann::json run_eval(const EvalOptions& o) {
                                 "': no config.json (train one with "
                                 "fpc train supervisor, or pass --supervisor-model)");
   fs::create_directories(o.out);
-  // Batch-1 inference is dispatch-bound: one torch thread is faster than two (bench_learn: 13.6
-  // vs 17-19 ms a chunk on the 2-core machine), so parallel episodes, not threads, use the cores.
+  // Batch-1 inference is dispatch-bound: one torch thread is as fast as two or faster (bench_learn
+  // on the 2-core machine: 13.0 vs 13.7 ms a chunk for the shipped policy, 13.6 vs 17-19 ms for
+  // the earlier two-camera one), so parallel episodes, not threads, use the cores.
   const int threads = o.threads > 0 ? o.threads : 1;
   // Check the policy loads before starting workers (a clear error, once).
   if (o.policy != "expert") load_policy_backend(o.policy, threads);
