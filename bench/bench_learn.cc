@@ -19,16 +19,10 @@ int threads() {
   return t ? std::atoi(t) : static_cast<int>(std::thread::hardware_concurrency());
 }
 
-// The shipped policy's shape: the wrist camera, the state token, keypoints, FiLM, 4 x 4 patches.
+// The shipped policy's shape: what `fpc train policy` builds with its default options.
 PolicyConfig shipped_config() {
-  PolicyConfig c;
+  PolicyConfig c = fpc::learn::policy_config(fpc::learn::TrainPolicyOptions{});
   c.vocab = 64;
-  c.cameras = {"image_1"};
-  c.state = true;
-  c.keypoints = true;
-  c.film = true;
-  c.patch = 24;
-  c.repeats = 2;
   c.state_mean.assign(fpc::learn::kStateDim, 0.0);
   c.state_std.assign(fpc::learn::kStateDim, 1.0);
   return c;

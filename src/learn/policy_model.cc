@@ -62,6 +62,22 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   return c;
 }
 
+PolicyConfig policy_config(const TrainPolicyOptions& o) {
+  PolicyConfig config;
+  config.aux_weight = o.aux_weight;
+  config.prediction = o.prediction;
+  config.cameras = o.cameras;
+  config.state = o.state;
+  config.keypoints = o.keypoints;
+  config.film = o.film;
+  config.patch = o.patch;
+  config.repeats = o.repeats;
+  if (config.image_size % config.patch != 0)
+    throw std::invalid_argument("train policy: --patch " + std::to_string(o.patch) + " does not divide " +
+                                std::to_string(config.image_size));
+  return config;
+}
+
 DiffusionSchedule::DiffusionSchedule(int T) : timesteps(T) {
   // alpha_bar(t) = f(t) / f(0), f(t) = cos^2(((t / T) + s) / (1 + s) * pi / 2), s = 0.008, with
   // betas clipped at 0.999 as in the improved-DDPM paper.
@@ -152,7 +168,8 @@ TORCH_MODULE(VlmBlock);
 // Channels of the conv encoder's layers that FiLM modulates (the outputs of its 2nd and 3rd convs).
 constexpr int kFilmChannels[2] = {48, 64};
 
-// 96 -> 48 -> 24 -> 12 -> 12 (then adaptive pooling to the patch grid)
+// 96 -> 48 -> 24 -> 12 -> 12 (then adaptive pooling to the patch grid). cognition() runs the
+// convs (indices 0, 2, 4, 6) itself to put FiLM between them; the GELUs are torch::gelu there.
 torch::nn::Sequential conv_encoder(int out_channels) {
   return torch::nn::Sequential(
       torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 32, 3).stride(2).padding(1)), torch::nn::GELU(),
@@ -214,26 +231,29 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
                                 std::to_string(config_.cameras.size()));
   auto flat = images.flatten(0, 1);                 // [B*V, 3, S, S]
   auto embedded = word_embedding_->forward(words);  // [B, W, d]
-  torch::Tensor maps;
+  // FiLM: the instruction as the mean of its word embeddings gives per channel (1 + gamma) and
+  // beta after the 2nd and 3rd convs; without it those points pass through unchanged.
+  std::vector<torch::Tensor> film_parts;
   if (config_.film) {
-    // The instruction as the mean of its word embeddings; per channel (1 + gamma) and beta.
     auto keep = words.ne(0).unsqueeze(2).to(torch::kFloat32);
     auto sentence = (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);
     auto mod = film_->forward(sentence).repeat_interleave(V, 0);  // [B*V, 2 * (48 + 64)]
-    auto parts = mod.split({kFilmChannels[0], kFilmChannels[0], kFilmChannels[1], kFilmChannels[1]}, 1);
-    auto film = [&](const torch::Tensor& x, int k) {
-      return x * (1 + parts[2 * k].view({-1, x.size(1), 1, 1})) + parts[2 * k + 1].view({-1, x.size(1), 1, 1});
-    };
-    auto x = conv_encoder_->at<torch::nn::Conv2dImpl>(0).forward(flat);
-    x = conv_encoder_->at<torch::nn::Conv2dImpl>(2).forward(torch::gelu(x));
-    x = conv_encoder_->at<torch::nn::Conv2dImpl>(4).forward(torch::gelu(film(x, 0)));
-    maps = conv_encoder_->at<torch::nn::Conv2dImpl>(6).forward(torch::gelu(film(x, 1)));  // [B*V, 64, h, w]
-  } else {
-    maps = conv_encoder_->forward(flat);  // [B*V, 64, h, w]
+    film_parts = mod.split({kFilmChannels[0], kFilmChannels[0], kFilmChannels[1], kFilmChannels[1]}, 1);
   }
-  auto conv = torch::adaptive_avg_pool2d(maps, {grid, grid});                 // [B*V, 64, g, g]
-  auto patches = patch_encoder_->forward(flat);                               // [B*V, 64, g, g]
-  auto features = torch::cat({conv, patches}, 1).flatten(2).transpose(1, 2);  // [B*V, g*g, 128]
+  auto film = [&](const torch::Tensor& x, int k) {
+    if (film_parts.empty()) return x;
+    const auto& gamma = film_parts[2 * k];
+    const auto& beta = film_parts[2 * k + 1];
+    return x * (1 + gamma.view({-1, x.size(1), 1, 1})) + beta.view({-1, x.size(1), 1, 1});
+  };
+  auto conv = [&](int i, const torch::Tensor& x) { return conv_encoder_->at<torch::nn::Conv2dImpl>(i).forward(x); };
+  auto h1 = torch::gelu(conv(0, flat));
+  auto h2 = torch::gelu(film(conv(2, h1), 0));
+  auto h3 = torch::gelu(film(conv(4, h2), 1));
+  auto maps = conv(6, h3);                                                      // [B*V, 64, h, w]
+  auto pooled = torch::adaptive_avg_pool2d(maps, {grid, grid});                 // [B*V, 64, g, g]
+  auto patches = patch_encoder_->forward(flat);                                 // [B*V, 64, g, g]
+  auto features = torch::cat({pooled, patches}, 1).flatten(2).transpose(1, 2);  // [B*V, g*g, 128]
   auto vision = (projector_->forward(features).view({B, V, grid * grid, -1}) + view_embedding_.unsqueeze(0))
                     .flatten(1, 2);  // [B, V*g*g, d]
   std::vector<torch::Tensor> parts = {bos_.expand({B, 1, -1}), vision};

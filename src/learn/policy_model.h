@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "learn/learn_api.h"
+
 namespace fpc::learn {
 
 inline constexpr int kStateDim = 5;  // x, y, z, yaw, last gripper command
@@ -55,6 +57,11 @@ struct PolicyConfig {
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);
 };
+
+// The network shape `fpc train policy` builds from its options (vocab and the state statistics
+// come from the data; set by the caller). Throws std::invalid_argument on a patch that does not
+// divide the image size.
+PolicyConfig policy_config(const TrainPolicyOptions& options);
 
 // The DDPM noise schedule (cosine, Nichol & Dhariwal 2021).
 struct DiffusionSchedule {

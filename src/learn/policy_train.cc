@@ -169,18 +169,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   torch::manual_seed(o.seed);
   auto gen = at::detail::createCPUGenerator(o.seed);
   fs::create_directories(o.out);
-  PolicyConfig config;
-  config.aux_weight = o.aux_weight;
-  config.prediction = o.prediction;
-  config.cameras = o.cameras;
-  config.state = o.state;
-  config.keypoints = o.keypoints;
-  config.film = o.film;
-  config.patch = o.patch;
-  config.repeats = o.repeats;
-  if (config.image_size % config.patch != 0)
-    throw std::invalid_argument("train policy: --patch " + std::to_string(o.patch) + " does not divide " +
-                                std::to_string(config.image_size));
+  PolicyConfig config = policy_config(o);
   const auto t_start = std::chrono::steady_clock::now();
 
   std::vector<EpisodeData> episodes = load_episodes(o, config.image_size);
