@@ -24,6 +24,7 @@ std::vector<std::vector<fpc::Action>> random_chunks(int count, int horizon) {
 void BM_FusionStep(benchmark::State& state) {
   fpc::FusionConfig config;
   config.method = static_cast<fpc::FusionMethod>(state.range(0));
+  config.history = 0;  // N = H: the longest history, the cost's upper bound (the default N is 4)
   const int horizon = static_cast<int>(state.range(1));
   const auto chunks = random_chunks(64, horizon);
   fpc::FusionStream stream(config, horizon);

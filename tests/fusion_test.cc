@@ -182,7 +182,10 @@ TEST(FusionConfig, PaperDefaults) {
   EXPECT_EQ(c.lambda, 0.01);
   EXPECT_EQ(c.beta, 0.01);
   EXPECT_EQ(c.eps, 1e-7);
-  EXPECT_EQ(c.history_for(16), 16);
+  EXPECT_EQ(c.history_for(16), 4);  // N: not in the paper, measured (docs/paper-notes.md)
+  FusionConfig whole;
+  whole.history = 0;
+  EXPECT_EQ(whole.history_for(16), 16);
   EXPECT_EQ(c.method, FusionMethod::kDualStream);
 }
 

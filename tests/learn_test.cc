@@ -88,6 +88,7 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
   EXPECT_EQ(config["model"]["horizon"], 16);
   EXPECT_EQ(config["train"]["steps"], 60);
   EXPECT_EQ(config["model"]["film"], true);
+  EXPECT_EQ(config["model"]["film_input"], "mean");
   EXPECT_EQ(config["model"]["repeats"], 2);
   // FiLM starts as the identity (zero weights) and must have been trained through the encoder.
   PolicyNet net(PolicyConfig::from_json(config["model"]));
@@ -100,9 +101,14 @@ TEST(Learn, PolicyConfigRejectsBadValuesAndReadsOldConfigs) {
   c.vocab = 10;
   auto j = c.to_json();
   j.erase("film");
+  j.erase("film_input");
   j.erase("repeats");
   const PolicyConfig old = PolicyConfig::from_json(j);
   EXPECT_FALSE(old.film);
+  EXPECT_EQ(old.film_input, "mean");
+  j["film_input"] = "sum";
+  EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);
+  j["film_input"] = "words";
   EXPECT_EQ(old.repeats, 1);
   j["patch"] = 10;  // does not divide 96
   EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);

@@ -352,6 +352,27 @@ TEST(Eval, WritesTablesReportAndRlds) {
   EXPECT_DOUBLE_EQ(r["configs"]["no-supervisor"]["average"]["task"]["rate"], 1.0) << "the expert";
   EXPECT_TRUE(r["comparisons"].contains("fpc vs no-supervisor"));
   EXPECT_TRUE(r.contains("disturbance_drop"));
+  // The expert closes on the named block at its grasp pose; the drawer is left out of the summary.
+  const auto& close = r["configs"]["no-supervisor"]["first_close"];
+  EXPECT_EQ(close["episodes"], 2);
+  EXPECT_EQ(close["on_target"], 2);
+  EXPECT_LT(close["median_xy_offset_m"].get<double>(), 0.003);
+  EXPECT_LT(std::abs(close["median_z_offset_m"].get<double>()), 0.003);
+  std::ifstream rows(fs::path(o.out) / "episodes.jsonl");
+  int block_rows = 0;
+  for (std::string line; std::getline(rows, line);) {
+    const auto e = nlohmann::json::parse(line);
+    ASSERT_FALSE(e["first_close"].is_null()) << line;
+    if (e["task"] == "drawer") {
+      EXPECT_FALSE(e["first_close"].contains("nearest_block"));
+    } else {
+      ++block_rows;
+      EXPECT_TRUE(e["first_close"]["on_target"].get<bool>());
+      EXPECT_NE(e["instruction"].get<std::string>().find(e["first_close"]["nearest_block"].get<std::string>()),
+                std::string::npos);
+    }
+  }
+  EXPECT_EQ(block_rows, 8);
   const std::string html = read_file((fs::path(o.out) / "report.html").string());
   EXPECT_NE(html.find("<svg"), std::string::npos);
   EXPECT_NE(html.find("Table 3"), std::string::npos);

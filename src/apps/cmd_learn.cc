@@ -27,9 +27,17 @@ void add_learn_commands(CLI::App& app) {
   policy->add_flag("!--no-state", p->state, "no proprioceptive token (end-effector pose, last gripper command)");
   policy->add_flag("!--no-keypoints", p->keypoints, "no spatial-softmax / state shortcut into Z (the paper's Z alone)");
   policy->add_flag("!--no-film", p->film, "no instruction modulation (FiLM) of the conv encoder");
-  policy->add_option("--patch", p->patch, "vision token patch size at 96 px (12: 8 x 8 tokens per camera)")
+  policy
+      ->add_option("--film-input", p->film_input,
+                   "what FiLM reads: words (position by position) or mean (bag of words)")
       ->capture_default_str()
-      ->check(CLI::IsMember({8, 12, 16, 24, 32, 48}));
+      ->check(CLI::IsMember({"words", "mean"}));
+  policy->add_option("--image-size", p->image_size, "network input side in pixels (camera images are resized)")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 512));
+  policy->add_option("--patch", p->patch, "vision token patch size (at 96 px, 24: 4 x 4 tokens per camera)")
+      ->capture_default_str()
+      ->check(CLI::Range(4, 128));
   policy->add_option("--repeats", p->repeats, "diffusion samples per cognition token and step (CogACT)")
       ->capture_default_str()
       ->check(CLI::Range(1, 64));

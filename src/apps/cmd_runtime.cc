@@ -78,6 +78,8 @@ void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--fusion", r->fusion, "fusion method of the base configuration")->capture_default_str();
   cmd->add_option("--alpha", c.fusion.alpha, "fusion alpha")->capture_default_str();
   cmd->add_option("--lambda", c.fusion.lambda, "fusion lambda")->capture_default_str();
+  cmd->add_option("--history", c.fusion.history, "fusion: chunks fused per step N (0 = the chunk length)")
+      ->capture_default_str();
   cmd->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres for +perturb configurations")
       ->capture_default_str();
   cmd->add_option("--max-translation", c.safety.max_translation, "safety: metres per step and axis")
@@ -118,7 +120,7 @@ void print_results(const nlohmann::json& results, const std::string& out) {
 // Trains the default models with the commands of models/README.md (when the demo finds none).
 void train_default_models(const std::string& dir) {
   const fs::path d(dir), work = d / "_training";
-  std::cerr << "demo: no shipped models in " << dir << "; training them (about 30 minutes on 2 cores)\n";
+  std::cerr << "demo: no shipped models in " << dir << "; training them (about 45 minutes on 2 cores)\n";
   if (!fs::exists(d / "policy" / "model.pt")) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
@@ -130,6 +132,9 @@ void train_default_models(const std::string& dir) {
     learn::TrainPolicyOptions p;
     p.data = {rec.out};
     p.out = (d / "policy").string();
+    learn::learn_api().train_policy(p);  // 6500 steps, then on to 13000 with a fresh cosine schedule
+    p.resume = true;
+    p.steps = 13000;
     learn::learn_api().train_policy(p);
   }
   if (!fs::exists(d / "supervisor" / "model.pt")) {

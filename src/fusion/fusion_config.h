@@ -22,8 +22,12 @@ struct FusionConfig {
   double lambda = 0.01;  // time-decay coefficient
   double beta = 0.01;    // regularisation factor in [0, 1); it cancels in the normalisation
   double eps = 1e-7;     // cosine-similarity stabiliser
-  int history = 0;       // N, chunks fused per step; 0 = the chunk length H
-  double act_k = 0.01;   // ACT's temporal-ensembling coefficient
+  // N, chunks fused per step (0 = the chunk length H). The paper gives no N; CogACT, whose
+  // ensembler FPC-VLA extends, uses 7 (WidowX) and 2 (Google Robot). Measured in closed loop
+  // on three policies, N = 4 beat N = H = 16 by 6 to 14 points: with a long, nearly flat history
+  // the old chunks' planned gripper change fires before the hand gets there (docs/paper-notes.md).
+  int history = 4;
+  double act_k = 0.01;  // ACT's temporal-ensembling coefficient
 
   // Throws std::invalid_argument naming the field when a value is out of its range.
   void validate() const;

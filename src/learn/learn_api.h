@@ -25,9 +25,15 @@ struct TrainPolicyOptions {
   bool state = true;      // a proprioceptive token (x, y, z, yaw, last gripper command)
   bool keypoints = true;  // spatial-softmax keypoints and the state added to Z (beyond the paper)
   bool film = true;       // the instruction modulates the conv encoder (FiLM, beyond the paper)
-  int patch = 24;         // patch size of the vision tokens at 96 px: 24 -> 4 x 4 per camera
-  int repeats = 2;        // diffusion samples per cognition token per step (CogACT's repeated diffusion)
-  int steps = 6500, batch = 32, threads = 0;  // the shipped policy's 6500; threads 0: all cores
+  // What FiLM reads: "mean" (the mean word embedding, a bag of words) or "words" (each word
+  // with its position, so "stack the red block on the green block" differs from its reverse;
+  // measured worse: 17.7% vs 28.1% closed loop, docs/paper-notes.md).
+  std::string film_input = "mean";
+  int image_size = 96;  // the network's input side (camera images are resized to it)
+  int patch = 24;       // patch size of the vision tokens at 96 px: 24 -> 4 x 4 per camera
+  int repeats = 2;      // diffusion samples per cognition token per step (CogACT's repeated diffusion)
+  // The shipped policy: 6500 steps, then --resume to 13000 (models/README.md); threads 0: all cores.
+  int steps = 6500, batch = 32, threads = 0;
   std::uint64_t seed = 0;
   double lr = 1e-3;  // peak; 3e-4 measured too slow for 4000 steps
   bool resume = false;

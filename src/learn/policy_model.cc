@@ -23,6 +23,7 @@ nlohmann::json PolicyConfig::to_json() const {
           {"state", state},
           {"keypoints", keypoints},
           {"film", film},
+          {"film_input", film_input},
           {"repeats", repeats},
           {"state_mean", state_mean},
           {"state_std", state_std}};
@@ -47,6 +48,9 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.state = j.value("state", false);
   c.keypoints = j.value("keypoints", false);
   c.film = j.value("film", false);
+  c.film_input = j.value("film_input", "mean");
+  if (c.film_input != "mean" && c.film_input != "words")
+    throw std::invalid_argument("policy config: film_input must be mean or words");
   c.repeats = j.value("repeats", 1);
   if (c.repeats < 1) throw std::invalid_argument("policy config: repeats must be >= 1");
   if (c.patch < 1 || c.image_size % c.patch != 0)
@@ -70,7 +74,13 @@ PolicyConfig policy_config(const TrainPolicyOptions& o) {
   config.state = o.state;
   config.keypoints = o.keypoints;
   config.film = o.film;
+  config.film_input = o.film_input;
+  if (config.film_input != "mean" && config.film_input != "words")
+    throw std::invalid_argument("train policy: --film-input must be mean or words");
   config.patch = o.patch;
+  config.image_size = o.image_size;
+  if (config.image_size < 16 || config.image_size > 512)
+    throw std::invalid_argument("train policy: --image-size must be in 16..512");
   config.repeats = o.repeats;
   if (config.image_size % config.patch != 0)
     throw std::invalid_argument("train policy: --patch " + std::to_string(o.patch) + " does not divide " +
@@ -185,7 +195,8 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   const int tokens = views * grid * grid + (c.state ? 1 : 0);
   conv_encoder_ = register_module("conv_encoder", conv_encoder(64));
   if (c.film) {  // zero-initialised: the encoder starts unmodulated
-    film_ = register_module("film", torch::nn::Linear(d, 2 * (kFilmChannels[0] + kFilmChannels[1])));
+    const int in = c.film_input == "words" ? c.max_words * d : d;
+    film_ = register_module("film", torch::nn::Linear(in, 2 * (kFilmChannels[0] + kFilmChannels[1])));
     torch::nn::init::zeros_(film_->weight);
     torch::nn::init::zeros_(film_->bias);
   }
@@ -231,12 +242,14 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
                                 std::to_string(config_.cameras.size()));
   auto flat = images.flatten(0, 1);                 // [B*V, 3, S, S]
   auto embedded = word_embedding_->forward(words);  // [B, W, d]
-  // FiLM: the instruction as the mean of its word embeddings gives per channel (1 + gamma) and
-  // beta after the 2nd and 3rd convs; without it those points pass through unchanged.
+  // FiLM: the instruction (its padded word sequence, or the mean of its word embeddings) gives
+  // per channel (1 + gamma) and beta after the 2nd and 3rd convs; without it those points pass
+  // through unchanged.
   std::vector<torch::Tensor> film_parts;
   if (config_.film) {
     auto keep = words.ne(0).unsqueeze(2).to(torch::kFloat32);
-    auto sentence = (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);
+    auto sentence = config_.film_input == "words" ? (embedded * keep).flatten(1)  // [B, W*d]
+                                                  : (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);
     auto mod = film_->forward(sentence).repeat_interleave(V, 0);  // [B*V, 2 * (48 + 64)]
     film_parts = mod.split({kFilmChannels[0], kFilmChannels[0], kFilmChannels[1], kFilmChannels[1]}, 1);
   }

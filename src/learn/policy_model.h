@@ -10,9 +10,10 @@
 //             feature fires, Levine et al. 2016) and the state, beyond the paper: a from-scratch
 //             transformer learns to attend to a few-pixel block slowly, and the DiT then sees
 //             an almost constant Z (measured, docs/paper-notes.md)
-//   FiLM:     optionally the instruction (mean word embedding) scales and shifts the conv
-//             encoder's channels (Perez et al. 2018, as RT-1 does), beyond the paper: the
-//             keypoints then mark the blocks the instruction names, not every block
+//   FiLM:     optionally the instruction (its words position by position, or their mean)
+//             scales and shifts the conv encoder's channels (Perez et al. 2018, as RT-1
+//             does), beyond the paper: the keypoints then mark the blocks the instruction
+//             names, not every block
 //   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z, predicting the
 //             noise on an H x 7 chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4)
 // Only translation units that need libtorch include this header.
@@ -44,6 +45,7 @@ struct PolicyConfig {
   bool state = false;                              // a proprioceptive token
   bool keypoints = false;                          // the spatial-softmax / state shortcut into Z
   bool film = false;                               // the instruction modulates the conv encoder (FiLM)
+  std::string film_input = "mean";                 // FiLM reads the mean word embedding or the "words"
   int repeats = 1;                                 // diffusion samples per Z in the loss (CogACT)
   std::vector<double> state_mean, state_std;       // kStateDim each, when state
   int train_timesteps = 100;

@@ -106,6 +106,49 @@ std::unique_ptr<learn::PolicyBackend> load_policy_backend(const std::string& pol
   return learn::learn_api().load_policy(policy, threads);
 }
 
+// The hand's offset from the expert's grasp pose when the gripper first closed (null: never).
+nlohmann::json first_close(const sim::TaskMetrics& m) {
+  if (!m.closed) return nullptr;
+  const sim::Pose& o = m.close_offset;
+  nlohmann::json j = {{"x", o.x}, {"y", o.y}, {"z", o.z}, {"yaw", o.yaw}};
+  if (!m.close_block.empty()) {
+    j["nearest_block"] = m.close_block;
+    j["on_target"] = m.close_on_target;
+  }
+  return j;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Where the gripper first closed in the block tasks (drawer excluded): how often on the named
+// block, and there the median offsets from the expert's grasp pose. Grasps that fail split into
+// "the wrong block" (grounding) and "the right block, badly" (precision, timing).
+nlohmann::json first_close_summary(const std::vector<nlohmann::json>& episodes, const std::string& config) {
+  int n = 0, closed = 0, on_target = 0;
+  std::vector<double> xy, z;
+  for (const auto& e : episodes) {
+    if (e["config"] != config || e["task"] == "drawer") continue;
+    ++n;
+    const auto& f = e["first_close"];
+    if (f.is_null()) continue;
+    ++closed;
+    if (!f.value("on_target", false)) continue;
+    ++on_target;
+    xy.push_back(std::hypot(f["x"].get<double>(), f["y"].get<double>()));
+    z.push_back(f["z"].get<double>());
+  }
+  return {{"episodes", n},
+          {"closed", closed},
+          {"on_target", on_target},
+          {"median_xy_offset_m", on_target ? nlohmann::json(median(xy)) : nlohmann::json(nullptr)},
+          {"median_z_offset_m", on_target ? nlohmann::json(median(z)) : nlohmann::json(nullptr)}};
+}
+
 sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log) {
   sim::EpisodeResult r;
   r.task = env.task();
@@ -291,6 +334,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"corrections", log.corrections},
                    {"supervisor_failures", log.supervisor_failures},
                    {"early_answers_used", log.early_used},
+                   {"first_close", first_close(env.metrics())},
                    {"answers", kinds},
                    {"safety",
                     {{"non_finite", log.safety.non_finite},
@@ -402,6 +446,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
     cj["disturbances"] = disturbances;
     cj["stopped"] = stopped;
     cj["answers"] = kinds;
+    cj["first_close"] = first_close_summary(episodes, c.name);
     cj["latency"] = {{"non_keyframe", latency_summary(step_ms[c.name])},
                      {"keyframe", latency_summary(keyframe_ms[c.name])}};
     results["configs"][c.name] = cj;

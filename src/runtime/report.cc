@@ -97,6 +97,22 @@ std::vector<Table> tables(const nlohmann::json& r) {
                         lk["steps"].get<int>() ? num(lk["mean_ms"], "%.1f") + " / " + num(lk["p95_ms"], "%.1f") : "-"});
   }
   out.push_back(sup);
+
+  Table close{"First gripper close in the block tasks (where grasps fail)",
+              {"Configuration", "Episodes", "Closed", "On the named block, %", "There: median xy offset cm",
+               "There: median z offset cm"},
+              {}};
+  for (const auto& name : order) {
+    const auto& f = r["configs"][name]["first_close"];
+    if (f.is_null() || f["episodes"].get<int>() == 0) continue;
+    const int n = f["episodes"].get<int>(), on = f["on_target"].get<int>();
+    auto cm = [&](const nlohmann::json& v) {
+      return v.is_null() ? std::string("-") : num(100 * v.get<double>(), "%.1f");
+    };
+    close.rows.push_back({name, std::to_string(n), std::to_string(f["closed"].get<int>()), num(100.0 * on / n, "%.1f"),
+                          cm(f["median_xy_offset_m"]), cm(f["median_z_offset_m"])});
+  }
+  if (!close.rows.empty()) out.push_back(close);
   return out;
 }
 

@@ -47,6 +47,14 @@ bool sample_spot(Rng& rng, std::vector<Spot>& used, double r, double x0, double 
 
 void set_geom_color(mjModel* m, int geom, const float* rgba) { std::copy(rgba, rgba + 4, m->geom_rgba + 4 * geom); }
 
+// The name of the palette colour a block was painted with this episode.
+std::string block_color_name(const Scene& scene, int block) {
+  const float* rgba = scene.model()->geom_rgba + 4 * scene.world().block_geom[block];
+  for (const Color& c : kBlockColors)
+    if (std::equal(c.rgba, c.rgba + 4, rgba)) return c.name;
+  return "?";
+}
+
 void apply_variant(Scene& scene, Rng& rng) {
   mjModel* m = scene.model();
   const World& w = scene.world();
@@ -229,6 +237,25 @@ bool task_done(const Scene& scene, const TaskInstance& task) {
 
 void update_metrics(const Scene& scene, const TaskInstance& task, int step, TaskMetrics& metrics) {
   const World& w = scene.world();
+  if (!metrics.closed && scene.gripper_command() >= 0.5 && metrics.last_command < 0.5) {
+    const Pose goal = task_geometry(scene, task).grasp, h = scene.hand();
+    const double dx = h.x - goal.x, dy = h.y - goal.y, c = std::cos(goal.yaw), s = std::sin(goal.yaw);
+    metrics.closed = true;
+    metrics.close_offset = {c * dx + s * dy, -s * dx + c * dy, h.z - goal.z,
+                            std::remainder(h.yaw - goal.yaw, 2 * M_PI)};
+    if (task.family != TaskFamily::kDrawer) {
+      int nearest = 0;
+      double best = 1e9;
+      for (int b = 0; b < kBlocks; ++b) {
+        const auto p = scene.body_pos(w.block_body[b]);
+        const double d = std::hypot(p[0] - h.x, p[1] - h.y);
+        if (d < best) best = d, nearest = b;
+      }
+      metrics.close_block = block_color_name(scene, nearest);
+      metrics.close_on_target = nearest == task.target_block;
+    }
+  }
+  metrics.last_command = scene.gripper_command();
   if (task.family == TaskFamily::kDrawer) {
     if (scene.fingers_hold(w.handle_geom)) metrics.grasped = true;
   } else {

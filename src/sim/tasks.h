@@ -44,6 +44,15 @@ struct TaskMetrics {
   bool grasped = false;  // target lifted >= 3 cm while between the fingers (drawer: handle held), at any time
   bool success = false;  // goal reached and released (latched)
   int success_step = -1;
+  // Where the hand was when the gripper was first commanded closed, relative to the pose the
+  // expert grasps at (task_geometry's grasp): x along the hand's closing-normal axis, y along
+  // the fingers' travel, z up, and the yaw difference (radians, wrapped). A diagnostic of why
+  // grasps fail; meaningful only when `closed`.
+  bool closed = false;
+  Pose close_offset;
+  std::string close_block;       // the colour of the block nearest the hand (xy) then; "" for the drawer
+  bool close_on_target = false;  // that block is the one the instruction names
+  double last_command = 0;
 };
 
 // Updates the metrics from the state after a step.
