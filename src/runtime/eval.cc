@@ -399,6 +399,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                         {"lookahead", o.controller.lookahead},
                         {"on_failure", to_string(o.controller.on_failure)},
                         {"fusion", to_string(o.controller.fusion.method)},
+                        {"fusion_history", o.controller.fusion.history},  // 0: the chunk length
                         {"jobs", o.jobs},
                         {"variant", o.variant}};
   for (auto f : o.families) results["options"]["tasks"].push_back(sim::to_string(f));
