@@ -29,6 +29,12 @@ nlohmann::json PolicyConfig::to_json() const {
           {"state_std", state_std}};
 }
 
+namespace {
+void check_film_input(const std::string& v, const std::string& who) {
+  if (v != "mean" && v != "words") throw std::invalid_argument(who + " must be mean or words");
+}
+}  // namespace
+
 PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   PolicyConfig c;
   c.image_size = j.at("image_size");
@@ -49,8 +55,7 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.keypoints = j.value("keypoints", false);
   c.film = j.value("film", false);
   c.film_input = j.value("film_input", "mean");
-  if (c.film_input != "mean" && c.film_input != "words")
-    throw std::invalid_argument("policy config: film_input must be mean or words");
+  check_film_input(c.film_input, "policy config: film_input");
   c.repeats = j.value("repeats", 1);
   if (c.repeats < 1) throw std::invalid_argument("policy config: repeats must be >= 1");
   if (c.patch < 1 || c.image_size % c.patch != 0)
@@ -75,8 +80,7 @@ PolicyConfig policy_config(const TrainPolicyOptions& o) {
   config.keypoints = o.keypoints;
   config.film = o.film;
   config.film_input = o.film_input;
-  if (config.film_input != "mean" && config.film_input != "words")
-    throw std::invalid_argument("train policy: --film-input must be mean or words");
+  check_film_input(config.film_input, "train policy: --film-input");
   config.patch = o.patch;
   config.image_size = o.image_size;
   if (config.image_size < 16 || config.image_size > 512)

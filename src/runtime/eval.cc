@@ -118,37 +118,6 @@ nlohmann::json first_close(const sim::TaskMetrics& m) {
   return j;
 }
 
-double median(std::vector<double> v) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-// Where the gripper first closed in the block tasks (drawer excluded): how often on the named
-// block, and there the median offsets from the expert's grasp pose. Grasps that fail split into
-// "the wrong block" (grounding) and "the right block, badly" (precision, timing).
-nlohmann::json first_close_summary(const std::vector<nlohmann::json>& episodes, const std::string& config) {
-  int n = 0, closed = 0, on_target = 0;
-  std::vector<double> xy, z;
-  for (const auto& e : episodes) {
-    if (e["config"] != config || e["task"] == "drawer") continue;
-    ++n;
-    const auto& f = e["first_close"];
-    if (f.is_null()) continue;
-    ++closed;
-    if (!f.value("on_target", false)) continue;
-    ++on_target;
-    xy.push_back(std::hypot(f["x"].get<double>(), f["y"].get<double>()));
-    z.push_back(f["z"].get<double>());
-  }
-  return {{"episodes", n},
-          {"closed", closed},
-          {"on_target", on_target},
-          {"median_xy_offset_m", on_target ? nlohmann::json(median(xy)) : nlohmann::json(nullptr)},
-          {"median_z_offset_m", on_target ? nlohmann::json(median(z)) : nlohmann::json(nullptr)}};
-}
-
 sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log) {
   sim::EpisodeResult r;
   r.task = env.task();
@@ -183,6 +152,30 @@ double percentile(std::vector<double> v, double q) {
   const auto lo = static_cast<std::size_t>(std::floor(pos));
   const auto hi = std::min(lo + 1, v.size() - 1);
   return v[lo] + (v[hi] - v[lo]) * (pos - static_cast<double>(lo));
+}
+
+// Where the gripper first closed in the block tasks (drawer excluded): how often on the named
+// block, and there the median offsets from the expert's grasp pose. Grasps that fail split into
+// "the wrong block" (grounding) and "the right block, badly" (precision, timing).
+nlohmann::json first_close_summary(const std::vector<nlohmann::json>& episodes, const std::string& config) {
+  int n = 0, closed = 0, on_target = 0;
+  std::vector<double> xy, z;
+  for (const auto& e : episodes) {
+    if (e["config"] != config || e["task"] == "drawer") continue;
+    ++n;
+    const auto& f = e["first_close"];
+    if (f.is_null()) continue;
+    ++closed;
+    if (!f.value("on_target", false)) continue;
+    ++on_target;
+    xy.push_back(std::hypot(f["x"].get<double>(), f["y"].get<double>()));
+    z.push_back(f["z"].get<double>());
+  }
+  return {{"episodes", n},
+          {"closed", closed},
+          {"on_target", on_target},
+          {"median_xy_offset_m", on_target ? nlohmann::json(percentile(xy, 0.5)) : nlohmann::json(nullptr)},
+          {"median_z_offset_m", on_target ? nlohmann::json(percentile(z, 0.5)) : nlohmann::json(nullptr)}};
 }
 
 nlohmann::json latency_summary(const std::vector<double>& ms) {

@@ -18,9 +18,8 @@ struct RecordOptions {
   std::uint64_t seed = 0;
   bool variant = false;
   double noise = 0.0;
-  bool label_clean = true;
-  bool noise_in_contact = false;  // noise in the contact phases too (default: transit only)  // with noise: label each
-                                  // step with the clean expert action (DART)
+  bool label_clean = true;        // with noise: label each step with the clean expert action (DART)
+  bool noise_in_contact = false;  // noise in the contact phases too (default: transit only)
   PerturbConfig perturb{0, 0};
   std::string out;
   bool video = false;
