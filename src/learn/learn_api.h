@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -69,16 +70,28 @@ struct PolicyObservation {
   std::vector<const std::uint8_t*> images;
   int width = 0, height = 0;
   std::array<double, 4> pose{};  // end-effector x, y, z, yaw in the base frame
-  double gripper = 0;            // the last executed gripper command (1 = closed)
+  // The robot's state [x, y, z, roll, pitch, yaw, gripper closure] (remote policies' state
+  // layouts are built from it, policy/policy_spec.h).
+  std::array<double, 7> state{};
+  double gripper = 0;  // the last executed gripper command (1 = closed)
   std::string instruction;
 };
 
-// A trained VLA, ready to predict chunks.
+// The policy could not answer this step (a remote server down, too slow past its deadline and
+// retries, the connection dropped): the controller applies its policy-failure rule. Protocol
+// and configuration errors (wrong shapes, a server error frame) are other exceptions.
+class PolicyUnavailable : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A VLA, ready to predict chunks: embedded, TorchScript or remote (policy/).
 class PolicyBackend {
  public:
   virtual ~PolicyBackend() = default;
   // Returns H actions in the project's conventions (gripper binarised), the first for the
-  // current step; `seed` draws the diffusion noise.
+  // current step; `seed` draws the diffusion noise. Throws PolicyUnavailable when it cannot
+  // answer in time.
   virtual std::vector<Action> predict(const PolicyObservation& observation, std::uint64_t seed) = 0;
   virtual int horizon() const = 0;
   virtual std::vector<std::string> cameras() const = 0;  // image_0 (third person), image_1 (wrist)

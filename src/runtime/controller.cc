@@ -87,204 +87,279 @@ Classified classify(const SupervisorReply& reply, const LanguageConfig& language
   return c;
 }
 
+}  // namespace
+
 // A supervisor query running ahead of its keyframe (lookahead).
-struct PendingQuery {
+struct Controller::PendingQuery {
   std::future<SupervisorReply> reply;
   GripperEvent event = GripperEvent::kClose;
   int step = 0;
 };
 
-}  // namespace
+Controller::Controller(learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& c)
+    : policy_(policy), supervisor_(supervisor), config_(c), safety_(c.safety) {
+  config_.validate();
+  policy_cameras_ = policy_.cameras();
+  cameras_ = policy_cameras_;
+  supervisor_index_ = supervisor_ ? camera_index(cameras_, c.supervisor_camera) : -1;
+  image0_index_ = (c.record || c.keep_frames > 0) ? camera_index(cameras_, "image_0") : -1;
+  if (c.record) camera_index(cameras_, "image_1");
+  reset("", c.seed);
+}
 
-EpisodeLog run_episode(Env& env, learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& c) {
-  c.validate();
-  EpisodeLog log;
-  const std::vector<std::string> policy_cameras = policy.cameras();
-  std::vector<std::string> cameras = policy_cameras;
-  const int supervisor_index = supervisor ? camera_index(cameras, c.supervisor_camera) : -1;
-  const int image0_index = (c.record || c.keep_frames > 0) ? camera_index(cameras, "image_0") : -1;
-  if (c.record) camera_index(cameras, "image_1");
-  log.cameras = cameras;
+Controller::~Controller() { finish_pending(); }
 
-  std::optional<FusionStream> fusion;
-  SafetyLayer safety(c.safety);
-  std::vector<Action> chunk;
-  std::vector<Frame> all_frames;
-  std::optional<PendingQuery> pending;
-  int retries = 0;
-  Observation obs;
+double Controller::gripper() const { return safety_.gripper(); }
+
+void Controller::finish_pending() {
+  if (pending_) pending_->reply.wait();  // a query in flight is bounded by the backend's timeout
+  pending_.reset();
+}
+
+void Controller::reset(const std::string& instruction, std::uint64_t seed) {
+  finish_pending();
+  instruction_ = instruction;
+  config_.seed = seed;
+  t_ = 0;
+  retries_ = 0;
+  fusion_.reset();
+  safety_ = SafetyLayer(config_.safety);
+  chunk_.clear();
+  all_frames_.clear();
+  log_ = EpisodeLog{};
+  log_.cameras = cameras_;
+}
+
+StepResult Controller::step(Observation& obs, StepContext& ctx) {
+  const ControllerConfig& c = config_;
+  if (obs.images.size() < cameras_.size())
+    throw std::invalid_argument("controller: the observation has " + std::to_string(obs.images.size()) +
+                                " images, the controller needs " + std::to_string(cameras_.size()));
+  const int t = t_;
+  StepResult result;
+  StepTiming& timing = result.timing;
+  auto t1 = Clock::now();
+  bool stop = false;
 
   auto make_query = [&](GripperEvent event) {
     SupervisorQuery q;
-    q.image = &obs.images[static_cast<std::size_t>(supervisor_index)];
-    q.instruction = env.instruction();
+    q.image = &obs.images[static_cast<std::size_t>(supervisor_index_)];
+    q.instruction = instruction_;
     q.event = event;
-    q.prompt = build_prompt(env.instruction(), event, c.language, c.prompt);
+    q.prompt = build_prompt(instruction_, event, c.language, c.prompt);
     return q;
   };
-  auto finish_pending = [&] {
-    if (pending) pending->reply.wait();  // a query in flight is bounded by the backend's timeout
-    pending.reset();
+
+  // The VLA's chunk: every `replan` steps; in between the last chunk advances one row.
+  auto advance = [&] {
+    if (chunk_.size() > 1) {
+      std::rotate(chunk_.begin(), chunk_.begin() + 1, chunk_.end());
+      chunk_.back() = chunk_[chunk_.size() - 2];
+    }
   };
-
-  const int max_steps = env.max_steps();
-  for (int t = 0; t < max_steps; ++t) {
-    StepTiming timing;
-    auto t0 = Clock::now();
-    env.observe(cameras, obs);
-    auto t1 = Clock::now();
-    timing.env_s += seconds(t0, t1);
-
-    // The VLA's chunk: every `replan` steps; in between the last chunk advances one row.
-    if (chunk.empty() || t % c.replan == 0) {
-      learn::PolicyObservation po;
-      for (std::size_t i = 0; i < policy_cameras.size(); ++i) po.images.push_back(obs.images[i].rgb.data());
-      if (!obs.images.empty()) {
-        po.width = obs.images[0].width;
-        po.height = obs.images[0].height;
-      }
-      po.pose = obs.pose;
-      po.gripper = safety.gripper();
-      po.instruction = env.instruction();
-      chunk = policy.predict(po, c.seed * 1000003ull + static_cast<std::uint64_t>(t));
-      if (chunk.empty()) throw std::runtime_error("policy returned an empty chunk");
-    } else if (chunk.size() > 1) {
-      std::rotate(chunk.begin(), chunk.begin() + 1, chunk.end());
-      chunk.back() = chunk[chunk.size() - 2];
+  if (chunk_.empty() || t % c.replan == 0) {
+    learn::PolicyObservation po;
+    for (std::size_t i = 0; i < policy_cameras_.size(); ++i) po.images.push_back(obs.images[i].rgb.data());
+    if (!obs.images.empty()) {
+      po.width = obs.images[0].width;
+      po.height = obs.images[0].height;
     }
-    auto t2 = Clock::now();
-    timing.policy_s = seconds(t1, t2);
-
-    if (!fusion) fusion.emplace(c.fusion, static_cast<int>(chunk.size()));
-    if (static_cast<int>(chunk.size()) != fusion->history().horizon())
-      throw std::runtime_error("policy changed its chunk length mid-episode");
-    Action proposed = fusion->step(chunk);
-    const double g_exec = safety.gripper();
-    if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
-    const bool keyframe =
-        std::isfinite(proposed.gripper()) && is_keyframe(g_exec, proposed.gripper(), c.trigger.delta_g);
-    timing.keyframe = keyframe;
-    double supervisor_wait = 0;
-
-    // Lookahead: the newest chunk already changes the gripper a few steps ahead: ask now.
-    if (supervisor && c.lookahead > 0 && !keyframe && !pending) {
-      const int reach = std::min<int>(c.lookahead, static_cast<int>(chunk.size()) - 1);
-      for (int k = 1; k <= reach; ++k) {
-        const double g = chunk[static_cast<std::size_t>(k)].gripper();
-        if (!std::isfinite(g) || binarize(g) == g_exec) continue;
-        const GripperEvent event = binarize(g) > g_exec ? GripperEvent::kClose : GripperEvent::kOpen;
-        auto image = std::make_shared<Frame>(obs.images[static_cast<std::size_t>(supervisor_index)]);
-        SupervisorQuery q = make_query(event);
-        pending.emplace();
-        pending->event = event;
-        pending->step = t;
-        pending->reply = std::async(std::launch::async, [supervisor, q, image]() mutable {
-          q.image = image.get();
-          return supervisor->ask(q);
-        });
-        break;
-      }
-    } else if (pending && !keyframe && t - pending->step > c.lookahead + 2) {
-      finish_pending();  // the policy changed its mind
+    po.pose = obs.pose;
+    po.state = obs.state;
+    po.gripper = safety_.gripper();
+    po.instruction = instruction_;
+    try {
+      std::vector<Action> next = policy_.predict(po, c.seed * 1000003ull + static_cast<std::uint64_t>(t));
+      if (next.empty()) throw std::runtime_error("policy returned an empty chunk");
+      chunk_ = std::move(next);
+    } catch (const learn::PolicyUnavailable& e) {
+      ++log_.policy_failures;
+      log_.policy_error = e.what();
+      timing.policy_failed = true;
+      if (c.on_policy_failure == FailurePolicy::kFailSafe) stop = true;
+      advance();  // fail-open: the rows left of the last chunk (none: hold below)
     }
+  } else {
+    advance();
+  }
+  auto t2 = Clock::now();
+  timing.policy_s = seconds(t1, t2);
 
-    bool stop = false;
-    if (keyframe) {
-      ++log.keyframes;
-      const GripperEvent event = keyframe_event(g_exec, proposed.gripper());
-      auto d0 = Clock::now();
-      if (retries == 0 && env.disturb()) {  // once per gripper change, not on its retries
-        ++log.disturbances;
-        env.observe(cameras, obs);  // the supervisor sees the displaced hand
-        finish_pending();           // an early answer saw the undisturbed pose
-      }
-      timing.env_s += seconds(d0, Clock::now());
-      if (supervisor) {
-        SupervisorCall call;
-        call.step = t;
-        call.event = event;
-        Classified answer;
-        auto w0 = Clock::now();
-        if (pending && pending->event == event) {
-          const SupervisorReply reply = pending->reply.get();
-          pending.reset();
-          answer = classify(reply, c.language);
-          if (answer.kind == AnswerKind::kYes) {  // an early No is asked again on the current image
-            call.early = true;
-            call.text = reply.text;
-            ++log.early_used;
-          }
-        } else {
-          finish_pending();
-        }
-        if (!call.early) {
-          const SupervisorReply reply = supervisor->ask(make_query(event));
-          answer = classify(reply, c.language);
-          call.text = reply.ok ? reply.text : reply.error;
-        }
-        supervisor_wait = seconds(w0, Clock::now());
-        call.wait_s = supervisor_wait;
-        call.kind = answer.kind;
-        switch (answer.kind) {
-          case AnswerKind::kYes:
-            retries = 0;
-            break;
-          case AnswerKind::kNoCorrection:
-          case AnswerKind::kNoBare:
-            if (c.correction && answer.kind == AnswerKind::kNoCorrection) {
-              proposed = apply_correction(proposed, answer.answer, c.steps);
-              ++log.corrections;
-            }
-            if (c.mode == CorrectionMode::kHold && retries < c.max_retries) {
-              proposed.gripper() = g_exec;
-              ++retries;
-            } else {
-              retries = 0;
-            }
-            break;
-          case AnswerKind::kMalformed:
-          case AnswerKind::kFailed:
-            ++log.supervisor_failures;
-            if (c.on_failure == FailurePolicy::kFailSafe) {
-              proposed = Action{};
-              proposed.gripper() = g_exec;
-              stop = true;
-            }
-            break;
-        }
-        log.calls.push_back(std::move(call));
-      }
-    } else {
-      retries = 0;
-    }
+  Action proposed;
+  proposed.gripper() = safety_.gripper();
+  const bool have_chunk = !chunk_.empty() && !stop;
+  if (have_chunk) {
+    if (!fusion_) fusion_.emplace(c.fusion, static_cast<int>(chunk_.size()));
+    if (static_cast<int>(chunk_.size()) != fusion_->history().horizon())
+      throw std::runtime_error("policy changed its chunk length mid-episode (" +
+                               std::to_string(fusion_->history().horizon()) + " rows, then " +
+                               std::to_string(chunk_.size()) + ")");
+    proposed = fusion_->step(chunk_);
+  }
+  const double g_exec = safety_.gripper();
+  if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
+  const bool keyframe =
+      have_chunk && std::isfinite(proposed.gripper()) && is_keyframe(g_exec, proposed.gripper(), c.trigger.delta_g);
+  timing.keyframe = keyframe;
+  double supervisor_wait = 0, disturb_s = 0;
 
-    const Action executed = safety.apply(proposed, t, env.commanded_position(), env.workspace());
-    auto t3 = Clock::now();
-    timing.supervisor_s = supervisor_wait;
-    timing.runtime_s = std::max(0.0, seconds(t2, t3) - supervisor_wait - (timing.env_s - seconds(t0, t1)));
-    if (c.record) log.recorded.push_back({obs, executed});
-    if (image0_index >= 0 && c.keep_frames > 0)
-      all_frames.push_back(obs.images[static_cast<std::size_t>(image0_index)]);
-    env.step(executed);
-    timing.env_s += seconds(t3, Clock::now());
-    log.timing.push_back(timing);
-    log.steps = t + 1;
-    if (stop) {
-      log.stopped = true;
+  // Lookahead: the newest chunk already changes the gripper a few steps ahead: ask now.
+  if (supervisor_ && have_chunk && c.lookahead > 0 && !keyframe && !pending_) {
+    const int reach = std::min<int>(c.lookahead, static_cast<int>(chunk_.size()) - 1);
+    for (int k = 1; k <= reach; ++k) {
+      const double g = chunk_[static_cast<std::size_t>(k)].gripper();
+      if (!std::isfinite(g) || binarize(g) == g_exec) continue;
+      const GripperEvent event = binarize(g) > g_exec ? GripperEvent::kClose : GripperEvent::kOpen;
+      auto image = std::make_shared<Frame>(obs.images[static_cast<std::size_t>(supervisor_index_)]);
+      SupervisorQuery q = make_query(event);
+      pending_ = std::make_unique<PendingQuery>();
+      pending_->event = event;
+      pending_->step = t;
+      Supervisor* supervisor = supervisor_;
+      pending_->reply = std::async(std::launch::async, [supervisor, q, image]() mutable {
+        q.image = image.get();
+        return supervisor->ask(q);
+      });
       break;
     }
-    if (env.done()) break;
+  } else if (pending_ && !keyframe && t - pending_->step > c.lookahead + 2) {
+    finish_pending();  // the policy changed its mind
   }
+
+  if (keyframe) {
+    ++log_.keyframes;
+    const GripperEvent event = keyframe_event(g_exec, proposed.gripper());
+    auto d0 = Clock::now();
+    if (retries_ == 0 && ctx.disturb && ctx.disturb(obs, ctx)) {  // once per gripper change, not on its retries
+      ++log_.disturbances;
+      finish_pending();  // an early answer saw the undisturbed pose
+    }
+    disturb_s = seconds(d0, Clock::now());
+    if (supervisor_) {
+      SupervisorCall call;
+      call.step = t;
+      call.event = event;
+      Classified answer;
+      auto w0 = Clock::now();
+      if (pending_ && pending_->event == event) {
+        const SupervisorReply reply = pending_->reply.get();
+        pending_.reset();
+        answer = classify(reply, c.language);
+        if (answer.kind == AnswerKind::kYes) {  // an early No is asked again on the current image
+          call.early = true;
+          call.text = reply.text;
+          ++log_.early_used;
+        }
+      } else {
+        finish_pending();
+      }
+      if (!call.early) {
+        const SupervisorReply reply = supervisor_->ask(make_query(event));
+        answer = classify(reply, c.language);
+        call.text = reply.ok ? reply.text : reply.error;
+      }
+      supervisor_wait = seconds(w0, Clock::now());
+      call.wait_s = supervisor_wait;
+      call.kind = answer.kind;
+      switch (answer.kind) {
+        case AnswerKind::kYes:
+          retries_ = 0;
+          break;
+        case AnswerKind::kNoCorrection:
+        case AnswerKind::kNoBare:
+          if (c.correction && answer.kind == AnswerKind::kNoCorrection) {
+            proposed = apply_correction(proposed, answer.answer, c.steps);
+            ++log_.corrections;
+          }
+          if (c.mode == CorrectionMode::kHold && retries_ < c.max_retries) {
+            proposed.gripper() = g_exec;
+            ++retries_;
+          } else {
+            retries_ = 0;
+          }
+          break;
+        case AnswerKind::kMalformed:
+        case AnswerKind::kFailed:
+          ++log_.supervisor_failures;
+          if (c.on_failure == FailurePolicy::kFailSafe) {
+            proposed = Action{};
+            proposed.gripper() = g_exec;
+            stop = true;
+          }
+          break;
+      }
+      log_.calls.push_back(std::move(call));
+    }
+  } else {
+    retries_ = 0;
+  }
+
+  if (stop) {  // hold: no motion, the gripper as it is
+    proposed = Action{};
+    proposed.gripper() = g_exec;
+  }
+  result.action = safety_.apply(proposed, t, ctx.commanded, ctx.workspace);
+  result.stop = stop;
+  auto t3 = Clock::now();
+  timing.supervisor_s = supervisor_wait;
+  timing.env_s = disturb_s;
+  timing.runtime_s = std::max(0.0, seconds(t2, t3) - supervisor_wait - disturb_s);
+  if (c.record) log_.recorded.push_back({obs, result.action});
+  if (image0_index_ >= 0 && c.keep_frames > 0)
+    all_frames_.push_back(obs.images[static_cast<std::size_t>(image0_index_)]);
+  log_.timing.push_back(timing);
+  log_.steps = ++t_;
+  if (stop) log_.stopped = true;
+  log_.safety = safety_.events();
+  return result;
+}
+
+EpisodeLog Controller::finish() {
   finish_pending();
-  log.outcome = env.outcome();
-  log.safety = safety.events();
-  if (c.keep_frames > 0 && !all_frames.empty()) {
-    const int n = std::min<int>(c.keep_frames, static_cast<int>(all_frames.size()));
+  EpisodeLog out = std::move(log_);
+  out.safety = safety_.events();
+  if (config_.keep_frames > 0 && !all_frames_.empty()) {
+    const int n = std::min<int>(config_.keep_frames, static_cast<int>(all_frames_.size()));
     for (int i = 0; i < n; ++i) {
-      const std::size_t k = n == 1 ? 0 : static_cast<std::size_t>(i) * (all_frames.size() - 1) / (n - 1);
-      log.frames.push_back(all_frames[k]);
+      const std::size_t k = n == 1 ? 0 : static_cast<std::size_t>(i) * (all_frames_.size() - 1) / (n - 1);
+      out.frames.push_back(all_frames_[k]);
     }
   }
+  all_frames_.clear();
+  log_ = EpisodeLog{};
+  log_.cameras = cameras_;
+  return out;
+}
+
+EpisodeLog run_episode(Env& env, learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& c) {
+  Controller controller(policy, supervisor, c);
+  controller.reset(env.instruction(), c.seed);
+  const std::vector<std::string>& cameras = controller.cameras();
+  Observation obs;
+  StepContext ctx;
+  ctx.workspace = env.workspace();
+  ctx.disturb = [&](Observation& o, StepContext& x) {
+    if (!env.disturb()) return false;
+    env.observe(cameras, o);  // the supervisor sees the displaced hand
+    x.commanded = env.commanded_position();
+    return true;
+  };
+  const int max_steps = env.max_steps();
+  std::vector<double> env_s;
+  for (int t = 0; t < max_steps; ++t) {
+    auto t0 = Clock::now();
+    env.observe(cameras, obs);
+    ctx.commanded = env.commanded_position();
+    double observe_s = seconds(t0, Clock::now());
+    StepResult r = controller.step(obs, ctx);
+    auto t3 = Clock::now();
+    env.step(r.action);
+    env_s.push_back(observe_s + r.timing.env_s + seconds(t3, Clock::now()));
+    if (r.stop || env.done()) break;
+  }
+  EpisodeLog log = controller.finish();
+  for (std::size_t i = 0; i < log.timing.size() && i < env_s.size(); ++i) log.timing[i].env_s = env_s[i];
+  log.outcome = env.outcome();
   return log;
 }
 

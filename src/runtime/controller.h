@@ -1,13 +1,21 @@
 // The FPC-VLA closed loop (paper Fig. 2, Algorithm 2), one episode step by step:
 //   observation -> VLA chunk -> chunk history -> dual-stream fusion -> keyframe trigger ->
 //   supervisor (prompt, answer, parser) -> correction -> safety limits -> environment.
+// The Controller is step-wise (reset / step(observation) -> action), so that whoever owns the
+// environment drives it: run_episode (fpc's MuJoCo suite), `fpc serve` (one controller per
+// connection, a remote harness owns the robot) and the Python module.
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "fusion/fusion_config.h"
+#include "fusion/fusion_stream.h"
 #include "learn/learn_api.h"
 #include "runtime/env.h"
 #include "runtime/safety.h"
@@ -42,6 +50,10 @@ struct ControllerConfig {
   CorrectionConfig steps;  // Small / Large step sizes
   TriggerConfig trigger;
   FailurePolicy on_failure = FailurePolicy::kFailOpen;
+  // The policy failed to answer (learn::PolicyUnavailable: down, timed out past its retries):
+  // fail-safe holds and stops the episode; fail-open goes on with the rows left of the last
+  // chunk (holding when none are left).
+  FailurePolicy on_policy_failure = FailurePolicy::kFailSafe;
   int lookahead = 0;  // > 0: query early when the newest chunk changes the gripper within this many steps
   SafetyConfig safety;
   std::string supervisor_camera = "image_1";
@@ -65,6 +77,7 @@ struct SupervisorCall {
 
 struct StepTiming {
   bool keyframe = false;
+  bool policy_failed = false;  // the policy did not answer this step (on_policy_failure applied)
   double policy_s = 0, supervisor_s = 0, runtime_s = 0, env_s = 0;
   double latency_s() const { return policy_s + supervisor_s + runtime_s; }  // what a robot waits for
 };
@@ -79,6 +92,8 @@ struct EpisodeLog {
   Outcome outcome;
   bool stopped = false;  // fail-safe ended it
   int keyframes = 0, disturbances = 0, corrections = 0, supervisor_failures = 0, early_used = 0;
+  int policy_failures = 0;
+  std::string policy_error;  // the last policy failure's message
   std::vector<SupervisorCall> calls;
   std::vector<StepTiming> timing;
   SafetyEvents safety;
@@ -87,7 +102,67 @@ struct EpisodeLog {
   std::vector<Frame> frames;
 };
 
-// Runs one episode. `supervisor` may be null (no supervisor: the fused action always executes).
+// What the controller needs to know of the robot at one step besides the observation.
+struct StepContext {
+  std::array<double, 3> commanded{};  // the commanded position the next delta is added to (workspace bound)
+  Workspace workspace;                // unbounded unless the caller knows the robot's
+  // Optional (sim): displaces the hand at a keyframe and re-observes into the observation it
+  // gets, refreshing `commanded`; returns false when no disturbance applies.
+  std::function<bool(Observation&, StepContext&)> disturb;
+};
+
+struct StepResult {
+  Action action;      // what to execute (after correction and safety)
+  bool stop = false;  // fail-safe: hold and end the episode
+  StepTiming timing;  // env_s here is the disturbance's time only
+};
+
+class Controller {
+ public:
+  // `supervisor` may be null (no supervisor: the fused action always executes). Both must
+  // outlive the controller.
+  Controller(learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& config);
+  ~Controller();
+  Controller(const Controller&) = delete;
+  Controller& operator=(const Controller&) = delete;
+
+  // The cameras every observation must hold, in this order: the policy's, then the
+  // supervisor's, then those recording needs.
+  const std::vector<std::string>& cameras() const { return cameras_; }
+  const ControllerConfig& config() const { return config_; }
+
+  // Starts an episode: clears the chunk history, the gripper state and the log. `seed` draws
+  // the diffusion noise (seed * 1000003 + step).
+  void reset(const std::string& instruction, std::uint64_t seed);
+  // One control step: observation (images in cameras() order, pose, state) -> action.
+  StepResult step(Observation& observation, StepContext& context);
+  // The episode so far (steps, supervisor calls, timing, recorded steps).
+  const EpisodeLog& log() const { return log_; }
+  // Waits for a supervisor query still in flight and returns the log (frames subsampled).
+  EpisodeLog finish();
+  int steps() const { return t_; }
+  double gripper() const;  // the last executed gripper command
+
+ private:
+  struct PendingQuery;
+  void finish_pending();
+
+  learn::PolicyBackend& policy_;
+  Supervisor* supervisor_;
+  ControllerConfig config_;
+  std::vector<std::string> policy_cameras_, cameras_;
+  int supervisor_index_ = -1, image0_index_ = -1;
+  std::string instruction_;
+  int t_ = 0, retries_ = 0;
+  std::optional<FusionStream> fusion_;
+  SafetyLayer safety_;
+  std::vector<Action> chunk_;
+  std::vector<Frame> all_frames_;
+  std::unique_ptr<PendingQuery> pending_;
+  EpisodeLog log_;
+};
+
+// Runs one episode of `env` through a Controller. `supervisor` may be null.
 EpisodeLog run_episode(Env& env, learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& config);
 
 }  // namespace fpc::runtime
