@@ -22,6 +22,9 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev chromium
   # Debian's python for cross-checks and TorchScript export tests
   python3 python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c
+  # the real peers' Python code in tests (../shared/peers: openpi's client and server, json_numpy,
+  # OpenVLA's and CogACT's REST protocols): msgpack, PIL, and the web stacks their servers use
+  python3-msgpack python3-pil python3-flask python3-fastapi python3-uvicorn python3-requests
 )
 
 build_dir=build

@@ -1,5 +1,9 @@
 // fpc eval, fpc demo, fpc serve-supervisor: the closed loop (runtime/).
+#include <pthread.h>
+
 #include <csignal>
+#include <cstdlib>
+#include <thread>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -9,7 +13,9 @@
 #include "apps/language_options.h"
 #include "learn/learn_api.h"
 #include "runtime/eval.h"
+#include "policy/policy_spec.h"
 #include "runtime/supervisor_client.h"
+#include "serve/policy_server.h"
 #include "sim/failures.h"
 #include "sim/recorder.h"
 
@@ -18,6 +24,12 @@ namespace fpc::apps {
 namespace fs = std::filesystem;
 
 namespace {
+
+std::string join(const std::vector<std::string>& v) {
+  std::string out;
+  for (const auto& s : v) out += (out.empty() ? "" : ", ") + s;
+  return out;
+}
 
 std::vector<sim::TaskFamily> parse_families(const std::string& spec) {
   if (spec == "all") return sim::all_task_families();
@@ -43,17 +55,32 @@ struct RuntimeOptions {
   runtime::EvalOptions eval;
   LanguageOptions language;
   std::string tasks = "all", perturb = "0", mode = "hold", on_failure = "fail-open", fusion = "dual-stream";
+  std::string on_policy_failure = "fail-safe";
   bool no_examples = false;
 };
 
-void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
+// The loop's options, shared by eval, demo and serve: policy, supervisor, fusion, corrections,
+// safety, language.
+void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   auto& o = r->eval;
   auto& c = o.controller;
-  cmd->add_option("--tasks", r->tasks, "task families: all or a comma list of pick_place, stack, put_in, drawer")
+  cmd->add_option("--policy", o.policy,
+                  "policy: model directory, TorchScript .pt file, expert (sim only), or a server: ws://HOST:PORT "
+                  "(openpi), http://HOST:PORT/act (OpenVLA), http://HOST:PORT/api/inference (CogACT)");
+  cmd->add_option("--policy-spec", o.remote.spec,
+                  "remote policy: its conventions, a preset (" + join(policy::policy_preset_names()) +
+                      ") or a JSON file; auto: the server's own (fpc serve) or the URL's usual model")
       ->capture_default_str();
-  cmd->add_option("--trials", o.trials, "trials per task family and configuration")->capture_default_str();
-  cmd->add_option("--seed", o.seed, "scene seed of trial 0 (trial i: seed + i)")->capture_default_str();
-  cmd->add_option("--policy", o.policy, "policy: model directory, TorchScript .pt file, or expert");
+  cmd->add_option("--policy-timeout", o.remote.timeout_s, "remote policy: seconds per attempt, the whole exchange")
+      ->capture_default_str();
+  cmd->add_option("--policy-retries", o.remote.retries, "remote policy: further attempts (backoff 0.25 s, doubling)")
+      ->capture_default_str();
+  cmd->add_option("--policy-api-key-env", o.remote.api_key_env,
+                  "remote policy: environment variable with its API key (openpi: Authorization: Api-Key)")
+      ->capture_default_str();
+  cmd->add_option("--on-policy-failure", r->on_policy_failure,
+                  "policy unreachable: fail-safe (hold, stop) or fail-open (go on with the last chunk's rows)")
+      ->capture_default_str();
   cmd->add_option("--supervisor", o.supervisor, "supervisor backend: embedded, oracle or openai")
       ->capture_default_str();
   cmd->add_option("--supervisor-model", o.supervisor_model, "embedded supervisor model directory");
@@ -80,21 +107,37 @@ void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--lambda", c.fusion.lambda, "fusion lambda")->capture_default_str();
   cmd->add_option("--history", c.fusion.history, "fusion: chunks fused per step N (0 = the chunk length)")
       ->capture_default_str();
-  cmd->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres for +perturb configurations")
-      ->capture_default_str();
   cmd->add_option("--max-translation", c.safety.max_translation, "safety: metres per step and axis")
       ->capture_default_str();
   cmd->add_option("--debounce", c.safety.debounce_steps, "safety: steps between gripper changes")
       ->capture_default_str();
-  cmd->add_option("--out", o.out, "output directory");
-  cmd->add_option("--jobs", o.jobs, "episodes in parallel")->capture_default_str();
   cmd->add_option("--threads", o.threads, "torch threads (0: one; batch-1 inference is fastest on one)")
       ->capture_default_str();
+  r->language.add_to(*cmd);
+}
+
+// The evaluation's options: which episodes, where the results go.
+void add_eval_options(CLI::App* cmd, RuntimeOptions* r) {
+  auto& o = r->eval;
+  cmd->add_option("--tasks", r->tasks, "task families: all or a comma list of pick_place, stack, put_in, drawer")
+      ->capture_default_str();
+  cmd->add_option("--trials", o.trials, "trials per task family and configuration")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "scene seed of trial 0 (trial i: seed + i)")->capture_default_str();
+  cmd->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres for +perturb configurations")
+      ->capture_default_str();
+  cmd->add_option("--out", o.out, "output directory");
+  cmd->add_option("--jobs", o.jobs, "episodes in parallel")->capture_default_str();
   cmd->add_option("--expert-noise", o.expert_noise, "policy expert: action noise (m)")->capture_default_str();
   cmd->add_flag("--variant", o.variant, "visual variants (lighting, table, camera)");
   cmd->add_flag("--record", o.record, "write every episode as RLDS under OUT/rlds/CONFIG");
+  cmd->add_option("--record-format", o.record_format, "recorded images: jpeg, or png (lossless: replays bit for bit)")
+      ->capture_default_str();
   cmd->add_option("--sheets", o.sheets, "contact sheets in the report")->capture_default_str();
-  r->language.add_to(*cmd);
+}
+
+void add_controller_options(CLI::App* cmd, RuntimeOptions* r) {
+  add_loop_options(cmd, r);
+  add_eval_options(cmd, r);
 }
 
 void resolve(RuntimeOptions* r) {
@@ -107,6 +150,7 @@ void resolve(RuntimeOptions* r) {
   o.perturb = sim::parse_perturb(r->perturb);
   o.controller.mode = runtime::parse_correction_mode(r->mode);
   o.controller.on_failure = runtime::parse_failure_policy(r->on_failure);
+  o.controller.on_policy_failure = runtime::parse_failure_policy(r->on_policy_failure);
   o.controller.fusion.method = parse_fusion_method(r->fusion);
   r->language.resolve();
   o.controller.language = r->language.language;
@@ -190,6 +234,60 @@ void add_runtime_commands(CLI::App& app) {
       std::cout << "fpc demo: " << r->eval.trials << " trials per task family, FPC vs no supervisor, policy "
                 << r->eval.policy << ", supervisor " << r->eval.supervisor_model << "\n";
       print_results(runtime::run_eval(r->eval), r->eval.out);
+    });
+  }
+  {
+    auto r = std::make_shared<RuntimeOptions>();
+    auto so = std::make_shared<serve::PolicyServeOptions>();
+    auto api_key_env = std::make_shared<std::string>("FPC_SERVE_API_KEY");
+    CLI::App* cmd = app.add_subcommand(
+        "serve", "FPC as a policy server on openpi's websocket protocol: one episode per connection, one action back");
+    add_loop_options(cmd, r.get());
+    cmd->get_option("--supervisor")->description("supervisor backend: embedded, openai or none");
+    cmd->add_option("--spec", so->spec,
+                    "the harness's conventions (observation keys, state, actions): a preset (" +
+                        join(policy::policy_preset_names()) + ") or a JSON file")
+        ->capture_default_str();
+    cmd->add_flag("--chunk", so->chunk, "serve the policy's chunk unchanged (no fusion, no supervisor)");
+    cmd->add_option("--host", so->server.host, "address to listen on (0.0.0.0: every interface)")->capture_default_str();
+    cmd->add_option("--port", so->server.port, "port (0: any free port)")->capture_default_str();
+    cmd->add_option("--workers", so->server.threads, "connections served at once (one policy copy each)")
+        ->capture_default_str();
+    cmd->add_option("--max-connections", so->server.max_connections, "open connections at most")->capture_default_str();
+    cmd->add_option("--serve-key-env", *api_key_env,
+                    "environment variable with the key clients must send (Authorization: Api-Key KEY); unset: none")
+        ->capture_default_str();
+    cmd->add_option("--seed", so->seed, "episode seed when the harness sends no fpc/seed (episode e: seed + e)")
+        ->capture_default_str();
+    cmd->add_option("--episode-jump", so->episode_jump, "metres the state may jump between calls before a new episode")
+        ->capture_default_str();
+    cmd->callback([r, so, api_key_env] {
+      resolve(r.get());
+      const auto& e = r->eval;
+      so->policy = e.policy;
+      so->remote = e.remote;
+      so->supervisor = e.supervisor;
+      so->supervisor_model = e.supervisor_model;
+      so->openai = e.openai;
+      so->controller = e.controller;
+      so->threads = e.threads > 0 ? e.threads : 1;
+      if (const char* key = std::getenv(api_key_env->c_str())) so->server.api_key = key;
+      // Signals go to one thread that stops the server (never inside a signal handler).
+      sigset_t set;
+      sigemptyset(&set);
+      sigaddset(&set, SIGINT);
+      sigaddset(&set, SIGTERM);
+      pthread_sigmask(SIG_BLOCK, &set, nullptr);
+      std::thread([set] {
+        int sig = 0;
+        sigwait(&set, &sig);
+        serve::stop_policy_server();
+      }).detach();
+      serve::serve_policy(*so, [&](int port) {
+        std::cout << "serve: " << (so->chunk ? "policy chunks" : "FPC") << " around " << so->policy << ", spec "
+                  << so->spec << ", on ws://" << so->server.host << ":" << port
+                  << (so->server.api_key.empty() ? "" : " (API key required)") << std::endl;
+      });
     });
   }
   {

@@ -1,3 +1,4 @@
+pkg_check_modules(FPC_LIBCRYPTO REQUIRED IMPORTED_TARGET libcrypto)
 protobuf_generate(LANGUAGE cpp OUT_VAR FPC_PROTO_SRCS PROTOS proto/example.proto
                   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 # Shared: the generated code registers example.proto in libprotobuf's global descriptor pool,
@@ -9,9 +10,9 @@ target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)
 
 add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_writer.cc failure_dataset.cc
-                     hdf5_loader.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc)
+                     hdf5_loader.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc base64.cc)
 target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
-                      PRIVATE JPEG::JPEG PNG::PNG)
+                      PRIVATE JPEG::JPEG PNG::PNG PkgConfig::FPC_LIBCRYPTO)
 
 # HDF5 reading, loaded by fpc_data on first use (see hdf5_module.h).
 add_library(fpc_hdf5 MODULE hdf5_episodes.cc dataset_spec.cc jpeg.cc)

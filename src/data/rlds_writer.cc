@@ -76,12 +76,12 @@ nlohmann::json tfds_scalar(const std::string& dtype, const std::string& descript
           {"description", description}};
 }
 
-nlohmann::json tfds_image(int height, int width, const std::string& description) {
+nlohmann::json tfds_image(int height, int width, const std::string& description, const std::string& encoding) {
   return {{"pythonClassName", "tensorflow_datasets.core.features.image_feature.Image"},
           {"image",
            {{"shape", {{"dimensions", {std::to_string(height), std::to_string(width), "3"}}}},
             {"dtype", "uint8"},
-            {"encodingFormat", "jpeg"}}},
+            {"encodingFormat", encoding}}},
           {"description", description}};
 }
 

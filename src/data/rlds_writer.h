@@ -35,7 +35,7 @@ class RldsWriter {
 // Helpers for tfds's features.json tree.
 nlohmann::json tfds_tensor(const std::vector<int>& shape, const std::string& dtype, const std::string& description);
 nlohmann::json tfds_scalar(const std::string& dtype, const std::string& description);
-nlohmann::json tfds_image(int height, int width, const std::string& description);
+nlohmann::json tfds_image(int height, int width, const std::string& description, const std::string& encoding = "jpeg");
 nlohmann::json tfds_text(const std::string& description);
 nlohmann::json tfds_dict(const nlohmann::json& features);
 nlohmann::json tfds_episode(const nlohmann::json& step_features, const nlohmann::json& episode_metadata);

@@ -16,7 +16,7 @@ namespace {
 
 // The presets, written as the JSON a user writes for their own model and robot.
 // fpc: fpc's own conventions, for fpc on both ends of the socket (fpc serve <-> fpc eval).
-const char* kFpc = R"({
+const char* kFpc = R"json({
   "name": "fpc",
   "description": "fpc's own conventions: the sim's cameras as rendered, its 7-D state, 7-D delta actions with g = 1 closed",
   "protocol": "openpi",
@@ -26,13 +26,13 @@ const char* kFpc = R"({
   "prompt": "prompt",
   "fpc_keys": true,
   "action": {"key": "actions", "dim": 7, "gripper_convention": "closed_is_one", "dtype": "float64"}
-})";
+})json";
 
 // openpi's LIBERO example (examples/libero/main.py) and pi0 / pi0-FAST LIBERO checkpoints:
 // 224 x 224 images padded, state = eef position, orientation as a rotation vector, the two
 // finger joints; actions in robosuite's OSC_POSE units (0.05 m, 0.5 rad per unit), gripper -1
 // open / +1 closed.
-const char* kOpenpiLibero = R"({
+const char* kOpenpiLibero = R"json({
   "name": "openpi-libero",
   "description": "openpi pi0 / pi0-FAST on LIBERO (openpi examples/libero)",
   "protocol": "openpi",
@@ -44,13 +44,13 @@ const char* kOpenpiLibero = R"({
   "prompt": "prompt",
   "action": {"key": "actions", "dim": 7, "translation_scale": 0.05, "rotation_scale": 0.5, "rotation": "axis_angle",
              "gripper_convention": "minus_one_open"}
-})";
+})json";
 
 // DROID's Cartesian action space (DROID RLDS action_dict: cartesian_velocity x 6 + gripper
 // position, scaled by DROID's max_lin_delta 0.075 m and max_rot_delta 0.15 rad per step) with
 // openpi's DROID observation keys. openpi's pi0-FAST-DROID checkpoint itself reads joint
 // positions and answers joint velocities, which fpc's end-effector corrections cannot act on.
-const char* kOpenpiDroid = R"({
+const char* kOpenpiDroid = R"json({
   "name": "openpi-droid",
   "description": "a DROID policy with Cartesian velocity actions, openpi's DROID observation keys",
   "protocol": "openpi",
@@ -61,10 +61,10 @@ const char* kOpenpiDroid = R"({
   "prompt": "prompt",
   "action": {"key": "actions", "dim": 7, "translation_scale": 0.075, "rotation_scale": 0.15,
              "gripper_convention": "closed_is_one"}
-})";
+})json";
 
 // OpenVLA's REST server (vla-scripts/deploy.py) with the Bridge statistics.
-const char* kOpenvlaBridge = R"({
+const char* kOpenvlaBridge = R"json({
   "name": "openvla-bridge",
   "description": "OpenVLA (7B) behind vla-scripts/deploy.py, Bridge V2 (WidowX) action statistics",
   "protocol": "openvla",
@@ -72,27 +72,27 @@ const char* kOpenvlaBridge = R"({
   "prompt": "instruction",
   "extra": {"unnorm_key": "bridge_orig"},
   "action": {"dim": 7, "gripper_convention": "open_is_one"}
-})";
+})json";
 
 // CogACT's REST server (scripts/deploy.py): it crops the centre square of a wider image, so a
 // square camera is padded to be wider than tall.
-const char* kCogactBridge = R"({
+const char* kCogactBridge = R"json({
   "name": "cogact-bridge",
   "description": "CogACT behind scripts/deploy.py, Bridge V2 (WidowX) statistics",
   "protocol": "cogact",
   "images": [{"key": "images", "camera": "image_0", "resize": "pad_width"}],
   "prompt": "task_description",
   "action": {"dim": 7, "gripper_convention": "open_is_one"}
-})";
+})json";
 
-const char* kCogactFractal = R"({
+const char* kCogactFractal = R"json({
   "name": "cogact-fractal",
   "description": "CogACT behind scripts/deploy.py, Fractal (Google Robot) statistics (--unnorm_key fractal20220817_data)",
   "protocol": "cogact",
   "images": [{"key": "images", "camera": "image_0", "resize": "pad_width"}],
   "prompt": "task_description",
   "action": {"dim": 7, "gripper_convention": "open_is_one"}
-})";
+})json";
 
 const std::map<std::string, const char*>& presets() {
   static const std::map<std::string, const char*> m = {

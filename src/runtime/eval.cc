@@ -12,7 +12,9 @@
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "data/jpeg.h"
+#include "data/png.h"
 #include "data/rlds_writer.h"
+#include "runtime/policy_loader.h"
 #include "runtime/sim_env.h"
 #include "sim/episode.h"
 #include "sim/recorder.h"
@@ -98,14 +100,6 @@ struct Worker {
   std::unique_ptr<Supervisor> embedded, openai;
 };
 
-std::unique_ptr<learn::PolicyBackend> load_policy_backend(const std::string& policy, int threads) {
-  if (policy == "expert") return nullptr;
-  if (fs::is_regular_file(policy)) return learn::learn_api().load_torchscript_policy(policy, threads);
-  if (!fs::exists(fs::path(policy) / "model.pt"))
-    throw std::invalid_argument("policy '" + policy + "': neither a model directory (model.pt) nor a TorchScript file");
-  return learn::learn_api().load_policy(policy, threads);
-}
-
 // The hand's offset from the expert's grasp pose when the gripper first closed (null: never).
 nlohmann::json first_close(const sim::TaskMetrics& m) {
   if (!m.closed) return nullptr;
@@ -118,7 +112,7 @@ nlohmann::json first_close(const sim::TaskMetrics& m) {
   return j;
 }
 
-sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log) {
+sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log, bool png) {
   sim::EpisodeResult r;
   r.task = env.task();
   r.metrics = env.metrics();
@@ -132,8 +126,8 @@ sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log) {
     sim::StepRecord step;
     const Frame& a = s.observation.images.at(i0);
     const Frame& b = s.observation.images.at(i1);
-    step.image_0 = encode_jpeg(a.rgb.data(), a.width, a.height, 90);
-    step.image_1 = encode_jpeg(b.rgb.data(), b.width, b.height, 90);
+    step.image_0 = png ? encode_png(a.rgb.data(), a.width, a.height) : encode_jpeg(a.rgb.data(), a.width, a.height, 90);
+    step.image_1 = png ? encode_png(b.rgb.data(), b.width, b.height) : encode_jpeg(b.rgb.data(), b.width, b.height, 90);
     step.state = s.observation.state;
     step.action = s.action;
     step.is_first = t == 0;
@@ -216,6 +210,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
   if (o.families.empty()) throw std::invalid_argument("eval: no task families");
   if (o.trials < 1) throw std::invalid_argument("eval: --trials must be >= 1");
   if (o.jobs < 1) throw std::invalid_argument("eval: --jobs must be >= 1");
+  if (o.record_format != "jpeg" && o.record_format != "png")
+    throw std::invalid_argument("eval: --record-format '" + o.record_format + "': expected jpeg or png");
   std::vector<std::string> names = o.configs;
   if (o.perturb.enabled())
     for (const char* extra : {"no-supervisor+perturb", "fpc+perturb"})
@@ -237,7 +233,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
   // the earlier two-camera one), so parallel episodes, not threads, use the cores.
   const int threads = o.threads > 0 ? o.threads : 1;
   // Check the policy loads before starting workers (a clear error, once).
-  if (o.policy != "expert") load_policy_backend(o.policy, threads);
+  if (o.policy != "expert") load_policy(o.policy, threads, o.remote);
 
   std::vector<EpisodeJobSpec> jobs;
   for (sim::TaskFamily f : o.families)
@@ -264,7 +260,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
       [&] {
         auto w = std::make_unique<Worker>();
         w->sim = sim::make_sim_worker(o.image_size);
-        if (o.policy != "expert") w->policy = load_policy_backend(o.policy, threads);
+        if (o.policy != "expert") w->policy = load_policy(o.policy, threads, o.remote);
         if (need_embedded) w->embedded = make_embedded_supervisor(o.supervisor_model, threads);
         if (need_openai) w->openai = make_openai_supervisor(o.openai);
         return w;
@@ -326,6 +322,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"supervisor_calls", log.calls.size()},
                    {"corrections", log.corrections},
                    {"supervisor_failures", log.supervisor_failures},
+                   {"policy_failures", log.policy_failures},
+                   {"policy_error", log.policy_error},
                    {"early_answers_used", log.early_used},
                    {"first_close", first_close(env.metrics())},
                    {"answers", kinds},
@@ -338,7 +336,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"calls", calls}};
         out.corrected_success = log.corrections > 0 && log.outcome.success;
         out.frames = std::move(log.frames);
-        if (o.record) out.example = sim::serialize_episode(to_episode_result(env, log), job.trial);
+        if (o.record) out.example = sim::serialize_episode(to_episode_result(env, log, o.record_format == "png"), job.trial);
         return out;
       },
       [&](int k, EpisodeOut&& e) {
@@ -374,7 +372,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
       });
   progress.finish();
   for (auto& [name, writer] : writers)
-    writer->finish(sim::sim_features(o.image_size, true), "fpc eval closed-loop episodes, configuration " + name + ".");
+    writer->finish(sim::sim_features(o.image_size, true, o.record_format), "fpc eval closed-loop episodes, configuration " + name + ".");
 
   // Aggregate.
   nlohmann::json results;
@@ -400,6 +398,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
   for (const auto& c : configs) {
     nlohmann::json cj;
     int all_k = 0, all_g = 0, all_n = 0, calls = 0, failures = 0, corrections = 0, disturbances = 0, stopped = 0;
+    int policy_failures = 0;
     std::map<std::string, int> kinds;
     double rate_sum = 0, grasp_sum = 0;
     for (auto f : o.families) {
@@ -411,6 +410,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
         g += e["grasped"].get<bool>();
         calls += e["supervisor_calls"].get<int>();
         failures += e["supervisor_failures"].get<int>();
+        policy_failures += e["policy_failures"].get<int>();
         corrections += e["corrections"].get<int>();
         disturbances += e["disturbances"].get<int>();
         stopped += e["stopped"].get<bool>();
@@ -437,6 +437,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
     cj["supervisor_calls_per_episode"] = all_n ? static_cast<double>(calls) / all_n : 0.0;
     cj["corrections_per_episode"] = all_n ? static_cast<double>(corrections) / all_n : 0.0;
     cj["supervisor_failures"] = failures;
+    cj["policy_failures"] = policy_failures;
     cj["disturbances"] = disturbances;
     cj["stopped"] = stopped;
     cj["answers"] = kinds;

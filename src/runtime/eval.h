@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "policy/remote_policy.h"
 #include "runtime/controller.h"
 #include "runtime/supervisor_client.h"
 #include "sim/perturbation.h"
@@ -34,7 +35,10 @@ struct EvalOptions {
   std::string supervisor = "embedded";  // embedded | oracle | openai
   std::string supervisor_model = "models/supervisor";
   OpenAiOptions openai;
-  std::string policy = "models/policy";  // a model directory, a TorchScript .pt file, or "expert"
+  // A model directory, a TorchScript .pt file, "expert", or a policy server (ws://HOST:PORT,
+  // http://HOST:PORT/act, http://HOST:PORT/api/inference) reached with `remote`.
+  std::string policy = "models/policy";
+  policy::RemoteOptions remote;
   double expert_noise = 0.0;
   ControllerConfig controller;  // the base every configuration starts from
   std::uint64_t seed = 100000;  // trial i uses scene seed seed + i (away from training seeds)
@@ -44,6 +48,7 @@ struct EvalOptions {
   int image_size = 128;
   bool variant = false;
   bool record = false;  // write every episode as RLDS under OUT/rlds/CONFIG
+  std::string record_format = "jpeg";  // png: lossless, so a recording replays bit for bit
   int sheets = 4;       // contact sheets in the report
   bool progress = true;
   std::string title = "fpc eval";

@@ -2,7 +2,6 @@
 // `fpc serve-supervisor`, the embedded supervisor behind the same route. Also the embedded
 // backend itself. Images travel as base64 JPEG data URLs (OpenSSL's base64).
 #include <httplib.h>
-#include <openssl/evp.h>
 
 #include <atomic>
 #include <chrono>
@@ -12,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "data/base64.h"
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
 #include "runtime/supervisor_client.h"
@@ -19,26 +19,6 @@
 namespace fpc::runtime {
 
 namespace {
-
-std::string base64_encode(const std::string& bytes) {
-  std::string out(4 * ((bytes.size() + 2) / 3) + 1, '\0');
-  const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data()),
-                                reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<int>(bytes.size()));
-  out.resize(static_cast<std::size_t>(n));
-  return out;
-}
-
-std::string base64_decode(const std::string& text) {
-  if (text.size() % 4 != 0) throw std::runtime_error("base64 image: length is not a multiple of 4");
-  std::string out(3 * (text.size() / 4), '\0');
-  const int n = EVP_DecodeBlock(reinterpret_cast<unsigned char*>(out.data()),
-                                reinterpret_cast<const unsigned char*>(text.data()), static_cast<int>(text.size()));
-  if (n < 0) throw std::runtime_error("base64 image: invalid characters");
-  std::size_t pad = 0;
-  if (!text.empty() && text.back() == '=') pad = text.size() >= 2 && text[text.size() - 2] == '=' ? 2 : 1;
-  out.resize(static_cast<std::size_t>(n) - pad);
-  return out;
-}
 
 // "http://host:port/v1" -> ("http://host:port", "/v1")
 std::pair<std::string, std::string> split_url(const std::string& url) {
@@ -211,7 +191,7 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
     if (prompt.empty()) return error(res, 400, "the user message needs a text part (the prompt)");
     std::string answer;
     try {
-      const RgbImage img = decode_jpeg(base64_decode(image_url.substr(at + marker.size())), "request image");
+      const RgbImage img = decode_jpeg(base64_decode(image_url.substr(at + marker.size()), "base64 image"), "request image");
       std::lock_guard<std::mutex> lock(mutex);
       answer = backend->answer(img.pixels.data(), img.width, img.height, prompt);
     } catch (const std::exception& e) {

@@ -18,13 +18,13 @@ namespace fpc::sim {
 
 namespace fs = std::filesystem;
 
-nlohmann::json sim_features(int size, bool wrist) {
+nlohmann::json sim_features(int size, bool wrist, const std::string& encoding) {
   nlohmann::json obs = {
-      {"image_0", tfds_image(size, size, "Third-person camera RGB observation.")},
+      {"image_0", tfds_image(size, size, "Third-person camera RGB observation.", encoding)},
       {"state", tfds_tensor({7}, "float32",
                             "End-effector pose in the base frame [x, y, z, roll, pitch, yaw] and gripper closure "
                             "(0 open, 1 closed).")}};
-  if (wrist) obs["image_1"] = tfds_image(size, size, "Wrist camera RGB observation.");
+  if (wrist) obs["image_1"] = tfds_image(size, size, "Wrist camera RGB observation.", encoding);
   const nlohmann::json steps = {
       {"observation", tfds_dict(obs)},
       {"action", tfds_tensor({7}, "float32",

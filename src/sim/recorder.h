@@ -35,6 +35,7 @@ nlohmann::json record_dataset(const RecordOptions& options);
 
 // The tf.train.Example of one episode (steps/... and episode_metadata/... features).
 std::string serialize_episode(const EpisodeResult& episode, int index);
-nlohmann::json sim_features(int image_size, bool wrist_camera);
+// `encoding`: jpeg, or png (lossless, for recordings replayed bit for bit).
+nlohmann::json sim_features(int image_size, bool wrist_camera, const std::string& encoding = "jpeg");
 
 }  // namespace fpc::sim

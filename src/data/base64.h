@@ -1,0 +1,12 @@
+// Base64 (OpenSSL's EVP codec): images in JSON bodies (OpenAI data URLs, json_numpy arrays).
+#pragma once
+
+#include <string>
+
+namespace fpc {
+
+std::string base64_encode(const std::string& bytes);
+// Throws std::runtime_error naming `what` on a length that is not a multiple of 4 or a bad character.
+std::string base64_decode(const std::string& text, const std::string& what = "base64");
+
+}  // namespace fpc

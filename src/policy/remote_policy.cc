@@ -1,0 +1,435 @@
+#include "policy/remote_policy.h"
+
+#include <httplib.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdlib>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "data/base64.h"
+#include "data/png.h"
+#include "policy/websocket.h"
+
+namespace fpc::policy {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string truncate(const std::string& s, std::size_t n = 2000) {
+  return s.size() <= n ? s : s.substr(0, n) + "... (" + std::to_string(s.size()) + " bytes)";
+}
+
+std::string api_key(const RemoteOptions& o) {
+  if (o.api_key_env.empty()) return "";
+  const char* key = std::getenv(o.api_key_env.c_str());
+  return key ? key : "";
+}
+
+// The camera images of one observation, resized as the spec says.
+std::vector<Image> spec_images(const PolicySpec& spec, const learn::PolicyObservation& po) {
+  if (po.images.size() < spec.images.size())
+    throw std::invalid_argument("policy spec '" + spec.name + "': " + std::to_string(spec.images.size()) +
+                                " images, the observation has " + std::to_string(po.images.size()));
+  std::vector<Image> out;
+  for (std::size_t i = 0; i < spec.images.size(); ++i) {
+    Image im;
+    im.width = po.width;
+    im.height = po.height;
+    im.rgb.assign(po.images[i], po.images[i] + static_cast<std::size_t>(po.width) * po.height * 3);
+    out.push_back(resize_image(im, spec.images[i]));
+  }
+  return out;
+}
+
+// Retries `attempt` (given its deadline) with backoff; PolicyUnavailable after the last.
+template <typename F>
+auto with_retries(const RemoteOptions& o, const std::string& url, F attempt) {
+  std::string last;
+  double wait = o.backoff_s;
+  for (int k = 0; k <= o.retries; ++k) {
+    if (k > 0) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(wait));
+      wait *= 2;
+    }
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(o.timeout_s));
+    try {
+      return attempt(deadline);
+    } catch (const learn::PolicyUnavailable& e) {
+      last = e.what();
+    }
+  }
+  throw learn::PolicyUnavailable("policy " + url + ": " + last + " (" + std::to_string(o.retries + 1) +
+                                 " attempts, " + std::to_string(o.timeout_s) + " s each)");
+}
+
+class OpenpiPolicy final : public learn::PolicyBackend {
+ public:
+  OpenpiPolicy(const std::string& url, const RemoteOptions& o)
+      : url_(url), options_(o), ws_(url, headers(o), o.max_response_bytes) {
+    const std::string meta = with_retries(o, url_, [&](Clock::time_point d) { return open(d); });
+    metadata_ = unpack(meta, "policy " + url_ + " metadata");
+    if (o.spec == "auto") {
+      const Value* s = metadata_.find("policy_spec");
+      if (!s || s->kind != Value::Kind::kMap) {
+        std::string names;
+        for (const auto& n : policy_preset_names()) names += (names.empty() ? "" : ", ") + n;
+        throw std::invalid_argument("policy " + url_ +
+                                    ": the server's metadata names no policy spec (it is not fpc serve); pass "
+                                    "--policy-spec with a preset (" + names + ") or a JSON file");
+      }
+      spec_ = parse_policy_spec(to_json(*s), "policy " + url_ + " metadata 'policy_spec'");
+    } else {
+      spec_ = load_policy_spec(o.spec);
+    }
+    if (spec_.protocol != Protocol::kOpenpi)
+      throw std::invalid_argument("policy " + url_ + ": spec '" + spec_.name + "' is not for the openpi protocol");
+  }
+
+  std::vector<Action> predict(const learn::PolicyObservation& po, std::uint64_t seed) override {
+    const std::string bytes = pack(encode_openpi_observation(spec_, po, seed));
+    const std::string what = "policy " + url_;
+    auto [text, reply] = with_retries(options_, url_, [&](Clock::time_point d) {
+      if (!ws_.is_open()) open(d);  // reconnect (the metadata frame comes again)
+      try {
+        return ws_.request(bytes, d);
+      } catch (const WsUnavailable& e) {
+        throw learn::PolicyUnavailable(e.what());
+      }
+    });
+    if (text) throw std::runtime_error(what + ": the server answered with an error:\n" + truncate(reply));
+    const Value v = unpack(reply, what + " answer");
+    const Value* a = v.find(spec_.action.key);
+    if (!a) throw std::runtime_error(what + ": the answer has no '" + spec_.action.key + "'");
+    if (a->kind != Value::Kind::kNdArray)
+      throw std::runtime_error(what + ": '" + spec_.action.key + "' is " + a->kind_name() + ", expected an array");
+    const NdArray& arr = a->array;
+    std::size_t rows = 1, cols = 0;
+    if (arr.shape.size() == 2) {
+      rows = static_cast<std::size_t>(arr.shape[0]);
+      cols = static_cast<std::size_t>(arr.shape[1]);
+    } else if (arr.shape.size() == 1) {
+      cols = static_cast<std::size_t>(arr.shape[0]);
+    } else {
+      throw std::runtime_error(what + ": '" + spec_.action.key + "' has " + std::to_string(arr.shape.size()) +
+                               " dimensions, expected [H, D]");
+    }
+    chunk_ = decode_actions(spec_, arr.to_doubles(what + " '" + spec_.action.key + "'"), rows, cols, po.state,
+                            what + " '" + spec_.action.key + "'");
+    return chunk_;
+  }
+  int horizon() const override { return static_cast<int>(chunk_.size()); }
+  std::vector<std::string> cameras() const override { return spec_.cameras(); }
+  const Value& metadata() const { return metadata_; }
+
+ private:
+  static std::vector<std::pair<std::string, std::string>> headers(const RemoteOptions& o) {
+    const std::string key = api_key(o);
+    if (key.empty()) return {};
+    return {{"Authorization", "Api-Key " + key}};
+  }
+  std::string open(Clock::time_point deadline) {
+    try {
+      return ws_.open(deadline);
+    } catch (const WsUnavailable& e) {
+      throw learn::PolicyUnavailable(e.what());
+    }
+  }
+
+  std::string url_;
+  RemoteOptions options_;
+  WsClient ws_;
+  Value metadata_;
+  PolicySpec spec_;
+  std::vector<Action> chunk_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// REST (OpenVLA, CogACT): one POST per step with a total deadline and a size cap.
+
+struct Url {
+  std::string host, path;  // "http://h:p", "/act"
+};
+Url split_url(const std::string& url) {
+  const auto scheme = url.find("://");
+  const auto slash = url.find('/', scheme + 3);
+  if (slash == std::string::npos) return {url, "/"};
+  return {url.substr(0, slash), url.substr(slash)};
+}
+
+// POST with a deadline on the whole exchange (a watchdog stops the client at the deadline) and a
+// cap on the response size. Returns (status, body); PolicyUnavailable on transport failures.
+std::pair<int, std::string> post(const Url& u, httplib::Request req, Clock::time_point deadline,
+                                 std::size_t max_bytes) {
+  httplib::Client client(u.host);
+  const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
+  const auto sec = static_cast<time_t>(std::max(0.0, left)), usec = static_cast<time_t>((left - sec) * 1e6);
+  client.set_connection_timeout(sec, usec);
+  client.set_read_timeout(sec, usec);
+  client.set_write_timeout(sec, usec);
+  std::string body;
+  bool too_big = false;
+  req.method = "POST";
+  req.path = u.path;
+  req.content_receiver = [&](const char* data, size_t n, uint64_t, uint64_t) {
+    if (body.size() + n > max_bytes) {
+      too_big = true;
+      return false;
+    }
+    body.append(data, n);
+    return true;
+  };
+  std::mutex m;
+  std::condition_variable cv;
+  bool done = false, expired = false;
+  std::thread watchdog([&] {
+    std::unique_lock<std::mutex> lock(m);
+    if (!cv.wait_until(lock, deadline, [&] { return done; })) {
+      expired = true;
+      client.stop();
+    }
+  });
+  httplib::Response res;
+  httplib::Error err = httplib::Error::Success;
+  const bool ok = client.send(req, res, err);
+  {
+    std::lock_guard<std::mutex> lock(m);
+    done = true;
+  }
+  cv.notify_all();
+  watchdog.join();
+  if (too_big) throw std::runtime_error("the answer is larger than " + std::to_string(max_bytes) + " bytes");
+  if (expired) throw learn::PolicyUnavailable("no answer within the deadline");
+  if (!ok) throw learn::PolicyUnavailable(httplib::to_string(err));
+  if (res.status >= 500 || res.status == 429)
+    throw learn::PolicyUnavailable("HTTP " + std::to_string(res.status) + " " + truncate(body, 200));
+  return {res.status, body};
+}
+
+// A JSON action answer: a list of D numbers, a list of H lists, or a json_numpy array.
+std::vector<double> json_actions(const nlohmann::json& j, std::size_t& rows, std::size_t& cols,
+                                 const std::string& what) {
+  std::vector<double> out;
+  if (j.is_object() && j.contains("__numpy__")) {
+    NdArray a;
+    a.dtype = j.value("dtype", "");
+    for (const auto& d : j.value("shape", nlohmann::json::array())) a.shape.push_back(d.get<std::int64_t>());
+    a.data = base64_decode(j["__numpy__"].get<std::string>(), what + " __numpy__");
+    out = a.to_doubles(what);
+    if (out.size() != a.size()) throw std::runtime_error(what + ": the array's bytes do not match its shape");
+    rows = a.shape.size() == 2 ? static_cast<std::size_t>(a.shape[0]) : 1;
+    cols = a.shape.empty() ? 1 : static_cast<std::size_t>(a.shape.back());
+    return out;
+  }
+  if (!j.is_array() || j.empty())
+    throw std::runtime_error(what + ": expected a list of action values, got " + truncate(j.dump(), 200));
+  auto number = [&](const nlohmann::json& x) {
+    if (x.is_number() || x.is_boolean()) return x.is_boolean() ? (x.get<bool>() ? 1.0 : 0.0) : x.get<double>();
+    if (x.is_null()) return std::nan("");  // Python's json writes NaN as NaN; nlohmann reads null
+    throw std::runtime_error(what + ": an action value is " + x.dump());
+  };
+  if (j[0].is_array()) {
+    rows = j.size();
+    cols = j[0].size();
+    for (const auto& r : j) {
+      if (!r.is_array() || r.size() != cols) throw std::runtime_error(what + ": action rows of different lengths");
+      for (const auto& x : r) out.push_back(number(x));
+    }
+  } else {
+    rows = 1;
+    cols = j.size();
+    for (const auto& x : j) out.push_back(number(x));
+  }
+  return out;
+}
+
+nlohmann::json parse_json_answer(const std::string& body, const std::string& what) {
+  try {
+    return nlohmann::json::parse(body);
+  } catch (const std::exception&) {
+    throw std::runtime_error(what + ": the answer is not JSON: " + truncate(body, 200));
+  }
+}
+
+class RestPolicy final : public learn::PolicyBackend {
+ public:
+  RestPolicy(const std::string& url, const RemoteOptions& o, Protocol protocol)
+      : url_(url), split_(split_url(url)), options_(o), key_(api_key(o)) {
+    std::string spec = o.spec;
+    if (spec == "auto") spec = protocol == Protocol::kOpenvla ? "openvla-bridge" : "cogact-bridge";
+    spec_ = load_policy_spec(spec);
+    if (spec_.protocol != protocol)
+      throw std::invalid_argument("policy " + url_ + ": spec '" + spec_.name + "' is for another protocol than " +
+                                  (protocol == Protocol::kOpenvla ? "OpenVLA's /act" : "CogACT's /api/inference"));
+  }
+
+  std::vector<Action> predict(const learn::PolicyObservation& po, std::uint64_t) override {
+    const std::vector<Image> images = spec_images(spec_, po);
+    const Image& im = images.at(0);
+    httplib::Request req;
+    if (!key_.empty()) req.headers.emplace("Authorization", "Bearer " + key_);
+    if (spec_.protocol == Protocol::kOpenvla) {
+      nlohmann::json body = spec_.extra;
+      body[spec_.images[0].key] = {
+          {"__numpy__", base64_encode(std::string(im.rgb.begin(), im.rgb.end()))},
+          {"dtype", "|u1"},
+          {"shape", {im.height, im.width, 3}}};
+      body[spec_.prompt_key] = po.instruction;
+      req.body = body.dump();
+      req.headers.emplace("Content-Type", "application/json");
+    } else {
+      nlohmann::json query = spec_.extra;
+      query[spec_.prompt_key] = po.instruction;
+      const std::string boundary = "fpc-" + std::to_string(reinterpret_cast<std::uintptr_t>(this)) + "-boundary";
+      const std::string png = encode_png(im.rgb.data(), im.width, im.height);
+      auto part = [&](const std::string& name, const std::string& file, const std::string& type,
+                      const std::string& content) {
+        return "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name + "\"; filename=\"" + file +
+               "\"\r\nContent-Type: " + type + "\r\n\r\n" + content + "\r\n";
+      };
+      req.body = part(spec_.images[0].key, "image.png", "image/png", png) +
+                 part("json", "data.json", "application/json", query.dump()) + "--" + boundary + "--\r\n";
+      req.headers.emplace("Content-Type", "multipart/form-data; boundary=" + boundary);
+    }
+    const std::string what = "policy " + url_;
+    auto [status, body] = with_retries(options_, url_, [&](Clock::time_point d) {
+      return post(split_, req, d, options_.max_response_bytes);
+    });
+    if (status != 200) throw std::runtime_error(what + ": HTTP " + std::to_string(status) + " " + truncate(body, 500));
+    const nlohmann::json j = parse_json_answer(body, what);
+    if (j.is_string())
+      throw std::runtime_error(what + ": the server answered \"" + truncate(j.get<std::string>(), 200) +
+                               "\" (OpenVLA's server answers \"error\" when the request does not fit the model; its "
+                               "log has the traceback)");
+    std::size_t rows = 0, cols = 0;
+    const std::vector<double> values = json_actions(j, rows, cols, what);
+    chunk_ = decode_actions(spec_, values, rows, cols, po.state, what);
+    return chunk_;
+  }
+  int horizon() const override { return static_cast<int>(chunk_.size()); }
+  std::vector<std::string> cameras() const override { return spec_.cameras(); }
+
+ private:
+  std::string url_;
+  Url split_;
+  RemoteOptions options_;
+  std::string key_;
+  PolicySpec spec_;
+  std::vector<Action> chunk_;
+};
+
+}  // namespace
+
+bool is_remote_policy(const std::string& p) {
+  for (const char* scheme : {"ws://", "wss://", "http://", "https://"})
+    if (p.rfind(scheme, 0) == 0) return true;
+  return false;
+}
+
+std::unique_ptr<learn::PolicyBackend> make_remote_policy(const std::string& url, const RemoteOptions& o) {
+  if (!(o.timeout_s > 0)) throw std::invalid_argument("remote policy: timeout must be > 0");
+  if (o.retries < 0) throw std::invalid_argument("remote policy: retries must be >= 0");
+  if (o.backoff_s < 0) throw std::invalid_argument("remote policy: backoff must be >= 0");
+  if (url.rfind("wss://", 0) == 0 || url.rfind("https://", 0) == 0)
+    throw std::invalid_argument("policy '" + url + "': TLS is not built in; reach the server over an SSH tunnel "
+                                "(ssh -L 8000:localhost:8000 HOST) and use ws:// or http://localhost:8000");
+  if (url.rfind("ws://", 0) == 0) return std::make_unique<OpenpiPolicy>(url, o);
+  const Url u = split_url(url);
+  if (u.path == "/act") return std::make_unique<RestPolicy>(url, o, Protocol::kOpenvla);
+  if (u.path == "/api/inference") return std::make_unique<RestPolicy>(url, o, Protocol::kCogact);
+  throw std::invalid_argument("policy '" + url +
+                              "': expected ws://HOST:PORT (openpi), http://HOST:PORT/act (OpenVLA) or "
+                              "http://HOST:PORT/api/inference (CogACT)");
+}
+
+Value encode_openpi_observation(const PolicySpec& spec, const learn::PolicyObservation& po, std::uint64_t seed) {
+  Value v = from_json(spec.extra);
+  const std::vector<Image> images = spec_images(spec, po);
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    const Image& im = images[i];
+    v.set(spec.images[i].key,
+          Value::ndarray(NdArray::from_bytes(std::string(im.rgb.begin(), im.rgb.end()), {im.height, im.width, 3})));
+  }
+  auto add_state = [&](const StateSpec& s) {
+    const std::vector<double> values = encode_state(s, po.state);
+    v.set(s.key, Value::ndarray(NdArray::from_doubles(values, {static_cast<std::int64_t>(values.size())}, s.dtype)));
+  };
+  if (!spec.state.key.empty()) add_state(spec.state);
+  for (const auto& s : spec.extra_states) add_state(s);
+  v.set(spec.prompt_key, Value::string(po.instruction));
+  if (spec.fpc_keys) {
+    v.set("fpc/seed", Value::integer(static_cast<std::int64_t>(seed)));
+    v.set("fpc/gripper_command", Value::number(po.gripper));
+  }
+  return v;
+}
+
+std::vector<Action> decode_actions(const PolicySpec& spec, const std::vector<double>& values, std::size_t rows,
+                                   std::size_t cols, const std::array<double, 7>& state, const std::string& what) {
+  if (rows == 0) throw std::runtime_error(what + ": an empty chunk (0 rows)");
+  if (cols < static_cast<std::size_t>(spec.action.dim))
+    throw std::runtime_error(what + ": shape [" + std::to_string(rows) + ", " + std::to_string(cols) +
+                             "], the spec '" + spec.name + "' expects [H, " + std::to_string(spec.action.dim) + "]");
+  if (values.size() != rows * cols) throw std::runtime_error(what + ": the values do not fill the shape");
+  std::vector<Action> chunk;
+  chunk.reserve(rows);
+  for (std::size_t r = 0; r < rows; ++r) {
+    std::vector<double> row(values.begin() + static_cast<std::ptrdiff_t>(r * cols),
+                            values.begin() + static_cast<std::ptrdiff_t>((r + 1) * cols));
+    chunk.push_back(decode_action(spec.action, row, state, what));
+  }
+  return chunk;
+}
+
+nlohmann::json to_json(const Value& v) {
+  switch (v.kind) {
+    case Value::Kind::kNil:
+      return nullptr;
+    case Value::Kind::kBool:
+      return v.b;
+    case Value::Kind::kInt:
+      return v.i;
+    case Value::Kind::kFloat:
+      return v.f;
+    case Value::Kind::kString:
+      return v.s;
+    case Value::Kind::kBinary:
+      return {{"bytes", v.s.size()}};
+    case Value::Kind::kArray: {
+      nlohmann::json a = nlohmann::json::array();
+      for (const auto& x : v.items) a.push_back(to_json(x));
+      return a;
+    }
+    case Value::Kind::kMap: {
+      nlohmann::json o = nlohmann::json::object();
+      for (const auto& [k, x] : v.map) o[k] = to_json(x);
+      return o;
+    }
+    case Value::Kind::kNdArray:
+      return {{"dtype", v.array.dtype}, {"shape", v.array.shape}};
+  }
+  return nullptr;
+}
+
+Value from_json(const nlohmann::json& j) {
+  if (j.is_null()) return Value::nil();
+  if (j.is_boolean()) return Value::boolean(j.get<bool>());
+  if (j.is_number_integer()) return Value::integer(j.get<std::int64_t>());
+  if (j.is_number()) return Value::number(j.get<double>());
+  if (j.is_string()) return Value::string(j.get<std::string>());
+  if (j.is_array()) {
+    Value v;
+    v.kind = Value::Kind::kArray;
+    for (const auto& x : j) v.items.push_back(from_json(x));
+    return v;
+  }
+  Value v = Value::object();
+  for (const auto& [k, x] : j.items()) v.set(k, from_json(x));
+  return v;
+}
+
+}  // namespace fpc::policy

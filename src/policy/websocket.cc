@@ -1,0 +1,329 @@
+// Compiled as C++17 (websocketpp 0.8); see websocket.h.
+#include "policy/websocket.h"
+
+#define ASIO_STANDALONE
+#include <websocketpp/client.hpp>
+#include <websocketpp/config/asio_no_tls.hpp>
+#include <websocketpp/config/asio_no_tls_client.hpp>
+#include <websocketpp/server.hpp>
+
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <thread>
+
+namespace fpc::policy {
+
+namespace {
+std::string truncate(const std::string& s, std::size_t n) {
+  return s.size() <= n ? s : s.substr(0, n) + "... (" + std::to_string(s.size()) + " bytes)";
+}
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+struct WsClient::Impl {
+  using Client = websocketpp::client<websocketpp::config::asio_client>;
+  enum class State { kConnecting, kOpen, kClosed };
+
+  std::string uri;
+  std::vector<std::pair<std::string, std::string>> headers;
+  Client client;
+  std::thread io;
+  Client::connection_ptr con;
+  mutable std::mutex m;
+  std::condition_variable cv;
+  State state = State::kClosed;
+  int generation = 0;
+  std::deque<std::pair<bool, std::string>> inbox;
+  std::string failure;
+
+  void event(int gen, State s, const std::string& why) {
+    std::lock_guard<std::mutex> lock(m);
+    if (gen != generation) return;
+    state = s;
+    if (!why.empty()) failure = why;
+    cv.notify_all();
+  }
+
+  void close() {
+    Client::connection_ptr c = std::move(con);
+    {
+      std::lock_guard<std::mutex> lock(m);
+      ++generation;  // events of the old connection are ignored from now on
+      state = State::kClosed;
+      inbox.clear();
+    }
+    if (!c) return;
+    asio::post(client.get_io_service(), [c] {
+      websocketpp::lib::error_code ec;
+      if (c->get_state() == websocketpp::session::state::open)
+        c->close(websocketpp::close::status::going_away, "", ec);
+      else
+        c->terminate(ec);
+    });
+  }
+
+  std::pair<bool, std::string> receive(Clock::time_point deadline, const std::string& what) {
+    std::unique_lock<std::mutex> lock(m);
+    cv.wait_until(lock, deadline, [&] { return !inbox.empty() || state == State::kClosed; });
+    if (!inbox.empty()) {
+      auto msg = std::move(inbox.front());
+      inbox.pop_front();
+      return msg;
+    }
+    const std::string why = state == State::kClosed ? (failure.empty() ? "connection closed" : failure)
+                                                    : "no " + what + " within the deadline";
+    lock.unlock();
+    close();
+    throw WsUnavailable(why);
+  }
+};
+
+WsClient::WsClient(std::string uri, std::vector<std::pair<std::string, std::string>> headers,
+                   std::size_t max_message_bytes)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->uri = std::move(uri);
+  impl_->headers = std::move(headers);
+  Impl::Client& c = impl_->client;
+  c.clear_access_channels(websocketpp::log::alevel::all);
+  c.clear_error_channels(websocketpp::log::elevel::all);
+  c.init_asio();
+  c.start_perpetual();
+  c.set_max_message_size(max_message_bytes);
+  impl_->io = std::thread([this] { impl_->client.run(); });
+}
+
+WsClient::~WsClient() {
+  impl_->close();
+  impl_->client.stop_perpetual();
+  impl_->client.stop();
+  impl_->io.join();
+}
+
+bool WsClient::is_open() const {
+  std::lock_guard<std::mutex> lock(impl_->m);
+  return impl_->state == Impl::State::kOpen;
+}
+
+void WsClient::close() { impl_->close(); }
+
+std::string WsClient::open(Clock::time_point deadline) {
+  Impl& d = *impl_;
+  d.close();
+  websocketpp::lib::error_code ec;
+  Impl::Client::connection_ptr con = d.client.get_connection(d.uri, ec);
+  if (ec) throw std::invalid_argument("'" + d.uri + "': " + ec.message());
+  for (const auto& [k, v] : d.headers) con->append_header(k, v);
+  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+  con->set_open_handshake_timeout(std::max<long>(1, static_cast<long>(ms)));
+  int gen;
+  {
+    std::lock_guard<std::mutex> lock(d.m);
+    gen = ++d.generation;
+    d.state = Impl::State::kConnecting;
+    d.inbox.clear();
+    d.failure.clear();
+  }
+  con->set_open_handler([&d, gen](websocketpp::connection_hdl) { d.event(gen, Impl::State::kOpen, ""); });
+  con->set_fail_handler([&d, gen](websocketpp::connection_hdl h) {
+    auto c = d.client.get_con_from_hdl(h);
+    std::string why = c->get_ec().message();
+    if (c->get_response_code() != websocketpp::http::status_code::uninitialized)
+      why = "HTTP " + std::to_string(static_cast<int>(c->get_response_code())) + " " + c->get_response_msg() +
+            (c->get_response().get_body().empty() ? "" : ": " + truncate(c->get_response().get_body(), 200));
+    d.event(gen, Impl::State::kClosed, why);
+  });
+  con->set_close_handler([&d, gen](websocketpp::connection_hdl h) {
+    auto c = d.client.get_con_from_hdl(h);
+    std::string why = "the server closed the connection (code " + std::to_string(c->get_remote_close_code());
+    if (!c->get_remote_close_reason().empty()) why += ", " + c->get_remote_close_reason();
+    d.event(gen, Impl::State::kClosed, why + ")");
+  });
+  con->set_message_handler([&d, gen](websocketpp::connection_hdl, Impl::Client::message_ptr msg) {
+    std::lock_guard<std::mutex> lock(d.m);
+    if (gen != d.generation) return;
+    d.inbox.push_back({msg->get_opcode() == websocketpp::frame::opcode::text, msg->get_payload()});
+    d.cv.notify_all();
+  });
+  d.con = con;
+  asio::post(d.client.get_io_service(), [&d, con] { d.client.connect(con); });
+  std::unique_lock<std::mutex> lock(d.m);
+  d.cv.wait_until(lock, deadline, [&] { return d.state != Impl::State::kConnecting; });
+  if (d.state != Impl::State::kOpen) {
+    const std::string why = d.state == Impl::State::kConnecting ? "no connection within the deadline"
+                            : d.failure.empty()                 ? "connection failed"
+                                                                : d.failure;
+    lock.unlock();
+    d.close();
+    throw WsUnavailable(why);
+  }
+  lock.unlock();
+  auto [text, bytes] = d.receive(deadline, "metadata frame");
+  if (text) throw std::runtime_error("the server sent text instead of its metadata: " + truncate(bytes, 2000));
+  return bytes;
+}
+
+std::pair<bool, std::string> WsClient::request(const std::string& bytes, Clock::time_point deadline) {
+  Impl& d = *impl_;
+  Impl::Client::connection_ptr con = d.con;
+  if (!con || !is_open()) throw WsUnavailable("not connected");
+  const websocketpp::lib::error_code ec = con->send(bytes.data(), bytes.size(), websocketpp::frame::opcode::binary);
+  if (ec) {
+    d.close();
+    throw WsUnavailable("send: " + ec.message());
+  }
+  return d.receive(deadline, "answer");
+}
+
+// ---------------------------------------------------------------------------------------------
+struct WsServer::Impl {
+  using Server = websocketpp::server<websocketpp::config::asio>;
+  WsServerOptions options;
+  std::function<std::unique_ptr<WsSession>()> factory;
+  Server server;
+  int port = 0;
+  std::mutex m;
+  std::map<websocketpp::connection_hdl, std::shared_ptr<WsSession>, std::owner_less<websocketpp::connection_hdl>>
+      sessions;
+
+  std::shared_ptr<WsSession> session(websocketpp::connection_hdl h) {
+    std::lock_guard<std::mutex> lock(m);
+    auto it = sessions.find(h);
+    return it == sessions.end() ? nullptr : it->second;
+  }
+};
+
+WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSession>()> factory)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& d = *impl_;
+  d.options = o;
+  d.factory = std::move(factory);
+  Impl::Server& s = d.server;
+  s.clear_access_channels(websocketpp::log::alevel::all);
+  s.clear_error_channels(websocketpp::log::elevel::all);
+  s.init_asio();
+  s.set_reuse_addr(true);
+  s.set_listen_backlog(128);
+  s.set_max_message_size(o.max_message_bytes);
+  s.set_http_handler([&d](websocketpp::connection_hdl h) {
+    auto con = d.server.get_con_from_hdl(h);
+    const std::string path = con->get_resource();
+    if (path == "/healthz") {
+      con->set_status(websocketpp::http::status_code::ok);
+      con->set_body("OK\n");
+      return;
+    }
+    if (d.options.http) {
+      auto [status, body] = d.options.http(path);
+      if (status > 0) {
+        con->set_status(static_cast<websocketpp::http::status_code::value>(status));
+        con->append_header("Content-Type", "application/json");
+        con->set_body(body);
+        return;
+      }
+    }
+    con->set_status(websocketpp::http::status_code::not_found);
+    con->set_body("not found: GET /healthz, or open a websocket\n");
+  });
+  s.set_validate_handler([&d](websocketpp::connection_hdl h) {
+    auto con = d.server.get_con_from_hdl(h);
+    if (!d.options.api_key.empty() && con->get_request_header("Authorization") != "Api-Key " + d.options.api_key) {
+      con->set_status(websocketpp::http::status_code::unauthorized, "missing or wrong Authorization: Api-Key");
+      return false;
+    }
+    std::lock_guard<std::mutex> lock(d.m);
+    if (static_cast<int>(d.sessions.size()) >= d.options.max_connections) {
+      con->set_status(websocketpp::http::status_code::service_unavailable, "connection limit reached");
+      return false;
+    }
+    return true;
+  });
+  s.set_open_handler([&d](websocketpp::connection_hdl h) {
+    std::shared_ptr<WsSession> session;
+    std::string meta, error;
+    try {
+      session = d.factory();
+      meta = session->metadata();
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    if (session && error.empty()) {
+      std::lock_guard<std::mutex> lock(d.m);
+      d.sessions[h] = session;
+    }
+    websocketpp::lib::error_code ec;
+    if (!error.empty()) {
+      d.server.send(h, error, websocketpp::frame::opcode::text, ec);
+      d.server.close(h, websocketpp::close::status::internal_endpoint_error, "session setup failed", ec);
+      return;
+    }
+    d.server.send(h, meta, websocketpp::frame::opcode::binary, ec);
+  });
+  auto forget = [&d](websocketpp::connection_hdl h) {
+    std::lock_guard<std::mutex> lock(d.m);
+    d.sessions.erase(h);
+  };
+  s.set_close_handler(forget);
+  s.set_fail_handler(forget);
+  s.set_message_handler([&d](websocketpp::connection_hdl h, Impl::Server::message_ptr msg) {
+    std::shared_ptr<WsSession> session = d.session(h);
+    if (!session) return;
+    websocketpp::lib::error_code ec;
+    if (msg->get_opcode() != websocketpp::frame::opcode::binary) {
+      d.server.send(h, "fpc serve: expected a binary msgpack-numpy frame, got text", websocketpp::frame::opcode::text,
+                    ec);
+      d.server.close(h, websocketpp::close::status::unsupported_data, "expected binary frames", ec);
+      return;
+    }
+    std::string reply, error;
+    try {
+      reply = session->on_message(msg->get_payload());
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    if (error.empty()) {
+      d.server.send(h, reply, websocketpp::frame::opcode::binary, ec);
+    } else {
+      d.server.send(h, error, websocketpp::frame::opcode::text, ec);
+      d.server.close(h, websocketpp::close::status::internal_endpoint_error,
+                     "Internal server error. Error message included in previous frame.", ec);
+    }
+  });
+  websocketpp::lib::error_code ec;
+  asio::ip::tcp::endpoint ep(asio::ip::make_address(o.host, ec), static_cast<unsigned short>(o.port));
+  if (ec) throw std::invalid_argument("serve: host '" + o.host + "': " + ec.message());
+  s.listen(ep, ec);
+  if (ec) throw std::runtime_error("serve: cannot listen on " + o.host + ":" + std::to_string(o.port) + ": " + ec.message());
+  d.port = s.get_local_endpoint(ec).port();
+  s.start_accept(ec);
+  if (ec) throw std::runtime_error("serve: accept: " + ec.message());
+}
+
+WsServer::~WsServer() = default;
+
+int WsServer::port() const { return impl_->port; }
+
+void WsServer::run() {
+  std::vector<std::thread> extra;
+  for (int i = 1; i < std::max(1, impl_->options.threads); ++i) extra.emplace_back([this] { impl_->server.run(); });
+  impl_->server.run();
+  for (auto& t : extra) t.join();
+}
+
+void WsServer::stop() {
+  Impl& d = *impl_;
+  asio::post(d.server.get_io_service(), [&d] {
+    websocketpp::lib::error_code ec;
+    d.server.stop_listening(ec);
+    std::vector<websocketpp::connection_hdl> open;
+    {
+      std::lock_guard<std::mutex> lock(d.m);
+      for (const auto& [h, s] : d.sessions) open.push_back(h);
+    }
+    for (auto& h : open) d.server.close(h, websocketpp::close::status::going_away, "server stopping", ec);
+    d.server.stop();
+  });
+}
+
+}  // namespace fpc::policy

@@ -1,0 +1,363 @@
+#include "serve/policy_server.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <filesystem>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+
+#include "policy/msgpack_numpy.h"
+#include "runtime/policy_loader.h"
+
+namespace fpc::serve {
+
+namespace {
+
+using policy::NdArray;
+using policy::Value;
+using Clock = std::chrono::steady_clock;
+
+// Local models are stateless between calls: connections share a few copies (one per server
+// thread), each predict() borrowing one.
+class PolicyPool {
+ public:
+  void add(std::unique_ptr<learn::PolicyBackend> p) {
+    free_.push_back(p.get());
+    all_.push_back(std::move(p));
+  }
+  learn::PolicyBackend& front() { return *all_.front(); }
+  template <typename F>
+  auto with(F f) {
+    learn::PolicyBackend* p;
+    {
+      std::unique_lock<std::mutex> lock(m_);
+      cv_.wait(lock, [&] { return !free_.empty(); });
+      p = free_.back();
+      free_.pop_back();
+    }
+    struct Return {
+      PolicyPool* pool;
+      learn::PolicyBackend* p;
+      ~Return() {
+        std::lock_guard<std::mutex> lock(pool->m_);
+        pool->free_.push_back(p);
+        pool->cv_.notify_one();
+      }
+    } back{this, p};
+    return f(*p);
+  }
+
+ private:
+  std::vector<std::unique_ptr<learn::PolicyBackend>> all_;
+  std::vector<learn::PolicyBackend*> free_;
+  std::mutex m_;
+  std::condition_variable cv_;
+};
+
+class PooledPolicy final : public learn::PolicyBackend {
+ public:
+  explicit PooledPolicy(PolicyPool& pool) : pool_(pool), cameras_(pool.front().cameras()) {}
+  std::vector<Action> predict(const learn::PolicyObservation& o, std::uint64_t seed) override {
+    return pool_.with([&](learn::PolicyBackend& p) { return p.predict(o, seed); });
+  }
+  int horizon() const override { return pool_.front().horizon(); }
+  std::vector<std::string> cameras() const override { return cameras_; }
+
+ private:
+  PolicyPool& pool_;
+  std::vector<std::string> cameras_;
+};
+
+// One embedded supervisor model shared by all connections, one answer at a time.
+class SerializedSupervisor final : public runtime::Supervisor {
+ public:
+  explicit SerializedSupervisor(std::unique_ptr<runtime::Supervisor> s) : s_(std::move(s)) {}
+  runtime::SupervisorReply ask(const runtime::SupervisorQuery& q) override {
+    std::lock_guard<std::mutex> lock(m_);
+    return s_->ask(q);
+  }
+
+ private:
+  std::unique_ptr<runtime::Supervisor> s_;
+  std::mutex m_;
+};
+
+struct Shared {
+  PolicyServeOptions o;
+  policy::PolicySpec spec;
+  bool remote = false;
+  PolicyPool pool;
+  std::unique_ptr<runtime::Supervisor> supervisor;
+  std::vector<std::string> cameras;  // what each observation must hold (the controller's order)
+  std::atomic<std::uint64_t> episodes{0};
+  Value metadata;
+};
+
+// One harness observation under the spec.
+struct Request {
+  runtime::Observation obs;
+  std::string prompt;
+  std::optional<std::uint64_t> seed;
+  std::optional<double> gripper_command;
+  std::optional<std::array<double, 3>> commanded;
+  std::optional<runtime::Workspace> workspace;
+  bool reset = false;
+};
+
+std::vector<double> numbers(const Value& v, const std::string& what) {
+  if (v.kind == Value::Kind::kNdArray) return v.array.to_doubles(what);
+  if (v.kind == Value::Kind::kArray) {
+    std::vector<double> out;
+    for (const Value& x : v.items) {
+      if (!x.is_number()) throw std::invalid_argument(what + ": expected numbers, found " + x.kind_name());
+      out.push_back(x.as_double());
+    }
+    return out;
+  }
+  if (v.is_number()) return {v.as_double()};
+  throw std::invalid_argument(what + ": expected an array of numbers, got " + v.kind_name());
+}
+
+Request decode_request(const Shared& s, const Value& v) {
+  if (v.kind != Value::Kind::kMap) throw std::invalid_argument("observation: expected a map, got " + v.kind_name());
+  const policy::PolicySpec& spec = s.spec;
+  Request r;
+  for (const std::string& camera : s.cameras) {
+    const policy::ImageSpec* im = nullptr;
+    for (const auto& i : spec.images)
+      if (i.camera == camera) im = &i;
+    if (!im) throw std::logic_error("spec has no image for camera " + camera);  // checked at start
+    const Value* x = v.find(im->key);
+    if (!x) throw std::invalid_argument("observation: no '" + im->key + "' (spec '" + spec.name + "': camera " + camera + ")");
+    if (x->kind != Value::Kind::kNdArray)
+      throw std::invalid_argument("observation '" + im->key + "': " + x->kind_name() + ", expected a uint8 [H, W, 3] array");
+    const NdArray& a = x->array;
+    if (a.dtype != "|u1" || a.shape.size() != 3 || a.shape[2] != 3 || a.shape[0] < 1 || a.shape[1] < 1) {
+      std::string shape;
+      for (auto d : a.shape) shape += (shape.empty() ? "" : ", ") + std::to_string(d);
+      throw std::invalid_argument("observation '" + im->key + "': dtype " + a.dtype + " shape [" + shape +
+                                  "], expected uint8 [H, W, 3] (openpi_client.image_tools.convert_to_uint8)");
+    }
+    runtime::Frame f;
+    f.height = static_cast<int>(a.shape[0]);
+    f.width = static_cast<int>(a.shape[1]);
+    f.rgb.assign(a.data.begin(), a.data.end());
+    r.obs.images.push_back(std::move(f));
+  }
+  std::array<double, 7> state{};
+  if (!spec.state.key.empty()) {
+    const Value* x = v.find(spec.state.key);
+    if (!x) throw std::invalid_argument("observation: no '" + spec.state.key + "' (the state, spec '" + spec.name + "')");
+    state = policy::decode_state(spec.state, numbers(*x, "observation '" + spec.state.key + "'"),
+                                 "observation '" + spec.state.key + "'");
+    for (double d : state)
+      if (!std::isfinite(d)) throw std::invalid_argument("observation '" + spec.state.key + "': not finite");
+  }
+  for (const auto& es : spec.extra_states) {
+    const Value* x = v.find(es.key);
+    if (!x) throw std::invalid_argument("observation: no '" + es.key + "'");
+    const auto part = policy::decode_state(es, numbers(*x, "observation '" + es.key + "'"), "observation '" + es.key + "'");
+    for (std::size_t i = 0; i < es.layout.size(); ++i) {
+      const std::string& f = es.layout[i];
+      if (f == "gripper" || f == "gripper_open" || f == "finger" || f == "-finger") state[6] = part[6];
+    }
+  }
+  r.obs.state = state;
+  r.obs.pose = {state[0], state[1], state[2], state[5]};
+  const Value* p = v.find(spec.prompt_key);
+  if (!p || p->kind != Value::Kind::kString)
+    throw std::invalid_argument("observation: no text '" + spec.prompt_key + "' (the instruction)");
+  r.prompt = p->s;
+  if (const Value* x = v.find("fpc/seed")) r.seed = static_cast<std::uint64_t>(x->as_double());
+  if (const Value* x = v.find("fpc/gripper_command")) r.gripper_command = x->as_double();
+  if (const Value* x = v.find("fpc/reset")) r.reset = x->kind == Value::Kind::kBool ? x->b : x->as_double() != 0;
+  if (const Value* x = v.find("fpc/commanded_position")) {
+    const auto c = numbers(*x, "observation 'fpc/commanded_position'");
+    if (c.size() != 3) throw std::invalid_argument("observation 'fpc/commanded_position': expected 3 values");
+    r.commanded = std::array<double, 3>{c[0], c[1], c[2]};
+  }
+  if (const Value* x = v.find("fpc/workspace")) {
+    const auto w = numbers(*x, "observation 'fpc/workspace'");
+    if (w.size() != 6) throw std::invalid_argument("observation 'fpc/workspace': expected [[lo x3], [hi x3]]");
+    runtime::Workspace ws;
+    ws.lo = {w[0], w[1], w[2]};
+    ws.hi = {w[3], w[4], w[5]};
+    r.workspace = ws;
+  }
+  return r;
+}
+
+Value actions_value(const policy::PolicySpec& spec, const std::vector<Action>& rows, const std::array<double, 7>& state) {
+  std::vector<double> flat;
+  for (const Action& a : rows) {
+    const auto row = policy::encode_action(spec.action, a, state);
+    flat.insert(flat.end(), row.begin(), row.end());
+  }
+  return Value::ndarray(NdArray::from_doubles(
+      flat, {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(spec.action.dim)}, spec.action.dtype));
+}
+
+class FpcSession final : public policy::WsSession {
+ public:
+  explicit FpcSession(Shared& s) : s_(s) {
+    if (s_.remote) {
+      own_ = runtime::load_policy(s_.o.policy, s_.o.threads, s_.o.remote);
+      policy_ = own_.get();
+    } else {
+      pooled_ = std::make_unique<PooledPolicy>(s_.pool);
+      policy_ = pooled_.get();
+    }
+    if (!s_.o.chunk) controller_ = std::make_unique<runtime::Controller>(*policy_, s_.supervisor.get(), s_.o.controller);
+  }
+
+  std::string metadata() override { return policy::pack(s_.metadata); }
+
+  std::string on_message(const std::string& bytes) override {
+    const auto t0 = Clock::now();
+    const Request r = decode_request(s_, policy::unpack(bytes, "observation"));
+    Value out = Value::object();
+    if (s_.o.chunk) {
+      learn::PolicyObservation po;
+      const auto& im = r.obs.images;
+      for (std::size_t i = 0; i < im.size(); ++i) {
+        if (im[i].width != im[0].width || im[i].height != im[0].height)
+          throw std::invalid_argument("observation: the policy's cameras must share one image size");
+        po.images.push_back(im[i].rgb.data());
+      }
+      po.width = im.empty() ? 0 : im[0].width;
+      po.height = im.empty() ? 0 : im[0].height;
+      po.pose = r.obs.pose;
+      po.state = r.obs.state;
+      po.gripper = r.gripper_command.value_or(r.obs.state[6] > 0.5 ? 1.0 : 0.0);
+      po.instruction = r.prompt;
+      const std::vector<Action> chunk = policy_->predict(po, r.seed.value_or(s_.o.seed + calls_++));
+      out.set("actions", actions_value(s_.spec, chunk, r.obs.state));
+    } else {
+      const std::array<double, 3> position{r.obs.state[0], r.obs.state[1], r.obs.state[2]};
+      const bool jumped = started_ && std::hypot(position[0] - last_[0], position[1] - last_[1],
+                                                 position[2] - last_[2]) > s_.o.episode_jump;
+      if (!started_ || r.reset || r.prompt != prompt_ || jumped) {
+        const std::uint64_t e = s_.episodes++;
+        controller_->reset(r.prompt, r.seed.value_or(s_.o.seed + e));
+        prompt_ = r.prompt;
+        started_ = true;
+        stopped_ = false;
+      }
+      last_ = position;
+      runtime::Observation obs = r.obs;
+      runtime::StepContext ctx;
+      ctx.commanded = r.commanded.value_or(position);
+      if (r.workspace) ctx.workspace = *r.workspace;
+      Action a;
+      a.gripper() = controller_->gripper();
+      runtime::StepResult step;
+      if (!stopped_) {
+        step = controller_->step(obs, ctx);
+        a = step.action;
+        stopped_ = step.stop;
+      }
+      out.set("actions", actions_value(s_.spec, {a}, r.obs.state));
+      Value info = Value::object();
+      info.set("step", Value::integer(controller_->steps() - 1));
+      info.set("keyframe", Value::boolean(step.timing.keyframe));
+      info.set("stop", Value::boolean(stopped_));
+      info.set("policy_failed", Value::boolean(step.timing.policy_failed));
+      const auto& calls = controller_->log().calls;
+      if (step.timing.keyframe && !calls.empty() && calls.back().step == controller_->steps() - 1) {
+        info.set("supervisor_kind", Value::string(runtime::to_string(calls.back().kind)));
+        info.set("supervisor_text", Value::string(calls.back().text));
+      }
+      info.set("policy_ms", Value::number(1000 * step.timing.policy_s));
+      info.set("supervisor_ms", Value::number(1000 * step.timing.supervisor_s));
+      out.set("fpc", info);
+    }
+    Value timing = Value::object();
+    timing.set("infer_ms", Value::number(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()));
+    out.set("server_timing", timing);
+    return policy::pack(out);
+  }
+
+ private:
+  Shared& s_;
+  std::unique_ptr<learn::PolicyBackend> own_;
+  std::unique_ptr<PooledPolicy> pooled_;
+  learn::PolicyBackend* policy_ = nullptr;
+  std::unique_ptr<runtime::Controller> controller_;
+  bool started_ = false, stopped_ = false;
+  std::string prompt_;
+  std::array<double, 3> last_{};
+  std::uint64_t calls_ = 0;
+};
+
+std::atomic<policy::WsServer*> g_server{nullptr};
+
+}  // namespace
+
+void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& on_ready) {
+  auto shared = std::make_unique<Shared>();
+  Shared& s = *shared;
+  s.o = o;
+  s.spec = policy::load_policy_spec(o.spec);
+  if (s.spec.protocol != policy::Protocol::kOpenpi)
+    throw std::invalid_argument("serve: spec '" + s.spec.name + "' is for another protocol; fpc serve speaks openpi's");
+  s.remote = policy::is_remote_policy(o.policy);
+  const int copies = std::max(1, o.server.threads);
+  std::vector<std::string> policy_cameras;
+  if (s.remote) {
+    policy_cameras = runtime::load_policy(o.policy, o.threads, o.remote)->cameras();  // reachable, and its cameras
+  } else {
+    for (int i = 0; i < copies; ++i) s.pool.add(runtime::load_policy(o.policy, o.threads, o.remote));
+    policy_cameras = s.pool.front().cameras();
+  }
+  const bool supervised = !o.chunk && o.supervisor != "none";
+  if (supervised) {
+    if (o.supervisor == "embedded") {
+      s.supervisor = std::make_unique<SerializedSupervisor>(runtime::make_embedded_supervisor(o.supervisor_model, o.threads));
+    } else if (o.supervisor == "openai") {
+      s.supervisor = runtime::make_openai_supervisor(o.openai);
+    } else {
+      throw std::invalid_argument("serve: --supervisor '" + o.supervisor +
+                                  "': expected embedded, openai or none (the oracle needs fpc's simulator)");
+    }
+  }
+  s.cameras = policy_cameras;
+  if (supervised && std::find(s.cameras.begin(), s.cameras.end(), o.controller.supervisor_camera) == s.cameras.end())
+    s.cameras.push_back(o.controller.supervisor_camera);
+  for (const std::string& c : s.cameras) {
+    bool found = false;
+    for (const auto& i : s.spec.images) found = found || i.camera == c;
+    if (!found)
+      throw std::invalid_argument("serve: the " + std::string(c == o.controller.supervisor_camera && supervised ? "supervisor" : "policy") +
+                                  " sees camera " + c + ", which spec '" + s.spec.name + "' maps to no observation key");
+  }
+  nlohmann::json meta = {
+      {"server", "fpc serve"},
+      {"mode", o.chunk ? "chunk" : "fpc"},
+      {"actions_per_call", o.chunk ? "the policy's chunk [H, D]" : "1: fused, supervised, corrected, safety-limited"},
+      {"policy", o.policy},
+      {"supervisor", supervised ? o.supervisor : "none"},
+      {"fusion", o.chunk ? "none" : std::string(to_string(o.controller.fusion.method))},
+      {"fusion_history", o.controller.fusion.history},
+      {"cameras", s.cameras},
+      {"policy_spec", s.spec.to_json()},
+      {"episodes", "one per connection; a new one on fpc/reset, a new prompt, or the state moving more than " +
+                       std::to_string(o.episode_jump) + " m between calls"},
+  };
+  s.metadata = policy::from_json(meta);
+  policy::WsServer server(o.server, [&s]() -> std::unique_ptr<policy::WsSession> {
+    return std::make_unique<FpcSession>(s);
+  });
+  g_server = &server;
+  if (on_ready) on_ready(server.port());
+  server.run();
+  g_server = nullptr;
+}
+
+void stop_policy_server() {
+  if (policy::WsServer* s = g_server.load()) s->stop();
+}
+
+}  // namespace fpc::serve
