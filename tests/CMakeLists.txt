@@ -37,3 +37,8 @@ target_compile_definitions(runtime_test PRIVATE FPC_SOURCE_DIR="${PROJECT_SOURCE
 add_dependencies(runtime_test fpc_learn_module)
 add_test(NAME eval_cli_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval_cli_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+
+# Remote policies and fpc serve against the real peer code (../shared/peers or $FPC_PEERS).
+add_test(NAME policy_protocol_test
+         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/policy_protocol_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+set_tests_properties(policy_protocol_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)

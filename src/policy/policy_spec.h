@@ -66,9 +66,10 @@ struct PolicySpec {
   StateSpec state;
   std::vector<StateSpec> extra_states;  // further state keys (DROID: observation/gripper_position)
   std::string prompt_key = "prompt";
-  // fpc's own keys (fpc/seed, fpc/gripper_command, fpc/commanded_position, fpc/workspace) ride
-  // along with each observation: the diffusion seed and the controller state, so that fpc on
-  // both ends reproduces the in-process loop exactly.
+  // fpc's own keys ride along with each observation, so that fpc on both ends reproduces the
+  // in-process loop exactly: fpc/noise_seed (this call's diffusion seed) and fpc/gripper_command
+  // (the last executed gripper) from fpc's client; a harness driving `fpc serve` may send
+  // fpc/seed (the episode's seed), fpc/reset, fpc/commanded_position and fpc/workspace.
   bool fpc_keys = false;
   nlohmann::json extra = nlohmann::json::object();  // constant keys sent with every request
   ActionSpec action;

@@ -362,7 +362,7 @@ Value encode_openpi_observation(const PolicySpec& spec, const learn::PolicyObser
   for (const auto& s : spec.extra_states) add_state(s);
   v.set(spec.prompt_key, Value::string(po.instruction));
   if (spec.fpc_keys) {
-    v.set("fpc/seed", Value::integer(static_cast<std::int64_t>(seed)));
+    v.set("fpc/noise_seed", Value::integer(static_cast<std::int64_t>(seed)));
     v.set("fpc/gripper_command", Value::number(po.gripper));
   }
   return v;

@@ -100,7 +100,7 @@ struct Shared {
 struct Request {
   runtime::Observation obs;
   std::string prompt;
-  std::optional<std::uint64_t> seed;
+  std::optional<std::uint64_t> seed, noise_seed;
   std::optional<double> gripper_command;
   std::optional<std::array<double, 3>> commanded;
   std::optional<runtime::Workspace> workspace;
@@ -171,7 +171,11 @@ Request decode_request(const Shared& s, const Value& v) {
   if (!p || p->kind != Value::Kind::kString)
     throw std::invalid_argument("observation: no text '" + spec.prompt_key + "' (the instruction)");
   r.prompt = p->s;
-  if (const Value* x = v.find("fpc/seed")) r.seed = static_cast<std::uint64_t>(x->as_double());
+  auto integer = [](const Value& x) {
+    return x.kind == Value::Kind::kInt ? static_cast<std::uint64_t>(x.i) : static_cast<std::uint64_t>(x.as_double());
+  };
+  if (const Value* x = v.find("fpc/seed")) r.seed = integer(*x);
+  if (const Value* x = v.find("fpc/noise_seed")) r.noise_seed = integer(*x);
   if (const Value* x = v.find("fpc/gripper_command")) r.gripper_command = x->as_double();
   if (const Value* x = v.find("fpc/reset")) r.reset = x->kind == Value::Kind::kBool ? x->b : x->as_double() != 0;
   if (const Value* x = v.find("fpc/commanded_position")) {
@@ -233,7 +237,7 @@ class FpcSession final : public policy::WsSession {
       po.state = r.obs.state;
       po.gripper = r.gripper_command.value_or(r.obs.state[6] > 0.5 ? 1.0 : 0.0);
       po.instruction = r.prompt;
-      const std::vector<Action> chunk = policy_->predict(po, r.seed.value_or(s_.o.seed + calls_++));
+      const std::vector<Action> chunk = policy_->predict(po, r.noise_seed.value_or(s_.o.seed * 1000003ull + calls_++));
       out.set("actions", actions_value(s_.spec, chunk, r.obs.state));
     } else {
       const std::array<double, 3> position{r.obs.state[0], r.obs.state[1], r.obs.state[2]};

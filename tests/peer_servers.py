@@ -1,0 +1,133 @@
+#!/usr/bin/python3
+"""Policy servers built on the real peer code of ../shared/peers, for policy_protocol_test.py:
+openpi's own WebsocketPolicyServer wrapping small Python policies, and REST servers with
+OpenVLA's encoding (json_numpy, FastAPI, uvicorn, as vla-scripts/deploy.py) and CogACT's
+(multipart images + json, Flask, as scripts/deploy.py). Usage: peer_servers.py KIND PORT LOG
+where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan, openvla,
+cogact or cogact-chunk. Every request received is appended to LOG as one JSON line."""
+import importlib.util
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+KIND, PORT, LOG = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+PEERS = os.environ.get("FPC_PEERS") or os.path.join(os.path.dirname(__file__), "..", "..", "shared", "peers")
+
+
+def log(entry):
+    with open(LOG, "a") as f:
+        f.write(json.dumps(entry) + "\n")
+
+
+def summary(obs):
+    out = {}
+    for k, v in obs.items():
+        if isinstance(v, np.ndarray):
+            out[k] = {"dtype": v.dtype.str, "shape": list(v.shape),
+                      "values": v.tolist() if v.size <= 16 else None}
+        else:
+            out[k] = v
+    return out
+
+
+def replay_chunk(call):
+    """A chunk of 8 small deltas whose values say which call made them: row k of call c moves
+    (c % 5 - 2) mm in x and k * 0.1 mm in y; the gripper closes from call 6 on."""
+    rows = []
+    for k in range(8):
+        rows.append([0.001 * (call % 5 - 2), 0.0001 * k, -0.0005, 0.0, 0.0, 0.002 * (call % 3 - 1), 1.0 if call >= 6 else 0.0])
+    return np.array(rows, dtype=np.float32)
+
+
+class Policy:
+    def __init__(self):
+        self.calls = 0
+
+    def reset(self):
+        pass
+
+    def infer(self, obs):
+        call = self.calls
+        self.calls += 1
+        log({"call": call, "obs": summary(obs)})
+        if KIND == "openpi-slow":
+            time.sleep(3.0)
+        if KIND == "openpi-raise":
+            raise RuntimeError("boom: the model ran out of memory")
+        if KIND == "openpi-shape":
+            return {"actions": np.zeros((16, 3), dtype=np.float32)}
+        chunk = replay_chunk(call)
+        if KIND == "openpi-nan" and call % 2 == 1:
+            chunk[0, 0] = np.nan
+        log({"call": call, "sent": chunk.tolist()})
+        return {"actions": chunk}
+
+
+def openpi():
+    sys.path[:0] = [os.path.join(PEERS, "websockets", "src"),
+                    os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")]
+    path = os.path.join(PEERS, "openpi", "src", "openpi", "serving", "websocket_policy_server.py")
+    spec = importlib.util.spec_from_file_location("websocket_policy_server", path)
+    server_module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(server_module)
+    server = server_module.WebsocketPolicyServer(Policy(), host="127.0.0.1", port=PORT, metadata={"model": KIND})
+    server.serve_forever()
+
+
+def openvla():
+    sys.path.insert(0, os.path.join(PEERS, "json_numpy"))
+    import json_numpy
+    json_numpy.patch()
+    import uvicorn
+    from fastapi import FastAPI
+    from fastapi.responses import JSONResponse
+    app = FastAPI()
+    calls = [0]
+
+    def act(payload: dict):
+        image, instruction = payload["image"], payload["instruction"]
+        log({"call": calls[0], "obs": {"image": {"dtype": image.dtype.str, "shape": list(image.shape)},
+                                       "instruction": instruction, "unnorm_key": payload.get("unnorm_key")}})
+        # Bridge conventions: deltas in metres and radians, gripper 1 = open (closes from call 6)
+        action = np.array([0.002, -0.001, 0.0005, 0.01, 0.0, -0.02, 0.0 if calls[0] >= 6 else 1.0], dtype=np.float64)
+        log({"call": calls[0], "sent": action.tolist()})
+        calls[0] += 1
+        return JSONResponse(action)
+
+    app.post("/act")(act)
+    uvicorn.run(app, host="127.0.0.1", port=PORT, log_level="warning")
+
+
+def cogact():
+    from flask import Flask, jsonify, request
+    from PIL import Image
+    app = Flask(__name__)
+    calls = [0]
+
+    @app.route("/api/inference", methods=["POST"])
+    def inference():
+        image = Image.open(request.files["images"])
+        query = json.load(request.files["json"])
+        w, h = image.size
+        assert h < w, "Height should be less than width"  # CogACT's resize_image
+        log({"call": calls[0], "obs": {"size": [w, h], "mode": image.mode, "query": query,
+                                       "centre": np.asarray(image)[:, (w - h) // 2:(w - h) // 2 + h].shape}})
+        rows = [[0.001 * (calls[0] % 3), 0.0, -0.001, 0.0, 0.0, 0.0, 0.0 if calls[0] >= 6 else 1.0]] * (
+            5 if KIND == "cogact-chunk" else 1)
+        log({"call": calls[0], "sent": rows})
+        calls[0] += 1
+        return jsonify(rows if KIND == "cogact-chunk" else rows[0])
+
+    app.run(host="127.0.0.1", port=PORT, debug=False)
+
+
+if KIND.startswith("openpi"):
+    openpi()
+elif KIND == "openvla":
+    openvla()
+else:
+    cogact()
