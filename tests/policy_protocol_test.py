@@ -72,7 +72,7 @@ def serve(*args):
                          stderr=subprocess.PIPE, text=True)
     procs.append(p)
     line = p.stdout.readline()
-    m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
+    m = re.search(r" on ws://127\.0\.0\.1:(\d+)", line)
     if not m:
         raise RuntimeError("fpc serve did not start: " + line + p.stderr.read())
     return p, int(m.group(1))
@@ -284,6 +284,34 @@ try:
             check(f"{kind}: a clear error ({took:.1f} s)", r.returncode != 0 and want in r.stderr and
                   f"ws://127.0.0.1:{port}" in r.stderr, r.stderr)
         stop(srv)
+
+    # fpc serve between a LIBERO-style harness (openpi's client, LIBERO's keys and units) and a
+    # remote policy (openpi's server): conventions converted on both sides.
+    log = os.path.join(tmp, "chain.jsonl")
+    srv, uport = peer("openpi-replay", log)
+    server, port = serve("--policy", f"ws://127.0.0.1:{uport}", "--policy-spec", "fpc", "--spec", "openpi-libero",
+                         "--supervisor", "none", "--fusion", "latest")
+    client = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", port)
+    got = []
+    for t in range(8):
+        img = np.full((224, 224, 3), 40 + t, np.uint8)
+        state = np.array([0.1 * t, -0.2, 0.9, 3.1, 0.05, -0.02, 0.04, -0.04])  # eef pos, rotation vector, fingers
+        got.append(client.infer({"observation/image": img, "observation/wrist_image": img, "observation/state": state,
+                                 "prompt": "put the bowl on the plate"})["actions"])
+    sent = [np.array(x["sent"]) for x in log_lines(log) if "sent" in x]
+    upstream = [x["obs"] for x in log_lines(log) if "obs" in x]
+    a = np.array([g[0] for g in got])
+    want_x = np.array([s[0][0] for s in sent]) / 0.05  # LIBERO's OSC: 0.05 m per unit
+    want_g = np.array([1.0 if s[0][6] > 0.5 else -1.0 for s in sent])  # LIBERO: -1 open, +1 closed
+    check("serve between LIBERO conventions and an openpi policy: actions converted",
+          a.shape == (8, 7) and np.allclose(a[:, 0], want_x, atol=1e-5) and np.array_equal(a[:, 6], want_g),
+          (a[:, [0, 6]], want_x, want_g))
+    st = upstream[1]["observation/state"]["values"] if len(upstream) > 1 else None
+    check("serve between LIBERO conventions and an openpi policy: state converted (x, closure)",
+          st is not None and abs(st[0] - 0.1) < 1e-9 and abs(st[6]) < 1e-9 and
+          upstream[1]["observation/wrist_image"]["shape"] == [224, 224, 3], upstream[1] if upstream else None)
+    stop(server)
+    stop(srv)
 
     # 4. REST: OpenVLA (json_numpy) and CogACT (multipart; one action or a chunk).
     for kind, path, spec, rows_per_call in [("openvla", "/act", "openvla-bridge", 1),

@@ -305,8 +305,8 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
   Shared& s = *shared;
   s.o = o;
   s.spec = policy::load_policy_spec(o.spec);
-  if (s.spec.protocol != policy::Protocol::kOpenpi)
-    throw std::invalid_argument("serve: spec '" + s.spec.name + "' is for another protocol; fpc serve speaks openpi's");
+  // fpc serve always speaks openpi's protocol; of another protocol's spec it takes the keys and
+  // the conventions (a SIMPLER loop sending CogACT's "images" and "task_description").
   s.remote = policy::is_remote_policy(o.policy);
   const int copies = std::max(1, o.server.threads);
   std::vector<std::string> policy_cameras;
