@@ -32,6 +32,7 @@ add_test(NAME sim_cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/sim
 fpc_test(learn_test fpc_learn fpc_sim)
 target_compile_definitions(learn_test PRIVATE FPC_PYTHON="${FPC_PYTHON}" FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+fpc_test(policy_test fpc_policy)
 fpc_test(runtime_test fpc_runtime)
 target_compile_definitions(runtime_test PRIVATE FPC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(runtime_test fpc_learn_module)

@@ -107,6 +107,112 @@ TEST(Runtime, NanPolicyIsHeldBySafety) {
   EXPECT_FALSE(log.outcome.success);
 }
 
+// A policy whose chunk rows say which call and row they are (dx = 1 mm x call + 0.1 mm x row)
+// and that is unreachable from call `down_from` on.
+class FlakyPolicy final : public learn::PolicyBackend {
+ public:
+  explicit FlakyPolicy(int down_from) : down_from_(down_from) {}
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t) override {
+    if (calls_ >= down_from_) throw learn::PolicyUnavailable("policy ws://test: connection refused");
+    std::vector<Action> chunk(4);
+    for (int k = 0; k < 4; ++k) chunk[k][0] = 0.001 * calls_ + 0.0001 * k;
+    ++calls_;
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+
+ private:
+  int down_from_, calls_ = 0;
+};
+
+// A policy of the observation alone: down towards the table, closing below z = 0.2.
+class PosePolicy final : public learn::PolicyBackend {
+ public:
+  std::vector<Action> predict(const learn::PolicyObservation& o, std::uint64_t) override {
+    std::vector<Action> chunk(6);
+    for (int k = 0; k < 6; ++k) {
+      chunk[k][0] = 0.01 * std::sin(10 * o.pose[0]) + 0.001 * k;
+      chunk[k][2] = -0.01;
+      chunk[k].gripper() = o.pose[2] < 0.2 + 0.01 * k ? 1.0 : 0.0;
+    }
+    return chunk;
+  }
+  int horizon() const override { return 6; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+};
+
+TEST(Controller, StepwiseResetStartsAFreshEpisode) {
+  // One controller reset between two episodes acts as a fresh one: chunk history, gripper
+  // state, step count and log start over.
+  auto run = [](Controller& c, std::uint64_t seed) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kDrawer, seed);
+    c.reset(env.instruction(), seed);
+    Observation obs;
+    StepContext ctx;
+    ctx.workspace = env.workspace();
+    std::vector<Action> out;
+    for (int t = 0; t < 40; ++t) {
+      env.observe(c.cameras(), obs);
+      ctx.commanded = env.commanded_position();
+      const StepResult r = c.step(obs, ctx);
+      out.push_back(r.action);
+      env.step(r.action);
+    }
+    return out;
+  };
+  PosePolicy policy;
+  Controller reused(policy, nullptr, ControllerConfig{});
+  const std::vector<Action> first = run(reused, 5);
+  const std::vector<Action> second = run(reused, 6);
+  Controller fresh(policy, nullptr, ControllerConfig{});
+  const std::vector<Action> reference = run(fresh, 6);
+  EXPECT_EQ(reused.log().steps, 40);
+  EXPECT_EQ(first.back().gripper(), 1.0) << "the first episode ended closed";
+  EXPECT_EQ(second.front().gripper(), 0.0);
+  for (int t = 0; t < 40; ++t)
+    for (int i = 0; i < 7; ++i) EXPECT_DOUBLE_EQ(second[t][i], reference[t][i]) << "step " << t << " dim " << i;
+}
+
+TEST(Controller, PolicyFailuresFailSafeHoldsFailOpenUsesTheLastChunk) {
+  for (FailurePolicy p : {FailurePolicy::kFailSafe, FailurePolicy::kFailOpen}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+    FlakyPolicy policy(5);  // calls 0..4 answer, then the server is gone
+    ControllerConfig c;
+    c.fusion.method = FusionMethod::kLatest;
+    c.on_policy_failure = p;
+    Controller controller(policy, nullptr, c);
+    controller.reset(env.instruction(), 4);
+    Observation obs;
+    StepContext ctx;
+    std::vector<StepResult> steps;
+    for (int t = 0; t < 12; ++t) {
+      env.observe(controller.cameras(), obs);
+      ctx.commanded = env.commanded_position();
+      steps.push_back(controller.step(obs, ctx));
+      env.step(steps.back().action);
+      if (steps.back().stop) break;
+    }
+    EXPECT_NEAR(steps[4].action[0], 0.004, 1e-12);  // call 4, row 0
+    if (p == FailurePolicy::kFailSafe) {
+      ASSERT_EQ(steps.size(), 6u);
+      EXPECT_TRUE(steps[5].stop);
+      EXPECT_EQ(steps[5].action[0], 0.0) << "hold";
+      EXPECT_TRUE(controller.log().stopped);
+    } else {
+      ASSERT_EQ(steps.size(), 12u);
+      EXPECT_NEAR(steps[5].action[0], 0.0041, 1e-12);  // the rows left of call 4's chunk
+      EXPECT_NEAR(steps[6].action[0], 0.0042, 1e-12);
+      EXPECT_NEAR(steps[7].action[0], 0.0043, 1e-12);
+      EXPECT_NEAR(steps[8].action[0], 0.0043, 1e-12);  // the last row repeats
+      EXPECT_FALSE(controller.log().stopped);
+    }
+    EXPECT_GE(controller.log().policy_failures, 1);
+    EXPECT_NE(controller.log().policy_error.find("connection refused"), std::string::npos);
+    EXPECT_TRUE(controller.log().timing[5].policy_failed);
+  }
+}
+
 TEST(Runtime, OracleCorrectsDisturbedGrasps) {
   // Expert policy, motion disturbance at every keyframe: without a supervisor the displaced
   // grasps fail more often than with the oracle's corrections (hold mode).

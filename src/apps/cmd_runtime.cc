@@ -78,6 +78,8 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--policy-api-key-env", o.remote.api_key_env,
                   "remote policy: environment variable with its API key (openpi: Authorization: Api-Key)")
       ->capture_default_str();
+  cmd->add_option("--unnorm-key", o.remote.unnorm_key,
+                  "OpenVLA policy: the dataset statistics to un-normalise with (default: the spec's, bridge_orig)");
   cmd->add_option("--on-policy-failure", r->on_policy_failure,
                   "policy unreachable: fail-safe (hold, stop) or fail-open (go on with the last chunk's rows)")
       ->capture_default_str();

@@ -279,6 +279,7 @@ class RestPolicy final : public learn::PolicyBackend {
           {"dtype", "|u1"},
           {"shape", {im.height, im.width, 3}}};
       body[spec_.prompt_key] = po.instruction;
+      if (!options_.unnorm_key.empty()) body["unnorm_key"] = options_.unnorm_key;
       req.body = body.dump();
       req.headers.emplace("Content-Type", "application/json");
     } else {

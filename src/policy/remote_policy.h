@@ -29,6 +29,9 @@ struct RemoteOptions {
   double backoff_s = 0.25;    // wait before the first retry, doubled after each
   std::string api_key_env = "FPC_POLICY_API_KEY";  // read at construction; unset or empty: no header
   std::size_t max_response_bytes = 64u << 20;
+  // OpenVLA: the dataset statistics its server un-normalises with (overrides the spec's
+  // "extra"; e.g. bridge_orig, fractal20220817_data, libero_spatial_no_noops).
+  std::string unnorm_key;
 };
 
 // True for ws://, wss://, http:// and https:// policies.

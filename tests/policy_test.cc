@@ -1,0 +1,178 @@
+// PolicySpecs and msgpack-numpy against numbers worked out by hand: rotation forms, gripper
+// conventions, state layouts, action scales, image padding, spec errors. The wire protocols
+// themselves are tested against the real peers in policy_protocol_test.py.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "policy/msgpack_numpy.h"
+#include "policy/policy_spec.h"
+#include "policy/remote_policy.h"
+
+namespace fpc::policy {
+namespace {
+
+TEST(MsgpackNumpy, RoundTripsArraysWithBinKeys) {
+  Value v = Value::object();
+  v.set("actions", Value::ndarray(NdArray::from_doubles({1, 2, 3, 4, 5, 6}, {2, 3}, "<f4")));
+  v.set("prompt", Value::string("pick up the red block"));
+  v.set("n", Value::integer(-7));
+  const std::string bytes = pack(v);
+  // msgpack: a fixmap of 3; the array is a fixmap of 4 whose first key is bin8 "__ndarray__"
+  EXPECT_EQ(static_cast<unsigned char>(bytes[0]), 0x83);
+  EXPECT_NE(bytes.find(std::string("\xc4\x0b__ndarray__", 13)), std::string::npos);
+  const Value back = unpack(bytes, "test");
+  const Value* a = back.find("actions");
+  ASSERT_NE(a, nullptr);
+  ASSERT_EQ(a->kind, Value::Kind::kNdArray);
+  EXPECT_EQ(a->array.shape, (std::vector<std::int64_t>{2, 3}));
+  EXPECT_EQ(a->array.to_doubles("a"), (std::vector<double>{1, 2, 3, 4, 5, 6}));
+  EXPECT_EQ(back.find("prompt")->s, "pick up the red block");
+  EXPECT_EQ(back.find("n")->i, -7);
+}
+
+TEST(MsgpackNumpy, RejectsTruncatedAndInconsistentMessages) {
+  Value v = Value::object();
+  v.set("actions", Value::ndarray(NdArray::from_doubles({1, 2}, {2}, "<f8")));
+  std::string bytes = pack(v);
+  EXPECT_THROW(unpack(bytes.substr(0, bytes.size() - 3), "answer"), std::runtime_error);
+  try {
+    unpack(bytes + "x", "answer");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("answer"), std::string::npos);
+  }
+  NdArray bad;
+  bad.dtype = "<c8";
+  bad.shape = {1};
+  bad.data = std::string(8, '\0');
+  EXPECT_THROW(bad.to_doubles("x"), std::runtime_error);
+}
+
+TEST(PolicySpec, RotationVectorsAndEulerAngles) {
+  auto near = [](std::array<double, 3> a, std::array<double, 3> b) {
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], b[i], 1e-12) << i;
+  };
+  near(rpy_from_rotvec({0, 0, 0.3}), {0, 0, 0.3});
+  near(rpy_from_rotvec({0.3, 0, 0}), {0.3, 0, 0});
+  near(rpy_from_rotvec({0, -0.2, 0}), {0, -0.2, 0});
+  // Rz(pi/2) Rx(pi/2): the rotation vector 2pi/3 / sqrt(3) x (1, 1, 1)
+  const double k = 2 * M_PI / 3 / std::sqrt(3.0);
+  near(rpy_from_rotvec({k, k, k}), {M_PI / 2, 0, M_PI / 2});
+  near(rotvec_from_rpy({M_PI / 2, 0, M_PI / 2}), {k, k, k});
+  for (const std::array<double, 3>& rpy : {std::array<double, 3>{0.1, -0.2, 0.3}, {3.0, 0.05, -0.02}, {0, 0, -2.5}})
+    near(rpy_from_rotvec(rotvec_from_rpy(rpy)), rpy);
+}
+
+TEST(PolicySpec, LiberoActionsAndState) {
+  const PolicySpec s = load_policy_spec("openpi-libero");
+  const std::array<double, 7> state{0.5, 0.1, 0.3, 0, 0, 0.4, 0.25};
+  // one OSC unit = 0.05 m, 0.5 rad; rotation as a rotation vector; gripper -1 open, +1 closed
+  Action a = decode_action(s.action, {1, -0.5, 0, 0, 0, 0.2, 1}, state, "row");
+  EXPECT_NEAR(a[0], 0.05, 1e-12);
+  EXPECT_NEAR(a[1], -0.025, 1e-12);
+  EXPECT_NEAR(a[5], 0.1, 1e-12);
+  EXPECT_EQ(a.gripper(), 1.0);
+  EXPECT_EQ(decode_action(s.action, {0, 0, 0, 0, 0, 0, -1}, state, "row").gripper(), 0.0);
+  const std::vector<double> row = encode_action(s.action, a, state);
+  EXPECT_NEAR(row[0], 1, 1e-12);
+  EXPECT_NEAR(row[5], 0.2, 1e-12);
+  EXPECT_EQ(row[6], 1.0);
+  // state: position, orientation as a rotation vector, the two fingers (0.04 m open)
+  const std::vector<double> v = encode_state(s.state, state);
+  ASSERT_EQ(v.size(), 8u);
+  EXPECT_NEAR(v[5], 0.4, 1e-12);
+  EXPECT_NEAR(v[6], 0.03, 1e-12);
+  EXPECT_NEAR(v[7], -0.03, 1e-12);
+  const auto back = decode_state(s.state, v, "state");
+  for (int i = 0; i < 7; ++i) EXPECT_NEAR(back[i], state[i], 1e-12) << i;
+  EXPECT_THROW(decode_state(s.state, {1, 2, 3}, "state"), std::invalid_argument);
+}
+
+TEST(PolicySpec, BridgeGripperAndAbsoluteTargets) {
+  const PolicySpec s = load_policy_spec("openvla-bridge");
+  const std::array<double, 7> state{};
+  EXPECT_EQ(decode_action(s.action, {0, 0, 0, 0, 0, 0, 0.9}, state, "r").gripper(), 0.0);  // 1 = open
+  EXPECT_EQ(decode_action(s.action, {0, 0, 0, 0, 0, 0, 0.1}, state, "r").gripper(), 1.0);
+  EXPECT_THROW(decode_action(s.action, {0, 0, 0}, state, "r"), std::runtime_error);
+  nlohmann::json j = {{"name", "abs"},
+                      {"images", {{{"key", "image"}, {"camera", "image_0"}}}},
+                      {"action", {{"mode", "absolute"}, {"gripper_convention", "closed_is_one"}}}};
+  const PolicySpec abs = parse_policy_spec(j, "abs.json");
+  const std::array<double, 7> at{0.5, 0.0, 0.3, 0, 0, 3.1, 0};
+  const Action d = decode_action(abs.action, {0.6, 0.0, 0.25, 0, 0, -3.1, 1}, at, "r");
+  EXPECT_NEAR(d[0], 0.1, 1e-12);
+  EXPECT_NEAR(d[2], -0.05, 1e-12);
+  EXPECT_NEAR(d[5], 2 * M_PI - 6.2, 1e-12);  // the short way round
+}
+
+TEST(PolicySpec, ErrorsNameTheFileAndField) {
+  const std::string path = testing::TempDir() + "/bad_spec.json";
+  std::ofstream(path) << R"({"name": "x", "images": [{"key": "im", "camera": "image_7"}]})";
+  try {
+    load_policy_spec(path);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("images[0].camera"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(load_policy_spec("no-such-preset"), std::invalid_argument);
+  std::ofstream(path) << R"({"images": [{"key": "im", "camera": "image_0"}], "action": {"gripper_convention": "relative"}})";
+  EXPECT_THROW(load_policy_spec(path), std::invalid_argument);
+}
+
+TEST(PolicySpec, ImagesArePaddedAsTheServersNeed) {
+  Image in;
+  in.width = 4;
+  in.height = 2;
+  in.rgb.assign(4 * 2 * 3, 200);
+  ImageSpec pad;
+  pad.resize = ImageResize::kPad;
+  pad.width = pad.height = 8;
+  const Image p = resize_image(in, pad);  // 4x2 -> 8x4 centred in 8x8: rows 2..5
+  ASSERT_EQ(p.width, 8);
+  ASSERT_EQ(p.height, 8);
+  EXPECT_EQ(p.rgb[(1 * 8 + 3) * 3], 0);
+  EXPECT_EQ(p.rgb[(2 * 8 + 3) * 3], 200);
+  EXPECT_EQ(p.rgb[(5 * 8 + 7) * 3], 200);
+  EXPECT_EQ(p.rgb[(6 * 8 + 3) * 3], 0);
+  Image square;
+  square.width = square.height = 3;
+  square.rgb.assign(27, 9);
+  ImageSpec wide;
+  wide.resize = ImageResize::kPadWidth;
+  const Image w = resize_image(square, wide);  // CogACT crops the centre h x h of a wider image
+  ASSERT_EQ(w.width, 5);
+  ASSERT_EQ(w.height, 3);
+  EXPECT_EQ(w.rgb[0], 0);
+  EXPECT_EQ(w.rgb[3], 9);
+  EXPECT_EQ(w.rgb[3 * 3], 9);
+  EXPECT_EQ(w.rgb[4 * 3], 0);
+}
+
+TEST(PolicySpec, OpenpiObservationUnderTheFpcSpec) {
+  const PolicySpec s = load_policy_spec("fpc");
+  std::vector<std::uint8_t> a(2 * 2 * 3, 1), b(2 * 2 * 3, 2);
+  learn::PolicyObservation po;
+  po.images = {a.data(), b.data()};
+  po.width = po.height = 2;
+  po.state = {0.5, 0, 0.2, 0, 0, 0.1, 1};
+  po.gripper = 1;
+  po.instruction = "open the drawer";
+  const Value v = encode_openpi_observation(s, po, 42);
+  EXPECT_EQ(v.find("observation/wrist_image")->array.data, std::string(12, '\2'));
+  EXPECT_EQ(v.find("observation/state")->array.to_doubles("s"), (std::vector<double>{0.5, 0, 0.2, 0, 0, 0.1, 1}));
+  EXPECT_EQ(v.find("fpc/noise_seed")->i, 42);
+  EXPECT_EQ(v.find("prompt")->s, "open the drawer");
+  const std::vector<Action> chunk = decode_actions(s, {0.01, 0, 0, 0, 0, 0, 0.8, 0.02, 0, 0, 0, 0, 0, 0.2}, 2, 7,
+                                                   po.state, "actions");
+  ASSERT_EQ(chunk.size(), 2u);
+  EXPECT_DOUBLE_EQ(chunk[1][0], 0.02);
+  EXPECT_EQ(chunk[0].gripper(), 1.0);
+  EXPECT_EQ(chunk[1].gripper(), 0.0);
+  EXPECT_THROW(decode_actions(s, {0, 0, 0, 0, 0, 0}, 2, 3, po.state, "actions"), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace fpc::policy
