@@ -228,6 +228,31 @@ try:
     check("the policy error is recorded", any("refused" in e["policy_error"] or "closed" in e["policy_error"]
                                               for e in rows), [e["policy_error"] for e in rows])
 
+    # Restarted mid-episode: the client reconnects within its retries and the episodes are the
+    # in-process ones, step for step.
+    fixed = free_port()
+    args = ["serve", "--chunk", "--port", str(fixed)]
+    first = subprocess.Popen([FPC] + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(first)
+    first.stdout.readline()
+    back = os.path.join(tmp, "reconnect")
+    ev = subprocess.Popen([FPC, "eval", "--policy", f"ws://127.0.0.1:{fixed}", "--tasks", "pick_place", "--trials", "2",
+                           "--configs", "no-supervisor", "--policy-timeout", "2", "--policy-retries", "5", "--out", back],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    first.kill()
+    first.wait()
+    second = subprocess.Popen([FPC] + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(second)
+    out, err = ev.communicate(timeout=300)
+    rows = episodes(back) if ev.returncode == 0 else []
+    ref = [e for e in (episodes(local) if os.path.exists(os.path.join(local, "episodes.jsonl")) else [])
+           if e["config"] == "no-supervisor" and e["task"] == "pick_place"]
+    check("server restarted mid-episode: reconnected, no policy failure, the in-process episodes",
+          ev.returncode == 0 and len(rows) == 2 and all(e["policy_failures"] == 0 for e in rows) and
+          [(e["success"], e["steps"]) for e in rows] == [(e["success"], e["steps"]) for e in ref], out + err)
+    stop(second)
+
     # Server down at start: a clear error, fast.
     dead = free_port()
     t0 = time.time()
