@@ -5,7 +5,8 @@
           WebsocketPolicyServer (a replay policy, so the model costs nothing), vs openpi's own
           Python client calling the same server with the same observation.
   server: round trips of openpi's client to `fpc serve` (the shipped policy and supervisor,
-          full FPC step), p50 / p99, with 1 and 8 concurrent clients.
+          full FPC step), p50 / p99, with 1 and 8 concurrent clients, beside the same step
+          in-process (fpc eval's latency table).
 --busy runs a CPU-bound process beside it (the machine is never idle in real use)."""
 import os
 import re
@@ -75,6 +76,13 @@ try:
           f"openpi's Python client p50 {pct(py, 50):.2f} ms (mean {np.mean(py) * 1000:.2f}), "
           f"fpc eval's client mean {fpc_ms:.2f} ms per step over {sum(r['steps'] for r in rows)} steps")
     srv.kill()
+
+    local = os.path.join(tmp, "local")
+    subprocess.run([FPC, "eval", "--tasks", "pick_place,put_in", "--trials", "2", "--configs", "fpc", "--out", local],
+                   check=True, capture_output=True)
+    lat = json.load(open(os.path.join(local, "results.json")))["configs"]["fpc"]["latency"]["non_keyframe"]
+    print(f"in-process, fpc eval (the same models, full FPC step), non-keyframe steps: p50 {lat['p50_ms']:.1f} ms, "
+          f"p95 {lat['p95_ms']:.1f} ms")
 
     p = subprocess.Popen([FPC, "serve", "--port", "0", "--workers", "2"], stdout=subprocess.PIPE, text=True)
     procs.append(p)
