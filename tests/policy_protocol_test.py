@@ -150,11 +150,12 @@ try:
           [(e["task"], e["safety"], e["supervisor_calls"]) for e in ran])
     server, port = serve("--workers", "2")
     meta = None
-    for ep in (rlds_episodes(os.path.join(rec, "rlds", "fpc")) if r.returncode == 0 else []):
-        if (ep["task"], ep["seed"]) not in inside:
-            continue
+    import threading
+    replays = {}
+
+    def replay(ep):
+        """One recorded episode through its own connection, as a harness sends it."""
         client = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", port)  # one episode per connection
-        meta = client.get_server_metadata()
         answers, supervisor = [], 0
         for t in range(len(ep["action"])):
             obs = {"observation/image": ep["image_0"][t], "observation/wrist_image": ep["image_1"][t],
@@ -164,10 +165,19 @@ try:
             out = client.infer(obs)
             answers.append(out["actions"][0])
             supervisor += "supervisor_kind" in out["fpc"]
-        answers = np.array(answers)
-        err = float(np.max(np.abs(answers - ep["action"].astype(np.float64))))
+        replays[ep["task"]] = (np.array(answers), supervisor, client.get_server_metadata())
+
+    chosen = [ep for ep in (rlds_episodes(os.path.join(rec, "rlds", "fpc")) if r.returncode == 0 else [])
+              if (ep["task"], ep["seed"]) in inside]
+    threads = [threading.Thread(target=replay, args=(ep,)) for ep in chosen]  # concurrent connections
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+    for ep in chosen:
+        answers, supervisor, meta = replays.get(ep["task"], (np.zeros((0, 7)), 0, None))
+        err = float(np.max(np.abs(answers - ep["action"].astype(np.float64)))) if len(answers) else float("inf")
         check(f"fpc serve replays the in-process {ep['task']} episode ({len(answers)} steps, {supervisor} supervisor "
-              f"calls): max |difference| {err:.2g}", err < 1e-6 and answers.shape == ep["action"].shape, err)
+              f"calls; {len(chosen)} connections at once): max |difference| {err:.2g}",
+              err < 1e-6 and answers.shape == ep["action"].shape, err)
     check("metadata: mode, spec and cameras", meta is not None and meta["mode"] == "fpc" and
           meta["policy_spec"]["name"] == "fpc" and meta["cameras"] == ["image_1"], meta)
 
