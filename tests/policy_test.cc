@@ -118,7 +118,8 @@ TEST(PolicySpec, ErrorsNameTheFileAndField) {
     EXPECT_NE(std::string(e.what()).find("images[0].camera"), std::string::npos) << e.what();
   }
   EXPECT_THROW(load_policy_spec("no-such-preset"), std::invalid_argument);
-  std::ofstream(path) << R"({"images": [{"key": "im", "camera": "image_0"}], "action": {"gripper_convention": "relative"}})";
+  std::ofstream(path)
+      << R"({"images": [{"key": "im", "camera": "image_0"}], "action": {"gripper_convention": "relative"}})";
   EXPECT_THROW(load_policy_spec(path), std::invalid_argument);
 }
 
@@ -165,8 +166,8 @@ TEST(PolicySpec, OpenpiObservationUnderTheFpcSpec) {
   EXPECT_EQ(v.find("observation/state")->array.to_doubles("s"), (std::vector<double>{0.5, 0, 0.2, 0, 0, 0.1, 1}));
   EXPECT_EQ(v.find("fpc/noise_seed")->i, 42);
   EXPECT_EQ(v.find("prompt")->s, "open the drawer");
-  const std::vector<Action> chunk = decode_actions(s, {0.01, 0, 0, 0, 0, 0, 0.8, 0.02, 0, 0, 0, 0, 0, 0.2}, 2, 7,
-                                                   po.state, "actions");
+  const std::vector<Action> chunk =
+      decode_actions(s, {0.01, 0, 0, 0, 0, 0, 0.8, 0.02, 0, 0, 0, 0, 0, 0.2}, 2, 7, po.state, "actions");
   ASSERT_EQ(chunk.size(), 2u);
   EXPECT_DOUBLE_EQ(chunk[1][0], 0.02);
   EXPECT_EQ(chunk[0].gripper(), 1.0);

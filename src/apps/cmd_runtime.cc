@@ -3,17 +3,17 @@
 
 #include <csignal>
 #include <cstdlib>
-#include <thread>
 #include <filesystem>
 #include <iostream>
 #include <memory>
 #include <sstream>
+#include <thread>
 
 #include "apps/commands.h"
 #include "apps/language_options.h"
 #include "learn/learn_api.h"
-#include "runtime/eval.h"
 #include "policy/policy_spec.h"
+#include "runtime/eval.h"
 #include "runtime/supervisor_client.h"
 #include "serve/policy_server.h"
 #include "sim/failures.h"
@@ -251,7 +251,8 @@ void add_runtime_commands(CLI::App& app) {
                         join(policy::policy_preset_names()) + ") or a JSON file")
         ->capture_default_str();
     cmd->add_flag("--chunk", so->chunk, "serve the policy's chunk unchanged (no fusion, no supervisor)");
-    cmd->add_option("--host", so->server.host, "address to listen on (0.0.0.0: every interface)")->capture_default_str();
+    cmd->add_option("--host", so->server.host, "address to listen on (0.0.0.0: every interface)")
+        ->capture_default_str();
     cmd->add_option("--port", so->server.port, "port (0: any free port)")->capture_default_str();
     cmd->add_option("--workers", so->server.threads, "connections served at once (one policy copy each)")
         ->capture_default_str();

@@ -104,7 +104,8 @@ Value from_object(const msgpack::object& o, int depth) {
     case msgpack::type::ARRAY: {
       Value v;
       v.kind = Value::Kind::kArray;
-      for (std::uint32_t k = 0; k < o.via.array.size; ++k) v.items.push_back(from_object(o.via.array.ptr[k], depth + 1));
+      for (std::uint32_t k = 0; k < o.via.array.size; ++k)
+        v.items.push_back(from_object(o.via.array.ptr[k], depth + 1));
       return v;
     }
     case msgpack::type::MAP:
@@ -204,7 +205,8 @@ std::vector<double> NdArray::to_doubles(const std::string& what) const {
   } else if (t == "u8") {
     append<std::uint64_t>(out, data);
   } else {
-    throw std::runtime_error(what + ": dtype '" + dtype + "' is not a number type fpc reads (f4, f8, i1-i8, u1-u8, b1)");
+    throw std::runtime_error(what + ": dtype '" + dtype +
+                             "' is not a number type fpc reads (f4, f8, i1-i8, u1-u8, b1)");
   }
   return out;
 }

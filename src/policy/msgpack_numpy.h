@@ -41,7 +41,7 @@ struct Value {
   static Value number(double v);
   static Value string(std::string v);
   static Value ndarray(NdArray a);
-  static Value object();  // an empty map
+  static Value object();                        // an empty map
   Value& set(const std::string& key, Value v);  // map: adds or replaces; returns *this
   const Value* find(const std::string& key) const;
   bool is_number() const { return kind == Kind::kInt || kind == Kind::kFloat; }

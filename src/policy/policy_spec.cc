@@ -117,8 +117,20 @@ std::string dtype_code(const std::string& s, const std::string& where, const std
 }
 
 const std::vector<std::string>& state_fields() {
-  static const std::vector<std::string> f = {"x",   "y",   "z", "roll", "pitch", "yaw", "axis_angle_x", "axis_angle_y",
-                                             "axis_angle_z", "gripper", "gripper_open", "finger", "-finger", "zero"};
+  static const std::vector<std::string> f = {"x",
+                                             "y",
+                                             "z",
+                                             "roll",
+                                             "pitch",
+                                             "yaw",
+                                             "axis_angle_x",
+                                             "axis_angle_y",
+                                             "axis_angle_z",
+                                             "gripper",
+                                             "gripper_open",
+                                             "finger",
+                                             "-finger",
+                                             "zero"};
   return f;
 }
 
@@ -132,8 +144,10 @@ StateSpec parse_state(const nlohmann::json& s, const std::string& where, const s
   for (const auto& f : s["layout"]) {
     const std::string name = f.is_string() ? f.get<std::string>() : "";
     if (std::find(state_fields().begin(), state_fields().end(), name) == state_fields().end())
-      fail(where, field + ".layout", "unknown entry " + f.dump() + " (x, y, z, roll, pitch, yaw, axis_angle_x/y/z, "
-                                     "gripper, gripper_open, finger, -finger, zero)");
+      fail(where, field + ".layout",
+           "unknown entry " + f.dump() +
+               " (x, y, z, roll, pitch, yaw, axis_angle_x/y/z, "
+               "gripper, gripper_open, finger, -finger, zero)");
     st.layout.push_back(name);
   }
   st.finger_open = s.value("finger_open", st.finger_open);
@@ -267,9 +281,10 @@ PolicySpec parse_policy_spec(const nlohmann::json& j, const std::string& where) 
   indices("translation", s.translation);
   indices("rotation_indices", s.rotation);
   s.gripper = a.value("gripper", s.gripper);
-  for (int idx : {s.translation[0], s.translation[1], s.translation[2], s.rotation[0], s.rotation[1], s.rotation[2],
-                  s.gripper})
-    if (idx >= s.dim) fail(where, "action", "index " + std::to_string(idx) + " is outside dim " + std::to_string(s.dim));
+  for (int idx :
+       {s.translation[0], s.translation[1], s.translation[2], s.rotation[0], s.rotation[1], s.rotation[2], s.gripper})
+    if (idx >= s.dim)
+      fail(where, "action", "index " + std::to_string(idx) + " is outside dim " + std::to_string(s.dim));
   s.translation_scale = a.value("translation_scale", s.translation_scale);
   s.rotation_scale = a.value("rotation_scale", s.rotation_scale);
   if (!(s.translation_scale > 0) || !(s.rotation_scale > 0)) fail(where, "action", "scales must be > 0");
@@ -348,7 +363,8 @@ Image resize_image(const Image& in, const ImageSpec& spec) {
           auto at = [&](int yy, int xx) {
             return static_cast<double>(src.rgb[(static_cast<std::size_t>(yy) * src.width + xx) * 3 + c]);
           };
-          const double v = (1 - wy) * ((1 - wx) * at(y0, x0) + wx * at(y0, x1)) + wy * ((1 - wx) * at(y1, x0) + wx * at(y1, x1));
+          const double v =
+              (1 - wy) * ((1 - wx) * at(y0, x0) + wx * at(y0, x1)) + wy * ((1 - wx) * at(y1, x0) + wx * at(y1, x1));
           out.rgb[(static_cast<std::size_t>(y) * w + x) * 3 + c] = static_cast<std::uint8_t>(std::lround(v));
         }
       }
@@ -374,8 +390,10 @@ Image resize_image(const Image& in, const ImageSpec& spec) {
       return bilinear(in, spec.width, spec.height);
     case ImageResize::kPad: {
       if (in.width == spec.width && in.height == spec.height) return in;
-      const double ratio = std::max(static_cast<double>(in.width) / spec.width, static_cast<double>(in.height) / spec.height);
-      const int w = std::max(1, static_cast<int>(in.width / ratio)), h = std::max(1, static_cast<int>(in.height / ratio));
+      const double ratio =
+          std::max(static_cast<double>(in.width) / spec.width, static_cast<double>(in.height) / spec.height);
+      const int w = std::max(1, static_cast<int>(in.width / ratio)),
+                h = std::max(1, static_cast<int>(in.height / ratio));
       return paste(bilinear(in, w, h), spec.width, spec.height);
     }
     case ImageResize::kPadWidth:
@@ -406,7 +424,8 @@ std::array<double, 3> rotvec_from_rpy(const std::array<double, 3>& rpy) {
   const double angle = std::acos(cos_angle);
   if (angle < 1e-12) return {rpy[0], rpy[1], rpy[2]};
   if (M_PI - angle < 1e-6) {  // near pi: the axis from the diagonal
-    const double x = std::sqrt(std::max(0.0, (R[0][0] + 1) / 2)), y = std::copysign(std::sqrt(std::max(0.0, (R[1][1] + 1) / 2)), R[0][1]),
+    const double x = std::sqrt(std::max(0.0, (R[0][0] + 1) / 2)),
+                 y = std::copysign(std::sqrt(std::max(0.0, (R[1][1] + 1) / 2)), R[0][1]),
                  z = std::copysign(std::sqrt(std::max(0.0, (R[2][2] + 1) / 2)), R[0][2]);
     return {x * angle, y * angle, z * angle};
   }
@@ -425,20 +444,34 @@ std::vector<double> encode_state(const StateSpec& spec, const std::array<double,
       have_rv = true;
     }
     const double closure = s[6];
-    if (f == "x") out.push_back(s[0]);
-    else if (f == "y") out.push_back(s[1]);
-    else if (f == "z") out.push_back(s[2]);
-    else if (f == "roll") out.push_back(s[3]);
-    else if (f == "pitch") out.push_back(s[4]);
-    else if (f == "yaw") out.push_back(s[5]);
-    else if (f == "axis_angle_x") out.push_back(rv[0]);
-    else if (f == "axis_angle_y") out.push_back(rv[1]);
-    else if (f == "axis_angle_z") out.push_back(rv[2]);
-    else if (f == "gripper") out.push_back(closure);
-    else if (f == "gripper_open") out.push_back(1.0 - closure);
-    else if (f == "finger") out.push_back(spec.finger_open * (1.0 - closure));
-    else if (f == "-finger") out.push_back(-spec.finger_open * (1.0 - closure));
-    else out.push_back(0.0);
+    if (f == "x")
+      out.push_back(s[0]);
+    else if (f == "y")
+      out.push_back(s[1]);
+    else if (f == "z")
+      out.push_back(s[2]);
+    else if (f == "roll")
+      out.push_back(s[3]);
+    else if (f == "pitch")
+      out.push_back(s[4]);
+    else if (f == "yaw")
+      out.push_back(s[5]);
+    else if (f == "axis_angle_x")
+      out.push_back(rv[0]);
+    else if (f == "axis_angle_y")
+      out.push_back(rv[1]);
+    else if (f == "axis_angle_z")
+      out.push_back(rv[2]);
+    else if (f == "gripper")
+      out.push_back(closure);
+    else if (f == "gripper_open")
+      out.push_back(1.0 - closure);
+    else if (f == "finger")
+      out.push_back(spec.finger_open * (1.0 - closure));
+    else if (f == "-finger")
+      out.push_back(-spec.finger_open * (1.0 - closure));
+    else
+      out.push_back(0.0);
   }
   return out;
 }
@@ -452,19 +485,32 @@ std::array<double, 7> decode_state(const StateSpec& spec, const std::vector<doub
   bool have_rv = false;
   for (std::size_t i = 0; i < v.size(); ++i) {
     const std::string& f = spec.layout[i];
-    if (f == "x") s[0] = v[i];
-    else if (f == "y") s[1] = v[i];
-    else if (f == "z") s[2] = v[i];
-    else if (f == "roll") s[3] = v[i];
-    else if (f == "pitch") s[4] = v[i];
-    else if (f == "yaw") s[5] = v[i];
-    else if (f == "axis_angle_x") rv[0] = v[i], have_rv = true;
-    else if (f == "axis_angle_y") rv[1] = v[i], have_rv = true;
-    else if (f == "axis_angle_z") rv[2] = v[i], have_rv = true;
-    else if (f == "gripper") s[6] = v[i];
-    else if (f == "gripper_open") s[6] = 1.0 - v[i];
-    else if (f == "finger") s[6] = 1.0 - v[i] / spec.finger_open;
-    else if (f == "-finger") s[6] = 1.0 + v[i] / spec.finger_open;
+    if (f == "x")
+      s[0] = v[i];
+    else if (f == "y")
+      s[1] = v[i];
+    else if (f == "z")
+      s[2] = v[i];
+    else if (f == "roll")
+      s[3] = v[i];
+    else if (f == "pitch")
+      s[4] = v[i];
+    else if (f == "yaw")
+      s[5] = v[i];
+    else if (f == "axis_angle_x")
+      rv[0] = v[i], have_rv = true;
+    else if (f == "axis_angle_y")
+      rv[1] = v[i], have_rv = true;
+    else if (f == "axis_angle_z")
+      rv[2] = v[i], have_rv = true;
+    else if (f == "gripper")
+      s[6] = v[i];
+    else if (f == "gripper_open")
+      s[6] = 1.0 - v[i];
+    else if (f == "finger")
+      s[6] = 1.0 - v[i] / spec.finger_open;
+    else if (f == "-finger")
+      s[6] = 1.0 + v[i] / spec.finger_open;
   }
   if (have_rv) {
     const auto rpy = rpy_from_rotvec(rv);
@@ -497,8 +543,9 @@ Action decode_action(const ActionSpec& spec, const std::vector<double>& row, con
     for (int k = 0; k < 3; ++k) a[k] -= state[static_cast<std::size_t>(k)];
     for (int k = 3; k < 6; ++k) a[k] = wrap_angle(a[k] - state[static_cast<std::size_t>(k)]);
   }
-  a.gripper() = spec.gripper >= 0 ? binarize_gripper(spec.gripper_convention, row[static_cast<std::size_t>(spec.gripper)])
-                                  : state[6];
+  a.gripper() = spec.gripper >= 0
+                    ? binarize_gripper(spec.gripper_convention, row[static_cast<std::size_t>(spec.gripper)])
+                    : state[6];
   return a;
 }
 
@@ -516,7 +563,8 @@ std::vector<double> encode_action(const ActionSpec& spec, const Action& action, 
     if (t >= 0) row[static_cast<std::size_t>(t)] = a[k] / spec.translation_scale;
     if (i >= 0) row[static_cast<std::size_t>(i)] = r[static_cast<std::size_t>(k)] / spec.rotation_scale;
   }
-  if (spec.gripper >= 0) row[static_cast<std::size_t>(spec.gripper)] = encode_gripper(spec.gripper_convention, a.gripper());
+  if (spec.gripper >= 0)
+    row[static_cast<std::size_t>(spec.gripper)] = encode_gripper(spec.gripper_convention, a.gripper());
   return row;
 }
 

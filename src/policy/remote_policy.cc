@@ -55,16 +55,16 @@ auto with_retries(const RemoteOptions& o, const std::string& url, F attempt) {
       std::this_thread::sleep_for(std::chrono::duration<double>(wait));
       wait *= 2;
     }
-    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                             std::chrono::duration<double>(o.timeout_s));
+    const auto deadline =
+        Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o.timeout_s));
     try {
       return attempt(deadline);
     } catch (const learn::PolicyUnavailable& e) {
       last = e.what();
     }
   }
-  throw learn::PolicyUnavailable("policy " + url + ": " + last + " (" + std::to_string(o.retries + 1) +
-                                 " attempts, " + std::to_string(o.timeout_s) + " s each)");
+  throw learn::PolicyUnavailable("policy " + url + ": " + last + " (" + std::to_string(o.retries + 1) + " attempts, " +
+                                 std::to_string(o.timeout_s) + " s each)");
 }
 
 class OpenpiPolicy final : public learn::PolicyBackend {
@@ -80,7 +80,8 @@ class OpenpiPolicy final : public learn::PolicyBackend {
         for (const auto& n : policy_preset_names()) names += (names.empty() ? "" : ", ") + n;
         throw std::invalid_argument("policy " + url_ +
                                     ": the server's metadata names no policy spec (it is not fpc serve); pass "
-                                    "--policy-spec with a preset (" + names + ") or a JSON file");
+                                    "--policy-spec with a preset (" +
+                                    names + ") or a JSON file");
       }
       spec_ = parse_policy_spec(to_json(*s), "policy " + url_ + " metadata 'policy_spec'");
     } else {
@@ -274,10 +275,9 @@ class RestPolicy final : public learn::PolicyBackend {
     if (!key_.empty()) req.headers.emplace("Authorization", "Bearer " + key_);
     if (spec_.protocol == Protocol::kOpenvla) {
       nlohmann::json body = spec_.extra;
-      body[spec_.images[0].key] = {
-          {"__numpy__", base64_encode(std::string(im.rgb.begin(), im.rgb.end()))},
-          {"dtype", "|u1"},
-          {"shape", {im.height, im.width, 3}}};
+      body[spec_.images[0].key] = {{"__numpy__", base64_encode(std::string(im.rgb.begin(), im.rgb.end()))},
+                                   {"dtype", "|u1"},
+                                   {"shape", {im.height, im.width, 3}}};
       body[spec_.prompt_key] = po.instruction;
       if (!options_.unnorm_key.empty()) body["unnorm_key"] = options_.unnorm_key;
       req.body = body.dump();
@@ -297,9 +297,8 @@ class RestPolicy final : public learn::PolicyBackend {
       req.headers.emplace("Content-Type", "multipart/form-data; boundary=" + boundary);
     }
     const std::string what = "policy " + url_;
-    auto [status, body] = with_retries(options_, url_, [&](Clock::time_point d) {
-      return post(split_, req, d, options_.max_response_bytes);
-    });
+    auto [status, body] = with_retries(
+        options_, url_, [&](Clock::time_point d) { return post(split_, req, d, options_.max_response_bytes); });
     if (status != 200) throw std::runtime_error(what + ": HTTP " + std::to_string(status) + " " + truncate(body, 500));
     const nlohmann::json j = parse_json_answer(body, what);
     if (j.is_string())
@@ -336,7 +335,8 @@ std::unique_ptr<learn::PolicyBackend> make_remote_policy(const std::string& url,
   if (o.retries < 0) throw std::invalid_argument("remote policy: retries must be >= 0");
   if (o.backoff_s < 0) throw std::invalid_argument("remote policy: backoff must be >= 0");
   if (url.rfind("wss://", 0) == 0 || url.rfind("https://", 0) == 0)
-    throw std::invalid_argument("policy '" + url + "': TLS is not built in; reach the server over an SSH tunnel "
+    throw std::invalid_argument("policy '" + url +
+                                "': TLS is not built in; reach the server over an SSH tunnel "
                                 "(ssh -L 8000:localhost:8000 HOST) and use ws:// or http://localhost:8000");
   if (url.rfind("ws://", 0) == 0) return std::make_unique<OpenpiPolicy>(url, o);
   const Url u = split_url(url);
@@ -373,8 +373,8 @@ std::vector<Action> decode_actions(const PolicySpec& spec, const std::vector<dou
                                    std::size_t cols, const std::array<double, 7>& state, const std::string& what) {
   if (rows == 0) throw std::runtime_error(what + ": an empty chunk (0 rows)");
   if (cols < static_cast<std::size_t>(spec.action.dim))
-    throw std::runtime_error(what + ": shape [" + std::to_string(rows) + ", " + std::to_string(cols) +
-                             "], the spec '" + spec.name + "' expects [H, " + std::to_string(spec.action.dim) + "]");
+    throw std::runtime_error(what + ": shape [" + std::to_string(rows) + ", " + std::to_string(cols) + "], the spec '" +
+                             spec.name + "' expects [H, " + std::to_string(spec.action.dim) + "]");
   if (values.size() != rows * cols) throw std::runtime_error(what + ": the values do not fill the shape");
   std::vector<Action> chunk;
   chunk.reserve(rows);

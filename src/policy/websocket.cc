@@ -2,16 +2,15 @@
 #include "policy/websocket.h"
 
 #define ASIO_STANDALONE
-#include <websocketpp/client.hpp>
-#include <websocketpp/config/asio_no_tls.hpp>
-#include <websocketpp/config/asio_no_tls_client.hpp>
-#include <websocketpp/server.hpp>
-
 #include <condition_variable>
 #include <deque>
 #include <map>
 #include <mutex>
 #include <thread>
+#include <websocketpp/client.hpp>
+#include <websocketpp/config/asio_no_tls.hpp>
+#include <websocketpp/config/asio_no_tls_client.hpp>
+#include <websocketpp/server.hpp>
 
 namespace fpc::policy {
 
@@ -294,7 +293,8 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
   asio::ip::tcp::endpoint ep(asio::ip::make_address(o.host, ec), static_cast<unsigned short>(o.port));
   if (ec) throw std::invalid_argument("serve: host '" + o.host + "': " + ec.message());
   s.listen(ep, ec);
-  if (ec) throw std::runtime_error("serve: cannot listen on " + o.host + ":" + std::to_string(o.port) + ": " + ec.message());
+  if (ec)
+    throw std::runtime_error("serve: cannot listen on " + o.host + ":" + std::to_string(o.port) + ": " + ec.message());
   d.port = s.get_local_endpoint(ec).port();
   s.start_accept(ec);
   if (ec) throw std::runtime_error("serve: accept: " + ec.message());

@@ -336,7 +336,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"calls", calls}};
         out.corrected_success = log.corrections > 0 && log.outcome.success;
         out.frames = std::move(log.frames);
-        if (o.record) out.example = sim::serialize_episode(to_episode_result(env, log, o.record_format == "png"), job.trial);
+        if (o.record)
+          out.example = sim::serialize_episode(to_episode_result(env, log, o.record_format == "png"), job.trial);
         return out;
       },
       [&](int k, EpisodeOut&& e) {
@@ -372,7 +373,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
       });
   progress.finish();
   for (auto& [name, writer] : writers)
-    writer->finish(sim::sim_features(o.image_size, true, o.record_format), "fpc eval closed-loop episodes, configuration " + name + ".");
+    writer->finish(sim::sim_features(o.image_size, true, o.record_format),
+                   "fpc eval closed-loop episodes, configuration " + name + ".");
 
   // Aggregate.
   nlohmann::json results;

@@ -47,9 +47,9 @@ struct EvalOptions {
   int threads = 0;  // torch threads per job (0: one, the fastest for batch-1 inference)
   int image_size = 128;
   bool variant = false;
-  bool record = false;  // write every episode as RLDS under OUT/rlds/CONFIG
+  bool record = false;                 // write every episode as RLDS under OUT/rlds/CONFIG
   std::string record_format = "jpeg";  // png: lossless, so a recording replays bit for bit
-  int sheets = 4;       // contact sheets in the report
+  int sheets = 4;                      // contact sheets in the report
   bool progress = true;
   std::string title = "fpc eval";
 };

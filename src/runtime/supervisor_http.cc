@@ -191,7 +191,8 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
     if (prompt.empty()) return error(res, 400, "the user message needs a text part (the prompt)");
     std::string answer;
     try {
-      const RgbImage img = decode_jpeg(base64_decode(image_url.substr(at + marker.size()), "base64 image"), "request image");
+      const RgbImage img =
+          decode_jpeg(base64_decode(image_url.substr(at + marker.size()), "base64 image"), "request image");
       std::lock_guard<std::mutex> lock(mutex);
       answer = backend->answer(img.pixels.data(), img.width, img.height, prompt);
     } catch (const std::exception& e) {

@@ -131,9 +131,12 @@ Request decode_request(const Shared& s, const Value& v) {
       if (i.camera == camera) im = &i;
     if (!im) throw std::logic_error("spec has no image for camera " + camera);  // checked at start
     const Value* x = v.find(im->key);
-    if (!x) throw std::invalid_argument("observation: no '" + im->key + "' (spec '" + spec.name + "': camera " + camera + ")");
+    if (!x)
+      throw std::invalid_argument("observation: no '" + im->key + "' (spec '" + spec.name + "': camera " + camera +
+                                  ")");
     if (x->kind != Value::Kind::kNdArray)
-      throw std::invalid_argument("observation '" + im->key + "': " + x->kind_name() + ", expected a uint8 [H, W, 3] array");
+      throw std::invalid_argument("observation '" + im->key + "': " + x->kind_name() +
+                                  ", expected a uint8 [H, W, 3] array");
     const NdArray& a = x->array;
     if (a.dtype != "|u1" || a.shape.size() != 3 || a.shape[2] != 3 || a.shape[0] < 1 || a.shape[1] < 1) {
       std::string shape;
@@ -150,7 +153,8 @@ Request decode_request(const Shared& s, const Value& v) {
   std::array<double, 7> state{};
   if (!spec.state.key.empty()) {
     const Value* x = v.find(spec.state.key);
-    if (!x) throw std::invalid_argument("observation: no '" + spec.state.key + "' (the state, spec '" + spec.name + "')");
+    if (!x)
+      throw std::invalid_argument("observation: no '" + spec.state.key + "' (the state, spec '" + spec.name + "')");
     state = policy::decode_state(spec.state, numbers(*x, "observation '" + spec.state.key + "'"),
                                  "observation '" + spec.state.key + "'");
     for (double d : state)
@@ -159,7 +163,8 @@ Request decode_request(const Shared& s, const Value& v) {
   for (const auto& es : spec.extra_states) {
     const Value* x = v.find(es.key);
     if (!x) throw std::invalid_argument("observation: no '" + es.key + "'");
-    const auto part = policy::decode_state(es, numbers(*x, "observation '" + es.key + "'"), "observation '" + es.key + "'");
+    const auto part =
+        policy::decode_state(es, numbers(*x, "observation '" + es.key + "'"), "observation '" + es.key + "'");
     for (std::size_t i = 0; i < es.layout.size(); ++i) {
       const std::string& f = es.layout[i];
       if (f == "gripper" || f == "gripper_open" || f == "finger" || f == "-finger") state[6] = part[6];
@@ -194,7 +199,8 @@ Request decode_request(const Shared& s, const Value& v) {
   return r;
 }
 
-Value actions_value(const policy::PolicySpec& spec, const std::vector<Action>& rows, const std::array<double, 7>& state) {
+Value actions_value(const policy::PolicySpec& spec, const std::vector<Action>& rows,
+                    const std::array<double, 7>& state) {
   std::vector<double> flat;
   for (const Action& a : rows) {
     const auto row = policy::encode_action(spec.action, a, state);
@@ -214,7 +220,8 @@ class FpcSession final : public policy::WsSession {
       pooled_ = std::make_unique<PooledPolicy>(s_.pool);
       policy_ = pooled_.get();
     }
-    if (!s_.o.chunk) controller_ = std::make_unique<runtime::Controller>(*policy_, s_.supervisor.get(), s_.o.controller);
+    if (!s_.o.chunk)
+      controller_ = std::make_unique<runtime::Controller>(*policy_, s_.supervisor.get(), s_.o.controller);
   }
 
   std::string metadata() override { return policy::pack(s_.metadata); }
@@ -319,7 +326,8 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
   const bool supervised = !o.chunk && o.supervisor != "none";
   if (supervised) {
     if (o.supervisor == "embedded") {
-      s.supervisor = std::make_unique<SerializedSupervisor>(runtime::make_embedded_supervisor(o.supervisor_model, o.threads));
+      s.supervisor =
+          std::make_unique<SerializedSupervisor>(runtime::make_embedded_supervisor(o.supervisor_model, o.threads));
     } else if (o.supervisor == "openai") {
       s.supervisor = runtime::make_openai_supervisor(o.openai);
     } else {
@@ -334,8 +342,9 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
     bool found = false;
     for (const auto& i : s.spec.images) found = found || i.camera == c;
     if (!found)
-      throw std::invalid_argument("serve: the " + std::string(c == o.controller.supervisor_camera && supervised ? "supervisor" : "policy") +
-                                  " sees camera " + c + ", which spec '" + s.spec.name + "' maps to no observation key");
+      throw std::invalid_argument(
+          "serve: the " + std::string(c == o.controller.supervisor_camera && supervised ? "supervisor" : "policy") +
+          " sees camera " + c + ", which spec '" + s.spec.name + "' maps to no observation key");
   }
   nlohmann::json meta = {
       {"server", "fpc serve"},
@@ -351,9 +360,8 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
                        std::to_string(o.episode_jump) + " m between calls"},
   };
   s.metadata = policy::from_json(meta);
-  policy::WsServer server(o.server, [&s]() -> std::unique_ptr<policy::WsSession> {
-    return std::make_unique<FpcSession>(s);
-  });
+  policy::WsServer server(o.server,
+                          [&s]() -> std::unique_ptr<policy::WsSession> { return std::make_unique<FpcSession>(s); });
   g_server = &server;
   if (on_ready) on_ready(server.port());
   server.run();

@@ -27,9 +27,9 @@ struct PolicyServeOptions {
   std::string supervisor_model = "models/supervisor";
   runtime::OpenAiOptions openai;
   runtime::ControllerConfig controller;
-  std::uint64_t seed = 0;        // episode seed when the harness sends no fpc/seed (episode e: seed + e)
-  double episode_jump = 0.15;    // metres: a state this far from the last one starts a new episode
-  int threads = 1;               // torch threads per policy copy
+  std::uint64_t seed = 0;      // episode seed when the harness sends no fpc/seed (episode e: seed + e)
+  double episode_jump = 0.15;  // metres: a state this far from the last one starts a new episode
+  int threads = 1;             // torch threads per policy copy
   policy::WsServerOptions server;
 };
 
