@@ -205,6 +205,12 @@ try:
         check("no API key: refused with 401", "401" in str(e), e)
     c = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", kport, api_key="s3cret")
     check("API key: served", c.get_server_metadata()["mode"] == "chunk")
+    keyed = ["eval", "--policy", f"ws://127.0.0.1:{kport}", "--tasks", "drawer", "--trials", "1", "--configs",
+             "no-supervisor", "--policy-retries", "0", "--out", os.path.join(tmp, "keyed")]
+    r = fpc(*keyed, env=dict(os.environ, FPC_POLICY_API_KEY="wrong"))
+    check("fpc's client with a wrong key: a clear error", r.returncode != 0 and "401" in r.stderr, r.stderr)
+    r = fpc(*keyed, env=dict(os.environ, FPC_POLICY_API_KEY="s3cret"))
+    check("fpc's client sends Authorization: Api-Key", r.returncode == 0, r.stderr)
     stop(p)
 
     # 2. The closed loop through the socket: fpc eval -> fpc serve --chunk gives the in-process table.

@@ -3,6 +3,7 @@
 #include <httplib.h>
 
 #include <chrono>
+#include <cstdio>
 #include <condition_variable>
 #include <cstdlib>
 #include <mutex>
@@ -63,8 +64,9 @@ auto with_retries(const RemoteOptions& o, const std::string& url, F attempt) {
       last = e.what();
     }
   }
-  throw learn::PolicyUnavailable("policy " + url + ": " + last + " (" + std::to_string(o.retries + 1) + " attempts, " +
-                                 std::to_string(o.timeout_s) + " s each)");
+  char tail[96];
+  std::snprintf(tail, sizeof tail, " (%d attempt%s, %g s each)", o.retries + 1, o.retries ? "s" : "", o.timeout_s);
+  throw learn::PolicyUnavailable("policy " + url + ": " + last + tail);
 }
 
 class OpenpiPolicy final : public learn::PolicyBackend {
