@@ -25,6 +25,8 @@ PACKAGES=(
   # the real peers' Python code in tests (../shared/peers: openpi's client and server, json_numpy,
   # OpenVLA's and CogACT's REST protocols): msgpack, PIL, and the web stacks their servers use
   python3-msgpack python3-pil python3-flask python3-fastapi python3-uvicorn python3-requests
+  # the official OpenAI Python SDK (../shared/peers/openai-python) against fpc serve-supervisor
+  python3-httpx python3-pydantic python3-anyio python3-distro python3-sniffio python3-tqdm
 )
 
 build_dir=build

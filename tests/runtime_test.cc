@@ -400,7 +400,7 @@ TEST(Runtime, UnreachableServerFailsWithinTheTimeout) {
   o.base_url = "http://127.0.0.1:9/v1";  // discard port: connection refused
   o.timeout_s = 0.5;
   o.retries = 2;
-  auto remote = make_openai_supervisor(o);
+  auto remote = make_openai_supervisor(o);  // without --model: the model list is asked for, and fails
   Frame f{4, 4, std::vector<std::uint8_t>(48, 100)};
   SupervisorQuery q;
   q.image = &f;
@@ -408,7 +408,12 @@ TEST(Runtime, UnreachableServerFailsWithinTheTimeout) {
   const auto t0 = std::chrono::steady_clock::now();
   const SupervisorReply r = remote->ask(q);
   EXPECT_FALSE(r.ok);
+  EXPECT_NE(r.error.find("http://127.0.0.1:9/v1/models"), std::string::npos) << r.error;
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+  o.model = "fpc-supervisor";  // with a model: every attempt fails within its deadline
+  const SupervisorReply named = make_openai_supervisor(o)->ask(q);
+  EXPECT_FALSE(named.ok);
+  EXPECT_NE(named.error.find("chat/completions"), std::string::npos) << named.error;
 }
 
 TEST(Runtime, ChatBodiesRoundTrip) {

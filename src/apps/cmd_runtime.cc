@@ -90,7 +90,7 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--url", o.openai.base_url, "openai backend: base URL (POST URL/chat/completions)")
       ->capture_default_str();
-  cmd->add_option("--model", o.openai.model, "openai backend: model name")->capture_default_str();
+  cmd->add_option("--model", o.openai.model, "openai backend: model name (default: the one the server lists first)");
   cmd->add_option("--api-key-env", o.openai.api_key_env, "openai backend: environment variable with the API key")
       ->capture_default_str();
   cmd->add_option("--timeout", o.openai.timeout_s, "openai backend: seconds per attempt")->capture_default_str();
@@ -302,7 +302,12 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--host", s->host, "address to listen on")->capture_default_str();
     cmd->add_option("--port", s->port, "port (0: any free port)")->capture_default_str();
     cmd->add_option("--threads", s->threads, "torch threads (0: all cores)")->capture_default_str();
-    cmd->add_option("--name", s->model_name, "model name reported by /v1/models")->capture_default_str();
+    cmd->add_option("--name", s->model_name, "the served model's name (requests must name it; GET /v1/models)")
+        ->capture_default_str();
+    cmd->add_option("--max-pixels", s->max_pixels, "images whose header claims more pixels are refused")
+        ->capture_default_str();
+    cmd->add_option("--max-body", s->max_body_bytes, "request body limit, bytes")->capture_default_str();
+    cmd->add_flag("--allow-remote-images", s->allow_remote_images, "fetch http:// image URLs (data URLs always work)");
     cmd->callback([s] {
       if (s->model_dir == "models/supervisor") s->model_dir = models_dir() + "/supervisor";
       std::signal(SIGINT, [](int) { runtime::stop_server(); });

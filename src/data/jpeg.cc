@@ -68,7 +68,7 @@ std::string encode_jpeg(const std::uint8_t* rgb, int width, int height, int qual
   return bytes;
 }
 
-RgbImage decode_jpeg(std::string_view bytes, const std::string& what) {
+RgbImage decode_jpeg(std::string_view bytes, const std::string& what, std::int64_t max_pixels) {
   jpeg_decompress_struct d{};
   ErrorManager err{};
   d.err = jpeg_std_error(&err.mgr);
@@ -82,14 +82,29 @@ RgbImage decode_jpeg(std::string_view bytes, const std::string& what) {
   jpeg_create_decompress(&d);
   jpeg_mem_src(&d, reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<unsigned long>(bytes.size()));
   jpeg_read_header(&d, TRUE);
-  d.out_color_space = JCS_RGB;
+  if (max_pixels > 0 && static_cast<std::int64_t>(d.image_width) * d.image_height > max_pixels) {
+    const std::string size = std::to_string(d.image_width) + "x" + std::to_string(d.image_height);
+    jpeg_destroy_decompress(&d);
+    throw DataError(what + ": a " + size + " image is over the limit of " + std::to_string(max_pixels) + " pixels");
+  }
+  const bool cmyk = d.jpeg_color_space == JCS_CMYK || d.jpeg_color_space == JCS_YCCK;
+  d.out_color_space = cmyk ? JCS_CMYK : JCS_RGB;
   jpeg_start_decompress(&d);
   image.width = static_cast<int>(d.output_width);
   image.height = static_cast<int>(d.output_height);
   image.pixels.resize(static_cast<std::size_t>(image.width) * image.height * 3);
+  std::vector<std::uint8_t> four(cmyk ? static_cast<std::size_t>(image.width) * 4 : 0);
+  const bool inverted = d.saw_Adobe_marker;  // Adobe writes CMYK inverted (0 = full ink)
   while (d.output_scanline < d.output_height) {
-    JSAMPROW rows[1] = {image.pixels.data() + static_cast<std::size_t>(d.output_scanline) * image.width * 3};
+    std::uint8_t* out = image.pixels.data() + static_cast<std::size_t>(d.output_scanline) * image.width * 3;
+    JSAMPROW rows[1] = {cmyk ? four.data() : out};
     jpeg_read_scanlines(&d, rows, 1);
+    if (!cmyk) continue;
+    for (int x = 0; x < image.width; ++x) {
+      const std::uint8_t* p = four.data() + static_cast<std::size_t>(x) * 4;
+      const int k = inverted ? p[3] : 255 - p[3];
+      for (int ch = 0; ch < 3; ++ch) out[x * 3 + ch] = static_cast<std::uint8_t>((inverted ? p[ch] : 255 - p[ch]) * k / 255);
+    }
   }
   if (err.mgr.num_warnings > 0) {
     jpeg_destroy_decompress(&d);

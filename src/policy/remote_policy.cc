@@ -12,6 +12,7 @@
 
 #include "data/base64.h"
 #include "data/png.h"
+#include "policy/http_deadline.h"
 #include "policy/websocket.h"
 
 namespace fpc::policy {
@@ -164,53 +165,19 @@ Url split_url(const std::string& url) {
   return {url.substr(0, slash), url.substr(slash)};
 }
 
-// POST with a deadline on the whole exchange (a watchdog stops the client at the deadline) and a
-// cap on the response size. Returns (status, body); PolicyUnavailable on transport failures.
+// POST with a deadline and a size cap. Returns (status, body); PolicyUnavailable on transport
+// failures and on 429 / 5xx (worth retrying).
 std::pair<int, std::string> post(const Url& u, httplib::Request req, Clock::time_point deadline,
                                  std::size_t max_bytes) {
   httplib::Client client(u.host);
-  const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
-  const auto sec = static_cast<time_t>(std::max(0.0, left)), usec = static_cast<time_t>((left - sec) * 1e6);
-  client.set_connection_timeout(sec, usec);
-  client.set_read_timeout(sec, usec);
-  client.set_write_timeout(sec, usec);
-  std::string body;
-  bool too_big = false;
   req.method = "POST";
   req.path = u.path;
-  req.content_receiver = [&](const char* data, size_t n, uint64_t, uint64_t) {
-    if (body.size() + n > max_bytes) {
-      too_big = true;
-      return false;
-    }
-    body.append(data, n);
-    return true;
-  };
-  std::mutex m;
-  std::condition_variable cv;
-  bool done = false, expired = false;
-  std::thread watchdog([&] {
-    std::unique_lock<std::mutex> lock(m);
-    if (!cv.wait_until(lock, deadline, [&] { return done; })) {
-      expired = true;
-      client.stop();
-    }
-  });
-  httplib::Response res;
-  httplib::Error err = httplib::Error::Success;
-  const bool ok = client.send(req, res, err);
-  {
-    std::lock_guard<std::mutex> lock(m);
-    done = true;
-  }
-  cv.notify_all();
-  watchdog.join();
-  if (too_big) throw std::runtime_error("the answer is larger than " + std::to_string(max_bytes) + " bytes");
-  if (expired) throw learn::PolicyUnavailable("no answer within the deadline");
-  if (!ok) throw learn::PolicyUnavailable(httplib::to_string(err));
-  if (res.status >= 500 || res.status == 429)
-    throw learn::PolicyUnavailable("HTTP " + std::to_string(res.status) + " " + truncate(body, 200));
-  return {res.status, body};
+  const HttpResult r = send_with_deadline(client, std::move(req), deadline, max_bytes);
+  if (r.too_big) throw std::runtime_error(r.error);
+  if (!r.ok) throw learn::PolicyUnavailable(r.error);
+  if (r.status >= 500 || r.status == 429)
+    throw learn::PolicyUnavailable("HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
+  return {r.status, r.body};
 }
 
 // A JSON action answer: a list of D numbers, a list of H lists, or a json_numpy array.

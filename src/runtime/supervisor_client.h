@@ -6,9 +6,11 @@
 //   oracle    the sim's privileged ideal correction (runtime/sim_env.h)
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "runtime/env.h"
 #include "supervisor/prompt.h"
@@ -17,6 +19,9 @@ namespace fpc::runtime {
 
 struct SupervisorQuery {
   const Frame* image = nullptr;  // the keyframe image from the supervisor's camera
+  // The image as it is stored (a dataset record's JPEG): remote backends send these bytes
+  // unchanged instead of encoding `image` again, so every backend sees the same pixels.
+  const std::string* encoded = nullptr;
   std::string prompt;
   std::string instruction;
   GripperEvent event = GripperEvent::kClose;
@@ -37,12 +42,14 @@ class Supervisor {
 
 struct OpenAiOptions {
   std::string base_url = "http://127.0.0.1:8000/v1";  // .../v1; POST {base_url}/chat/completions
-  std::string model = "fpc-supervisor";
+  std::string model;  // empty: the server's own, from GET {base_url}/models (the first it lists)
   std::string api_key_env = "OPENAI_API_KEY";  // read at construction; empty or unset: no header
-  double timeout_s = 10.0;                     // per attempt: connect, send and receive
-  int retries = 1;                             // further attempts after a failed one
-  int max_tokens = 64;
+  double timeout_s = 10.0;                     // per attempt: connect, send and the whole answer
+  int retries = 1;                             // further attempts after a failed one (429, 5xx, transport)
+  double backoff_s = 0.5;                      // before the first retry, doubled after each, with jitter
+  int max_tokens = 64;                         // sent as max_tokens and max_completion_tokens
   int jpeg_quality = 90;
+  std::size_t max_response_bytes = 1u << 20;
 };
 
 std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options);
@@ -52,7 +59,12 @@ std::unique_ptr<Supervisor> make_embedded_supervisor(const std::string& model_di
 // The JSON body of a chat-completions request for (image, prompt), and the answer text of a
 // response body (throws std::runtime_error naming what is missing).
 std::string chat_request_body(const OpenAiOptions& options, const Frame& image, const std::string& prompt);
+std::string chat_request_body(const OpenAiOptions& options, const std::string& jpeg, const std::string& prompt);
+// The answer: choices[0].message.content, or reasoning_content when a reasoning model left
+// content null.
 std::string chat_response_text(const std::string& body);
+// The model ids a server lists at GET {base_url}/models (throws naming the URL when it cannot).
+std::vector<std::string> list_models(const OpenAiOptions& options);
 
 struct ServeOptions {
   std::string model_dir;
@@ -60,9 +72,14 @@ struct ServeOptions {
   int port = 8000;
   int threads = 0;
   std::string model_name = "fpc-supervisor";
+  std::int64_t max_pixels = 4096ll * 4096;   // images whose header claims more are refused before decoding
+  std::size_t max_body_bytes = 32u << 20;    // request bodies
+  double read_timeout_s = 10;                // a client that sends slower is dropped
+  bool allow_remote_images = false;          // fetch http:// image URLs (data URLs always work)
 };
-// `fpc serve-supervisor`: the embedded supervisor behind POST /v1/chat/completions (and GET
-// /v1/models, GET /health). Blocks until stop_server() or a signal; `on_ready` gets the bound port.
+// `fpc serve-supervisor`: the embedded supervisor behind an OpenAI-compatible API: POST
+// /v1/chat/completions (streaming too), GET /v1/models, GET /health. Blocks until stop_server()
+// or a signal; `on_ready` gets the bound port.
 void serve_supervisor(const ServeOptions& options, const std::function<void(int)>& on_ready = {});
 void stop_server();
 

@@ -1,6 +1,7 @@
-// The supervisor over HTTP: an OpenAI-compatible chat-completions client (cpp-httplib) and
-// `fpc serve-supervisor`, the embedded supervisor behind the same route. Also the embedded
-// backend itself. Images travel as base64 JPEG data URLs (OpenSSL's base64).
+// The supervisor over HTTP: an OpenAI-compatible chat-completions client (cpp-httplib; vLLM,
+// SGLang, llama.cpp, Ollama, fpc serve-supervisor), and the embedded backend. Images travel as
+// base64 JPEG data URLs. Every call: a deadline on the whole exchange, a size cap, kept-alive
+// connections, backoff with jitter on 429 / 5xx honouring Retry-After.
 #include <httplib.h>
 
 #include <atomic>
@@ -9,11 +10,14 @@
 #include <ctime>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <stdexcept>
+#include <thread>
 
 #include "data/base64.h"
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
+#include "policy/http_deadline.h"
 #include "runtime/supervisor_client.h"
 
 namespace fpc::runtime {
@@ -32,59 +36,180 @@ std::pair<std::string, std::string> split_url(const std::string& url) {
   return {url.substr(0, path), p};
 }
 
+std::string api_key_of(const OpenAiOptions& o) {
+  if (o.api_key_env.empty()) return "";
+  const char* key = std::getenv(o.api_key_env.c_str());
+  return key ? key : "";
+}
+
+std::string truncate(const std::string& s, std::size_t n) {
+  return s.size() <= n ? s : s.substr(0, n) + "...";
+}
+
+using Clock = std::chrono::steady_clock;
+Clock::time_point after(double seconds) {
+  return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
+
+// Keep-alive connections, one per concurrent caller (httplib's Client serves one request at a time).
+class ClientPool {
+ public:
+  explicit ClientPool(std::string host) : host_(std::move(host)) {}
+  std::unique_ptr<httplib::Client> take() {
+    std::lock_guard<std::mutex> lock(m_);
+    if (free_.empty()) {
+      auto c = std::make_unique<httplib::Client>(host_);
+      c->set_keep_alive(true);
+      return c;
+    }
+    auto c = std::move(free_.back());
+    free_.pop_back();
+    return c;
+  }
+  void give(std::unique_ptr<httplib::Client> c) {
+    std::lock_guard<std::mutex> lock(m_);
+    free_.push_back(std::move(c));
+  }
+
+ private:
+  std::string host_;
+  std::mutex m_;
+  std::vector<std::unique_ptr<httplib::Client>> free_;
+};
+
+policy::HttpResult exchange(ClientPool& pool, httplib::Request req, Clock::time_point deadline, std::size_t max_bytes) {
+  auto client = pool.take();
+  policy::HttpResult r = policy::send_with_deadline(*client, std::move(req), deadline, max_bytes);
+  if (r.ok) pool.give(std::move(client));  // a stopped or broken connection is not kept
+  return r;
+}
+
+httplib::Request request(const std::string& method, const std::string& path, const std::string& key) {
+  httplib::Request req;
+  req.method = method;
+  req.path = path;
+  if (!key.empty()) req.headers.emplace("Authorization", "Bearer " + key);
+  return req;
+}
+
+std::vector<std::string> models_of(ClientPool& pool, const OpenAiOptions& o, const std::string& prefix,
+                                   const std::string& key) {
+  const std::string url = o.base_url + "/models";
+  const policy::HttpResult r = exchange(pool, request("GET", prefix + "/models", key), after(o.timeout_s), o.max_response_bytes);
+  if (!r.ok) throw std::runtime_error("GET " + url + ": " + r.error);
+  if (r.status != 200) throw std::runtime_error("GET " + url + ": HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
+  std::vector<std::string> ids;
+  try {
+    const nlohmann::json list = nlohmann::json::parse(r.body);
+    for (const auto& m : list.at("data")) ids.push_back(m.at("id").get<std::string>());
+  } catch (const std::exception& e) {
+    throw std::runtime_error("GET " + url + ": not an OpenAI model list (" + e.what() + ")");
+  }
+  return ids;
+}
+
+std::string join(const std::vector<std::string>& v) {
+  std::string out;
+  for (const auto& s : v) out += (out.empty() ? "" : ", ") + s;
+  return out.empty() ? "none" : out;
+}
+
 class OpenAiSupervisor final : public Supervisor {
  public:
   explicit OpenAiSupervisor(const OpenAiOptions& o) : options_(o) {
     if (!(o.timeout_s > 0)) throw std::invalid_argument("openai supervisor: timeout must be > 0");
     if (o.retries < 0) throw std::invalid_argument("openai supervisor: retries must be >= 0");
+    if (o.backoff_s < 0) throw std::invalid_argument("openai supervisor: backoff must be >= 0");
     std::tie(host_, prefix_) = split_url(o.base_url);
-    if (!o.api_key_env.empty()) {
-      if (const char* key = std::getenv(o.api_key_env.c_str())) api_key_ = key;
-    }
+    pool_ = std::make_unique<ClientPool>(host_);
+    api_key_ = api_key_of(o);
   }
+
   SupervisorReply ask(const SupervisorQuery& q) override {
     SupervisorReply r;
-    if (!q.image) {
+    if (!q.image && !q.encoded) {
       r.error = "no image";
       return r;
     }
-    const std::string body = chat_request_body(options_, *q.image, q.prompt);
+    if (!resolve_model(r)) return r;
+    const std::string body = q.encoded ? chat_request_body(options_, *q.encoded, q.prompt)
+                                       : chat_request_body(options_, *q.image, q.prompt);
+    const std::string url = options_.base_url + "/chat/completions";
+    std::uniform_real_distribution<double> jitter(0.5, 1.5);
+    double wait = options_.backoff_s;
     for (int attempt = 0; attempt <= options_.retries; ++attempt) {
-      httplib::Client client(host_);
-      const auto sec = static_cast<time_t>(options_.timeout_s);
-      const auto usec = static_cast<time_t>((options_.timeout_s - static_cast<double>(sec)) * 1e6);
-      client.set_connection_timeout(sec, usec);
-      client.set_read_timeout(sec, usec);
-      client.set_write_timeout(sec, usec);
-      httplib::Headers headers;
-      if (!api_key_.empty()) headers.emplace("Authorization", "Bearer " + api_key_);
-      auto res = client.Post(prefix_ + "/chat/completions", headers, body, "application/json");
-      if (!res) {
-        r.error = "POST " + options_.base_url + "/chat/completions: " + httplib::to_string(res.error());
-        continue;
+      httplib::Request req = request("POST", prefix_ + "/chat/completions", api_key_);
+      req.body = body;
+      req.headers.emplace("Content-Type", "application/json");
+      const policy::HttpResult res = exchange(*pool_, std::move(req), after(options_.timeout_s), options_.max_response_bytes);
+      double retry_after = -1;
+      if (!res.ok) {
+        r.error = "POST " + url + ": " + res.error;
+      } else if (res.status == 200) {
+        try {
+          r.text = chat_response_text(res.body);
+          r.ok = true;
+          r.error.clear();
+          return r;
+        } catch (const std::exception& e) {
+          r.error = e.what();
+          break;
+        }
+      } else {
+        r.error = "POST " + url + ": HTTP " + std::to_string(res.status) + " " + truncate(res.body, 200);
+        if (res.status == 404 && res.body.find("model") != std::string::npos) {
+          std::string served;
+          try {
+            served = join(models_of(*pool_, options_, prefix_, api_key_));
+          } catch (const std::exception& e) {
+            served = std::string("unknown (") + e.what() + ")";
+          }
+          throw std::runtime_error("supervisor " + options_.base_url + ": the server does not serve model '" +
+                                   options_.model + "' (it serves: " + served + "); pass --model NAME, or leave "
+                                   "--model out to use the server's own");
+        }
+        if (res.status < 500 && res.status != 429) break;  // a client error does not get better
+        for (const auto& [k, v] : res.headers)
+          if (k == "Retry-After" || k == "retry-after") {
+            try {
+              retry_after = std::stod(v);
+            } catch (const std::exception&) {
+            }
+          }
       }
-      if (res->status != 200) {
-        r.error = "POST " + options_.base_url + "/chat/completions: HTTP " + std::to_string(res->status) + " " +
-                  res->body.substr(0, 200);
-        if (res->status < 500 && res->status != 429) break;  // a client error does not get better
-        continue;
-      }
-      try {
-        r.text = chat_response_text(res->body);
-        r.ok = true;
-        r.error.clear();
-        return r;
-      } catch (const std::exception& e) {
-        r.error = e.what();
-        break;
-      }
+      if (attempt == options_.retries) break;
+      double pause = wait * jitter(rng_);
+      if (retry_after >= 0) pause = std::max(pause, retry_after);
+      pause = std::min(pause, options_.timeout_s);  // Retry-After never holds a keyframe longer than an attempt
+      std::this_thread::sleep_for(std::chrono::duration<double>(pause));
+      wait *= 2;
     }
     return r;
   }
 
  private:
+  // Without --model: the server's own, as a user of its SDK would look it up (once; a server
+  // that cannot be reached is a failed call, retried at the next keyframe).
+  bool resolve_model(SupervisorReply& r) {
+    std::lock_guard<std::mutex> lock(model_mutex_);
+    if (!options_.model.empty()) return true;
+    std::vector<std::string> ids;
+    try {
+      ids = models_of(*pool_, options_, prefix_, api_key_);
+    } catch (const std::exception& e) {
+      r.error = e.what();
+      return false;
+    }
+    if (ids.empty()) throw std::runtime_error("GET " + options_.base_url + "/models lists no model; pass --model");
+    options_.model = ids.front();
+    return true;
+  }
+
   OpenAiOptions options_;
+  std::mutex model_mutex_;
   std::string host_, prefix_, api_key_;
+  std::unique_ptr<ClientPool> pool_;
+  std::mt19937 rng_{std::random_device{}()};
 };
 
 class EmbeddedSupervisor final : public Supervisor {
@@ -106,20 +231,22 @@ class EmbeddedSupervisor final : public Supervisor {
   std::unique_ptr<learn::SupervisorBackend> backend_;
 };
 
-std::atomic<httplib::Server*> g_server{nullptr};
-
 }  // namespace
 
-std::string chat_request_body(const OpenAiOptions& o, const Frame& image, const std::string& prompt) {
-  const std::string jpeg = encode_jpeg(image.rgb.data(), image.width, image.height, o.jpeg_quality);
+std::string chat_request_body(const OpenAiOptions& o, const std::string& jpeg, const std::string& prompt) {
   nlohmann::json content = nlohmann::json::array();
   content.push_back({{"type", "image_url"}, {"image_url", {{"url", "data:image/jpeg;base64," + base64_encode(jpeg)}}}});
   content.push_back({{"type", "text"}, {"text", prompt}});
   const nlohmann::json body = {{"model", o.model},
                                {"temperature", 0},
                                {"max_tokens", o.max_tokens},
+                               {"max_completion_tokens", o.max_tokens},
                                {"messages", {{{"role", "user"}, {"content", content}}}}};
-  return body.dump();
+  return body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
+std::string chat_request_body(const OpenAiOptions& o, const Frame& image, const std::string& prompt) {
+  return chat_request_body(o, encode_jpeg(image.rgb.data(), image.width, image.height, o.jpeg_quality), prompt);
 }
 
 std::string chat_response_text(const std::string& body) {
@@ -132,9 +259,16 @@ std::string chat_response_text(const std::string& body) {
   if (!j.contains("choices") || !j["choices"].is_array() || j["choices"].empty())
     throw std::runtime_error("chat completion response: no 'choices'");
   const auto& message = j["choices"][0].value("message", nlohmann::json::object());
-  if (!message.contains("content") || !message["content"].is_string())
-    throw std::runtime_error("chat completion response: 'choices[0].message.content' is not text");
-  return message["content"].get<std::string>();
+  if (message.contains("content") && message["content"].is_string()) return message["content"].get<std::string>();
+  if (message.contains("reasoning_content") && message["reasoning_content"].is_string())
+    return message["reasoning_content"].get<std::string>();  // a reasoning model left content null
+  throw std::runtime_error("chat completion response: 'choices[0].message.content' is not text");
+}
+
+std::vector<std::string> list_models(const OpenAiOptions& o) {
+  const auto [host, prefix] = split_url(o.base_url);
+  ClientPool pool(host);
+  return models_of(pool, o, prefix, api_key_of(o));
 }
 
 std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options) {
@@ -143,86 +277,6 @@ std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options)
 
 std::unique_ptr<Supervisor> make_embedded_supervisor(const std::string& model_dir, int threads) {
   return std::make_unique<EmbeddedSupervisor>(model_dir, threads);
-}
-
-void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_ready) {
-  auto backend = learn::learn_api().load_supervisor(o.model_dir, o.threads);
-  std::mutex mutex;  // one answer at a time: the model runs on all cores
-  httplib::Server server;
-  auto error = [](httplib::Response& res, int status, const std::string& message) {
-    res.status = status;
-    res.set_content(nlohmann::json{{"error", {{"message", message}, {"type", "invalid_request_error"}}}}.dump(),
-                    "application/json");
-  };
-  server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
-    res.set_content("{\"status\":\"ok\"}", "application/json");
-  });
-  server.Get("/v1/models", [&](const httplib::Request&, httplib::Response& res) {
-    res.set_content(
-        nlohmann::json{{"object", "list"}, {"data", {{{"id", o.model_name}, {"object", "model"}, {"owned_by", "fpc"}}}}}
-            .dump(),
-        "application/json");
-  });
-  server.Post("/v1/chat/completions", [&](const httplib::Request& req, httplib::Response& res) {
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(req.body);
-    } catch (const std::exception& e) {
-      return error(res, 400, std::string("body is not JSON: ") + e.what());
-    }
-    if (!j.contains("messages") || !j["messages"].is_array() || j["messages"].empty())
-      return error(res, 400, "'messages' must be a non-empty array");
-    std::string prompt, image_url;
-    for (const auto& m : j["messages"]) {
-      if (m.value("role", "") != "user") continue;
-      const auto& content = m.contains("content") ? m["content"] : nlohmann::json();
-      if (content.is_string()) prompt = content.get<std::string>();
-      if (!content.is_array()) continue;
-      for (const auto& part : content) {
-        const std::string type = part.value("type", "");
-        if (type == "text") prompt = part.value("text", "");
-        if (type == "image_url" && part.contains("image_url")) image_url = part["image_url"].value("url", "");
-      }
-    }
-    const std::string marker = ";base64,";
-    const auto at = image_url.find(marker);
-    if (image_url.rfind("data:image/", 0) != 0 || at == std::string::npos)
-      return error(res, 400, "the user message needs an image_url part with a data:image/...;base64 URL");
-    if (prompt.empty()) return error(res, 400, "the user message needs a text part (the prompt)");
-    std::string answer;
-    try {
-      const RgbImage img =
-          decode_jpeg(base64_decode(image_url.substr(at + marker.size()), "base64 image"), "request image");
-      std::lock_guard<std::mutex> lock(mutex);
-      answer = backend->answer(img.pixels.data(), img.width, img.height, prompt);
-    } catch (const std::exception& e) {
-      return error(res, 400, e.what());
-    }
-    const nlohmann::json out = {
-        {"id", "chatcmpl-fpc"},
-        {"object", "chat.completion"},
-        {"created", static_cast<std::int64_t>(std::time(nullptr))},
-        {"model", o.model_name},
-        {"choices",
-         {{{"index", 0}, {"message", {{"role", "assistant"}, {"content", answer}}}, {"finish_reason", "stop"}}}},
-        {"usage", {{"prompt_tokens", 0}, {"completion_tokens", 0}, {"total_tokens", 0}}}};
-    res.set_content(out.dump(), "application/json");
-  });
-  int port = o.port;
-  if (port == 0) {
-    port = server.bind_to_any_port(o.host);
-  } else if (!server.bind_to_port(o.host, port)) {
-    throw std::runtime_error("serve-supervisor: cannot listen on " + o.host + ":" + std::to_string(port));
-  }
-  if (port < 0) throw std::runtime_error("serve-supervisor: cannot listen on " + o.host);
-  g_server = &server;
-  if (on_ready) on_ready(port);
-  server.listen_after_bind();
-  g_server = nullptr;
-}
-
-void stop_server() {
-  if (httplib::Server* s = g_server.load()) s->stop();
 }
 
 }  // namespace fpc::runtime

@@ -1,0 +1,28 @@
+// One HTTP exchange (cpp-httplib) with a deadline on the whole of it, connect to last byte (a
+// watchdog stops the client at the deadline, so a server that trickles bytes cannot hold the
+// caller), and a cap on the response body. For every REST client fpc has: OpenVLA, CogACT and
+// OpenAI-compatible supervisors.
+#pragma once
+
+#include <httplib.h>
+
+#include <chrono>
+#include <cstddef>
+#include <string>
+
+namespace fpc::policy {
+
+struct HttpResult {
+  bool ok = false;       // a complete response came back (any status)
+  bool expired = false;  // the deadline passed first
+  bool too_big = false;  // the body passed max_bytes
+  int status = 0;
+  std::string body, error;  // error: what went wrong when !ok
+  httplib::Headers headers;
+};
+
+// `client` may be kept between calls (keep-alive); it is stopped, not destroyed, at the deadline.
+HttpResult send_with_deadline(httplib::Client& client, httplib::Request request,
+                              std::chrono::steady_clock::time_point deadline, std::size_t max_bytes);
+
+}  // namespace fpc::policy

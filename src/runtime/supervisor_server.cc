@@ -1,0 +1,314 @@
+// `fpc serve-supervisor`: the embedded supervisor behind the OpenAI chat-completions API, as
+// the official SDKs and llama.cpp's server clients expect it: strict response types (ids,
+// created, usage), server-sent-event streaming, the model name checked, errors with type,
+// param and code, any image format Debian's libraries decode, and limits on bodies, pixels
+// and slow clients.
+#include <httplib.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+#include "data/base64.h"
+#include "data/jpeg.h"
+#include "learn/learn_api.h"
+#include "runtime/supervisor_client.h"
+
+namespace fpc::runtime {
+
+namespace {
+
+std::atomic<httplib::Server*> g_server{nullptr};
+
+// An OpenAI error: {"error": {"message", "type", "param", "code"}}.
+struct ApiError {
+  int status;
+  std::string message, type, param, code;
+};
+
+void send_error(httplib::Response& res, const ApiError& e) {
+  res.status = e.status;
+  nlohmann::json err = {{"message", e.message},
+                        {"type", e.type},
+                        {"param", e.param.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.param)},
+                        {"code", e.code.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.code)}};
+  res.set_content(nlohmann::json{{"error", err}}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
+                  "application/json");
+}
+
+ApiError bad(const std::string& message, const std::string& param, const std::string& code = "invalid_value") {
+  return {400, message, "invalid_request_error", param, code};
+}
+
+int count_words(const std::string& s) {
+  std::istringstream in(s);
+  int n = 0;
+  for (std::string w; in >> w;) ++n;
+  return n;
+}
+
+// The first `n` words of an answer (max_tokens counts the supervisor's tokens, its words).
+std::string first_words(const std::string& s, int n) {
+  std::istringstream in(s);
+  std::string out;
+  int k = 0;
+  for (std::string w; k < n && in >> w; ++k) out += (out.empty() ? "" : " ") + w;
+  return out;
+}
+
+struct ChatRequest {
+  std::string prompt;
+  std::string image_url;
+  int images = 0;
+  bool stream = false, include_usage = false;
+  int n = 1;
+  int max_tokens = 0;  // 0: no limit
+};
+
+ChatRequest parse_request(const nlohmann::json& j, const std::string& served) {
+  if (!j.is_object()) throw bad("the body must be a JSON object", "");
+  if (!j.contains("model") || !j["model"].is_string()) throw bad("'model' is required (a string)", "model", "missing");
+  if (j["model"] != served)
+    throw ApiError{404, "The model '" + j["model"].get<std::string>() + "' does not exist; this server serves '" +
+                            served + "' (GET /v1/models)",
+                   "invalid_request_error", "model", "model_not_found"};
+  if (!j.contains("messages") || !j["messages"].is_array() || j["messages"].empty())
+    throw bad("'messages' must be a non-empty array", "messages");
+  ChatRequest r;
+  const nlohmann::json* user = nullptr;
+  for (const auto& m : j["messages"]) {
+    if (!m.is_object() || !m.contains("role") || !m["role"].is_string())
+      throw bad("every message needs a 'role'", "messages");
+    if (m["role"] == "user") user = &m;
+  }
+  if (!user) throw bad("no message with role 'user'", "messages");
+  const nlohmann::json content = user->value("content", nlohmann::json());
+  if (content.is_string()) {
+    r.prompt = content.get<std::string>();
+  } else if (content.is_array()) {
+    for (const auto& part : content) {  // text parts joined in order
+      const std::string type = part.is_object() ? part.value("type", "") : "";
+      if (type == "text") {
+        if (!part.contains("text") || !part["text"].is_string()) throw bad("a text part without 'text'", "messages");
+        r.prompt += part["text"].get<std::string>();
+      } else if (type == "image_url") {
+        const nlohmann::json& u = part.value("image_url", nlohmann::json());
+        const nlohmann::json url = u.is_string() ? u : u.value("url", nlohmann::json());
+        if (!url.is_string()) throw bad("an image_url part without 'url'", "messages");
+        r.image_url = url.get<std::string>();
+        ++r.images;
+      } else {
+        throw bad("content part type '" + type + "' (text or image_url)", "messages");
+      }
+    }
+  } else {
+    throw bad("the user message's 'content' must be a string or an array of parts", "messages");
+  }
+  if (r.images == 0)
+    throw bad("the supervisor answers about an image: the user message needs an image_url part", "messages",
+              "image_required");
+  if (r.images > 1) throw bad("one image per request (the keyframe image)", "messages");
+  if (r.prompt.empty()) throw bad("the user message needs a text part (the prompt)", "messages", "prompt_required");
+  r.stream = j.value("stream", false);
+  if (j.contains("stream_options") && j["stream_options"].is_object())
+    r.include_usage = j["stream_options"].value("include_usage", false);
+  if (j.contains("n") && !j["n"].is_null()) {
+    if (!j["n"].is_number_integer() || j["n"].get<int>() < 1 || j["n"].get<int>() > 16)
+      throw bad("'n' must be an integer in [1, 16]", "n");
+    r.n = j["n"].get<int>();
+  }
+  for (const char* key : {"max_tokens", "max_completion_tokens"}) {
+    if (!j.contains(key) || j[key].is_null()) continue;
+    if (!j[key].is_number_integer() || j[key].get<int>() < 1)
+      throw bad(std::string("'") + key + "' must be a positive integer", key);
+    r.max_tokens = r.max_tokens ? std::min(r.max_tokens, j[key].get<int>()) : j[key].get<int>();
+  }
+  if (j.contains("temperature") && !j["temperature"].is_null()) {
+    if (!j["temperature"].is_number() || j["temperature"].get<double>() < 0 || j["temperature"].get<double>() > 2)
+      throw bad("'temperature' must be a number in [0, 2]", "temperature");
+  }
+  return r;
+}
+
+RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
+  if (url.rfind("data:", 0) == 0) {
+    const std::string marker = ";base64,";
+    const auto at = url.find(marker);
+    if (at == std::string::npos) throw bad("a data URL must be base64 (data:image/...;base64,...)", "messages");
+    try {
+      return decode_image(base64_decode(url.substr(at + marker.size()), "base64 image"), "the image", o.max_pixels);
+    } catch (const std::exception& e) {
+      throw bad(e.what(), "messages", "invalid_image");
+    }
+  }
+  if (url.rfind("http://", 0) == 0 || url.rfind("https://", 0) == 0) {
+    if (!o.allow_remote_images)
+      throw bad("remote image URLs are not fetched (start fpc serve-supervisor with --allow-remote-images); send a "
+                "data:image/...;base64 URL",
+                "messages", "remote_image_disabled");
+    if (url.rfind("https://", 0) == 0)
+      throw bad("https image URLs are not fetched (no TLS is built in); send a data URL", "messages",
+                "remote_image_disabled");
+    const auto slash = url.find('/', 7);
+    httplib::Client client(url.substr(0, slash));
+    client.set_connection_timeout(5);
+    client.set_read_timeout(10);
+    std::string body;
+    auto res = client.Get(slash == std::string::npos ? "/" : url.substr(slash).c_str(), [&](const char* d, size_t n) {
+      body.append(d, n);
+      return body.size() <= o.max_body_bytes;
+    });
+    if (!res || res->status != 200)
+      throw bad("cannot fetch the image " + url + (res ? ": HTTP " + std::to_string(res->status) : ""), "messages",
+                "invalid_image");
+    try {
+      return decode_image(body, url, o.max_pixels);
+    } catch (const std::exception& e) {
+      throw bad(e.what(), "messages", "invalid_image");
+    }
+  }
+  throw bad("image URLs must be data: URLs (or http:// with --allow-remote-images)", "messages", "invalid_image");
+}
+
+std::string completion_id() {
+  static std::mt19937_64 rng(std::random_device{}());
+  static std::mutex m;
+  std::lock_guard<std::mutex> lock(m);
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "chatcmpl-%016llx%08llx", static_cast<unsigned long long>(rng()),
+                static_cast<unsigned long long>(rng() & 0xffffffffu));
+  return buf;
+}
+
+}  // namespace
+
+void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_ready) {
+  auto backend = learn::learn_api().load_supervisor(o.model_dir, o.threads);
+  std::mutex mutex;  // one answer at a time: the model runs on all cores
+  const std::int64_t started = static_cast<std::int64_t>(std::time(nullptr));
+  httplib::Server server;
+  server.set_payload_max_length(o.max_body_bytes);
+  const auto sec = static_cast<time_t>(o.read_timeout_s);
+  server.set_read_timeout(sec, static_cast<time_t>((o.read_timeout_s - static_cast<double>(sec)) * 1e6));
+  const nlohmann::json model_entry = {{"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
+  server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;
+    if (res.status == 404)
+      send_error(res, {404, "no route " + req.method + " " + req.path +
+                                " (POST /v1/chat/completions, GET /v1/models, GET /health)",
+                       "invalid_request_error", "", "not_found"});
+    else if (res.status == 413)
+      send_error(res, {413, "the request body is too large (or, without Content-Type: application/json, over 8 KB)",
+                       "invalid_request_error", "", "payload_too_large"});
+    else
+      send_error(res, {res.status, "HTTP " + std::to_string(res.status), "invalid_request_error", "", ""});
+  });
+  server.Options(R"(.*)", [](const httplib::Request&, httplib::Response& res) {
+    res.status = 204;
+    res.set_header("Allow", "GET, POST, OPTIONS");
+    res.set_header("Access-Control-Allow-Origin", "*");
+    res.set_header("Access-Control-Allow-Methods", "GET, POST, OPTIONS");
+    res.set_header("Access-Control-Allow-Headers", "Authorization, Content-Type");
+  });
+  server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
+    res.set_content("{\"status\":\"ok\"}", "application/json");
+  });
+  server.Get("/v1/models", [&](const httplib::Request&, httplib::Response& res) {
+    res.set_content(nlohmann::json{{"object", "list"}, {"data", nlohmann::json::array({model_entry})}}.dump(),
+                    "application/json");
+  });
+  server.Get(R"(/v1/models/(.+))", [&](const httplib::Request& req, httplib::Response& res) {
+    if (req.matches[1] != o.model_name)
+      return send_error(res, {404, "The model '" + std::string(req.matches[1]) + "' does not exist",
+                              "invalid_request_error", "model", "model_not_found"});
+    res.set_content(model_entry.dump(), "application/json");
+  });
+  server.Post("/v1/chat/completions", [&](const httplib::Request& req, httplib::Response& res) {
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(req.body);
+    } catch (const std::exception& e) {
+      return send_error(res, bad(std::string("the body is not JSON: ") + e.what(), "", "invalid_json"));
+    }
+    ChatRequest r;
+    RgbImage img;
+    try {
+      r = parse_request(j, o.model_name);
+      img = fetch_image(o, r.image_url);
+    } catch (const ApiError& e) {
+      return send_error(res, e);
+    }
+    std::string answer;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      answer = backend->answer(img.pixels.data(), img.width, img.height, r.prompt);
+    }
+    std::string finish = "stop";
+    if (r.max_tokens > 0 && count_words(answer) > r.max_tokens) {
+      answer = first_words(answer, r.max_tokens);
+      finish = "length";
+    }
+    const std::string id = completion_id();
+    const auto created = static_cast<std::int64_t>(std::time(nullptr));
+    const int prompt_tokens = count_words(r.prompt) + 1, completion_tokens = count_words(answer) * r.n;
+    const nlohmann::json usage = {{"prompt_tokens", prompt_tokens},
+                                  {"completion_tokens", completion_tokens},
+                                  {"total_tokens", prompt_tokens + completion_tokens}};
+    if (!r.stream) {
+      nlohmann::json choices = nlohmann::json::array();
+      for (int i = 0; i < r.n; ++i)
+        choices.push_back({{"index", i},
+                           {"message", {{"role", "assistant"}, {"content", answer}}},
+                           {"logprobs", nullptr},
+                           {"finish_reason", finish}});
+      const nlohmann::json out = {{"id", id},           {"object", "chat.completion"}, {"created", created},
+                                  {"model", o.model_name}, {"choices", choices},         {"usage", usage},
+                                  {"system_fingerprint", nullptr}};
+      return res.set_content(out.dump(), "application/json");
+    }
+    // Server-sent events: the role, the content, the finish reason, (usage), [DONE].
+    std::string sse;
+    auto event = [&](const nlohmann::json& choices, const nlohmann::json& extra = nullptr) {
+      nlohmann::json c = {{"id", id},
+                          {"object", "chat.completion.chunk"},
+                          {"created", created},
+                          {"model", o.model_name},
+                          {"system_fingerprint", nullptr},
+                          {"choices", choices}};
+      if (!extra.is_null()) c.update(extra);
+      sse += "data: " + c.dump() + "\n\n";
+    };
+    for (int i = 0; i < r.n; ++i) {
+      event({{{"index", i}, {"delta", {{"role", "assistant"}, {"content", ""}}}, {"logprobs", nullptr}, {"finish_reason", nullptr}}});
+      event({{{"index", i}, {"delta", {{"content", answer}}}, {"logprobs", nullptr}, {"finish_reason", nullptr}}});
+      event({{{"index", i}, {"delta", nlohmann::json::object()}, {"logprobs", nullptr}, {"finish_reason", finish}}});
+    }
+    if (r.include_usage) event(nlohmann::json::array(), {{"usage", usage}});
+    sse += "data: [DONE]\n\n";
+    res.set_header("Cache-Control", "no-cache");
+    res.set_content(sse, "text/event-stream");
+  });
+  int port = o.port;
+  if (port == 0) {
+    port = server.bind_to_any_port(o.host);
+  } else if (!server.bind_to_port(o.host, port)) {
+    throw std::runtime_error("serve-supervisor: cannot listen on " + o.host + ":" + std::to_string(port));
+  }
+  if (port < 0) throw std::runtime_error("serve-supervisor: cannot listen on " + o.host);
+  g_server = &server;
+  if (on_ready) on_ready(port);
+  server.listen_after_bind();
+  g_server = nullptr;
+}
+
+void stop_server() {
+  if (httplib::Server* s = g_server.load()) s->stop();
+}
+
+}  // namespace fpc::runtime
