@@ -220,38 +220,9 @@ TEST(Learn, SupervisorTextAlwaysParses) {
     const std::string text = sup->answer(img.data(), 96, 96, prompt);
     EXPECT_TRUE(parse_answer(text, lang).ok) << text;
   }
-  EvalSupervisorOptions e;
-  e.model = o.out;
-  e.data = {f.out};
-  e.threads = 1;
-  const auto ev = eval_supervisor(e);
-  EXPECT_EQ(ev["records"], 6);
-  EXPECT_EQ(ev["supervisor"]["unparsable"], 0);
-  EXPECT_TRUE(fs::exists(ev["written_to"].get<std::string>()));
-}
-
-TEST(Learn, ShippedSupervisorBeatsTheBaselinesOnFreshSimData) {
-  // Wrist-camera failure records from seeds the shipped model never saw.
-  sim::FailureOptions f;
-  f.families = sim::all_task_families();
-  f.episodes = 6;
-  f.seed = 5000;
-  f.camera = "wrist";
-  f.out = (work() / "fresh_wrist").string();
-  sim::generate_sim_failures(f);
-  EvalSupervisorOptions e;
-  e.model = std::string(FPC_SOURCE_DIR) + "/models/supervisor";
-  e.data = {f.out};
-  e.out = (work() / "fresh_eval.json").string();
-  e.threads = 1;
-  const auto r = eval_supervisor(e);
-  EXPECT_EQ(r["records"], 48);
-  const double sup = r["supervisor"]["yes_no_accuracy"], yes = r["always_yes"]["yes_no_accuracy"];
-  EXPECT_GE(sup, 0.8);
-  EXPECT_GE(sup, yes + 0.15);
-  EXPECT_GT(r["supervisor"]["exact_match"].get<double>(), r["majority_answer"]["exact_match"].get<double>());
-  std::printf("shipped supervisor on fresh data: yes/no %.3f (always yes %.3f), exact %.3f\n", sup, yes,
-              r["supervisor"]["exact_match"].get<double>());
+  // The records' camera (sim failures' default, the third-person image_0) is the model's.
+  const auto config = nlohmann::json::parse(std::ifstream(o.out + "/config.json"));
+  EXPECT_EQ(config["camera"], "image_0");
 }
 
 TEST(Learn, TorchScriptPolicyFromPython) {

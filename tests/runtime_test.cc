@@ -11,13 +11,17 @@
 #include <limits>
 #include <thread>
 
+#include <nlohmann/json.hpp>
+
 #include "core/atomic_file.h"
 #include "runtime/controller.h"
 #include "runtime/eval.h"
 #include "runtime/safety.h"
 #include "runtime/sim_env.h"
 #include "runtime/supervisor_client.h"
+#include "runtime/supervisor_eval.h"
 #include "sim/episode.h"
+#include "sim/failures.h"
 
 namespace fpc::runtime {
 namespace {
@@ -440,6 +444,68 @@ TEST(Runtime, LookaheadAsksEarly) {
   EXPECT_EQ(log.supervisor_failures, 0);
   // The expert's chunk repeats its current gripper, so nothing is predicted ahead: no early call.
   EXPECT_EQ(log.early_used, 0);
+}
+
+// Wrist-camera failure records from seeds the shipped supervisor never saw.
+const std::string& fresh_wrist_records() {
+  static const std::string dir = [] {
+    sim::FailureOptions f;
+    f.families = sim::all_task_families();
+    f.episodes = 6;
+    f.seed = 5000;
+    f.camera = "wrist";
+    f.out = (work() / "fresh_wrist").string();
+    sim::generate_sim_failures(f);
+    return f.out;
+  }();
+  return dir;
+}
+
+TEST(SupervisorEval, ShippedSupervisorBeatsTheBaselinesOnFreshSimData) {
+  SupervisorEvalOptions e;
+  e.model = kSupervisor;
+  e.data = {fresh_wrist_records()};
+  e.out = (work() / "fresh_eval.json").string();
+  e.concurrency = 2;
+  const auto r = run_supervisor_eval(e);
+  EXPECT_EQ(r["records"], 48);
+  EXPECT_EQ(r["camera"]["records"], "image_1");
+  EXPECT_EQ(r["camera"]["supervisor"], "image_1");
+  const double sup = r["supervisor"]["yes_no_accuracy"], yes = r["always_yes"]["yes_no_accuracy"];
+  EXPECT_GE(sup, 0.8);
+  EXPECT_GE(sup, yes + 0.15);
+  EXPECT_GT(r["supervisor"]["exact_match"].get<double>(), r["majority_answer"]["exact_match"].get<double>());
+  EXPECT_EQ(r["failed_requests"], 0);
+  // one answer per record, in order, beside the summary
+  std::ifstream in(r["answers_file"].get<std::string>());
+  int lines = 0, exact = 0;
+  for (std::string line; std::getline(in, line); ++lines) exact += nlohmann::json::parse(line)["exact"].get<bool>();
+  EXPECT_EQ(lines, 48);
+  EXPECT_NEAR(exact / 48.0, r["supervisor"]["exact_match"].get<double>(), 1e-12);
+  std::printf("shipped supervisor on fresh data: yes/no %.3f (always yes %.3f), exact %.3f\n", sup, yes,
+              r["supervisor"]["exact_match"].get<double>());
+}
+
+TEST(SupervisorEval, RefusesRecordsOfAnotherCamera) {
+  sim::FailureOptions f;
+  f.families = {sim::TaskFamily::kDrawer};
+  f.episodes = 2;
+  f.out = (work() / "third_person").string();  // sim failures' default camera: image_0
+  sim::generate_sim_failures(f);
+  SupervisorEvalOptions e;
+  e.model = kSupervisor;  // trained on the wrist camera
+  e.data = {f.out};
+  e.out = (work() / "third_person_eval.json").string();
+  try {
+    run_supervisor_eval(e);
+    ADD_FAILURE() << "no refusal";
+  } catch (const std::invalid_argument& err) {
+    EXPECT_NE(std::string(err.what()).find("image_0"), std::string::npos) << err.what();
+    EXPECT_NE(std::string(err.what()).find("image_1"), std::string::npos) << err.what();
+  }
+  EXPECT_FALSE(fs::exists(e.out));
+  e.force = true;
+  EXPECT_EQ(run_supervisor_eval(e)["records"].get<int>() > 0, true);
 }
 
 TEST(Eval, WritesTablesReportAndRlds) {

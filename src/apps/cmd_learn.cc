@@ -1,4 +1,4 @@
-// fpc train policy | supervisor, fpc eval-supervisor: the embedded models (libfpc_learn.so).
+// fpc train policy | supervisor: the embedded models (libfpc_learn.so).
 #include <iostream>
 #include <memory>
 
@@ -72,23 +72,6 @@ void add_learn_commands(CLI::App& app) {
               << r["wall_s"].get<double>() << " s, loss " << r["final_loss"] << " -> " << s->out << "\n";
   });
 
-  auto e = std::make_shared<learn::EvalSupervisorOptions>();
-  CLI::App* eval = app.add_subcommand("eval-supervisor", "failure prediction and correction accuracy");
-  eval->add_option("--model", e->model, "supervisor model directory")->required();
-  eval->add_option("--data", e->data, "VQA directories")->required()->expected(1, -1);
-  eval->add_option("--out", e->out, "JSON path (default: MODEL/eval_<data>.json)");
-  eval->add_option("--threads", e->threads, "torch threads")->capture_default_str();
-  eval->callback([e] {
-    const auto r = learn::learn_api().eval_supervisor(*e);
-    std::printf("%-16s %8s %8s %10s %10s\n", "", "yes/no", "exact", "direction", "magnitude");
-    for (const char* k : {"supervisor", "always_yes", "majority_answer"}) {
-      const auto& m = r[k];
-      std::printf("%-16s %7.1f%% %7.1f%% %9.1f%% %9.1f%%\n", k, 100 * m["yes_no_accuracy"].get<double>(),
-                  100 * m["exact_match"].get<double>(), 100 * m["direction_accuracy"].get<double>(),
-                  100 * m["magnitude_accuracy"].get<double>());
-    }
-    std::cout << r["records"] << " records; written to " << r["written_to"].get<std::string>() << "\n";
-  });
 }
 
 }  // namespace fpc::apps

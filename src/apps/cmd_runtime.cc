@@ -14,6 +14,7 @@
 #include "learn/learn_api.h"
 #include "policy/policy_spec.h"
 #include "runtime/eval.h"
+#include "runtime/supervisor_eval.h"
 #include "runtime/supervisor_client.h"
 #include "serve/policy_server.h"
 #include "sim/failures.h"
@@ -56,6 +57,7 @@ struct RuntimeOptions {
   LanguageOptions language;
   std::string tasks = "all", perturb = "0", mode = "hold", on_failure = "fail-open", fusion = "dual-stream";
   std::string on_policy_failure = "fail-safe";
+  bool force_camera = false;
   bool no_examples = false;
 };
 
@@ -86,8 +88,12 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--supervisor", o.supervisor, "supervisor backend: embedded, oracle or openai")
       ->capture_default_str();
   cmd->add_option("--supervisor-model", o.supervisor_model, "embedded supervisor model directory");
-  cmd->add_option("--supervisor-camera", c.supervisor_camera, "camera the supervisor sees: image_1 (wrist) or image_0")
+  c.supervisor_camera = "auto";
+  cmd->add_option("--supervisor-camera", c.supervisor_camera,
+                  "camera the supervisor sees: image_0, image_1 (wrist), or auto (the embedded model's own; image_0, "
+                  "gen-data's, for a served VLM)")
       ->capture_default_str();
+  cmd->add_flag("--force-camera", r->force_camera, "show the supervisor another camera than it was trained on");
   cmd->add_option("--url", o.openai.base_url, "openai backend: base URL (POST URL/chat/completions)")
       ->capture_default_str();
   cmd->add_option("--model", o.openai.model, "openai backend: model name (default: the one the server lists first)");
@@ -156,6 +162,8 @@ void resolve(RuntimeOptions* r) {
   o.controller.fusion.method = parse_fusion_method(r->fusion);
   r->language.resolve();
   o.controller.language = r->language.language;
+  o.controller.supervisor_camera =
+      runtime::resolve_supervisor_camera(o.controller.supervisor_camera, o.supervisor, o.supervisor_model, r->force_camera);
   o.controller.steps = r->language.correction;
 }
 
@@ -291,6 +299,52 @@ void add_runtime_commands(CLI::App& app) {
                   << so->spec << ", on ws://" << so->server.host << ":" << port
                   << (so->server.api_key.empty() ? "" : " (API key required)") << std::endl;
       });
+    });
+  }
+  {
+    auto e = std::make_shared<runtime::SupervisorEvalOptions>();
+    auto model = std::make_shared<std::string>();
+    auto language = std::make_shared<LanguageOptions>();
+    e->openai.retries = 2;
+    CLI::App* cmd = app.add_subcommand(
+        "eval-supervisor", "score a supervisor (embedded, or any VLM behind an OpenAI-compatible server) on failure records");
+    cmd->add_option("--data", e->data, "gen-data / sim failures output directories")->required()->expected(1, -1);
+    cmd->add_option("--backend", e->backend, "embedded or openai")->capture_default_str();
+    cmd->add_option("--model", *model,
+                    "embedded: the model directory (default models/supervisor); openai: the served model's name "
+                    "(default: the one the server lists first)");
+    cmd->add_option("--url", e->openai.base_url, "openai: base URL (POST URL/chat/completions)")->capture_default_str();
+    cmd->add_option("--api-key-env", e->openai.api_key_env, "openai: environment variable with the API key")
+        ->capture_default_str();
+    cmd->add_option("--timeout", e->openai.timeout_s, "openai: seconds per attempt")->capture_default_str();
+    cmd->add_option("--retries", e->openai.retries, "openai: further attempts (429, 5xx, transport)")
+        ->capture_default_str();
+    cmd->add_option("--concurrency", e->concurrency, "requests in flight (embedded: model copies)")->capture_default_str();
+    cmd->add_option("--threads", e->threads, "embedded: torch threads per copy")->capture_default_str();
+    cmd->add_option("--camera", e->camera,
+                    "openai: the camera the served model was trained on (image_0, image_1); checked against the records'");
+    cmd->add_flag("--force", e->force, "evaluate even when the records' camera is not the supervisor's");
+    cmd->add_option("--out", e->out, "summary JSON (default: DATA/eval_supervisor_BACKEND_MODEL.json); answers beside it");
+    language->add_to(*cmd);
+    cmd->callback([e, model, language] {
+      if (e->backend == "embedded")
+        e->model = model->empty() ? models_dir() + "/supervisor" : *model;
+      else
+        e->openai.model = *model;
+      language->resolve();
+      e->language = language->language;
+      const auto r = runtime::run_supervisor_eval(*e);
+      std::printf("%-16s %8s %8s %10s %10s %11s\n", "", "yes/no", "exact", "direction", "magnitude", "unparsable");
+      for (const char* k : {"supervisor", "always_yes", "majority_answer"}) {
+        const auto& m = r[k];
+        std::printf("%-16s %7.1f%% %7.1f%% %9.1f%% %9.1f%% %11d\n", k, 100 * m["yes_no_accuracy"].get<double>(),
+                    100 * m["exact_match"].get<double>(), 100 * m["direction_accuracy"].get<double>(),
+                    100 * m["magnitude_accuracy"].get<double>(), m["unparsable"].get<int>());
+      }
+      std::cout << r["records"] << " records (" << r["camera"]["records"].get<std::string>() << "), "
+                << r["failed_requests"] << " failed requests, " << static_cast<int>(r["records_per_s"].get<double>())
+                << " records/s; written to " << r["written_to"].get<std::string>() << ", answers in "
+                << r["answers_file"].get<std::string>() << "\n";
     });
   }
   {

@@ -370,4 +370,26 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   return nlohmann::json::parse(stats.dump());
 }
 
+std::string canonical_camera(const std::string& camera) { return camera == "wrist" ? "image_1" : camera; }
+
+std::string failure_data_camera(const std::string& dir) {
+  const fs::path stats = fs::path(dir) / "stats.json";
+  if (fs::exists(stats)) {
+    const nlohmann::json j = nlohmann::json::parse(read_file(stats.string()), nullptr, false);
+    if (j.is_object() && j.contains("camera") && j["camera"].is_string()) return canonical_camera(j["camera"]);
+  }
+  std::ifstream in(fs::path(dir) / kFailureJsonl);
+  std::string line;
+  if (!std::getline(in, line)) return "";
+  const nlohmann::json r = nlohmann::json::parse(line, nullptr, false);
+  std::string image;
+  if (r.contains("images") && r["images"].is_array() && !r["images"].empty() && r["images"][0].is_string())
+    image = r["images"][0];
+  else if (r.contains("image") && r["image"].is_string())
+    image = r["image"];
+  const auto us = image.rfind('_'), dot = image.rfind('.');
+  if (us == std::string::npos || dot == std::string::npos || dot < us) return "";
+  return canonical_camera(image.substr(us + 1, dot - us - 1));
+}
+
 }  // namespace fpc

@@ -49,4 +49,11 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
 // "I/N" -> (I, N); throws std::invalid_argument.
 std::pair<int, int> parse_shard(const std::string& spec);
 
+// The camera a failure dataset's images come from (gen-data or sim failures output), as the
+// runtime names cameras: its stats.json "camera", else the suffix of its first record's image
+// (..._wrist.jpg); fpc's sim calls its wrist camera image_1. Empty when neither says.
+std::string failure_data_camera(const std::string& dir);
+// fpc's name of a camera: "wrist" is image_1, anything else is itself.
+std::string canonical_camera(const std::string& camera);
+
 }  // namespace fpc

@@ -56,12 +56,6 @@ struct TrainSupervisorOptions {
   bool progress = true;
 };
 
-struct EvalSupervisorOptions {
-  std::string model;
-  std::vector<std::string> data;
-  std::string out;  // JSON path, empty: <model>/eval_<data name>.json
-  int threads = 0;
-};
 
 // What a policy sees at one step.
 struct PolicyObservation {
@@ -107,7 +101,6 @@ class SupervisorBackend {
 struct LearnApi {
   nlohmann::json (*train_policy)(const TrainPolicyOptions&);
   nlohmann::json (*train_supervisor)(const TrainSupervisorOptions&);
-  nlohmann::json (*eval_supervisor)(const EvalSupervisorOptions&);
   std::unique_ptr<PolicyBackend> (*load_policy)(const std::string& dir, int threads);
   std::unique_ptr<PolicyBackend> (*load_torchscript_policy)(const std::string& path, int threads);
   std::unique_ptr<SupervisorBackend> (*load_supervisor)(const std::string& dir, int threads);

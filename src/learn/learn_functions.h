@@ -7,7 +7,6 @@
 namespace fpc::learn {
 nlohmann::json train_policy(const TrainPolicyOptions&);
 nlohmann::json train_supervisor(const TrainSupervisorOptions&);
-nlohmann::json eval_supervisor(const EvalSupervisorOptions&);
 std::unique_ptr<PolicyBackend> load_policy(const std::string& dir, int threads);
 std::unique_ptr<PolicyBackend> load_torchscript_policy(const std::string& path, int threads);
 std::unique_ptr<SupervisorBackend> load_supervisor(const std::string& dir, int threads);

@@ -11,6 +11,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/progress.h"
+#include "data/failure_dataset.h"
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
 #include "learn/tokenizer.h"
@@ -39,13 +40,10 @@ struct Prompt {
   std::string instruction;
   bool close = true;
 };
-// The instruction and event, read back from the prompt's first sentence.
 bool read_prompt(const std::string& text, Prompt& out) {
-  static const std::regex re(R"(My task is to (.*?)\. Should the robot arm (close|open) its gripper)");
-  std::smatch m;
-  if (!std::regex_search(text, m, re)) return false;
-  out.instruction = m[1];
-  out.close = m[2] == "close";
+  GripperEvent event = GripperEvent::kClose;
+  if (!parse_prompt(text, out.instruction, event)) return false;
+  out.close = event == GripperEvent::kClose;
   return true;
 }
 
@@ -203,11 +201,22 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   for (const auto& [a, n] : answer_counts)
     if (n > best) best = n, majority = a;
 
+  // The camera the records come from: the runtime shows the supervisor that camera.
+  std::string camera;
+  for (const std::string& d : o.data) {
+    const std::string c = failure_data_camera(d);
+    if (!camera.empty() && !c.empty() && c != camera)
+      throw DataError("train supervisor: '" + d + "' holds " + c + " images, an earlier directory " + camera +
+                      " images; train on one camera");
+    if (camera.empty()) camera = c;
+  }
+
   SupervisorNet net(tokenizer.size());
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   const int start = run.restore(net.ptr(), optimizer);
   write_json_atomic((fs::path(o.out) / "config.json").string(),
                     {{"kind", "supervisor"},
+                     {"camera", camera.empty() ? nlohmann::json(nullptr) : nlohmann::json(camera)},
                      {"model",
                       {{"image_size", kImage},
                        {"max_words", kWords},
@@ -254,67 +263,6 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   const nlohmann::json result = {{"records", N}, {"steps", o.steps}, {"final_loss", last}, {"wall_s", wall}};
   write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
-  return result;
-}
-
-nlohmann::json eval_supervisor(const EvalSupervisorOptions& o) {
-  EmbeddedSupervisor model(o.model, o.threads);
-  const auto config = read_json_file((fs::path(o.model) / "config.json").string());
-  const std::string majority = config["train"].value("majority_answer", "Yes.");
-  VqaSet set = load_vqa(o.data);
-  const int N = static_cast<int>(set.answers.size());
-  std::vector<std::string> predicted;
-  for (int start = 0; start < N; start += 256) {
-    const int n = std::min(256, N - start);
-    auto batch = model.decode(set.images.slice(0, start, start + n),
-                              {set.instructions.begin() + start, set.instructions.begin() + start + n},
-                              {set.events.begin() + start, set.events.begin() + start + n});
-    predicted.insert(predicted.end(), batch.begin(), batch.end());
-  }
-  const LanguageConfig lang;
-  // Scores of a list of answer texts against the references.
-  auto score = [&](const std::function<std::string(int)>& answer_of) {
-    int yes_no = 0, exact = 0, dir_total = 0, dir_ok = 0, mag_total = 0, mag_ok = 0, parse_fail = 0;
-    for (int i = 0; i < N; ++i) {
-      const std::string text = answer_of(i);
-      const ParseResult p = parse_answer(text, lang);
-      if (!p.ok) {
-        ++parse_fail;
-        continue;
-      }
-      const Answer& ref = set.parsed[i];
-      yes_no += p.answer.approve == ref.approve;
-      exact += text == set.answers[i];
-      if (ref.approve) continue;  // direction and magnitude are judged on "No" records
-      for (int a = 0; a < 4; ++a) {
-        ++dir_total;
-        const AxisClause& r = ref.axes[a];
-        const AxisClause& q = p.answer.axes[a];
-        dir_ok += (r.present() ? r.sign : 0) == (q.present() && !p.answer.approve ? q.sign : 0);
-        if (r.present()) {
-          ++mag_total;
-          mag_ok += q.present() && !p.answer.approve && q.sign == r.sign && q.magnitude == r.magnitude;
-        }
-      }
-    }
-    return nlohmann::json{{"yes_no_accuracy", static_cast<double>(yes_no) / N},
-                          {"exact_match", static_cast<double>(exact) / N},
-                          {"direction_accuracy", dir_total ? static_cast<double>(dir_ok) / dir_total : 0.0},
-                          {"magnitude_accuracy", mag_total ? static_cast<double>(mag_ok) / mag_total : 0.0},
-                          {"unparsable", parse_fail}};
-  };
-  nlohmann::json result = {{"model", o.model},
-                           {"data", o.data},
-                           {"records", N},
-                           {"supervisor", score([&](int i) { return predicted[i]; })},
-                           {"always_yes", score([](int) { return std::string("Yes."); })},
-                           {"majority_answer", score([&](int) { return majority; })},
-                           {"majority_answer_text", majority}};
-  std::string out = o.out;
-  if (out.empty())
-    out = (fs::path(o.model) / ("eval_" + fs::path(o.data.front()).filename().string() + ".json")).string();
-  write_json_atomic(out, result);
-  result["written_to"] = out;
   return result;
 }
 

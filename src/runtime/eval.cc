@@ -384,6 +384,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                         {"policy", o.policy},
                         {"supervisor", o.supervisor},
                         {"supervisor_model", o.supervisor_model},
+                        {"supervisor_camera", o.controller.supervisor_camera},
                         {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
                         {"correction_mode", to_string(o.controller.mode)},
                         {"max_retries", o.controller.max_retries},

@@ -6,6 +6,7 @@
 
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
+#include "data/failure_dataset.h"
 #include "data/failure_writer.h"
 #include "data/jpeg.h"
 #include "data/preview.h"
@@ -156,6 +157,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   nlohmann::ordered_json stats;
   stats["inputs"] = {{{"kind", "sim"}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
   stats["perturb"] = {{"min", o.perturb.min}, {"max", o.perturb.max}, {"fraction", o.perturb_fraction}};
+  stats["camera"] = canonical_camera(o.camera);
   stats["examples"] = o.prompt.examples;
   stats["keyframes"] = keyframes;
   stats["perturbed_keyframes"] = perturbed;

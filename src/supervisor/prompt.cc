@@ -1,6 +1,7 @@
 #include "supervisor/prompt.h"
 
 #include <cctype>
+#include <regex>
 #include <stdexcept>
 #include <vector>
 
@@ -82,6 +83,15 @@ std::string build_prompt(std::string_view instruction, GripperEvent event, const
       p += " Example " + std::to_string(++n) + ": " + render_delta(delta, language);
   }
   return p;
+}
+
+bool parse_prompt(const std::string& prompt, std::string& instruction, GripperEvent& event) {
+  static const std::regex re(R"(My task is to (.*?)\. Should the robot arm (close|open) its gripper)");
+  std::smatch m;
+  if (!std::regex_search(prompt, m, re)) return false;
+  instruction = m[1];
+  event = m[2] == "close" ? GripperEvent::kClose : GripperEvent::kOpen;
+  return true;
 }
 
 }  // namespace fpc

@@ -21,5 +21,8 @@ struct PromptConfig {
 
 std::string build_prompt(std::string_view instruction, GripperEvent event, const LanguageConfig& language,
                          const PromptConfig& config = {});
+// The instruction and the event, read back from a prompt's first sentence ("My task is to X.
+// Should the robot arm close its gripper..."); false for a prompt fpc did not write.
+bool parse_prompt(const std::string& prompt, std::string& instruction, GripperEvent& event);
 
 }  // namespace fpc

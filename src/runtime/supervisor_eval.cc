@@ -1,0 +1,265 @@
+#include "runtime/supervisor_eval.h"
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/ordered_parallel.h"
+#include "core/progress.h"
+#include "data/failure_dataset.h"
+#include "data/failure_writer.h"
+#include "data/jpeg.h"
+#include "supervisor/answer.h"
+#include "supervisor/prompt.h"
+
+namespace fpc::runtime {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Record {
+  std::string dir, image, prompt, answer, instruction;
+  GripperEvent event = GripperEvent::kClose;
+  Answer reference;
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw DataError("'" + path + "': cannot open");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::vector<Record> load_records(const std::vector<std::string>& dirs, const LanguageConfig& lang) {
+  std::vector<Record> out;
+  for (const std::string& dir : dirs) {
+    const std::string path = (fs::path(dir) / kFailureJsonl).string();
+    std::ifstream in(path);
+    if (!in) throw DataError("'" + path + "': cannot open (not a gen-data / sim failures output)");
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+      const std::string where = "'" + path + "' line " + std::to_string(n);
+      Record r;
+      r.dir = dir;
+      try {
+        const nlohmann::json j = nlohmann::json::parse(line);
+        const bool sharegpt = j.contains("messages");
+        const nlohmann::json& turns = sharegpt ? j.at("messages") : j.at("conversations");
+        const char* text = sharegpt ? "content" : "value";
+        r.prompt = turns.at(0).at(text).get<std::string>();
+        r.answer = turns.at(1).at(text).get<std::string>();
+        r.image = sharegpt ? j.at("images").at(0).get<std::string>() : j.at("image").get<std::string>();
+      } catch (const nlohmann::json::exception& e) {
+        throw DataError(where + ": " + e.what());
+      }
+      if (r.prompt.rfind("<image>", 0) == 0) r.prompt.erase(0, 7);  // LLaMA-Factory's image placeholder
+      if (!parse_prompt(r.prompt, r.instruction, r.event))
+        throw DataError(where + ": field 'content': not an fpc supervisor prompt");
+      const ParseResult p = parse_answer(r.answer, lang);
+      if (!p.ok) throw DataError(where + ": answer '" + r.answer + "': " + p.error);
+      r.reference = p.answer;
+      out.push_back(std::move(r));
+    }
+  }
+  if (out.empty()) throw DataError("eval-supervisor: no records in the given directories");
+  return out;
+}
+
+// Scores of answer texts against the references (unparsable answers count as wrong).
+nlohmann::json score(const std::vector<Record>& records, const std::function<std::string(std::size_t)>& answer_of,
+                     const LanguageConfig& lang) {
+  const std::size_t N = records.size();
+  int yes_no = 0, exact = 0, dir_total = 0, dir_ok = 0, mag_total = 0, mag_ok = 0, unparsable = 0;
+  for (std::size_t i = 0; i < N; ++i) {
+    const std::string text = answer_of(i);
+    const ParseResult p = parse_answer(text, lang);
+    if (!p.ok) {
+      ++unparsable;
+      continue;
+    }
+    const Answer& ref = records[i].reference;
+    yes_no += p.answer.approve == ref.approve;
+    exact += text == records[i].answer;
+    if (ref.approve) continue;  // direction and magnitude are judged on "No" records
+    for (int a = 0; a < kAxes; ++a) {
+      ++dir_total;
+      const AxisClause& r = ref.axes[a];
+      const AxisClause& q = p.answer.axes[a];
+      dir_ok += (r.present() ? r.sign : 0) == (q.present() && !p.answer.approve ? q.sign : 0);
+      if (r.present()) {
+        ++mag_total;
+        mag_ok += q.present() && !p.answer.approve && q.sign == r.sign && q.magnitude == r.magnitude;
+      }
+    }
+  }
+  const double n = static_cast<double>(N);
+  return {{"yes_no_accuracy", yes_no / n},
+          {"exact_match", exact / n},
+          {"direction_accuracy", dir_total ? static_cast<double>(dir_ok) / dir_total : 0.0},
+          {"magnitude_accuracy", mag_total ? static_cast<double>(mag_ok) / mag_total : 0.0},
+          {"unparsable", unparsable}};
+}
+
+std::string file_safe(std::string s) {
+  for (char& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '.') c = '_';
+  return s;
+}
+
+}  // namespace
+
+std::string supervisor_model_camera(const std::string& model_dir) {
+  const fs::path p = fs::path(model_dir) / "config.json";
+  if (!fs::exists(p)) return "";
+  const nlohmann::json j = nlohmann::json::parse(slurp(p.string()), nullptr, false);
+  return j.is_object() && j.contains("camera") && j["camera"].is_string() ? j["camera"].get<std::string>() : "";
+}
+
+nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& o) {
+  if (o.data.empty()) throw std::invalid_argument("eval-supervisor: --data is required");
+  if (o.backend != "embedded" && o.backend != "openai")
+    throw std::invalid_argument("eval-supervisor: --backend '" + o.backend + "': expected embedded or openai");
+  if (o.concurrency < 1) throw std::invalid_argument("eval-supervisor: --concurrency must be >= 1");
+  const std::vector<Record> records = load_records(o.data, o.language);
+
+  // The camera rule: records from another camera than the supervisor was trained on score at
+  // chance, and nothing else would say so.
+  std::string data_camera;
+  for (const std::string& d : o.data) {
+    const std::string c = failure_data_camera(d);
+    if (!data_camera.empty() && !c.empty() && c != data_camera)
+      throw std::invalid_argument("eval-supervisor: '" + d + "' holds " + c + " images, an earlier directory " +
+                                  data_camera + "; evaluate one camera at a time");
+    if (data_camera.empty()) data_camera = c;
+  }
+  const std::string model_camera = o.backend == "embedded" ? supervisor_model_camera(o.model) : o.camera;
+  if (!data_camera.empty() && !model_camera.empty() && data_camera != model_camera) {
+    const std::string why = "the records are " + data_camera + " images, the supervisor was trained on " +
+                            model_camera + " images (it scores at chance on another camera)";
+    if (!o.force)
+      throw std::invalid_argument("eval-supervisor: " + why +
+                                  "; evaluate on records of its camera (sim failures --camera, gen-data --camera), "
+                                  "or pass --force");
+    std::cerr << "eval-supervisor: WARNING: " << why << "; going on (--force)\n";
+  }
+
+  const std::size_t N = records.size();
+  std::vector<SupervisorReply> outcomes(N);
+  const auto t0 = std::chrono::steady_clock::now();
+  Progress progress("eval-supervisor", "records", static_cast<std::int64_t>(N));
+  std::string model_name = o.backend == "embedded" ? fs::path(o.model).filename().string() : o.openai.model;
+  ordered_parallel(
+      static_cast<int>(N), o.concurrency,
+      [&]() -> std::unique_ptr<Supervisor> {
+        return o.backend == "embedded" ? make_embedded_supervisor(o.model, o.threads)
+                                       : make_openai_supervisor(o.openai);
+      },
+      [&](std::unique_ptr<Supervisor>& s, int k) {
+        const Record& r = records[static_cast<std::size_t>(k)];
+        const std::string path = (fs::path(r.dir) / r.image).string();
+        const std::string jpeg = slurp(path);
+        SupervisorQuery q;
+        q.prompt = r.prompt;
+        q.instruction = r.instruction;
+        q.event = r.event;
+        Frame frame;
+        if (o.backend == "embedded") {
+          const RgbImage img = decode_jpeg(jpeg, path);
+          frame = {img.width, img.height, img.pixels};
+          q.image = &frame;
+        } else {
+          q.encoded = &jpeg;  // the record's own bytes: the server decodes what the embedded model decodes
+        }
+        return s->ask(q);
+      },
+      [&](int k, SupervisorReply&& out) {
+        outcomes[static_cast<std::size_t>(k)] = std::move(out);
+        progress.update(k + 1);
+      });
+  progress.finish();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (model_name.empty() && o.backend == "openai") model_name = "server";
+
+  std::map<std::string, int> counts;
+  int failed = 0;
+  for (std::size_t i = 0; i < N; ++i) {
+    counts[records[i].answer]++;
+    failed += !outcomes[i].ok;
+  }
+  std::string majority;
+  int best = -1;
+  for (const auto& [a, n] : counts)
+    if (n > best) best = n, majority = a;
+  nlohmann::json result = {
+      {"backend", o.backend},
+      {"model", o.backend == "embedded" ? o.model : o.openai.model},
+      {"data", o.data},
+      {"records", N},
+      {"camera", {{"records", data_camera}, {"supervisor", model_camera}}},
+      {"supervisor", score(records, [&](std::size_t i) { return outcomes[i].ok ? outcomes[i].text : ""; }, o.language)},
+      {"always_yes", score(records, [](std::size_t) { return std::string("Yes."); }, o.language)},
+      {"majority_answer", score(records, [&](std::size_t) { return majority; }, o.language)},
+      {"majority_answer_text", majority},
+      {"failed_requests", failed},
+      {"concurrency", o.concurrency},
+      {"seconds", seconds},
+      {"records_per_s", N / seconds}};
+  if (o.backend == "openai") result["url"] = o.openai.base_url;
+
+  std::string out = o.out;
+  if (out.empty())
+    out = (fs::path(o.data.front()) / ("eval_supervisor_" + o.backend + "_" + file_safe(model_name) + ".json")).string();
+  const std::string answers = (fs::path(out).parent_path() / (fs::path(out).stem().string() + ".jsonl")).string();
+  std::ostringstream jl;
+  for (std::size_t i = 0; i < N; ++i) {
+    const Record& r = records[i];
+    const ParseResult p = parse_answer(outcomes[i].text, o.language);
+    nlohmann::json row = {{"index", i},
+                          {"data", r.dir},
+                          {"image", r.image},
+                          {"instruction", r.instruction},
+                          {"event", std::string(to_string(r.event))},
+                          {"reference", r.answer},
+                          {"answer", outcomes[i].ok ? nlohmann::json(outcomes[i].text) : nlohmann::json(nullptr)},
+                          {"parsed", outcomes[i].ok && p.ok},
+                          {"yes_no_correct", outcomes[i].ok && p.ok && p.answer.approve == r.reference.approve},
+                          {"exact", outcomes[i].ok && outcomes[i].text == r.answer}};
+    if (!outcomes[i].ok) row["error"] = outcomes[i].error;
+    jl << row.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << '\n';
+  }
+  if (!fs::path(out).parent_path().empty()) fs::create_directories(fs::path(out).parent_path());
+  write_file_atomic(answers, jl.str());
+  write_file_atomic(out, result.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+  result["written_to"] = out;
+  result["answers_file"] = answers;
+  return result;
+}
+
+std::string resolve_supervisor_camera(const std::string& requested, const std::string& backend,
+                                      const std::string& model_dir, bool force) {
+  const std::string trained = backend == "embedded" ? supervisor_model_camera(model_dir) : "";
+  if (requested == "auto" || requested.empty()) {
+    if (backend == "embedded") return trained.empty() ? "image_1" : trained;
+    return backend == "openai" ? "image_0" : "image_1";
+  }
+  const std::string camera = canonical_camera(requested);
+  if (!trained.empty() && camera != trained) {
+    const std::string why = "the supervisor in '" + model_dir + "' was trained on " + trained +
+                            " images; shown " + camera + " images it answers at chance";
+    if (!force) throw std::invalid_argument("--supervisor-camera " + requested + ": " + why + " (--force-camera)");
+    std::cerr << "WARNING: " << why << "; going on (--force-camera)\n";
+  }
+  return camera;
+}
+
+}  // namespace fpc::runtime
