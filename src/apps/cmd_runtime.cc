@@ -319,6 +319,7 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--timeout", e->openai.timeout_s, "openai: seconds per attempt")->capture_default_str();
     cmd->add_option("--retries", e->openai.retries, "openai: further attempts (429, 5xx, transport)")
         ->capture_default_str();
+    cmd->add_flag("!--no-keep-alive", e->openai.keep_alive, "openai: a new connection per request (for comparison)");
     cmd->add_option("--concurrency", e->concurrency, "requests in flight (embedded: model copies)")->capture_default_str();
     cmd->add_option("--threads", e->threads, "embedded: torch threads per copy")->capture_default_str();
     cmd->add_option("--camera", e->camera,

@@ -50,6 +50,7 @@ struct OpenAiOptions {
   int max_tokens = 64;                         // sent as max_tokens and max_completion_tokens
   int jpeg_quality = 90;
   std::size_t max_response_bytes = 1u << 20;
+  bool keep_alive = true;  // reuse connections between calls (off: a new one per call)
 };
 
 std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options);

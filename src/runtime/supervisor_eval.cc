@@ -125,7 +125,13 @@ std::string supervisor_model_camera(const std::string& model_dir) {
   return j.is_object() && j.contains("camera") && j["camera"].is_string() ? j["camera"].get<std::string>() : "";
 }
 
-nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& o) {
+nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
+  SupervisorEvalOptions o = options;
+  if (o.backend == "openai" && o.openai.model.empty()) {  // the server's own model, named in the results
+    const std::vector<std::string> ids = list_models(o.openai);
+    if (ids.empty()) throw std::runtime_error("GET " + o.openai.base_url + "/models lists no model; pass --model");
+    o.openai.model = ids.front();
+  }
   if (o.data.empty()) throw std::invalid_argument("eval-supervisor: --data is required");
   if (o.backend != "embedded" && o.backend != "openai")
     throw std::invalid_argument("eval-supervisor: --backend '" + o.backend + "': expected embedded or openai");
@@ -188,7 +194,6 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& o) {
       });
   progress.finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (model_name.empty() && o.backend == "openai") model_name = "server";
 
   std::map<std::string, int> counts;
   int failed = 0;

@@ -54,12 +54,12 @@ Clock::time_point after(double seconds) {
 // Keep-alive connections, one per concurrent caller (httplib's Client serves one request at a time).
 class ClientPool {
  public:
-  explicit ClientPool(std::string host) : host_(std::move(host)) {}
+  ClientPool(std::string host, bool keep_alive) : host_(std::move(host)), keep_alive_(keep_alive) {}
   std::unique_ptr<httplib::Client> take() {
     std::lock_guard<std::mutex> lock(m_);
     if (free_.empty()) {
       auto c = std::make_unique<httplib::Client>(host_);
-      c->set_keep_alive(true);
+      c->set_keep_alive(keep_alive_);
       return c;
     }
     auto c = std::move(free_.back());
@@ -67,12 +67,14 @@ class ClientPool {
     return c;
   }
   void give(std::unique_ptr<httplib::Client> c) {
+    if (!keep_alive_) return;
     std::lock_guard<std::mutex> lock(m_);
     free_.push_back(std::move(c));
   }
 
  private:
   std::string host_;
+  bool keep_alive_;
   std::mutex m_;
   std::vector<std::unique_ptr<httplib::Client>> free_;
 };
@@ -121,7 +123,7 @@ class OpenAiSupervisor final : public Supervisor {
     if (o.retries < 0) throw std::invalid_argument("openai supervisor: retries must be >= 0");
     if (o.backoff_s < 0) throw std::invalid_argument("openai supervisor: backoff must be >= 0");
     std::tie(host_, prefix_) = split_url(o.base_url);
-    pool_ = std::make_unique<ClientPool>(host_);
+    pool_ = std::make_unique<ClientPool>(host_, o.keep_alive);
     api_key_ = api_key_of(o);
   }
 
@@ -267,7 +269,7 @@ std::string chat_response_text(const std::string& body) {
 
 std::vector<std::string> list_models(const OpenAiOptions& o) {
   const auto [host, prefix] = split_url(o.base_url);
-  ClientPool pool(host);
+  ClientPool pool(host, false);
   return models_of(pool, o, prefix, api_key_of(o));
 }
 
