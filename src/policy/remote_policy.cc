@@ -170,6 +170,7 @@ Url split_url(const std::string& url) {
 std::pair<int, std::string> post(const Url& u, httplib::Request req, Clock::time_point deadline,
                                  std::size_t max_bytes) {
   httplib::Client client(u.host);
+  client.set_tcp_nodelay(true);
   req.method = "POST";
   req.path = u.path;
   const HttpResult r = send_with_deadline(client, std::move(req), deadline, max_bytes);

@@ -60,6 +60,7 @@ class ClientPool {
     if (free_.empty()) {
       auto c = std::make_unique<httplib::Client>(host_);
       c->set_keep_alive(keep_alive_);
+      c->set_tcp_nodelay(true);  // headers and body go out as two writes: Nagle would hold the second
       return c;
     }
     auto c = std::move(free_.back());

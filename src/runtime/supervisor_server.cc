@@ -194,6 +194,7 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
   const std::int64_t started = static_cast<std::int64_t>(std::time(nullptr));
   httplib::Server server;
   server.set_payload_max_length(o.max_body_bytes);
+  server.set_tcp_nodelay(true);  // no 40 ms Nagle / delayed-ACK stall on kept-alive connections
   const auto sec = static_cast<time_t>(o.read_timeout_s);
   server.set_read_timeout(sec, static_cast<time_t>((o.read_timeout_s - static_cast<double>(sec)) * 1e6));
   const nlohmann::json model_entry = {{"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
