@@ -9,9 +9,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "core/atomic_file.h"
 #include "runtime/controller.h"

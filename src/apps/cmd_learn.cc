@@ -71,7 +71,6 @@ void add_learn_commands(CLI::App& app) {
     std::cout << "train supervisor: " << r["records"] << " records, " << r["steps"] << " steps in "
               << r["wall_s"].get<double>() << " s, loss " << r["final_loss"] << " -> " << s->out << "\n";
   });
-
 }
 
 }  // namespace fpc::apps

@@ -14,8 +14,8 @@
 #include "learn/learn_api.h"
 #include "policy/policy_spec.h"
 #include "runtime/eval.h"
-#include "runtime/supervisor_eval.h"
 #include "runtime/supervisor_client.h"
+#include "runtime/supervisor_eval.h"
 #include "serve/policy_server.h"
 #include "sim/failures.h"
 #include "sim/recorder.h"
@@ -162,8 +162,8 @@ void resolve(RuntimeOptions* r) {
   o.controller.fusion.method = parse_fusion_method(r->fusion);
   r->language.resolve();
   o.controller.language = r->language.language;
-  o.controller.supervisor_camera =
-      runtime::resolve_supervisor_camera(o.controller.supervisor_camera, o.supervisor, o.supervisor_model, r->force_camera);
+  o.controller.supervisor_camera = runtime::resolve_supervisor_camera(o.controller.supervisor_camera, o.supervisor,
+                                                                      o.supervisor_model, r->force_camera);
   o.controller.steps = r->language.correction;
 }
 
@@ -307,7 +307,8 @@ void add_runtime_commands(CLI::App& app) {
     auto language = std::make_shared<LanguageOptions>();
     e->openai.retries = 2;
     CLI::App* cmd = app.add_subcommand(
-        "eval-supervisor", "score a supervisor (embedded, or any VLM behind an OpenAI-compatible server) on failure records");
+        "eval-supervisor",
+        "score a supervisor (embedded, or any VLM behind an OpenAI-compatible server) on failure records");
     cmd->add_option("--data", e->data, "gen-data / sim failures output directories")->required()->expected(1, -1);
     cmd->add_option("--backend", e->backend, "embedded or openai")->capture_default_str();
     cmd->add_option("--model", *model,
@@ -320,12 +321,15 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--retries", e->openai.retries, "openai: further attempts (429, 5xx, transport)")
         ->capture_default_str();
     cmd->add_flag("!--no-keep-alive", e->openai.keep_alive, "openai: a new connection per request (for comparison)");
-    cmd->add_option("--concurrency", e->concurrency, "requests in flight (embedded: model copies)")->capture_default_str();
+    cmd->add_option("--concurrency", e->concurrency, "requests in flight (embedded: model copies)")
+        ->capture_default_str();
     cmd->add_option("--threads", e->threads, "embedded: torch threads per copy")->capture_default_str();
-    cmd->add_option("--camera", e->camera,
-                    "openai: the camera the served model was trained on (image_0, image_1); checked against the records'");
+    cmd->add_option(
+        "--camera", e->camera,
+        "openai: the camera the served model was trained on (image_0, image_1); checked against the records'");
     cmd->add_flag("--force", e->force, "evaluate even when the records' camera is not the supervisor's");
-    cmd->add_option("--out", e->out, "summary JSON (default: DATA/eval_supervisor_BACKEND_MODEL.json); answers beside it");
+    cmd->add_option("--out", e->out,
+                    "summary JSON (default: DATA/eval_supervisor_BACKEND_MODEL.json); answers beside it");
     language->add_to(*cmd);
     cmd->callback([e, model, language] {
       if (e->backend == "embedded")

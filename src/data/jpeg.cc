@@ -103,7 +103,8 @@ RgbImage decode_jpeg(std::string_view bytes, const std::string& what, std::int64
     for (int x = 0; x < image.width; ++x) {
       const std::uint8_t* p = four.data() + static_cast<std::size_t>(x) * 4;
       const int k = inverted ? p[3] : 255 - p[3];
-      for (int ch = 0; ch < 3; ++ch) out[x * 3 + ch] = static_cast<std::uint8_t>((inverted ? p[ch] : 255 - p[ch]) * k / 255);
+      for (int ch = 0; ch < 3; ++ch)
+        out[x * 3 + ch] = static_cast<std::uint8_t>((inverted ? p[ch] : 255 - p[ch]) * k / 255);
     }
   }
   if (err.mgr.num_warnings > 0) {

@@ -56,7 +56,6 @@ struct TrainSupervisorOptions {
   bool progress = true;
 };
 
-
 // What a policy sees at one step.
 struct PolicyObservation {
   // One height x width x 3 RGB image per camera of PolicyBackend::cameras(), in that order

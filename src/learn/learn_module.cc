@@ -3,7 +3,6 @@
 
 extern "C" const fpc::learn::LearnApi* fpc_learn_api() {
   using namespace fpc::learn;
-  static const LearnApi api{&train_policy, &train_supervisor, &load_policy, &load_torchscript_policy,
-                            &load_supervisor};
+  static const LearnApi api{&train_policy, &train_supervisor, &load_policy, &load_torchscript_policy, &load_supervisor};
   return &api;
 }

@@ -57,9 +57,9 @@ struct ControllerConfig {
   int lookahead = 0;  // > 0: query early when the newest chunk changes the gripper within this many steps
   SafetyConfig safety;
   std::string supervisor_camera = "image_1";  // the CLI's auto resolves it (runtime/supervisor_eval.h)
-  std::uint64_t seed = 0;  // diffusion noise: seed * 1000003 + step
-  bool record = false;     // keep every step's observation (RLDS recording)
-  int keep_frames = 0;     // keep up to this many image_0 frames, evenly spread (contact sheets)
+  std::uint64_t seed = 0;                     // diffusion noise: seed * 1000003 + step
+  bool record = false;                        // keep every step's observation (RLDS recording)
+  int keep_frames = 0;                        // keep up to this many image_0 frames, evenly spread (contact sheets)
   void validate() const;
 };
 

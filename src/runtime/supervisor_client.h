@@ -73,10 +73,10 @@ struct ServeOptions {
   int port = 8000;
   int threads = 0;
   std::string model_name = "fpc-supervisor";
-  std::int64_t max_pixels = 4096ll * 4096;   // images whose header claims more are refused before decoding
-  std::size_t max_body_bytes = 32u << 20;    // request bodies
-  double read_timeout_s = 10;                // a client that sends slower is dropped
-  bool allow_remote_images = false;          // fetch http:// image URLs (data URLs always work)
+  std::int64_t max_pixels = 4096ll * 4096;  // images whose header claims more are refused before decoding
+  std::size_t max_body_bytes = 32u << 20;   // request bodies
+  double read_timeout_s = 10;               // a client that sends slower is dropped
+  bool allow_remote_images = false;         // fetch http:// image URLs (data URLs always work)
 };
 // `fpc serve-supervisor`: the embedded supervisor behind an OpenAI-compatible API: POST
 // /v1/chat/completions (streaming too), GET /v1/models, GET /health. Blocks until stop_server()

@@ -211,9 +211,12 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
       {"data", o.data},
       {"records", N},
       {"camera", {{"records", data_camera}, {"supervisor", model_camera}}},
-      {"supervisor", score(records, [&](std::size_t i) { return outcomes[i].ok ? outcomes[i].text : ""; }, o.language)},
-      {"always_yes", score(records, [](std::size_t) { return std::string("Yes."); }, o.language)},
-      {"majority_answer", score(records, [&](std::size_t) { return majority; }, o.language)},
+      {"supervisor", score(
+                         records, [&](std::size_t i) { return outcomes[i].ok ? outcomes[i].text : ""; }, o.language)},
+      {"always_yes", score(
+                         records, [](std::size_t) { return std::string("Yes."); }, o.language)},
+      {"majority_answer", score(
+                              records, [&](std::size_t) { return majority; }, o.language)},
       {"majority_answer_text", majority},
       {"failed_requests", failed},
       {"concurrency", o.concurrency},
@@ -223,7 +226,8 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
 
   std::string out = o.out;
   if (out.empty())
-    out = (fs::path(o.data.front()) / ("eval_supervisor_" + o.backend + "_" + file_safe(model_name) + ".json")).string();
+    out =
+        (fs::path(o.data.front()) / ("eval_supervisor_" + o.backend + "_" + file_safe(model_name) + ".json")).string();
   const std::string answers = (fs::path(out).parent_path() / (fs::path(out).stem().string() + ".jsonl")).string();
   std::ostringstream jl;
   for (std::size_t i = 0; i < N; ++i) {
@@ -259,8 +263,8 @@ std::string resolve_supervisor_camera(const std::string& requested, const std::s
   }
   const std::string camera = canonical_camera(requested);
   if (!trained.empty() && camera != trained) {
-    const std::string why = "the supervisor in '" + model_dir + "' was trained on " + trained +
-                            " images; shown " + camera + " images it answers at chance";
+    const std::string why = "the supervisor in '" + model_dir + "' was trained on " + trained + " images; shown " +
+                            camera + " images it answers at chance";
     if (!force) throw std::invalid_argument("--supervisor-camera " + requested + ": " + why + " (--force-camera)");
     std::cerr << "WARNING: " << why << "; going on (--force-camera)\n";
   }

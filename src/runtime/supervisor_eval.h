@@ -16,12 +16,12 @@
 namespace fpc::runtime {
 
 struct SupervisorEvalOptions {
-  std::vector<std::string> data;        // gen-data / sim failures output directories
-  std::string backend = "embedded";     // embedded | openai
+  std::vector<std::string> data;            // gen-data / sim failures output directories
+  std::string backend = "embedded";         // embedded | openai
   std::string model = "models/supervisor";  // embedded: the model directory
-  OpenAiOptions openai;                 // openai: the server
-  int concurrency = 1;                  // requests in flight (openai) / model copies (embedded)
-  int threads = 1;                      // torch threads per embedded copy
+  OpenAiOptions openai;                     // openai: the server
+  int concurrency = 1;                      // requests in flight (openai) / model copies (embedded)
+  int threads = 1;                          // torch threads per embedded copy
   // The camera the supervisor was trained on: embedded from its config.json; openai from here
   // (empty: not checked). The records' camera must match unless `force`.
   std::string camera;

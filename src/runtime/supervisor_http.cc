@@ -42,9 +42,7 @@ std::string api_key_of(const OpenAiOptions& o) {
   return key ? key : "";
 }
 
-std::string truncate(const std::string& s, std::size_t n) {
-  return s.size() <= n ? s : s.substr(0, n) + "...";
-}
+std::string truncate(const std::string& s, std::size_t n) { return s.size() <= n ? s : s.substr(0, n) + "..."; }
 
 using Clock = std::chrono::steady_clock;
 Clock::time_point after(double seconds) {
@@ -98,9 +96,11 @@ httplib::Request request(const std::string& method, const std::string& path, con
 std::vector<std::string> models_of(ClientPool& pool, const OpenAiOptions& o, const std::string& prefix,
                                    const std::string& key) {
   const std::string url = o.base_url + "/models";
-  const policy::HttpResult r = exchange(pool, request("GET", prefix + "/models", key), after(o.timeout_s), o.max_response_bytes);
+  const policy::HttpResult r =
+      exchange(pool, request("GET", prefix + "/models", key), after(o.timeout_s), o.max_response_bytes);
   if (!r.ok) throw std::runtime_error("GET " + url + ": " + r.error);
-  if (r.status != 200) throw std::runtime_error("GET " + url + ": HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
+  if (r.status != 200)
+    throw std::runtime_error("GET " + url + ": HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
   std::vector<std::string> ids;
   try {
     const nlohmann::json list = nlohmann::json::parse(r.body);
@@ -135,8 +135,8 @@ class OpenAiSupervisor final : public Supervisor {
       return r;
     }
     if (!resolve_model(r)) return r;
-    const std::string body = q.encoded ? chat_request_body(options_, *q.encoded, q.prompt)
-                                       : chat_request_body(options_, *q.image, q.prompt);
+    const std::string body =
+        q.encoded ? chat_request_body(options_, *q.encoded, q.prompt) : chat_request_body(options_, *q.image, q.prompt);
     const std::string url = options_.base_url + "/chat/completions";
     std::uniform_real_distribution<double> jitter(0.5, 1.5);
     double wait = options_.backoff_s;
@@ -144,7 +144,8 @@ class OpenAiSupervisor final : public Supervisor {
       httplib::Request req = request("POST", prefix_ + "/chat/completions", api_key_);
       req.body = body;
       req.headers.emplace("Content-Type", "application/json");
-      const policy::HttpResult res = exchange(*pool_, std::move(req), after(options_.timeout_s), options_.max_response_bytes);
+      const policy::HttpResult res =
+          exchange(*pool_, std::move(req), after(options_.timeout_s), options_.max_response_bytes);
       double retry_after = -1;
       if (!res.ok) {
         r.error = "POST " + url + ": " + res.error;
@@ -168,7 +169,8 @@ class OpenAiSupervisor final : public Supervisor {
             served = std::string("unknown (") + e.what() + ")";
           }
           throw std::runtime_error("supervisor " + options_.base_url + ": the server does not serve model '" +
-                                   options_.model + "' (it serves: " + served + "); pass --model NAME, or leave "
+                                   options_.model + "' (it serves: " + served +
+                                   "); pass --model NAME, or leave "
                                    "--model out to use the server's own");
         }
         if (res.status < 500 && res.status != 429) break;  // a client error does not get better

@@ -75,8 +75,9 @@ ChatRequest parse_request(const nlohmann::json& j, const std::string& served) {
   if (!j.is_object()) throw bad("the body must be a JSON object", "");
   if (!j.contains("model") || !j["model"].is_string()) throw bad("'model' is required (a string)", "model", "missing");
   if (j["model"] != served)
-    throw ApiError{404, "The model '" + j["model"].get<std::string>() + "' does not exist; this server serves '" +
-                            served + "' (GET /v1/models)",
+    throw ApiError{404,
+                   "The model '" + j["model"].get<std::string>() + "' does not exist; this server serves '" + served +
+                       "' (GET /v1/models)",
                    "invalid_request_error", "model", "model_not_found"};
   if (!j.contains("messages") || !j["messages"].is_array() || j["messages"].empty())
     throw bad("'messages' must be a non-empty array", "messages");
@@ -149,9 +150,10 @@ RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
   }
   if (url.rfind("http://", 0) == 0 || url.rfind("https://", 0) == 0) {
     if (!o.allow_remote_images)
-      throw bad("remote image URLs are not fetched (start fpc serve-supervisor with --allow-remote-images); send a "
-                "data:image/...;base64 URL",
-                "messages", "remote_image_disabled");
+      throw bad(
+          "remote image URLs are not fetched (start fpc serve-supervisor with --allow-remote-images); send a "
+          "data:image/...;base64 URL",
+          "messages", "remote_image_disabled");
     if (url.rfind("https://", 0) == 0)
       throw bad("https image URLs are not fetched (no TLS is built in); send a data URL", "messages",
                 "remote_image_disabled");
@@ -197,13 +199,15 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
   server.set_tcp_nodelay(true);  // no 40 ms Nagle / delayed-ACK stall on kept-alive connections
   const auto sec = static_cast<time_t>(o.read_timeout_s);
   server.set_read_timeout(sec, static_cast<time_t>((o.read_timeout_s - static_cast<double>(sec)) * 1e6));
-  const nlohmann::json model_entry = {{"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
+  const nlohmann::json model_entry = {
+      {"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
   server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
     if (res.status == 404)
-      send_error(res, {404, "no route " + req.method + " " + req.path +
-                                " (POST /v1/chat/completions, GET /v1/models, GET /health)",
-                       "invalid_request_error", "", "not_found"});
+      send_error(
+          res,
+          {404, "no route " + req.method + " " + req.path + " (POST /v1/chat/completions, GET /v1/models, GET /health)",
+           "invalid_request_error", "", "not_found"});
     else if (res.status == 413)
       send_error(res, {413, "the request body is too large (or, without Content-Type: application/json, over 8 KB)",
                        "invalid_request_error", "", "payload_too_large"});
@@ -268,8 +272,12 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
                            {"message", {{"role", "assistant"}, {"content", answer}}},
                            {"logprobs", nullptr},
                            {"finish_reason", finish}});
-      const nlohmann::json out = {{"id", id},           {"object", "chat.completion"}, {"created", created},
-                                  {"model", o.model_name}, {"choices", choices},         {"usage", usage},
+      const nlohmann::json out = {{"id", id},
+                                  {"object", "chat.completion"},
+                                  {"created", created},
+                                  {"model", o.model_name},
+                                  {"choices", choices},
+                                  {"usage", usage},
                                   {"system_fingerprint", nullptr}};
       return res.set_content(out.dump(), "application/json");
     }
@@ -286,7 +294,10 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
       sse += "data: " + c.dump() + "\n\n";
     };
     for (int i = 0; i < r.n; ++i) {
-      event({{{"index", i}, {"delta", {{"role", "assistant"}, {"content", ""}}}, {"logprobs", nullptr}, {"finish_reason", nullptr}}});
+      event({{{"index", i},
+              {"delta", {{"role", "assistant"}, {"content", ""}}},
+              {"logprobs", nullptr},
+              {"finish_reason", nullptr}}});
       event({{{"index", i}, {"delta", {{"content", answer}}}, {"logprobs", nullptr}, {"finish_reason", nullptr}}});
       event({{{"index", i}, {"delta", nlohmann::json::object()}, {"logprobs", nullptr}, {"finish_reason", finish}}});
     }
