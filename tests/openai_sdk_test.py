@@ -177,6 +177,33 @@ try:
     server.send_signal(signal.SIGTERM)
     server.wait(timeout=10)
 
+    # Remote image URLs when allowed: fetched and decoded like a data URL.
+    class Files(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Type", "image/png")
+            self.send_header("Content-Length", str(len(png.getvalue())))
+            self.end_headers()
+            self.wfile.write(png.getvalue())
+
+    files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Files)
+    threading.Thread(target=files.serve_forever, daemon=True).start()
+    remote = subprocess.Popen([FPC, "serve-supervisor", "--port", "0", "--threads", "1", "--allow-remote-images"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(remote)
+    rbase = re.search(r"(http://127\.0\.0\.1:\d+/v1)", remote.stdout.readline()).group(1)
+    rc = openai.OpenAI(base_url=rbase, api_key="unused", max_retries=0)
+    got = rc.chat.completions.create(model="fpc-supervisor", messages=[{"role": "user", "content": [
+        {"type": "image_url", "image_url": {"url": f"http://127.0.0.1:{files.server_port}/frame.png"}},
+        {"type": "text", "text": prompt}]}]).choices[0].message.content
+    check("--allow-remote-images: an http:// image URL is fetched", got == answer, got)
+    remote.send_signal(signal.SIGTERM)
+    remote.wait(timeout=10)
+    files.shutdown()
+
     # Backoff on 429: a server that answers 429 twice (Retry-After: 0.3), then the answer.
     seen = []
 

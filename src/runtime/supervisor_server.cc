@@ -154,10 +154,7 @@ RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
           "remote image URLs are not fetched (start fpc serve-supervisor with --allow-remote-images); send a "
           "data:image/...;base64 URL",
           "messages", "remote_image_disabled");
-    if (url.rfind("https://", 0) == 0)
-      throw bad("https image URLs are not fetched (no TLS is built in); send a data URL", "messages",
-                "remote_image_disabled");
-    const auto slash = url.find('/', 7);
+    const auto slash = url.find('/', url.find("://") + 3);
     httplib::Client client(url.substr(0, slash));
     client.set_connection_timeout(5);
     client.set_read_timeout(10);
@@ -175,7 +172,7 @@ RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
       throw bad(e.what(), "messages", "invalid_image");
     }
   }
-  throw bad("image URLs must be data: URLs (or http:// with --allow-remote-images)", "messages", "invalid_image");
+  throw bad("image URLs must be data: URLs (or http(s):// with --allow-remote-images)", "messages", "invalid_image");
 }
 
 std::string completion_id() {
