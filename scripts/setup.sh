@@ -27,6 +27,8 @@ PACKAGES=(
   python3-msgpack python3-pil python3-flask python3-fastapi python3-uvicorn python3-requests
   # the official OpenAI Python SDK (../shared/peers/openai-python) against fpc serve-supervisor
   python3-httpx python3-pydantic python3-anyio python3-distro python3-sniffio python3-tqdm
+  # the Python module (import fpc) and its tests
+  pybind11-dev python3-dev python3-pytest
 )
 
 build_dir=build

@@ -48,3 +48,8 @@ set_tests_properties(policy_protocol_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT
 add_test(NAME openai_sdk_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/openai_sdk_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+
+# `import fpc` from Debian's python (pytest), against CogACT's ensembler and openpi's client.
+add_test(NAME python_module_test COMMAND ${FPC_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+set_tests_properties(python_module_test PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;FPC=$<TARGET_FILE:fpc>")

@@ -165,6 +165,8 @@ TEST(FusionConfig, RejectsOutOfRangeValues) {
   c = {};
   c.alpha = 0;
   EXPECT_THROW(make_fuser(c), std::invalid_argument);
+  c.method = FusionMethod::kAdaptive;  // CogACT's default: equal weights
+  EXPECT_NO_THROW(make_fuser(c));
   c = {};
   c.lambda = -1;
   EXPECT_THROW(make_fuser(c), std::invalid_argument);

@@ -25,7 +25,11 @@ void require(bool ok, const std::string& message) {
 }  // namespace
 
 void FusionConfig::validate() const {
-  require(std::isfinite(alpha) && alpha > 0, "alpha must be > 0, got " + std::to_string(alpha));
+  // CogACT's adaptive ensemble defaults to alpha = 0 (equal weights); the sigmoid needs alpha > 0.
+  if (method == FusionMethod::kAdaptive)
+    require(std::isfinite(alpha) && alpha >= 0, "alpha must be >= 0, got " + std::to_string(alpha));
+  else
+    require(std::isfinite(alpha) && alpha > 0, "alpha must be > 0, got " + std::to_string(alpha));
   require(std::isfinite(lambda) && lambda >= 0, "lambda must be >= 0, got " + std::to_string(lambda));
   require(std::isfinite(beta) && beta >= 0 && beta < 1, "beta must be in [0, 1), got " + std::to_string(beta));
   require(std::isfinite(eps) && eps >= 0, "eps must be >= 0, got " + std::to_string(eps));

@@ -1,0 +1,185 @@
+"""`import fpc` from Debian's python (pytest): CogACT's AdaptiveEnsembler and `fpc fuse` against
+the module's ensemblers, a whole episode from Python against `fpc eval`, a Python-callable
+policy, openpi's client driving `fpc serve` while fpc.sim steps the environment, and bad
+arguments. Run with PYTHONPATH=build/python and FPC=build/fpc (ctest does)."""
+import importlib.util
+import json
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fpc
+
+FPC = os.environ["FPC"]
+SRC = os.path.join(os.path.dirname(__file__), "..", "..")
+PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
+COGACT = os.path.join(PEERS, "cogact", "sim_cogact", "adaptive_ensemble.py")
+OPENPI = os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")
+
+
+def cogact_ensembler():
+    if not os.path.isfile(COGACT):
+        pytest.skip(f"no CogACT peer at {COGACT} (set FPC_PEERS)")
+    spec = importlib.util.spec_from_file_location("adaptive_ensemble", COGACT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.AdaptiveEnsembler
+
+
+@pytest.mark.parametrize("horizon,alpha", [(2, 0.1), (7, 0.1), (7, 0.0), (16, 2.0)])
+def test_adaptive_matches_cogact(horizon, alpha):
+    Ref = cogact_ensembler()
+    rng = np.random.default_rng(horizon)
+    ref, ours = Ref(horizon, alpha), fpc.AdaptiveEnsembler(horizon, alpha)
+    for episode in range(2):
+        ref.reset()
+        ours.reset()
+        for t in range(40):
+            chunk = rng.normal(size=(16, 7))  # SimplerEnv: the model's [16, 7] unnormalised chunk
+            np.testing.assert_allclose(ours.ensemble_action(chunk), ref.ensemble_action(chunk), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["dual-stream", "latest", "mean", "no-decay", "act", "adaptive"])
+def test_every_method_matches_fpc_fuse(method):
+    rng = np.random.default_rng(3)
+    chunks = [rng.normal(scale=0.02, size=(8, 7)) for _ in range(25)]
+    for c in chunks:
+        c[:, 6] = rng.random(8) > 0.5
+    out = subprocess.run([FPC, "fuse", "--method", method, "--history", "5"], capture_output=True, text=True, check=True,
+                         input="".join(json.dumps({"chunk": c.tolist()}) + "\n" for c in chunks))
+    want = [json.loads(line)["action"] for line in out.stdout.splitlines()]
+    ours = fpc.Ensembler(5, method)
+    got = [ours.ensemble_action(c) for c in chunks]
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=0, atol=1e-12)
+
+
+def run_python_episode(task, seed, supervisor):
+    env = fpc.sim.make(task, seed=seed)
+    controller = fpc.Controller("models/policy", supervisor)
+    controller.reset(env.instruction, seed=seed)
+    obs, info = env.reset()
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        action = controller.step(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        if controller.info["stop"]:
+            break
+    return info, steps, controller.log()
+
+
+def eval_episodes(tmp_path, task, seed, configs="fpc"):
+    out = tmp_path / "eval"
+    subprocess.run([FPC, "eval", "--tasks", task, "--trials", "1", "--seed", str(seed), "--configs", configs, "--out",
+                    str(out), "--sheets", "0"], check=True, capture_output=True)
+    return [json.loads(line) for line in open(out / "episodes.jsonl")]
+
+
+@pytest.mark.parametrize("task", ["drawer", "pick_place"])
+def test_a_python_episode_is_fpc_evals(tmp_path, task):
+    seed = 100000
+    info, steps, log = run_python_episode(task, seed, fpc.Supervisor.embedded())
+    [ref] = eval_episodes(tmp_path, task, seed)
+    assert (info["success"], info["grasped"], steps) == (ref["success"], ref["grasped"], ref["steps"])
+    assert [(c["step"], c["kind"], c["text"]) for c in log["calls"]] == \
+        [(c["step"], c["kind"], c["text"]) for c in ref["calls"]]
+
+
+def test_a_python_callable_policy():
+    env = fpc.sim.make("drawer", seed=1)
+    seen = []
+
+    def policy(obs):
+        seen.append(obs)
+        chunk = np.zeros((4, 7))
+        chunk[:, 2] = -0.004  # down 4 mm a step, gripper open
+        return chunk
+
+    controller = fpc.Controller(policy, None, fusion="latest", policy_cameras=["image_1"])
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    z0 = obs["state"][2]
+    for _ in range(5):
+        action = controller.step(obs)
+        obs, *_ = env.step(action)
+    assert np.allclose(action, [0, 0, -0.004, 0, 0, 0, 0])
+    assert len(seen) == 5 and seen[0]["image_1"].shape == (128, 128, 3) and seen[0]["instruction"] == env.instruction
+    assert obs["state"][2] < z0 - 0.01
+
+
+def test_openpi_client_drives_fpc_serve_in_closed_loop(tmp_path):
+    if not os.path.isdir(OPENPI):
+        pytest.skip(f"no openpi client under {OPENPI}")
+    sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), OPENPI]
+    from openpi_client import websocket_client_policy
+    server = subprocess.Popen([FPC, "serve", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = int(re.search(r" on ws://127\.0\.0\.1:(\d+)", server.stdout.readline()).group(1))
+        seed = 100000
+        env = fpc.sim.make("drawer", seed=seed)
+        obs, info = env.reset()
+        client = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", port)
+        steps, terminated, truncated = 0, False, False
+        while not (terminated or truncated):
+            request = {"observation/image": obs["image_0"], "observation/wrist_image": obs["image_1"],
+                       "observation/state": obs["state"], "prompt": obs["prompt"],
+                       "fpc/commanded_position": np.array(obs["commanded_position"]),
+                       "fpc/workspace": np.array(obs["workspace"])}
+            if steps == 0:
+                request["fpc/seed"] = seed
+            action = client.infer(request)["actions"][0]
+            obs, reward, terminated, truncated, info = env.step(action)
+            steps += 1
+        [ref] = eval_episodes(tmp_path, "drawer", seed)
+        assert (info["success"], steps) == (ref["success"], ref["steps"])
+    finally:
+        server.kill()
+        server.wait()
+
+
+def test_bad_arguments_raise_value_error():
+    e = fpc.DualStreamEnsembler(4)
+    with pytest.raises(ValueError, match="cur_action"):
+        e.ensemble_action(np.zeros(7))
+    with pytest.raises(ValueError, match="cur_action"):
+        e.ensemble_action(np.zeros((16, 6)))
+    with pytest.raises(ValueError, match="cur_action"):
+        e.ensemble_action("sixteen rows")
+    e.ensemble_action(np.zeros((16, 7)))
+    with pytest.raises(ValueError, match="rows"):
+        e.ensemble_action(np.zeros((8, 7)))
+    with pytest.raises(ValueError, match="pred_action_horizon"):
+        fpc.DualStreamEnsembler(0)
+    with pytest.raises(ValueError, match="action"):
+        fpc.correct(np.zeros(3), fpc.parse_answer("Yes."))
+    with pytest.raises(ValueError, match="Move sideways|sideways|direction"):
+        fpc.parse_answer("No. Move sideways. Large.")
+    env = fpc.sim.make("drawer", seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step([0.1, 0.2])
+    controller = fpc.Controller(lambda obs: np.zeros((4, 7)), None, policy_cameras=["image_1"])
+    controller.reset("open the drawer")
+    with pytest.raises(ValueError, match="image_1"):
+        controller.step({"state": np.zeros(7)})
+    with pytest.raises(ValueError, match="image_1"):
+        controller.step({"image_1": np.zeros((8, 8, 3), np.float32), "state": np.zeros(7)})
+    bad = fpc.Controller(lambda obs: np.zeros((4, 3)), None, policy_cameras=["image_1"])
+    bad.reset("open the drawer")
+    with pytest.raises(ValueError, match="policy's return value"):
+        bad.step({"image_1": np.zeros((8, 8, 3), np.uint8), "state": np.zeros(7)})
+    with pytest.raises(ValueError, match="task"):
+        fpc.sim.make("juggle")
+
+
+def test_language_pieces():
+    assert fpc.render_delta(0.0, 0.0, 0.2, 0.0) == "No. Move up. Large."
+    a = fpc.parse_answer("no. move LEFT. small.")
+    assert not a.approve and a.axes == {"y": (1, "small")} and fpc.render_answer(a) == "No. Move left. Small."
+    np.testing.assert_allclose(fpc.correct(np.zeros(7), a), [0, 0.01, 0, 0, 0, 0, 0])
+    t = fpc.Trigger()
+    assert [t.update(g) for g in [0, 0, 1, 1, 0]] == [False, False, True, False, True]
+    assert "close its gripper" in fpc.prompt("pick up the red block", "close")
