@@ -52,4 +52,4 @@ set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 # `import fpc` from Debian's python (pytest), against CogACT's ensembler and openpi's client.
 add_test(NAME python_module_test COMMAND ${FPC_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
 set_tests_properties(python_module_test PROPERTIES TIMEOUT 600
-                     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;FPC=$<TARGET_FILE:fpc>")
+                     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;FPC=$<TARGET_FILE:fpc>;FPC_BUILD=${PROJECT_BINARY_DIR}")

@@ -32,6 +32,10 @@ void* load_module_entry(const std::string& name, const char* entry) {
       candidates.push_back((exe.parent_path().parent_path() / file).string());
       candidates.push_back((exe.parent_path().parent_path() / "lib" / "fpc" / file).string());
     }
+    // Next to the object this code is in (the Python extension installed with its modules).
+    Dl_info self{};
+    if (::dladdr(reinterpret_cast<void*>(&load_module_entry), &self) && self.dli_fname)
+      candidates.push_back((fs::path(self.dli_fname).parent_path() / file).string());
 #ifdef FPC_MODULE_DIR
     candidates.push_back(std::string(FPC_MODULE_DIR) + "/" + file);
 #endif

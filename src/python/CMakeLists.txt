@@ -16,7 +16,11 @@ foreach(f ${FPC_PY_SOURCES})
   get_filename_component(name ${f} NAME)
   configure_file(${f} ${FPC_PYTHON_DIR}/${name} COPYONLY)
 endforeach()
-# cmake --install build [--prefix /usr/local]: the package into Debian's python's site directory.
-execute_process(COMMAND ${FPC_PYTHON} -c "import sysconfig; print(sysconfig.get_path('platlib', vars={'platbase': '.'}))"
-                OUTPUT_VARIABLE FPC_PY_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
-install(DIRECTORY ${FPC_PYTHON_DIR} DESTINATION ${FPC_PY_SITE})
+# cmake --install build [--prefix /usr/local]: the package, with the shared objects it loads
+# (found through $ORIGIN), into Debian python's site directory for that prefix.
+set(FPC_PY_SITE "lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/dist-packages" CACHE STRING
+    "where cmake --install puts the fpc package, relative to the prefix")
+set(FPC_PY_TARGETS fpc_python fpc_data_proto fpc_learn_module fpc_hdf5 fpc_video)
+set_target_properties(${FPC_PY_TARGETS} PROPERTIES INSTALL_RPATH "$ORIGIN")
+install(TARGETS ${FPC_PY_TARGETS} LIBRARY DESTINATION ${FPC_PY_SITE}/fpc)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/python/fpc/ DESTINATION ${FPC_PY_SITE}/fpc)

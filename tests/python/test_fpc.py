@@ -183,3 +183,20 @@ def test_language_pieces():
     t = fpc.Trigger()
     assert [t.update(g) for g in [0, 0, 1, 1, 0]] == [False, False, True, False, True]
     assert "close its gripper" in fpc.prompt("pick up the red block", "close")
+
+
+def test_cmake_install_into_a_prefix(tmp_path):
+    build = os.environ.get("FPC_BUILD")
+    if not build:
+        pytest.skip("FPC_BUILD is not set")
+    subprocess.run(["cmake", "--install", build, "--prefix", str(tmp_path)], check=True, capture_output=True)
+    [site] = [str(p.parent) for p in tmp_path.glob("lib/python3*/dist-packages/fpc/__init__.py")]
+    models = os.path.abspath(os.path.join(SRC, "models", "supervisor"))
+    code = ("import fpc, numpy as np; assert fpc.__file__.startswith(%r); "
+            "e = fpc.DualStreamEnsembler(4); e.ensemble_action(np.zeros((16, 7))); "
+            "s = fpc.Supervisor.embedded(%r); print(s.ask_text(np.zeros((96, 96, 3), np.uint8), 'open the drawer'))"
+            % (site, models))
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(site))
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(("Yes.", "No."))
