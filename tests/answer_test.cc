@@ -44,11 +44,19 @@ TEST(Render, ClauseOrderIsConfigurable) {
   EXPECT_THROW(parse_clause_order("x,y,y,rz"), std::invalid_argument);
 }
 
-TEST(Render, DisallowedDirectionsGetNoClause) {
+TEST(Render, DisallowedDirectionsGetNoClauseButStayFailures) {
+  // The paper's prompt offers no "forward": a frame 0.5 m off forward is still a failure, a bare
+  // "No." (it was "Yes." once: a failure labelled as success).
   LanguageConfig paper;
   paper.allowed = DirectionSet::paper();
-  EXPECT_EQ(render_delta({0.5, 0, 0, 0}, paper), "Yes.");
+  EXPECT_EQ(render_delta({0.5, 0, 0, 0}, paper), "No.");
+  EXPECT_EQ(render_delta({0.2, 0, 0, 0}, paper), "No.");
   EXPECT_EQ(render_delta({0.5, 0, -0.5, 0}, paper), "No. Move down. Large.");
+  EXPECT_EQ(render_delta({0.005, 0, 0, 0}, paper), "Yes.");  // under delta_small on every axis
+  const Answer bare = classify_delta({0.2, 0, 0, 0}, paper);
+  EXPECT_FALSE(bare.approve);
+  EXPECT_FALSE(bare.has_correction());
+  EXPECT_EQ(render_delta({0.2, 0, 0, 0}, LanguageConfig{}), "No. Move forward. Large.");
 }
 
 TEST(Render, EmbodimentOverridesTheWords) {

@@ -63,6 +63,14 @@ try:
     rows = open(os.path.join(out, "episodes.csv")).read().splitlines() if r.returncode == 0 else []
     check("csv", len(rows) == 1 + 2 * 2 * 4, len(rows))
 
+    na = os.path.join(tmp, "not_applicable")
+    r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "oracle", "--tasks", "drawer",
+            "--trials", "1", "--configs", "fpc,no-examples", "--out", na)
+    res = json.load(open(os.path.join(na, "results.json"))) if r.returncode == 0 else {}
+    check("no-examples is not run with a supervisor that never reads the prompt",
+          res.get("config_order") == ["fpc"] and "no-examples" in res.get("not_applicable", {}) and
+          "no-examples: not applicable" in r.stdout, r.stdout + r.stderr)
+
     r = fpc("eval", "--policy", "expert", "--configs", "fpc+sideways", "--out", os.path.join(tmp, "bad"))
     check("bad config", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
     r = fpc("eval", "--policy", os.path.join(tmp, "nowhere"), "--configs", "fpc", "--out", os.path.join(tmp, "bad"))

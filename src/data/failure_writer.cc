@@ -81,6 +81,7 @@ void FailureWriter::add(const FailureRecord& r) {
   ++frames_;
   const bool yes = r.answer.approve;
   (yes ? yes_ : no_)++;
+  no_without_clause_ += !yes && !r.answer.has_correction();
   by_event_[std::string(to_string(r.event))][yes ? "yes" : "no"]++;
   if (r.step < r.keyframe) {
     ++pre_keyframe_;
@@ -101,6 +102,7 @@ ojson FailureWriter::answer_stats() const {
   j["retained_frames"] = frames_;
   j["answers_yes"] = yes_;
   j["answers_no"] = no_;
+  j["answers_no_without_clause"] = no_without_clause_;
   j["pre_keyframe_frames"] = pre_keyframe_;
   j["pre_keyframe_yes"] = pre_keyframe_yes_;
   j["by_event"] = by_event_;

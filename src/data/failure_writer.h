@@ -54,6 +54,7 @@ class FailureWriter {
   AtomicFile jsonl_;
   std::string line_, prompt_json_, prompt_key_;
   std::int64_t frames_ = 0, yes_ = 0, no_ = 0, pre_keyframe_ = 0, pre_keyframe_yes_ = 0;
+  std::int64_t no_without_clause_ = 0;  // "No." bare: the pose is off only along directions not offered
   std::map<std::string, std::map<std::string, std::int64_t>> by_event_;
   std::map<std::string, std::map<std::string, std::map<std::string, std::int64_t>>> by_axis_;
   std::map<std::string, std::int64_t> answers_;

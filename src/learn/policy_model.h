@@ -14,8 +14,10 @@
 //             scales and shifts the conv encoder's channels (Perez et al. 2018, as RT-1
 //             does), beyond the paper: the keypoints then mark the blocks the instruction
 //             names, not every block
-//   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z, predicting the
-//             noise on an H x 7 chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4)
+//   action:   a DiT with AdaLN-Zero conditioning on the diffusion timestep and Z over an H x 7
+//             chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4); it predicts the
+//             clean chunk x0 as trained by default (--prediction sample), or the paper's noise
+//             (epsilon; the default here only for configs older than the option)
 // Only translation units that need libtorch include this header.
 #pragma once
 
@@ -78,7 +80,7 @@ class PolicyNetImpl : public torch::nn::Module {
   // images [B, V, 3, S, S] float in [0, 1] (V cameras); words [B, max_words] int64; state
   // [B, kStateDim] standardised (ignored unless config.state) -> Z [B, d]
   torch::Tensor cognition(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state);
-  // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> predicted noise [B, H, 7]
+  // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> the prediction [B, H, 7] (noise or x0)
   torch::Tensor denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z);
   // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7].
   torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,

@@ -216,8 +216,22 @@ nlohmann::json run_eval(const EvalOptions& o) {
   if (o.perturb.enabled())
     for (const char* extra : {"no-supervisor+perturb", "fpc+perturb"})
       if (std::find(names.begin(), names.end(), extra) == names.end()) names.push_back(extra);
+  // A configuration that measures nothing with its backend is not run but named: the embedded
+  // supervisor and the oracle never read the prompt's examples, so "no-examples" would equal "fpc".
   std::vector<EvalConfig> configs;
-  for (const auto& n : names) configs.push_back(resolve_config(n, o));
+  nlohmann::json not_applicable = nlohmann::json::object();
+  for (auto it = names.begin(); it != names.end();) {
+    EvalConfig c = resolve_config(*it, o);
+    if (!c.controller.prompt.examples && c.supervised && c.supervisor != "openai") {
+      not_applicable[*it] = "the " + c.supervisor +
+                            " supervisor never reads the prompt's examples; --supervisor openai runs it";
+      it = names.erase(it);
+      continue;
+    }
+    configs.push_back(std::move(c));
+    ++it;
+  }
+  if (configs.empty()) throw std::invalid_argument("eval: no configuration measures anything with these backends");
   bool need_embedded = false, need_openai = false;
   for (const auto& c : configs) {
     need_embedded = need_embedded || (c.supervised && c.supervisor == "embedded");
@@ -450,6 +464,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
     results["configs"][c.name] = cj;
   }
   results["config_order"] = names;
+  results["not_applicable"] = not_applicable;
   nlohmann::json comparisons = nlohmann::json::object();
   auto compare = [&](const std::string& a, const std::string& b) {
     if (success_by_config.count(a) && success_by_config.count(b))

@@ -1,6 +1,6 @@
 // `fpc eval`: the closed loop over task families x trials x configurations, seeds shared across
 // configurations (so rows are paired), with the paper's tables (Table 3: Grasp / Task success
-// per task; Table 6: the ablations), 95% confidence intervals, supervisor statistics, step
+// per task; Table 7: the ablations), 95% confidence intervals, supervisor statistics, step
 // latency split into keyframe and non-keyframe steps, and an HTML report.
 //
 // Configurations: a base name and optional +modifiers.

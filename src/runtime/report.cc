@@ -64,7 +64,7 @@ std::vector<Table> tables(const nlohmann::json& r) {
   }
   out.push_back(t3);
 
-  Table t6{"Ablations: average task success, % (paper Table 6 form)",
+  Table t6{"Ablations: average task success, % (paper Table 7 form)",
            {"Configuration", "Task success [95% CI]", "Grasp success", "Paired difference vs fpc [95% CI]"},
            {}};
   for (const auto& name : order) {
@@ -125,6 +125,9 @@ std::vector<std::string> findings(const nlohmann::json& r) {
                     std::to_string(d["a_only"].get<int>()) + " trials won, " + std::to_string(d["b_only"].get<int>()) +
                     " lost, over " + std::to_string(d["pairs"].get<int>()) + " paired trials");
   }
+  if (r.contains("not_applicable"))
+    for (const auto& [name, why] : r["not_applicable"].items())
+      lines.push_back(name + ": not applicable, not run (" + why.get<std::string>() + ")");
   if (r.contains("disturbance_drop"))
     lines.push_back("drop under motion disturbance: " + pct(r["disturbance_drop"]["no-supervisor"]) +
                     " points without the supervisor, " + pct(r["disturbance_drop"]["fpc"]) + " points with FPC");

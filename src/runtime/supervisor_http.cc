@@ -183,7 +183,8 @@ class OpenAiSupervisor final : public Supervisor {
           }
       }
       if (attempt == options_.retries) break;
-      double pause = wait * jitter(rng_);
+      thread_local std::mt19937 rng{std::random_device{}()};  // one supervisor may serve several threads
+      double pause = wait * jitter(rng);
       if (retry_after >= 0) pause = std::max(pause, retry_after);
       pause = std::min(pause, options_.timeout_s);  // Retry-After never holds a keyframe longer than an attempt
       std::this_thread::sleep_for(std::chrono::duration<double>(pause));
@@ -214,7 +215,6 @@ class OpenAiSupervisor final : public Supervisor {
   std::mutex model_mutex_;
   std::string host_, prefix_, api_key_;
   std::unique_ptr<ClientPool> pool_;
-  std::mt19937 rng_{std::random_device{}()};
 };
 
 class EmbeddedSupervisor final : public Supervisor {

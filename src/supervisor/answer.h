@@ -31,7 +31,8 @@ using AxisDelta = std::array<double, kAxes>;
 
 // Text mapping of Sec. 3.4: per axis None if |d| <= delta_small, Small if <= delta_large, else
 // Large; "Yes" when every axis is None. Axes whose direction the config does not allow get no
-// clause (so an answer never uses a direction its prompt did not offer). Throws on NaN/Inf.
+// clause (so an answer never uses a direction its prompt did not offer), but the answer stays
+// "No." (bare when no allowed clause is left). Throws on NaN/Inf.
 Answer classify_delta(const AxisDelta& delta, const LanguageConfig& config);
 std::string render_answer(const Answer& answer, const LanguageConfig& config);
 inline std::string render_delta(const AxisDelta& delta, const LanguageConfig& config) {

@@ -13,17 +13,21 @@ bool Answer::has_correction() const {
 
 Answer classify_delta(const AxisDelta& delta, const LanguageConfig& config) {
   Answer answer;
+  bool off = false;  // some axis is over delta_small, whether or not its direction may be said
   for (int i = 0; i < kAxes; ++i) {
     const double d = delta[i];
     if (!std::isfinite(d))
       throw std::invalid_argument("answer: delta " + std::string(axis_name(static_cast<Axis>(i))) + " is not finite");
     const double m = std::abs(d);
     if (m <= config.delta_small) continue;
+    off = true;
     const AxisClause clause{d > 0 ? +1 : -1, m <= config.delta_large ? Magnitude::kSmall : Magnitude::kLarge};
     if (!config.allowed.contains(Direction{static_cast<Axis>(i), clause.sign})) continue;
     answer.axes[i] = clause;
   }
-  answer.approve = !answer.has_correction();
+  // A frame whose pose is off stays a failure: a direction the prompt does not offer drops its
+  // clause, never the "No." (a bare "No." when no allowed clause is left).
+  answer.approve = !off;
   return answer;
 }
 
