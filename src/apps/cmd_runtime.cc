@@ -366,7 +366,8 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--max-pixels", s->max_pixels, "images whose header claims more pixels are refused")
         ->capture_default_str();
     cmd->add_option("--max-body", s->max_body_bytes, "request body limit, bytes")->capture_default_str();
-    cmd->add_flag("--allow-remote-images", s->allow_remote_images, "fetch http(s):// image URLs (data URLs always work)");
+    cmd->add_flag("--allow-remote-images", s->allow_remote_images,
+                  "fetch http(s):// image URLs (data URLs always work)");
     cmd->callback([s] {
       if (s->model_dir == "models/supervisor") s->model_dir = models_dir() + "/supervisor";
       std::signal(SIGINT, [](int) { runtime::stop_server(); });

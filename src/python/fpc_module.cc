@@ -174,9 +174,9 @@ class PyController {
  public:
   PyController(py::object policy, std::optional<PySupervisor> supervisor, const std::string& fusion, int history,
                double alpha, double lam, const std::string& correction_mode, int max_retries, int lookahead,
-               const std::string& on_failure, const std::string& on_policy_failure, const std::string& supervisor_camera,
-               std::vector<std::string> policy_cameras, int threads, double policy_timeout, int policy_retries,
-               const std::string& policy_spec) {
+               const std::string& on_failure, const std::string& on_policy_failure,
+               const std::string& supervisor_camera, std::vector<std::string> policy_cameras, int threads,
+               double policy_timeout, int policy_retries, const std::string& policy_spec) {
     runtime::ControllerConfig c;
     c.fusion.method = parse_fusion_method(fusion);
     c.fusion.history = history;
@@ -215,8 +215,8 @@ class PyController {
     runtime::Observation o;
     for (const std::string& cam : controller_->cameras()) {
       if (!obs.contains(cam.c_str()))
-        throw py::value_error("observation: no '" + cam + "' image (the controller needs " + join(controller_->cameras()) +
-                              ")");
+        throw py::value_error("observation: no '" + cam + "' image (the controller needs " +
+                              join(controller_->cameras()) + ")");
       o.images.push_back(frame_of(obs[cam.c_str()], "observation['" + cam + "']"));
     }
     if (obs.contains("state")) {
@@ -295,7 +295,8 @@ class PyController {
 // fpc's MuJoCo suite, gymnasium-style.
 class SimEnvironment {
  public:
-  SimEnvironment(const std::string& task, std::uint64_t seed, bool variant, int image_size, std::vector<std::string> cameras)
+  SimEnvironment(const std::string& task, std::uint64_t seed, bool variant, int image_size,
+                 std::vector<std::string> cameras)
       : family_(sim::parse_task_family(task)), seed_(seed), variant_(variant), cameras_(std::move(cameras)) {
     if (image_size < 16) throw py::value_error("image_size: must be >= 16");
     worker_ = sim::make_sim_worker(image_size);
@@ -332,7 +333,8 @@ class SimEnvironment {
     const auto c = env_->commanded_position();
     d["commanded_position"] = py::make_tuple(c[0], c[1], c[2]);
     const runtime::Workspace w = env_->workspace();
-    d["workspace"] = py::make_tuple(py::make_tuple(w.lo[0], w.lo[1], w.lo[2]), py::make_tuple(w.hi[0], w.hi[1], w.hi[2]));
+    d["workspace"] =
+        py::make_tuple(py::make_tuple(w.lo[0], w.lo[1], w.lo[2]), py::make_tuple(w.hi[0], w.hi[1], w.hi[2]));
     d["prompt"] = env_->instruction();
     return d;
   }
@@ -356,7 +358,8 @@ class SimEnvironment {
 
 GripperEvent event_of(const std::string& e) { return parse_gripper_event(e); }
 
-std::string ask_text(PySupervisor& s, const py::handle& image, const std::string& instruction, const std::string& event) {
+std::string ask_text(PySupervisor& s, const py::handle& image, const std::string& instruction,
+                     const std::string& event) {
   const runtime::Frame f = frame_of(image, "image");
   runtime::SupervisorQuery q;
   q.image = &f;
@@ -410,7 +413,8 @@ PYBIND11_MODULE(_fpc, m) {
             const char* names[] = {"x", "y", "z", "rz"};
             for (int i = 0; i < kAxes; ++i) {
               const AxisClause& c = a.axes[static_cast<std::size_t>(i)];
-              if (c.present()) d[names[i]] = py::make_tuple(c.sign, c.magnitude == Magnitude::kLarge ? "large" : "small");
+              if (c.present())
+                d[names[i]] = py::make_tuple(c.sign, c.magnitude == Magnitude::kLarge ? "large" : "small");
             }
             return d;
           },
@@ -418,67 +422,91 @@ PYBIND11_MODULE(_fpc, m) {
       .def("__repr__", [](const Answer& a) { return "fpc.Answer('" + render_answer(a, LanguageConfig{}) + "')"; })
       .def("__eq__", [](const Answer& a, const Answer& b) { return a == b; });
 
-  m.def("prompt", [](const std::string& instruction, const std::string& event, bool examples) {
-    PromptConfig p;
-    p.examples = examples;
-    return build_prompt(instruction, event_of(event), LanguageConfig{}, p);
-  }, "instruction"_a, "event"_a = "close", "examples"_a = true, "The supervisor's prompt (paper Table 2).");
-  m.def("parse_answer", [](const std::string& text) { return parse_or_throw(text, LanguageConfig{}); }, "text"_a,
-        "Parses a (possibly sloppy) answer; ValueError with the reason when it does not parse.");
-  m.def("render_answer", [](const Answer& a) { return render_answer(a, LanguageConfig{}); }, "answer"_a);
-  m.def("render_delta", [](double dx, double dy, double dz, double drz) {
-    return render_delta({dx, dy, dz, drz}, LanguageConfig{});
-  }, "dx"_a, "dy"_a, "dz"_a, "drz"_a, "The answer for a pose change (paper Sec. 3.4 thresholds), as gen-data writes it.");
-  m.def("correct", [](const py::handle& action, const Answer& answer, double small_step, double large_step) {
-    CorrectionConfig c;
-    c.small_step = small_step;
-    c.large_step = large_step;
-    c.validate();
-    return to_array(apply_correction(action_of(action, "action"), answer, c));
-  }, "action"_a, "answer"_a, "small_step"_a = 0.01, "large_step"_a = 0.1,
-        "Algorithm 2's correction: a + [dx, dy, dz, 0, 0, drz, 0] for the answer's clauses.");
+  m.def(
+      "prompt",
+      [](const std::string& instruction, const std::string& event, bool examples) {
+        PromptConfig p;
+        p.examples = examples;
+        return build_prompt(instruction, event_of(event), LanguageConfig{}, p);
+      },
+      "instruction"_a, "event"_a = "close", "examples"_a = true, "The supervisor's prompt (paper Table 2).");
+  m.def(
+      "parse_answer", [](const std::string& text) { return parse_or_throw(text, LanguageConfig{}); }, "text"_a,
+      "Parses a (possibly sloppy) answer; ValueError with the reason when it does not parse.");
+  m.def(
+      "render_answer", [](const Answer& a) { return render_answer(a, LanguageConfig{}); }, "answer"_a);
+  m.def(
+      "render_delta",
+      [](double dx, double dy, double dz, double drz) {
+        return render_delta({dx, dy, dz, drz}, LanguageConfig{});
+      },
+      "dx"_a, "dy"_a, "dz"_a, "drz"_a,
+      "The answer for a pose change (paper Sec. 3.4 thresholds), as gen-data writes it.");
+  m.def(
+      "correct",
+      [](const py::handle& action, const Answer& answer, double small_step, double large_step) {
+        CorrectionConfig c;
+        c.small_step = small_step;
+        c.large_step = large_step;
+        c.validate();
+        return to_array(apply_correction(action_of(action, "action"), answer, c));
+      },
+      "action"_a, "answer"_a, "small_step"_a = 0.01, "large_step"_a = 0.1,
+      "Algorithm 2's correction: a + [dx, dy, dz, 0, 0, drz, 0] for the answer's clauses.");
 
   py::class_<PyTrigger>(m, "Trigger", "The keyframe trigger |g_t - g_{t-1}| > delta_g (paper Eq. g).")
-      .def(py::init([](double delta_g) { return PyTrigger{GripperTrigger{}, TriggerConfig{delta_g}}; }),
+      .def(py::init([](double delta_g) {
+             return PyTrigger{GripperTrigger{}, TriggerConfig{delta_g}};
+           }),
            "delta_g"_a = 0.5)
-      .def("update", [](PyTrigger& t, double g) { return t.trigger.update(g, t.config); }, "g"_a,
-           "Whether gripper command g (1 = closed) makes this step a keyframe; remembers g.")
-      .def("event", [](const PyTrigger& t, double g) {
-        return std::string(to_string(keyframe_event(t.trigger.previous, g)));
-      }, "g"_a, "close or open: what a change to g would do")
+      .def(
+          "update", [](PyTrigger& t, double g) { return t.trigger.update(g, t.config); }, "g"_a,
+          "Whether gripper command g (1 = closed) makes this step a keyframe; remembers g.")
+      .def(
+          "event",
+          [](const PyTrigger& t, double g) { return std::string(to_string(keyframe_event(t.trigger.previous, g))); },
+          "g"_a, "close or open: what a change to g would do")
       .def_property_readonly("previous", [](const PyTrigger& t) { return t.trigger.previous; })
       .def("reset", [](PyTrigger& t) { t.trigger.previous = 0; });
 
   py::class_<PySupervisor>(m, "Supervisor", "A supervisor backend: the embedded model or a VLM behind an OpenAI API.")
-      .def_static("embedded", [](const std::string& model_dir, int threads) {
-        const std::string dir = model_dir == "models/supervisor" ? models_dir() + "/supervisor" : model_dir;
-        py::gil_scoped_release release;
-        return PySupervisor{runtime::make_embedded_supervisor(dir, threads), LanguageConfig{},
-                            runtime::resolve_supervisor_camera("auto", "embedded", dir, false)};
-      }, "model_dir"_a = "models/supervisor", "threads"_a = 1)
-      .def_static("openai", [](const std::string& url, const std::string& model, const std::string& api_key_env,
-                               double timeout, int retries, const std::string& camera) {
-        runtime::OpenAiOptions o;
-        o.base_url = url;
-        o.model = model;
-        o.api_key_env = api_key_env;
-        o.timeout_s = timeout;
-        o.retries = retries;
-        return PySupervisor{runtime::make_openai_supervisor(o), LanguageConfig{}, canonical_camera(camera)};
-      }, "url"_a, "model"_a = "", "api_key_env"_a = "OPENAI_API_KEY", "timeout"_a = 10.0, "retries"_a = 1,
-                  "camera"_a = "image_0")
+      .def_static(
+          "embedded",
+          [](const std::string& model_dir, int threads) {
+            const std::string dir = model_dir == "models/supervisor" ? models_dir() + "/supervisor" : model_dir;
+            py::gil_scoped_release release;
+            return PySupervisor{runtime::make_embedded_supervisor(dir, threads), LanguageConfig{},
+                                runtime::resolve_supervisor_camera("auto", "embedded", dir, false)};
+          },
+          "model_dir"_a = "models/supervisor", "threads"_a = 1)
+      .def_static(
+          "openai",
+          [](const std::string& url, const std::string& model, const std::string& api_key_env, double timeout,
+             int retries, const std::string& camera) {
+            runtime::OpenAiOptions o;
+            o.base_url = url;
+            o.model = model;
+            o.api_key_env = api_key_env;
+            o.timeout_s = timeout;
+            o.retries = retries;
+            return PySupervisor{runtime::make_openai_supervisor(o), LanguageConfig{}, canonical_camera(camera)};
+          },
+          "url"_a, "model"_a = "", "api_key_env"_a = "OPENAI_API_KEY", "timeout"_a = 10.0, "retries"_a = 1,
+          "camera"_a = "image_0")
       .def_readonly("camera", &PySupervisor::camera, "the camera this supervisor should be shown")
       .def("ask_text", &ask_text, "image"_a, "instruction"_a, "event"_a = "close",
            "The answer text for a keyframe image (RuntimeError when the backend fails).")
-      .def("ask", [](PySupervisor& s, const py::handle& image, const std::string& instruction, const std::string& event) {
-        return parse_or_throw(ask_text(s, image, instruction, event), s.language);
-      }, "image"_a, "instruction"_a, "event"_a = "close", "The parsed answer for a keyframe image.");
+      .def(
+          "ask",
+          [](PySupervisor& s, const py::handle& image, const std::string& instruction, const std::string& event) {
+            return parse_or_throw(ask_text(s, image, instruction, event), s.language);
+          },
+          "image"_a, "instruction"_a, "event"_a = "close", "The parsed answer for a keyframe image.");
 
-  py::class_<PyController>(m, "Controller",
-                           "FPC's closed loop, step by step, for a harness that owns the environment.")
-      .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double, const std::string&,
-                    int, int, const std::string&, const std::string&, const std::string&, std::vector<std::string>, int,
-                    double, int, const std::string&>(),
+  py::class_<PyController>(m, "Controller", "FPC's closed loop, step by step, for a harness that owns the environment.")
+      .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double,
+                    const std::string&, int, int, const std::string&, const std::string&, const std::string&,
+                    std::vector<std::string>, int, double, int, const std::string&>(),
            "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
            "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
            "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
@@ -502,60 +530,67 @@ PYBIND11_MODULE(_fpc, m) {
       .def_property_readonly("instruction", &SimEnvironment::instruction)
       .def_property_readonly("max_steps", &SimEnvironment::max_steps)
       .def_property_readonly("seed", &SimEnvironment::seed);
-  simm.def("make", [](const std::string& task, std::uint64_t seed, bool variant, int image_size,
-                      std::vector<std::string> cameras) {
-    auto env = std::make_unique<SimEnvironment>(task, seed, variant, image_size, std::move(cameras));
-    env->reset(std::nullopt);
-    return env;
-  }, "task"_a, "seed"_a = 0, "variant"_a = false, "image_size"_a = 128,
-           "cameras"_a = std::vector<std::string>{"image_0", "image_1"},
-           "task: pick_place, stack, put_in or drawer.");
+  simm.def(
+      "make",
+      [](const std::string& task, std::uint64_t seed, bool variant, int image_size, std::vector<std::string> cameras) {
+        auto env = std::make_unique<SimEnvironment>(task, seed, variant, image_size, std::move(cameras));
+        env->reset(std::nullopt);
+        return env;
+      },
+      "task"_a, "seed"_a = 0, "variant"_a = false, "image_size"_a = 128,
+      "cameras"_a = std::vector<std::string>{"image_0", "image_1"}, "task: pick_place, stack, put_in or drawer.");
 
-  m.def("gen_data", [](const std::string& out, const std::string& rlds, std::vector<std::string> hdf5,
-                       const std::string& spec, const std::string& split, const std::string& camera,
-                       std::int64_t max_episodes) {
-    GenDataOptions o;
-    o.out = out;
-    o.rlds_dir = rlds;
-    o.hdf5_files = std::move(hdf5);
-    o.spec = spec;
-    o.split = split;
-    o.camera = camera;
-    o.max_episodes = max_episodes;
-    nlohmann::json r;
-    {
-      py::gil_scoped_release release;
-      r = generate_failure_dataset(o);
-    }
-    return json_to_py(r);
-  }, "out"_a, "rlds"_a = "", "hdf5"_a = std::vector<std::string>{}, "spec"_a = "", "split"_a = "train",
-        "camera"_a = "", "max_episodes"_a = -1, "fpc gen-data: the failure dataset; returns stats.json as a dict.");
-  m.def("eval", [](const std::string& out, const std::string& tasks, int trials, std::vector<std::string> configs,
-                   const std::string& policy, const std::string& supervisor, std::uint64_t seed, int jobs) {
-    runtime::EvalOptions o;
-    o.out = out;
-    o.trials = trials;
-    o.configs = std::move(configs);
-    o.policy = policy == "models/policy" ? models_dir() + "/policy" : policy;
-    o.supervisor = supervisor;
-    o.supervisor_model = models_dir() + "/supervisor";
-    o.seed = seed;
-    o.jobs = jobs;
-    o.sheets = 0;
-    if (tasks == "all") {
-      o.families = sim::all_task_families();
-    } else {
-      std::stringstream ss(tasks);
-      for (std::string t; std::getline(ss, t, ',');) o.families.push_back(sim::parse_task_family(t));
-    }
-    o.controller.supervisor_camera = runtime::resolve_supervisor_camera("auto", supervisor, o.supervisor_model, false);
-    nlohmann::json r;
-    {
-      py::gil_scoped_release release;
-      r = runtime::run_eval(o);
-    }
-    return json_to_py(r);
-  }, "out"_a, "tasks"_a = "all", "trials"_a = 6, "configs"_a = std::vector<std::string>{"fpc", "no-supervisor"},
-        "policy"_a = "models/policy", "supervisor"_a = "embedded", "seed"_a = 100000, "jobs"_a = 1,
-        "fpc eval: the closed loop; returns results.json as a dict.");
+  m.def(
+      "gen_data",
+      [](const std::string& out, const std::string& rlds, std::vector<std::string> hdf5, const std::string& spec,
+         const std::string& split, const std::string& camera, std::int64_t max_episodes) {
+        GenDataOptions o;
+        o.out = out;
+        o.rlds_dir = rlds;
+        o.hdf5_files = std::move(hdf5);
+        o.spec = spec;
+        o.split = split;
+        o.camera = camera;
+        o.max_episodes = max_episodes;
+        nlohmann::json r;
+        {
+          py::gil_scoped_release release;
+          r = generate_failure_dataset(o);
+        }
+        return json_to_py(r);
+      },
+      "out"_a, "rlds"_a = "", "hdf5"_a = std::vector<std::string>{}, "spec"_a = "", "split"_a = "train",
+      "camera"_a = "", "max_episodes"_a = -1, "fpc gen-data: the failure dataset; returns stats.json as a dict.");
+  m.def(
+      "eval",
+      [](const std::string& out, const std::string& tasks, int trials, std::vector<std::string> configs,
+         const std::string& policy, const std::string& supervisor, std::uint64_t seed, int jobs) {
+        runtime::EvalOptions o;
+        o.out = out;
+        o.trials = trials;
+        o.configs = std::move(configs);
+        o.policy = policy == "models/policy" ? models_dir() + "/policy" : policy;
+        o.supervisor = supervisor;
+        o.supervisor_model = models_dir() + "/supervisor";
+        o.seed = seed;
+        o.jobs = jobs;
+        o.sheets = 0;
+        if (tasks == "all") {
+          o.families = sim::all_task_families();
+        } else {
+          std::stringstream ss(tasks);
+          for (std::string t; std::getline(ss, t, ',');) o.families.push_back(sim::parse_task_family(t));
+        }
+        o.controller.supervisor_camera =
+            runtime::resolve_supervisor_camera("auto", supervisor, o.supervisor_model, false);
+        nlohmann::json r;
+        {
+          py::gil_scoped_release release;
+          r = runtime::run_eval(o);
+        }
+        return json_to_py(r);
+      },
+      "out"_a, "tasks"_a = "all", "trials"_a = 6, "configs"_a = std::vector<std::string>{"fpc", "no-supervisor"},
+      "policy"_a = "models/policy", "supervisor"_a = "embedded", "seed"_a = 100000, "jobs"_a = 1,
+      "fpc eval: the closed loop; returns results.json as a dict.");
 }

@@ -223,8 +223,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
   for (auto it = names.begin(); it != names.end();) {
     EvalConfig c = resolve_config(*it, o);
     if (!c.controller.prompt.examples && c.supervised && c.supervisor != "openai") {
-      not_applicable[*it] = "the " + c.supervisor +
-                            " supervisor never reads the prompt's examples; --supervisor openai runs it";
+      not_applicable[*it] =
+          "the " + c.supervisor + " supervisor never reads the prompt's examples; --supervisor openai runs it";
       it = names.erase(it);
       continue;
     }
