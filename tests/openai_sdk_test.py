@@ -256,6 +256,30 @@ try:
           res.get("supervisor", {}).get("unparsable") == 0, res)
     check("max_completion_tokens is sent", seen and seen[0][1].get("max_completion_tokens") == 64, seen[:1])
     httpd.shutdown()
+
+    # A 500 whose body is cut inside a UTF-8 character (and holds 0xFF) fails the call, never the writer.
+    class Broken(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+        def do_POST(self):
+            self.rfile.read(int(self.headers["Content-Length"]))
+            body = b"\xff internal error \xc3"
+            self.send_response(500)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+    broken = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Broken)
+    threading.Thread(target=broken.serve_forever, daemon=True).start()
+    out = os.path.join(tmp, "broken")
+    r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "openai", "--url",
+            f"http://127.0.0.1:{broken.server_port}/v1", "--model", "m", "--retries", "0", "--tasks", "drawer",
+            "--trials", "1", "--configs", "fpc", "--out", out)
+    rows = [json.loads(x) for x in open(os.path.join(out, "episodes.jsonl"))] if r.returncode == 0 else []
+    check("a 500 with broken UTF-8: counted as a failure, the results written", r.returncode == 0 and rows and
+          rows[0]["supervisor_failures"] > 0 and "\ufffd" in rows[0]["calls"][0]["text"], r.stderr)
+    broken.shutdown()
 finally:
     for p in procs:
         if p.poll() is None:

@@ -491,7 +491,10 @@ nlohmann::json run_eval(const EvalOptions& o) {
   }
   results["sheets"] = sheet_list;
 
-  write_file_atomic((fs::path(o.out) / "results.json").string(), results.dump(2) + "\n");
+  // A server's error text may be cut inside a UTF-8 character: such bytes become U+FFFD, they
+  // never stop the writer.
+  constexpr auto kReplace = nlohmann::json::error_handler_t::replace;
+  write_file_atomic((fs::path(o.out) / "results.json").string(), results.dump(2, ' ', false, kReplace) + "\n");
   std::ostringstream csv;
   csv << "config,task,trial,seed,success,grasped,steps,stopped,keyframes,disturbances,supervisor_calls,corrections,"
          "supervisor_failures,policy_ms_per_step\n";
@@ -503,7 +506,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
         << e["policy_ms_per_step"].get<double>() << '\n';
   write_file_atomic((fs::path(o.out) / "episodes.csv").string(), csv.str());
   std::ostringstream jl;
-  for (const auto& e : episodes) jl << e.dump() << '\n';
+  for (const auto& e : episodes) jl << e.dump(-1, ' ', false, kReplace) << '\n';
   write_file_atomic((fs::path(o.out) / "episodes.jsonl").string(), jl.str());
   write_file_atomic((fs::path(o.out) / "results.md").string(), results_markdown(results));
   write_file_atomic((fs::path(o.out) / "report.html").string(), results_html(results));
