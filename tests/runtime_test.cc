@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "core/atomic_file.h"
+#include "data/failure_dataset.h"
 #include "runtime/controller.h"
 #include "runtime/eval.h"
 #include "runtime/safety.h"
@@ -21,6 +22,8 @@
 #include "runtime/supervisor_eval.h"
 #include "sim/episode.h"
 #include "sim/failures.h"
+#include "supervisor/answer.h"
+#include "supervisor/language_json.h"
 
 namespace fpc::runtime {
 namespace {
@@ -505,6 +508,54 @@ TEST(SupervisorEval, RefusesRecordsOfAnotherCamera) {
   EXPECT_FALSE(fs::exists(e.out));
   e.force = true;
   EXPECT_EQ(run_supervisor_eval(e)["records"].get<int>() > 0, true);
+}
+
+TEST(SupervisorLanguage, AnEmbeddedSupervisorAnswersInTheWordsOfItsRecords) {
+  // Bridge records under a spec that calls +x "ahead": the supervisor learns the words, stores
+  // them, answers in them; the loop adopts them, and refuses a language it cannot speak.
+  const fs::path spec = work() / "ahead_spec.json";
+  std::ofstream(spec) << R"({"name": "bridge_ahead", "action": [{"key": "steps/action", "size": 7}],
+    "gripper": "open_is_one", "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
+    "camera": "image_0", "instruction": "steps/language_instruction", "directions": {"+x": "ahead", "-x": "back"}})";
+  GenDataOptions g;
+  g.rlds_dir = std::string(FPC_SOURCE_DIR) + "/data/rlds/bridge_dataset/1.0.0";
+  g.spec = spec.string();
+  g.out = (work() / "ahead_records").string();
+  generate_failure_dataset(g);
+  const LanguageConfig data = failure_data_language(g.out);
+  EXPECT_EQ(data.directions.word({Axis::kX, +1}), "ahead");
+  learn::TrainSupervisorOptions t;
+  t.data = {g.out};
+  t.out = (work() / "ahead_supervisor").string();
+  t.steps = 20;
+  t.batch = 8;
+  t.threads = 1;
+  t.progress = false;
+  learn::learn_api().train_supervisor(t);
+  const LanguageConfig model = supervisor_model_language(t.out);
+  EXPECT_TRUE(same_language(model, data));
+  EXPECT_TRUE(same_language(resolve_supervisor_language(LanguageConfig{}, "embedded", t.out), data));
+  LanguageConfig paper;
+  paper.allowed = DirectionSet::paper();
+  EXPECT_THROW(resolve_supervisor_language(paper, "embedded", t.out), std::invalid_argument);
+  EXPECT_TRUE(same_language(resolve_supervisor_language(paper, "openai", t.out), paper));
+  // its answers parse in its language
+  auto sup = make_embedded_supervisor(t.out, 1);
+  Frame f{96, 96, std::vector<std::uint8_t>(96 * 96 * 3, 90)};
+  for (const char* event : {"close", "open"}) {
+    SupervisorQuery q;
+    q.image = &f;
+    q.prompt = build_prompt("put the spoon in the pot", parse_gripper_event(event), model);
+    const SupervisorReply r = sup->ask(q);
+    ASSERT_TRUE(r.ok);
+    EXPECT_TRUE(parse_answer(r.text, model).ok) << r.text;
+  }
+  // eval-supervisor scores it in the records' language
+  SupervisorEvalOptions e;
+  e.model = t.out;
+  e.data = {g.out};
+  e.out = (work() / "ahead_eval.json").string();
+  EXPECT_EQ(run_supervisor_eval(e)["supervisor"]["unparsable"], 0);
 }
 
 TEST(Eval, WritesTablesReportAndRlds) {

@@ -164,6 +164,7 @@ void resolve(RuntimeOptions* r) {
   o.controller.language = r->language.language;
   o.controller.supervisor_camera = runtime::resolve_supervisor_camera(o.controller.supervisor_camera, o.supervisor,
                                                                       o.supervisor_model, r->force_camera);
+  o.controller.language = runtime::resolve_supervisor_language(o.controller.language, o.supervisor, o.supervisor_model);
   o.controller.steps = r->language.correction;
 }
 

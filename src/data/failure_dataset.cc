@@ -19,6 +19,7 @@
 #include "data/hdf5_episodes.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
+#include "supervisor/language_json.h"
 
 namespace fpc {
 
@@ -390,6 +391,18 @@ std::string failure_data_camera(const std::string& dir) {
   const auto us = image.rfind('_'), dot = image.rfind('.');
   if (us == std::string::npos || dot == std::string::npos || dot < us) return "";
   return canonical_camera(image.substr(us + 1, dot - us - 1));
+}
+
+LanguageConfig failure_data_language(const std::string& dir) {
+  const fs::path stats = fs::path(dir) / "stats.json";
+  if (!fs::exists(stats)) return {};
+  const nlohmann::json j = nlohmann::json::parse(read_file(stats.string()), nullptr, false);
+  if (!j.is_object() || !j.contains("language")) return {};
+  try {
+    return language_from_json(j["language"], "'" + stats.string() + "'");
+  } catch (const std::invalid_argument& e) {
+    throw DataError(e.what());
+  }
 }
 
 }  // namespace fpc

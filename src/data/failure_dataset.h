@@ -53,6 +53,9 @@ std::pair<int, int> parse_shard(const std::string& spec);
 // runtime names cameras: its stats.json "camera", else the suffix of its first record's image
 // (..._wrist.jpg); fpc's sim calls its wrist camera image_1. Empty when neither says.
 std::string failure_data_camera(const std::string& dir);
+// The language a failure dataset's answers are written in (stats.json "language"; the default
+// language for datasets older than the field). Throws DataError naming the file.
+LanguageConfig failure_data_language(const std::string& dir);
 // fpc's name of a camera: "wrist" is image_1, anything else is itself.
 std::string canonical_camera(const std::string& camera);
 

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "data/episode.h"
+#include "supervisor/language_json.h"
 
 namespace fpc {
 
@@ -127,7 +128,9 @@ void FailureWriter::finish(const ojson& stats) {
         {"columns", {{"messages", "conversations"}, {"images", "image"}}},
         {"tags", {{"role_tag", "from"}, {"content_tag", "value"}, {"user_tag", "human"}, {"assistant_tag", "gpt"}}}};
   write_file_atomic((fs::path(out_) / "dataset_info.json").string(), info.dump(2) + "\n");
-  write_file_atomic((fs::path(out_) / "stats.json").string(), stats.dump(2) + "\n");
+  ojson with_language = stats;
+  with_language["language"] = ojson::parse(to_json(language_).dump());  // what the answers are written in
+  write_file_atomic((fs::path(out_) / "stats.json").string(), with_language.dump(2) + "\n");
   jsonl_.commit();
 }
 

@@ -17,6 +17,7 @@
 #include "learn/tokenizer.h"
 #include "learn/torch_util.h"
 #include "supervisor/answer.h"
+#include "supervisor/language_json.h"
 
 namespace fpc::learn {
 
@@ -90,10 +91,9 @@ struct VqaSet {
   std::vector<Answer> parsed;
 };
 
-VqaSet load_vqa(const std::vector<std::string>& dirs) {
+VqaSet load_vqa(const std::vector<std::string>& dirs, const LanguageConfig& lang) {
   VqaSet set;
   std::vector<torch::Tensor> images;
-  const LanguageConfig lang;
   for (const std::string& dir : dirs) {
     const std::string path = (fs::path(dir) / "fpc_failure.jsonl").string();
     std::ifstream in(path);
@@ -132,6 +132,9 @@ class EmbeddedSupervisor final : public SupervisorBackend {
  public:
   EmbeddedSupervisor(const std::string& dir, int threads) {
     set_threads(threads);
+    const auto config = read_json_file((fs::path(dir) / "config.json").string());
+    if (config.contains("language"))  // it answers in the words it learned
+      lang_ = language_from_json(config["language"], "'" + (fs::path(dir) / "config.json").string() + "'");
     tokenizer_ = Tokenizer::from_json(read_json_file((fs::path(dir) / "tokenizer.json").string()));
     net_ = SupervisorNet(tokenizer_.size());
     torch::load(net_, (fs::path(dir) / "model.pt").string());
@@ -153,7 +156,7 @@ class EmbeddedSupervisor final : public SupervisorBackend {
     auto approve = yes.argmax(1);
     auto classes = axes.argmax(2);
     std::vector<std::string> out;
-    const LanguageConfig lang;
+    const LanguageConfig& lang = lang_;
     for (int64_t b = 0; b < images.size(0); ++b) {
       Answer a;
       a.approve = approve[b].item<int64_t>() == 1;
@@ -167,6 +170,7 @@ class EmbeddedSupervisor final : public SupervisorBackend {
  private:
   Tokenizer tokenizer_;
   SupervisorNet net_{nullptr};
+  LanguageConfig lang_;
 };
 
 }  // namespace
@@ -178,7 +182,14 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   auto gen = at::detail::createCPUGenerator(o.seed);
   const auto t_start = std::chrono::steady_clock::now();
   fs::create_directories(o.out);
-  VqaSet set = load_vqa(o.data);
+  // The records' language (the words and clause order its answers are written in): the model
+  // learns it, stores it, and answers in it.
+  const LanguageConfig lang = failure_data_language(o.data.front());
+  for (const std::string& d : o.data)
+    if (!same_language(failure_data_language(d), lang))
+      throw DataError("train supervisor: '" + d + "' answers in another language (directions, clause order) than '" +
+                      o.data.front() + "'");
+  VqaSet set = load_vqa(o.data, lang);
   const int N = static_cast<int>(set.answers.size());
   TrainingRun run(o.out, o.resume);
   const bool resuming = run.resuming();
@@ -217,6 +228,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   write_json_atomic((fs::path(o.out) / "config.json").string(),
                     {{"kind", "supervisor"},
                      {"camera", camera.empty() ? nlohmann::json(nullptr) : nlohmann::json(camera)},
+                     {"language", to_json(lang)},
                      {"model",
                       {{"image_size", kImage},
                        {"max_words", kWords},

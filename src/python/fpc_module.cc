@@ -477,7 +477,8 @@ PYBIND11_MODULE(_fpc, m) {
           [](const std::string& model_dir, int threads) {
             const std::string dir = model_dir == "models/supervisor" ? models_dir() + "/supervisor" : model_dir;
             py::gil_scoped_release release;
-            return PySupervisor{runtime::make_embedded_supervisor(dir, threads), LanguageConfig{},
+            return PySupervisor{runtime::make_embedded_supervisor(dir, threads),
+                                runtime::supervisor_model_language(dir),
                                 runtime::resolve_supervisor_camera("auto", "embedded", dir, false)};
           },
           "model_dir"_a = "models/supervisor", "threads"_a = 1)

@@ -18,6 +18,7 @@
 #include "data/failure_writer.h"
 #include "data/jpeg.h"
 #include "supervisor/answer.h"
+#include "supervisor/language_json.h"
 #include "supervisor/prompt.h"
 
 namespace fpc::runtime {
@@ -136,6 +137,13 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
   if (o.backend != "embedded" && o.backend != "openai")
     throw std::invalid_argument("eval-supervisor: --backend '" + o.backend + "': expected embedded or openai");
   if (o.concurrency < 1) throw std::invalid_argument("eval-supervisor: --concurrency must be >= 1");
+  // The records' language, unless the options ask for another; an embedded supervisor must speak it.
+  const LanguageConfig data_language = failure_data_language(o.data.front());
+  if (same_language(o.language, LanguageConfig{})) o.language = data_language;
+  if (o.backend == "embedded" && !same_language(supervisor_model_language(o.model), o.language) && !o.force)
+    throw std::invalid_argument("eval-supervisor: the supervisor in '" + o.model +
+                                "' answers in another language than the records (directions, clause order, "
+                                "thresholds); --force to score it anyway");
   const std::vector<Record> records = load_records(o.data, o.language);
 
   // The camera rule: records from another camera than the supervisor was trained on score at
@@ -269,6 +277,25 @@ std::string resolve_supervisor_camera(const std::string& requested, const std::s
     std::cerr << "WARNING: " << why << "; going on (--force-camera)\n";
   }
   return camera;
+}
+
+LanguageConfig supervisor_model_language(const std::string& model_dir) {
+  const fs::path p = fs::path(model_dir) / "config.json";
+  if (!fs::exists(p)) return {};
+  const nlohmann::json j = nlohmann::json::parse(slurp(p.string()), nullptr, false);
+  if (!j.is_object() || !j.contains("language")) return {};
+  return language_from_json(j["language"], "'" + p.string() + "'");
+}
+
+LanguageConfig resolve_supervisor_language(const LanguageConfig& requested, const std::string& backend,
+                                           const std::string& model_dir) {
+  if (backend != "embedded") return requested;
+  const LanguageConfig model = supervisor_model_language(model_dir);
+  if (same_language(requested, model) || same_language(requested, LanguageConfig{})) return model;
+  throw std::invalid_argument("the supervisor in '" + model_dir + "' answers in " + to_json(model).dump() +
+                              ", not in the language asked for (" + to_json(requested).dump() +
+                              "): its answers would not parse. Leave --directions / --clause-order / --delta-* "
+                              "out to use its own, or train it on records in that language");
 }
 
 }  // namespace fpc::runtime

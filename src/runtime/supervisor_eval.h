@@ -44,4 +44,12 @@ std::string supervisor_model_camera(const std::string& model_dir);
 std::string resolve_supervisor_camera(const std::string& requested, const std::string& backend,
                                       const std::string& model_dir, bool force);
 
+// The language an embedded supervisor answers in (config.json "language"; the default for
+// models older than the field).
+LanguageConfig supervisor_model_language(const std::string& model_dir);
+// The loop's language: an embedded supervisor's own when the options left the default, and a
+// refusal when they ask for another (its answers would not parse). Other backends: `requested`.
+LanguageConfig resolve_supervisor_language(const LanguageConfig& requested, const std::string& backend,
+                                           const std::string& model_dir);
+
 }  // namespace fpc::runtime
