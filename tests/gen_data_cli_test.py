@@ -65,6 +65,20 @@ try:
     info = json.loads(read(os.path.join(out, "dataset_info.json"), "r"))
     check("llama-factory entry", info["fpc_failure"]["columns"] == {"messages": "messages", "images": "images"}, info)
 
+    # The paper's "w/o correction" data: the same records and labels, Yes./No. only.
+    nc = os.path.join(tmp, "no_correction")
+    r = fpc("gen-data", "--rlds", BRIDGE, "--spec", "bridge", "--split", "train", "--out", nc, "--no-correction",
+            "--quiet")
+    full = [json.loads(x) for x in read(os.path.join(out, "fpc_failure.jsonl"), "r").splitlines()]
+    bare = [json.loads(x) for x in read(os.path.join(nc, "fpc_failure.jsonl"), "r").splitlines()]
+    answer = lambda rec: rec["messages"][1]["content"]
+    check("--no-correction: Yes./No. only, the same labels",
+          r.returncode == 0 and len(bare) == len(full) and all(answer(b) in ("Yes.", "No.") for b in bare) and
+          [answer(b) for b in bare] == [answer(f).split(" ")[0] for f in full] and
+          any(answer(f) != answer(f).split(" ")[0] for f in full), r.stderr)
+    check("--no-correction in stats.json", json.loads(read(os.path.join(nc, "stats.json"), "r"))["corrections"] is False
+          and stats.get("corrections") is not False)
+
     # Shards through the CLI, then merge.
     for i in range(2):
         r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, f"s{i}"), "--shard", f"{i}/2", "--quiet")

@@ -52,6 +52,8 @@ void add_gen_data_command(CLI::App& app) {
   cmd->add_option("--format", o->format, "sharegpt (LLaMA-Factory / ms-swift) or qwen (Qwen2.5-VL)")
       ->capture_default_str();
   cmd->add_flag("--no-examples", o->no_examples, "prompts without example samples (the paper's ablation)");
+  cmd->add_flag("!--no-correction", o->gen.corrections,
+                "answers Yes./No. only, no correction clauses (the paper's \"w/o correction\" data)");
   cmd->add_flag("--no-base-frame-note", o->no_base_frame_note, "prompts without the base-frame sentence");
   cmd->add_option("--max-episodes", o->gen.max_episodes, "only the first N episodes of the split");
   cmd->add_option("--shard", o->shard, "I/N: take episodes with index % N == I")->capture_default_str();

@@ -88,6 +88,9 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--supervisor", o.supervisor, "supervisor backend: embedded, oracle or openai")
       ->capture_default_str();
   cmd->add_option("--supervisor-model", o.supervisor_model, "embedded supervisor model directory");
+  cmd->add_option("--no-correction-model", o.no_correction_model,
+                  "no-correction-data configuration: a supervisor trained on --no-correction data (the paper's "
+                  "w/o correction)");
   c.supervisor_camera = "auto";
   cmd->add_option("--supervisor-camera", c.supervisor_camera,
                   "camera the supervisor sees: image_0, image_1 (wrist), or auto (the embedded model's own; image_0, "
@@ -215,7 +218,8 @@ void add_runtime_commands(CLI::App& app) {
     r->eval.configs = {"fpc", "no-supervisor", "no-correction", "no-examples", "latest", "mean", "no-decay"};
     CLI::App* cmd = app.add_subcommand("eval", "closed-loop evaluation: tasks x trials x configurations, report");
     cmd->add_option("--configs", r->eval.configs,
-                    "configurations: fpc, no-supervisor, no-correction, no-examples, latest, mean, no-decay, act, "
+                    "configurations: fpc, no-supervisor, no-correction, no-correction-data, no-examples, latest, mean, "
+                    "no-decay, act, "
                     "adaptive, each with optional +perturb, +oracle, +paper, +hold, +lookahead")
         ->delimiter(',')
         ->capture_default_str();

@@ -117,6 +117,8 @@ void add_sim_command(CLI::App& app) {
   failures->add_option("--camera", f->o.camera, "the view recorded: image_0 (third person) or wrist")
       ->capture_default_str();
   failures->add_flag("--no-examples", f->no_examples, "prompts without example samples");
+  failures->add_flag("!--no-correction", f->o.corrections,
+                     "answers Yes./No. only (the paper's \"w/o correction\" data)");
   failures->add_option("--jobs", f->o.jobs, "parallel episodes")->capture_default_str();
   failures->add_flag("--quiet", f->quiet, "print nothing on success");
   failures->callback([f] {

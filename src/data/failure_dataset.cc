@@ -250,7 +250,7 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   fs::create_directories(o.out);
   fs::remove(fs::path(o.out) / kFailureJsonl);  // a stale complete-looking output must not survive a failed rerun
 
-  FailureWriter writer(o.out, o.format, o.prompt, lang);
+  FailureWriter writer(o.out, o.format, o.prompt, lang, o.corrections);
   Stats stats;
   ojson inputs = ojson::array();
   if (!o.rlds_dir.empty())

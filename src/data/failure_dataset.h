@@ -35,6 +35,7 @@ struct GenDataOptions {
   std::int64_t max_episodes = -1;        // only episodes with index < max_episodes
   int shard_index = 0, shard_count = 1;  // this process takes episodes with index % count == index
   bool skip_corrupt = false;
+  bool corrections = true;  // false: the paper's "w/o correction" data (Yes./No. only)
   std::string instruction;  // HDF5 files without one
 };
 

@@ -20,11 +20,13 @@ OutputFormat parse_output_format(const std::string& name) {
 
 std::string to_string(OutputFormat format) { return format == OutputFormat::kShareGpt ? "sharegpt" : "qwen"; }
 
-FailureWriter::FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language)
+FailureWriter::FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language,
+                             bool corrections)
     : out_(std::move(out)),
       format_(format),
       prompt_(prompt),
       language_(std::move(language)),
+      corrections_(corrections),
       jsonl_((fs::path(out_) / kFailureJsonl).string()) {}
 
 // The prompt (~1 kB) is the same for every frame of an episode and event, so it is built and
@@ -40,7 +42,13 @@ const std::string& FailureWriter::escaped_prompt(const FailureRecord& r) {
   return prompt_json_;
 }
 
-void FailureWriter::add(const FailureRecord& r) {
+void FailureWriter::add(const FailureRecord& record) {
+  FailureRecord stripped;
+  if (!corrections_) {  // the label stays; its clauses go
+    stripped = record;
+    stripped.answer.axes = {};
+  }
+  const FailureRecord& r = corrections_ ? record : stripped;
   // The image, under its episode and step.
   char name[64];
   std::snprintf(name, sizeof name, "ep%06lld_t%04d_", static_cast<long long>(r.episode), r.step);
@@ -130,6 +138,7 @@ void FailureWriter::finish(const ojson& stats) {
   write_file_atomic((fs::path(out_) / "dataset_info.json").string(), info.dump(2) + "\n");
   ojson with_language = stats;
   with_language["language"] = ojson::parse(to_json(language_).dump());  // what the answers are written in
+  with_language["corrections"] = corrections_;
   write_file_atomic((fs::path(out_) / "stats.json").string(), with_language.dump(2) + "\n");
   jsonl_.commit();
 }

@@ -35,7 +35,9 @@ struct FailureRecord {
 
 class FailureWriter {
  public:
-  FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language);
+  // `corrections` false: the paper's "w/o correction" data, answers Yes./No. only.
+  FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language,
+                bool corrections = true);
   void add(const FailureRecord& record);
   // The answer distribution so far: retained_frames, answers_yes/no, pre_keyframe_frames/yes,
   // by_event, by_axis, answers (by text).
@@ -51,6 +53,7 @@ class FailureWriter {
   OutputFormat format_;
   PromptConfig prompt_;
   LanguageConfig language_;
+  bool corrections_ = true;
   AtomicFile jsonl_;
   std::string line_, prompt_json_, prompt_key_;
   std::int64_t frames_ = 0, yes_ = 0, no_ = 0, pre_keyframe_ = 0, pre_keyframe_yes_ = 0;

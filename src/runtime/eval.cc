@@ -16,6 +16,7 @@
 #include "data/rlds_writer.h"
 #include "runtime/policy_loader.h"
 #include "runtime/sim_env.h"
+#include "runtime/supervisor_eval.h"
 #include "sim/episode.h"
 #include "sim/recorder.h"
 #include "sim/video.h"
@@ -47,14 +48,20 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
     c.supervised = false;
   } else if (base == "no-correction") {
     c.controller.correction = false;
+  } else if (base == "no-correction-data") {
+    if (o.no_correction_model.empty())
+      throw std::invalid_argument("eval config '" + spec +
+                                  "': needs --no-correction-model DIR, a supervisor trained on --no-correction data");
+    c.paper_no_correction = true;
   } else if (base == "no-examples") {
     c.controller.prompt.examples = false;
   } else if (base == "latest" || base == "mean" || base == "no-decay" || base == "act" || base == "adaptive") {
     c.controller.fusion.method = parse_fusion_method(base);
   } else {
-    throw std::invalid_argument("eval config '" + spec +
-                                "': unknown base (fpc, no-supervisor, no-correction, no-examples, latest, mean, "
-                                "no-decay, act, adaptive)");
+    throw std::invalid_argument(
+        "eval config '" + spec +
+        "': unknown base (fpc, no-supervisor, no-correction, no-correction-data, no-examples, latest, mean, "
+        "no-decay, act, adaptive)");
   }
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const std::string& m = parts[i];
@@ -97,7 +104,7 @@ struct EpisodeOut {
 struct Worker {
   std::unique_ptr<sim::SimWorker> sim;
   std::unique_ptr<learn::PolicyBackend> policy;
-  std::unique_ptr<Supervisor> embedded, openai;
+  std::unique_ptr<Supervisor> embedded, openai, no_correction;
 };
 
 // The hand's offset from the expert's grasp pose when the gripper first closed (null: never).
@@ -232,11 +239,16 @@ nlohmann::json run_eval(const EvalOptions& o) {
     ++it;
   }
   if (configs.empty()) throw std::invalid_argument("eval: no configuration measures anything with these backends");
-  bool need_embedded = false, need_openai = false;
+  bool need_embedded = false, need_openai = false, need_no_correction = false;
   for (const auto& c : configs) {
-    need_embedded = need_embedded || (c.supervised && c.supervisor == "embedded");
+    need_no_correction = need_no_correction || c.paper_no_correction;
+    need_embedded = need_embedded || (c.supervised && c.supervisor == "embedded" && !c.paper_no_correction);
     need_openai = need_openai || (c.supervised && c.supervisor == "openai");
   }
+  if (need_no_correction &&
+      supervisor_model_camera(o.no_correction_model) != supervisor_model_camera(o.supervisor_model))
+    throw std::invalid_argument("--no-correction-model '" + o.no_correction_model +
+                                "' was trained on another camera than '" + o.supervisor_model + "'");
   if (need_embedded && !fs::exists(fs::path(o.supervisor_model) / "config.json"))
     throw std::invalid_argument("supervisor model '" + o.supervisor_model +
                                 "': no config.json (train one with "
@@ -276,6 +288,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
         w->sim = sim::make_sim_worker(o.image_size);
         if (o.policy != "expert") w->policy = load_policy(o.policy, threads, o.remote);
         if (need_embedded) w->embedded = make_embedded_supervisor(o.supervisor_model, threads);
+        if (need_no_correction) w->no_correction = make_embedded_supervisor(o.no_correction_model, threads);
         if (need_openai) w->openai = make_openai_supervisor(o.openai);
         return w;
       },
@@ -298,7 +311,9 @@ nlohmann::json run_eval(const EvalOptions& o) {
             oracle = make_oracle_supervisor(env, cfg.controller.language);
             supervisor = oracle.get();
           } else {
-            supervisor = cfg.supervisor == "openai" ? w->openai.get() : w->embedded.get();
+            supervisor = cfg.paper_no_correction      ? w->no_correction.get()
+                         : cfg.supervisor == "openai" ? w->openai.get()
+                                                      : w->embedded.get();
           }
         }
         ControllerConfig cc = cfg.controller;
@@ -398,6 +413,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                         {"policy", o.policy},
                         {"supervisor", o.supervisor},
                         {"supervisor_model", o.supervisor_model},
+                        {"no_correction_model", o.no_correction_model},
                         {"supervisor_camera", o.controller.supervisor_camera},
                         {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
                         {"correction_mode", to_string(o.controller.mode)},

@@ -6,7 +6,8 @@
 // Configurations: a base name and optional +modifiers.
 //   fpc            dual-stream fusion + supervisor + correction + prompt examples
 //   no-supervisor  the same policy and fusion, no supervisor
-//   no-correction  the supervisor predicts failure only (its clauses are dropped)
+//   no-correction  the supervisor predicts failure only (its clauses are dropped at inference: fpc's form)
+//   no-correction-data  the paper's form: a supervisor trained on Yes/No-only data (--no-correction-model)
 //   no-examples    the prompt without its example samples
 //   latest, mean, no-decay, act, adaptive   fpc with another fusion method
 //   +perturb       motion disturbance at keyframes (--perturb); +oracle  the oracle supervisor;
@@ -34,6 +35,9 @@ struct EvalOptions {
                                         // no-supervisor+perturb are added if missing
   std::string supervisor = "embedded";  // embedded | oracle | openai
   std::string supervisor_model = "models/supervisor";
+  // The paper's "w/o correction": a supervisor trained on Yes/No-only data (gen-data / sim failures
+  // --no-correction), for the no-correction-data configuration.
+  std::string no_correction_model;
   OpenAiOptions openai;
   // A model directory, a TorchScript .pt file, "expert", or a policy server (ws://HOST:PORT,
   // http://HOST:PORT/act, http://HOST:PORT/api/inference) reached with `remote`.
@@ -60,7 +64,8 @@ struct EvalConfig {
   ControllerConfig controller;
   bool supervised = true;
   bool perturb = false;
-  std::string supervisor;  // backend for this configuration
+  std::string supervisor;            // backend for this configuration
+  bool paper_no_correction = false;  // the supervisor of --no-correction-model (trained on Yes/No-only data)
 };
 EvalConfig resolve_config(const std::string& name, const EvalOptions& options);  // throws std::invalid_argument
 

@@ -119,7 +119,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   };
   std::filesystem::create_directories(o.out);
   std::filesystem::remove(std::filesystem::path(o.out) / kFailureJsonl);
-  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{});
+  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{}, o.corrections);
   Progress progress("sim failures", "episodes", n);
   std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
   ordered_parallel(

@@ -30,6 +30,7 @@ struct FailureOptions {
   int jobs = 1;
   int image_size = 128;
   std::string camera = "image_0";  // or "wrist": the view the supervisor is shown
+  bool corrections = true;         // false: the paper's "w/o correction" data (Yes./No. only)
 };
 
 nlohmann::json generate_sim_failures(const FailureOptions& options);
