@@ -11,6 +11,7 @@
 
 #include "apps/commands.h"
 #include "apps/language_options.h"
+#include "core/strings.h"
 #include "learn/learn_api.h"
 #include "policy/policy_spec.h"
 #include "runtime/eval.h"
@@ -25,12 +26,6 @@ namespace fpc::apps {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string join(const std::vector<std::string>& v) {
-  std::string out;
-  for (const auto& s : v) out += (out.empty() ? "" : ", ") + s;
-  return out;
-}
 
 std::vector<sim::TaskFamily> parse_families(const std::string& spec) {
   if (spec == "all") return sim::all_task_families();

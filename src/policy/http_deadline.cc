@@ -1,7 +1,9 @@
 #include "policy/http_deadline.h"
 
 #include <condition_variable>
+#include <cstdlib>
 #include <mutex>
+#include <stdexcept>
 #include <thread>
 
 namespace fpc::policy {
@@ -58,6 +60,22 @@ HttpResult send_with_deadline(httplib::Client& client, httplib::Request req,
     out.headers = res.headers;
   }
   return out;
+}
+
+UrlParts split_url(const std::string& url) {
+  const auto scheme = url.find("://");
+  if (scheme == std::string::npos) throw std::invalid_argument("URL '" + url + "': expected http://HOST:PORT/PATH");
+  const auto slash = url.find('/', scheme + 3);
+  if (slash == std::string::npos) return {url, ""};
+  std::string path = url.substr(slash);
+  while (!path.empty() && path.back() == '/') path.pop_back();
+  return {url.substr(0, slash), path};
+}
+
+std::string env_value(const std::string& name) {
+  if (name.empty()) return "";
+  const char* v = std::getenv(name.c_str());
+  return v ? v : "";
 }
 
 }  // namespace fpc::policy

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "core/geometry.h"
+#include "core/strings.h"
 
 namespace fpc::policy {
 
@@ -317,10 +318,8 @@ PolicySpec load_policy_spec(const std::string& name_or_path) {
     where = "policy spec '" + name_or_path + "'";
   } else {
     if (!std::filesystem::is_regular_file(name_or_path)) {
-      std::string names;
-      for (const auto& n : policy_preset_names()) names += (names.empty() ? "" : ", ") + n;
-      throw std::invalid_argument("policy spec '" + name_or_path + "': neither a preset (" + names +
-                                  ") nor a JSON file");
+      throw std::invalid_argument("policy spec '" + name_or_path + "': neither a preset (" +
+                                  join(policy_preset_names()) + ") nor a JSON file");
     }
     std::ifstream in(name_or_path);
     std::stringstream ss;

@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "core/strings.h"
 #include "data/base64.h"
 #include "data/png.h"
 #include "policy/http_deadline.h"
@@ -19,15 +20,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string truncate(const std::string& s, std::size_t n = 2000) {
-  return s.size() <= n ? s : s.substr(0, n) + "... (" + std::to_string(s.size()) + " bytes)";
-}
-
-std::string api_key(const RemoteOptions& o) {
-  if (o.api_key_env.empty()) return "";
-  const char* key = std::getenv(o.api_key_env.c_str());
-  return key ? key : "";
-}
+std::string api_key(const RemoteOptions& o) { return env_value(o.api_key_env); }
 
 // The camera images of one observation, resized as the spec says.
 std::vector<Image> spec_images(const PolicySpec& spec, const learn::PolicyObservation& po) {
@@ -77,12 +70,10 @@ class OpenpiPolicy final : public learn::PolicyBackend {
     if (o.spec == "auto") {
       const Value* s = metadata_.find("policy_spec");
       if (!s || s->kind != Value::Kind::kMap) {
-        std::string names;
-        for (const auto& n : policy_preset_names()) names += (names.empty() ? "" : ", ") + n;
         throw std::invalid_argument("policy " + url_ +
                                     ": the server's metadata names no policy spec (it is not fpc serve); pass "
                                     "--policy-spec with a preset (" +
-                                    names + ") or a JSON file");
+                                    join(policy_preset_names()) + ") or a JSON file");
       }
       spec_ = parse_policy_spec(to_json(*s), "policy " + url_ + " metadata 'policy_spec'");
     } else {
@@ -103,7 +94,7 @@ class OpenpiPolicy final : public learn::PolicyBackend {
         throw learn::PolicyUnavailable(e.what());
       }
     });
-    if (text) throw std::runtime_error(what + ": the server answered with an error:\n" + truncate(reply));
+    if (text) throw std::runtime_error(what + ": the server answered with an error:\n" + truncate(reply, 2000));
     const Value v = unpack(reply, what + " answer");
     const Value* a = v.find(spec_.action.key);
     if (!a) throw std::runtime_error(what + ": the answer has no '" + spec_.action.key + "'");
@@ -153,19 +144,9 @@ class OpenpiPolicy final : public learn::PolicyBackend {
 // ---------------------------------------------------------------------------------------------
 // REST (OpenVLA, CogACT): one POST per step with a total deadline and a size cap.
 
-struct Url {
-  std::string host, path;  // "http://h:p", "/act"
-};
-Url split_url(const std::string& url) {
-  const auto scheme = url.find("://");
-  const auto slash = url.find('/', scheme + 3);
-  if (slash == std::string::npos) return {url, "/"};
-  return {url.substr(0, slash), url.substr(slash)};
-}
-
 // POST with a deadline and a size cap. Returns (status, body); PolicyUnavailable on transport
 // failures and on 429 / 5xx (worth retrying).
-std::pair<int, std::string> post(const Url& u, httplib::Request req, Clock::time_point deadline,
+std::pair<int, std::string> post(const UrlParts& u, httplib::Request req, Clock::time_point deadline,
                                  std::size_t max_bytes) {
   httplib::Client client(u.host);
   client.set_tcp_nodelay(true);
@@ -283,7 +264,7 @@ class RestPolicy final : public learn::PolicyBackend {
 
  private:
   std::string url_;
-  Url split_;
+  UrlParts split_;
   RemoteOptions options_;
   std::string key_;
   PolicySpec spec_;
@@ -307,7 +288,7 @@ std::unique_ptr<learn::PolicyBackend> make_remote_policy(const std::string& url,
                                 "': TLS is not built in; reach the server over an SSH tunnel "
                                 "(ssh -L 8000:localhost:8000 HOST) and use ws:// or http://localhost:8000");
   if (url.rfind("ws://", 0) == 0) return std::make_unique<OpenpiPolicy>(url, o);
-  const Url u = split_url(url);
+  const UrlParts u = split_url(url);
   if (u.path == "/act") return std::make_unique<RestPolicy>(url, o, Protocol::kOpenvla);
   if (u.path == "/api/inference") return std::make_unique<RestPolicy>(url, o, Protocol::kCogact);
   throw std::invalid_argument("policy '" + url +

@@ -12,13 +12,9 @@
 #include <websocketpp/config/asio_no_tls_client.hpp>
 #include <websocketpp/server.hpp>
 
-namespace fpc::policy {
+#include "core/strings.h"
 
-namespace {
-std::string truncate(const std::string& s, std::size_t n) {
-  return s.size() <= n ? s : s.substr(0, n) + "... (" + std::to_string(s.size()) + " bytes)";
-}
-}  // namespace
+namespace fpc::policy {
 
 // ---------------------------------------------------------------------------------------------
 struct WsClient::Impl {

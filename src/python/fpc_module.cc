@@ -14,6 +14,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/strings.h"
 #include "data/failure_dataset.h"
 #include "fusion/fusion_stream.h"
 #include "runtime/controller.h"
@@ -280,11 +281,6 @@ class PyController {
   std::vector<std::string> cameras() const { return controller_->cameras(); }
 
  private:
-  static std::string join(const std::vector<std::string>& v) {
-    std::string out;
-    for (const auto& s : v) out += (out.empty() ? "" : ", ") + s;
-    return out;
-  }
   std::unique_ptr<learn::PolicyBackend> policy_;
   CallablePolicy* callable_ = nullptr;
   std::shared_ptr<runtime::Supervisor> supervisor_;

@@ -281,11 +281,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
         case AnswerKind::kMalformed:
         case AnswerKind::kFailed:
           ++log_.supervisor_failures;
-          if (c.on_failure == FailurePolicy::kFailSafe) {
-            proposed = Action{};
-            proposed.gripper() = g_exec;
-            stop = true;
-          }
+          if (c.on_failure == FailurePolicy::kFailSafe) stop = true;  // held below
           break;
       }
       log_.calls.push_back(std::move(call));

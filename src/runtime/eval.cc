@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <numeric>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -38,6 +39,7 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
   c.name = spec;
   c.controller = o.controller;
   c.supervisor = o.supervisor;
+  c.supervisor_model = o.supervisor_model;
   std::vector<std::string> parts;
   std::stringstream ss(spec);
   for (std::string p; std::getline(ss, p, '+');) parts.push_back(p);
@@ -52,7 +54,8 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
     if (o.no_correction_model.empty())
       throw std::invalid_argument("eval config '" + spec +
                                   "': needs --no-correction-model DIR, a supervisor trained on --no-correction data");
-    c.paper_no_correction = true;
+    c.supervisor = "embedded";  // a supervisor trained on Yes/No-only data
+    c.supervisor_model = o.no_correction_model;
   } else if (base == "no-examples") {
     c.controller.prompt.examples = false;
   } else if (base == "latest" || base == "mean" || base == "no-decay" || base == "act" || base == "adaptive") {
@@ -104,7 +107,8 @@ struct EpisodeOut {
 struct Worker {
   std::unique_ptr<sim::SimWorker> sim;
   std::unique_ptr<learn::PolicyBackend> policy;
-  std::unique_ptr<Supervisor> embedded, openai, no_correction;
+  std::map<std::string, std::unique_ptr<Supervisor>> embedded;  // by model directory
+  std::unique_ptr<Supervisor> openai;
 };
 
 // The hand's offset from the expert's grasp pose when the gripper first closed (null: never).
@@ -239,20 +243,21 @@ nlohmann::json run_eval(const EvalOptions& o) {
     ++it;
   }
   if (configs.empty()) throw std::invalid_argument("eval: no configuration measures anything with these backends");
-  bool need_embedded = false, need_openai = false, need_no_correction = false;
+  std::set<std::string> embedded_models;  // every embedded supervisor the configurations use
+  bool need_openai = false;
   for (const auto& c : configs) {
-    need_no_correction = need_no_correction || c.paper_no_correction;
-    need_embedded = need_embedded || (c.supervised && c.supervisor == "embedded" && !c.paper_no_correction);
+    if (c.supervised && c.supervisor == "embedded") embedded_models.insert(c.supervisor_model);
     need_openai = need_openai || (c.supervised && c.supervisor == "openai");
   }
-  if (need_no_correction &&
-      supervisor_model_camera(o.no_correction_model) != supervisor_model_camera(o.supervisor_model))
-    throw std::invalid_argument("--no-correction-model '" + o.no_correction_model +
-                                "' was trained on another camera than '" + o.supervisor_model + "'");
-  if (need_embedded && !fs::exists(fs::path(o.supervisor_model) / "config.json"))
-    throw std::invalid_argument("supervisor model '" + o.supervisor_model +
-                                "': no config.json (train one with "
-                                "fpc train supervisor, or pass --supervisor-model)");
+  for (const std::string& dir : embedded_models) {
+    if (!fs::exists(fs::path(dir) / "config.json"))
+      throw std::invalid_argument("supervisor model '" + dir +
+                                  "': no config.json (train one with "
+                                  "fpc train supervisor, or pass --supervisor-model)");
+    if (dir != o.supervisor_model && supervisor_model_camera(dir) != supervisor_model_camera(o.supervisor_model))
+      throw std::invalid_argument("supervisor model '" + dir + "' was trained on another camera than '" +
+                                  o.supervisor_model + "'");
+  }
   fs::create_directories(o.out);
   // Batch-1 inference is dispatch-bound: one torch thread is as fast as two or faster (bench_learn
   // on the 2-core machine: 13.0 vs 13.7 ms a chunk for the shipped policy, 13.6 vs 17-19 ms for
@@ -287,8 +292,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
         auto w = std::make_unique<Worker>();
         w->sim = sim::make_sim_worker(o.image_size);
         if (o.policy != "expert") w->policy = load_policy(o.policy, threads, o.remote);
-        if (need_embedded) w->embedded = make_embedded_supervisor(o.supervisor_model, threads);
-        if (need_no_correction) w->no_correction = make_embedded_supervisor(o.no_correction_model, threads);
+        for (const std::string& dir : embedded_models) w->embedded[dir] = make_embedded_supervisor(dir, threads);
         if (need_openai) w->openai = make_openai_supervisor(o.openai);
         return w;
       },
@@ -311,9 +315,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
             oracle = make_oracle_supervisor(env, cfg.controller.language);
             supervisor = oracle.get();
           } else {
-            supervisor = cfg.paper_no_correction      ? w->no_correction.get()
-                         : cfg.supervisor == "openai" ? w->openai.get()
-                                                      : w->embedded.get();
+            supervisor = cfg.supervisor == "openai" ? w->openai.get() : w->embedded.at(cfg.supervisor_model).get();
           }
         }
         ControllerConfig cc = cfg.controller;

@@ -64,8 +64,8 @@ struct EvalConfig {
   ControllerConfig controller;
   bool supervised = true;
   bool perturb = false;
-  std::string supervisor;            // backend for this configuration
-  bool paper_no_correction = false;  // the supervisor of --no-correction-model (trained on Yes/No-only data)
+  std::string supervisor;        // backend for this configuration
+  std::string supervisor_model;  // embedded: the model directory (no-correction-data: --no-correction-model)
 };
 EvalConfig resolve_config(const std::string& name, const EvalOptions& options);  // throws std::invalid_argument
 

@@ -33,14 +33,6 @@ struct Record {
   Answer reference;
 };
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError("'" + path + "': cannot open");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 std::vector<Record> load_records(const std::vector<std::string>& dirs, const LanguageConfig& lang) {
   std::vector<Record> out;
   for (const std::string& dir : dirs) {
@@ -122,7 +114,7 @@ std::string file_safe(std::string s) {
 std::string supervisor_model_camera(const std::string& model_dir) {
   const fs::path p = fs::path(model_dir) / "config.json";
   if (!fs::exists(p)) return "";
-  const nlohmann::json j = nlohmann::json::parse(slurp(p.string()), nullptr, false);
+  const nlohmann::json j = nlohmann::json::parse(read_file(p.string()), nullptr, false);
   return j.is_object() && j.contains("camera") && j["camera"].is_string() ? j["camera"].get<std::string>() : "";
 }
 
@@ -181,7 +173,7 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
       [&](std::unique_ptr<Supervisor>& s, int k) {
         const Record& r = records[static_cast<std::size_t>(k)];
         const std::string path = (fs::path(r.dir) / r.image).string();
-        const std::string jpeg = slurp(path);
+        const std::string jpeg = read_file(path);
         SupervisorQuery q;
         q.prompt = r.prompt;
         q.instruction = r.instruction;
@@ -282,7 +274,7 @@ std::string resolve_supervisor_camera(const std::string& requested, const std::s
 LanguageConfig supervisor_model_language(const std::string& model_dir) {
   const fs::path p = fs::path(model_dir) / "config.json";
   if (!fs::exists(p)) return {};
-  const nlohmann::json j = nlohmann::json::parse(slurp(p.string()), nullptr, false);
+  const nlohmann::json j = nlohmann::json::parse(read_file(p.string()), nullptr, false);
   if (!j.is_object() || !j.contains("language")) return {};
   return language_from_json(j["language"], "'" + p.string() + "'");
 }

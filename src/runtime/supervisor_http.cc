@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "core/strings.h"
 #include "data/base64.h"
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
@@ -24,25 +25,7 @@ namespace fpc::runtime {
 
 namespace {
 
-// "http://host:port/v1" -> ("http://host:port", "/v1")
-std::pair<std::string, std::string> split_url(const std::string& url) {
-  const auto scheme = url.find("://");
-  if (scheme == std::string::npos)
-    throw std::invalid_argument("supervisor URL '" + url + "': expected http://HOST:PORT/v1");
-  const auto path = url.find('/', scheme + 3);
-  if (path == std::string::npos) return {url, ""};
-  std::string p = url.substr(path);
-  while (!p.empty() && p.back() == '/') p.pop_back();
-  return {url.substr(0, path), p};
-}
-
-std::string api_key_of(const OpenAiOptions& o) {
-  if (o.api_key_env.empty()) return "";
-  const char* key = std::getenv(o.api_key_env.c_str());
-  return key ? key : "";
-}
-
-std::string truncate(const std::string& s, std::size_t n) { return s.size() <= n ? s : s.substr(0, n) + "..."; }
+std::string api_key_of(const OpenAiOptions& o) { return policy::env_value(o.api_key_env); }
 
 using Clock = std::chrono::steady_clock;
 Clock::time_point after(double seconds) {
@@ -111,19 +94,15 @@ std::vector<std::string> models_of(ClientPool& pool, const OpenAiOptions& o, con
   return ids;
 }
 
-std::string join(const std::vector<std::string>& v) {
-  std::string out;
-  for (const auto& s : v) out += (out.empty() ? "" : ", ") + s;
-  return out.empty() ? "none" : out;
-}
-
 class OpenAiSupervisor final : public Supervisor {
  public:
   explicit OpenAiSupervisor(const OpenAiOptions& o) : options_(o) {
     if (!(o.timeout_s > 0)) throw std::invalid_argument("openai supervisor: timeout must be > 0");
     if (o.retries < 0) throw std::invalid_argument("openai supervisor: retries must be >= 0");
     if (o.backoff_s < 0) throw std::invalid_argument("openai supervisor: backoff must be >= 0");
-    std::tie(host_, prefix_) = split_url(o.base_url);
+    const policy::UrlParts url = policy::split_url(o.base_url);
+    host_ = url.host;
+    prefix_ = url.path;
     pool_ = std::make_unique<ClientPool>(host_, o.keep_alive);
     api_key_ = api_key_of(o);
   }
@@ -164,7 +143,8 @@ class OpenAiSupervisor final : public Supervisor {
         if (res.status == 404 && res.body.find("model") != std::string::npos) {
           std::string served;
           try {
-            served = join(models_of(*pool_, options_, prefix_, api_key_));
+            const std::vector<std::string> ids = models_of(*pool_, options_, prefix_, api_key_);
+            served = ids.empty() ? "none" : join(ids);
           } catch (const std::exception& e) {
             served = std::string("unknown (") + e.what() + ")";
           }
@@ -271,9 +251,9 @@ std::string chat_response_text(const std::string& body) {
 }
 
 std::vector<std::string> list_models(const OpenAiOptions& o) {
-  const auto [host, prefix] = split_url(o.base_url);
-  ClientPool pool(host, false);
-  return models_of(pool, o, prefix, api_key_of(o));
+  const policy::UrlParts url = policy::split_url(o.base_url);
+  ClientPool pool(url.host, false);
+  return models_of(pool, o, url.path, api_key_of(o));
 }
 
 std::unique_ptr<Supervisor> make_openai_supervisor(const OpenAiOptions& options) {

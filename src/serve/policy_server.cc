@@ -228,7 +228,7 @@ class FpcSession final : public policy::WsSession {
 
   std::string on_message(const std::string& bytes) override {
     const auto t0 = Clock::now();
-    const Request r = decode_request(s_, policy::unpack(bytes, "observation"));
+    Request r = decode_request(s_, policy::unpack(bytes, "observation"));
     Value out = Value::object();
     if (s_.o.chunk) {
       learn::PolicyObservation po;
@@ -258,7 +258,6 @@ class FpcSession final : public policy::WsSession {
         stopped_ = false;
       }
       last_ = position;
-      runtime::Observation obs = r.obs;
       runtime::StepContext ctx;
       ctx.commanded = r.commanded.value_or(position);
       if (r.workspace) ctx.workspace = *r.workspace;
@@ -266,7 +265,7 @@ class FpcSession final : public policy::WsSession {
       a.gripper() = controller_->gripper();
       runtime::StepResult step;
       if (!stopped_) {
-        step = controller_->step(obs, ctx);
+        step = controller_->step(r.obs, ctx);
         a = step.action;
         stopped_ = step.stop;
       }
