@@ -89,6 +89,19 @@ def test_a_python_episode_is_fpc_evals(tmp_path, task):
         [(c["step"], c["kind"], c["text"]) for c in ref["calls"]]
 
 
+def test_loading_the_models_sets_a_passive_openmp_wait_policy():
+    # In a fresh interpreter (libgomp reads the variable once, when the learn module loads it):
+    # unset -> fpc's PASSIVE; a user's value is kept.
+    code = ("import ctypes, numpy as np, fpc; getenv = ctypes.CDLL(None).getenv; "
+            "getenv.restype = ctypes.c_char_p; fpc.Supervisor.embedded()"
+            ".ask_text(np.zeros((96, 96, 3), np.uint8), 'open the drawer'); print(getenv(b'OMP_WAIT_POLICY'))")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    run = lambda e: subprocess.run([sys.executable, "-c", code], env=e, cwd=SRC, check=True,
+                                   capture_output=True, text=True).stdout.strip()
+    assert run(env) == "b'PASSIVE'"
+    assert run({**env, "OMP_WAIT_POLICY": "ACTIVE"}) == "b'ACTIVE'"
+
+
 def test_a_python_callable_policy():
     env = fpc.sim.make("drawer", seed=1)
     seen = []
