@@ -39,6 +39,14 @@ add_dependencies(runtime_test fpc_learn_module)
 add_test(NAME eval_cli_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval_cli_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 
+# fpc eval --shard I/N and fpc eval merge against one process on the same grid.
+add_test(NAME eval_shard_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/eval_shard_test.py $<TARGET_FILE:fpc>)
+
+# scripts/slurm on a one-node Slurm cluster the test starts (munge, slurmctld, slurmd; root only).
+add_test(NAME slurm_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.py $<TARGET_FILE:fpc>
+                                 ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+
 # Remote policies and fpc serve against the real peer code (../shared/peers or $FPC_PEERS).
 add_test(NAME policy_protocol_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/policy_protocol_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})

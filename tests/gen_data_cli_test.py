@@ -88,6 +88,43 @@ try:
           read(os.path.join(out, "fpc_failure.jsonl")), r.stderr)
     r = fpc("gen-data", "merge", os.path.join(tmp, "nothing"), "--out", os.path.join(tmp, "m2"))
     check("merge missing", r.returncode == 1 and "not a finished gen-data output" in r.stderr, r.stderr)
+    r = fpc("gen-data", "merge", os.path.join(tmp, "s1"), "--out", os.path.join(tmp, "m2"))
+    check("merge of an incomplete split", r.returncode == 1 and "0/2 missing" in r.stderr, r.stderr)
+    r = fpc("gen-data", "merge", os.path.join(tmp, "s0"), os.path.join(tmp, "s0"), "--out", os.path.join(tmp, "m2"))
+    check("merge of a shard twice", r.returncode == 1 and "given twice" in r.stderr, r.stderr)
+    check("nothing merged", not os.path.exists(os.path.join(tmp, "m2", "fpc_failure.jsonl")))
+    # A resubmitted shard with the same options is skipped; other options run.
+    before = os.path.getmtime(os.path.join(tmp, "s0", "fpc_failure.jsonl"))
+    r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "s0"), "--shard", "0/2", "--skip-done")
+    check("--skip-done", r.returncode == 0 and "is complete" in r.stdout and
+          os.path.getmtime(os.path.join(tmp, "s0", "fpc_failure.jsonl")) == before, r.stdout + r.stderr)
+    r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "s0"), "--shard", "0/2", "--skip-done",
+            "--window", "2")
+    check("--skip-done, other options", r.returncode == 0 and "is complete" not in r.stdout, r.stdout + r.stderr)
+    r = fpc("gen-data", "merge", os.path.join(tmp, "s0"), os.path.join(tmp, "s1"), "--out", os.path.join(tmp, "m2"))
+    check("merge of shards made with other options", r.returncode == 1 and "other options" in r.stderr, r.stderr)
+    # A merge input whose image path leaves its directory.
+    evil = os.path.join(tmp, "evil")
+    shutil.copytree(os.path.join(tmp, "s1"), evil)
+    lines = read(os.path.join(evil, "fpc_failure.jsonl"), "r").splitlines()
+    rec = json.loads(lines[0])
+    rec["images"] = ["../secret.txt"]
+    lines[0] = json.dumps(rec)
+    open(os.path.join(evil, "fpc_failure.jsonl"), "w").write("\n".join(lines) + "\n")
+    open(os.path.join(tmp, "secret.txt"), "w").write("secret")
+    r = fpc("gen-data", "merge", os.path.join(tmp, "s0"), evil, "--out", os.path.join(tmp, "m3"))
+    check("merge refuses an image path outside its output", r.returncode == 1 and "leaves the output" in r.stderr and
+          not os.path.exists(os.path.join(tmp, "secret.txt.tmp")), r.stderr)
+
+    # The output is never the input, inside it, or around it.
+    copy = os.path.join(tmp, "copy")
+    shutil.copytree(BRIDGE, copy)
+    info_before = read(os.path.join(copy, "dataset_info.json"))
+    for target, word in ((copy, "is"), (os.path.join(copy, "out"), "is inside"), (tmp, "contains")):
+        r = fpc("gen-data", "--rlds", copy, "--out", target, "--quiet")
+        check(f"--out {word} the input", r.returncode == 1 and f"{word} the input" in r.stderr, r.stderr)
+    check("the input is untouched", read(os.path.join(copy, "dataset_info.json")) == info_before and
+          not os.path.exists(os.path.join(copy, "out")))
 
     # A corrupted copy: exit 1 naming file, record and offset; nothing complete-looking left.
     bad = os.path.join(tmp, "bad")

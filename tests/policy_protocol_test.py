@@ -296,7 +296,7 @@ try:
         o0 = obs[0]
         check("the observation openpi's server received", o0["observation/wrist_image"]["dtype"] == "|u1" and
               o0["observation/wrist_image"]["shape"] == [128, 128, 3] and o0["observation/state"]["shape"] == [7] and
-              isinstance(o0["prompt"], str) and o0["fpc/noise_seed"] == 100000 * 1000003, o0)
+              isinstance(o0["prompt"], str) and o0["fpc/noise_seed"] == 200000 * 1000003, o0)  # --split test
     stop(srv)
 
     # Faults through openpi's server: too slow, an error frame, wrong shapes, NaN actions.

@@ -248,7 +248,7 @@ TEST(Sim, RecordedDatasetReadsBackThroughFpcAndPython) {
   // gen-data takes it unchanged (spec guessed from the dataset name).
   GenDataOptions g;
   g.rlds_dir = out.string();
-  g.out = (out / "vqa").string();
+  g.out = (out.parent_path() / "vqa").string();  // beside the dataset: gen-data refuses an output inside its input
   const auto stats = generate_failure_dataset(g);
   EXPECT_EQ(stats["episodes_read"], 8);
   EXPECT_EQ(stats["keyframes"], 16);  // a close and an open per episode

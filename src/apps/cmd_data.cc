@@ -30,11 +30,24 @@ void add_inspect_command(CLI::App& app) {
   });
 }
 
+// `fpc shard-of SPEC`: the shard a --shard SPEC names, as "I N" (for job scripts).
+void add_shard_of_command(CLI::App& app) {
+  auto spec = std::make_shared<std::string>();
+  CLI::App* cmd =
+      app.add_subcommand("shard-of", "print the shard --shard SPEC names, as \"I N\" (slurm: this array task's)");
+  cmd->add_option("spec", *spec, "I/N or slurm")->required();
+  cmd->callback([spec] {
+    const auto [i, n] = parse_shard(*spec);
+    std::cout << i << " " << n << "\n";
+  });
+}
+
 void add_gen_data_command(CLI::App& app) {
+  add_shard_of_command(app);
   struct Options {
     GenDataOptions gen;
     std::string delta = "action", format = "sharegpt", shard = "0/1";
-    bool no_examples = false, no_base_frame_note = false, quiet = false, no_preview = false;
+    bool no_examples = false, no_base_frame_note = false, quiet = false, no_preview = false, skip_done = false;
     std::vector<std::string> merge_inputs;
     std::string merge_out;
   };
@@ -56,7 +69,11 @@ void add_gen_data_command(CLI::App& app) {
                 "answers Yes./No. only, no correction clauses (the paper's \"w/o correction\" data)");
   cmd->add_flag("--no-base-frame-note", o->no_base_frame_note, "prompts without the base-frame sentence");
   cmd->add_option("--max-episodes", o->gen.max_episodes, "only the first N episodes of the split");
-  cmd->add_option("--shard", o->shard, "I/N: take episodes with index % N == I")->capture_default_str();
+  cmd->add_option("--shard", o->shard,
+                  "I/N: take episodes with index % N == I; slurm: I and N from the Slurm array job")
+      ->capture_default_str();
+  cmd->add_flag("--skip-done", o->skip_done,
+                "do nothing when --out already holds a complete output of the same options and shard");
   cmd->add_flag("--skip-corrupt", o->gen.skip_corrupt, "skip bad episodes (counted in stats.json) instead of failing");
   cmd->add_option("--instruction", o->gen.instruction, "instruction for HDF5 files that have none");
   cmd->add_option("--window", o->gen.labels.window, "frames k kept before each keyframe")->capture_default_str();
@@ -82,6 +99,15 @@ void add_gen_data_command(CLI::App& app) {
     o->gen.prompt.examples = !o->no_examples;
     o->gen.prompt.base_frame_note = !o->no_base_frame_note;
     std::tie(o->gen.shard_index, o->gen.shard_count) = parse_shard(o->shard);
+    if (o->skip_done) {
+      const auto done = complete_failure_dataset(o->gen);
+      if (!done.is_null()) {
+        if (!o->quiet)
+          std::cout << "gen-data: " << o->gen.out << " is complete (shard " << done["shard"].get<std::string>() << ", "
+                    << done["retained_frames"] << " records): skipped\n";
+        return;
+      }
+    }
     const auto s = generate_failure_dataset(o->gen);
     if (!o->no_preview) write_failure_preview(o->gen.out);
     if (o->quiet) return;

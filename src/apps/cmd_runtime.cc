@@ -11,6 +11,7 @@
 
 #include "apps/commands.h"
 #include "apps/language_options.h"
+#include "core/shard.h"
 #include "core/strings.h"
 #include "learn/learn_api.h"
 #include "policy/policy_spec.h"
@@ -54,6 +55,8 @@ struct RuntimeOptions {
   std::string on_policy_failure = "fail-safe";
   bool force_camera = false;
   bool no_examples = false;
+  std::string split = "test", shard = "0/1";
+  CLI::Option* seed_option = nullptr;
 };
 
 // The loop's options, shared by eval, demo and serve: policy, supervisor, fusion, corrections,
@@ -128,11 +131,22 @@ void add_eval_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--tasks", r->tasks, "task families: all or a comma list of pick_place, stack, put_in, drawer")
       ->capture_default_str();
   cmd->add_option("--trials", o.trials, "trials per task family and configuration")->capture_default_str();
-  cmd->add_option("--seed", o.seed, "scene seed of trial 0 (trial i: seed + i)")->capture_default_str();
+  cmd->add_option("--split", r->split,
+                  "scene seeds: test (200000 + i, where figures are reported) or tune (100000 + i, where defaults are "
+                  "chosen)")
+      ->capture_default_str();
+  r->seed_option = cmd->add_option("--seed", o.seed, "scene seed of trial 0 (trial i: seed + i), instead of --split");
+  cmd->add_option("--shard", r->shard,
+                  "I/N: run the (task, trial, configuration) jobs with index % N == I (fpc eval merge joins them); "
+                  "slurm: I and N from the Slurm array job")
+      ->capture_default_str();
+  cmd->add_flag("--skip-done", o.skip_done, "do nothing when --out already holds this run's complete results");
   cmd->add_option("--perturb", r->perturb, "motion disturbance MIN:MAX metres for +perturb configurations")
       ->capture_default_str();
   cmd->add_option("--out", o.out, "output directory");
-  cmd->add_option("--jobs", o.jobs, "episodes in parallel")->capture_default_str();
+  o.jobs = available_cores();
+  cmd->add_option("--jobs", o.jobs, "episodes in parallel (default: the cores this process may use)")
+      ->capture_default_str();
   cmd->add_option("--expert-noise", o.expert_noise, "policy expert: action noise (m)")->capture_default_str();
   cmd->add_flag("--variant", o.variant, "visual variants (lighting, table, camera)");
   cmd->add_flag("--record", o.record, "write every episode as RLDS under OUT/rlds/CONFIG");
@@ -153,6 +167,16 @@ void resolve(RuntimeOptions* r) {
   if (o.policy == "models/policy") o.policy = models + "/policy";
   if (o.supervisor_model == "models/supervisor") o.supervisor_model = models + "/supervisor";
   o.families = parse_families(r->tasks);
+  if (r->seed_option && r->seed_option->count() > 0) {
+    o.split = "custom";
+  } else {
+    o.split = r->split;
+    o.seed = runtime::split_seed(r->split);
+  }
+  if (o.trials > static_cast<int>(runtime::kSplitSize) && o.split != "custom")
+    throw std::invalid_argument("--trials " + std::to_string(o.trials) + ": a split holds " +
+                                std::to_string(runtime::kSplitSize) + " seeds");
+  std::tie(o.shard_index, o.shard_count) = parse_shard(r->shard);
   o.perturb = sim::parse_perturb(r->perturb);
   o.controller.mode = runtime::parse_correction_mode(r->mode);
   o.controller.on_failure = runtime::parse_failure_policy(r->on_failure);
@@ -219,16 +243,41 @@ void add_runtime_commands(CLI::App& app) {
         ->delimiter(',')
         ->capture_default_str();
     add_controller_options(cmd, r.get());
-    cmd->get_option("--out")->required();
-    cmd->callback([r] {
+    cmd->get_option("--out")->description("output directory (required)");
+    auto merge_inputs = std::make_shared<std::vector<std::string>>();
+    auto merge_out = std::make_shared<std::string>();
+    auto merge_sheets = std::make_shared<int>(-1);
+    CLI::App* merge = cmd->add_subcommand(
+        "merge", "join the outputs of fpc eval --shard I/N runs into the results one process would write");
+    merge->add_option("inputs", *merge_inputs, "fpc eval output directories, one per shard")
+        ->required()
+        ->expected(1, -1);
+    merge->add_option("--out", *merge_out, "merged output directory")->required();
+    merge->add_option("--sheets", *merge_sheets, "contact sheets in the report (default: the shards')");
+    merge->callback([merge_inputs, merge_out, merge_sheets] {
+      const auto results = runtime::merge_eval(*merge_inputs, *merge_out, *merge_sheets);
+      std::cerr << "eval merge: " << merge_inputs->size() << " shards, " << results["episodes"] << " episodes -> "
+                << *merge_out << "\n";
+      print_results(results, *merge_out);
+    });
+    cmd->callback([r, cmd] {
+      if (cmd->got_subcommand("merge")) return;
+      if (r->eval.out.empty()) throw CLI::RequiredError("--out");
       resolve(r.get());
-      print_results(runtime::run_eval(r->eval), r->eval.out);
+      const auto results = runtime::run_eval(r->eval);
+      if (results.value("skipped", false)) {
+        std::cout << "eval: " << r->eval.out << " already holds this run's results (shard "
+                  << results["options"]["shard"].get<std::string>() << "): skipped\n";
+        return;
+      }
+      print_results(results, r->eval.out);
     });
   }
   {
     auto r = std::make_shared<RuntimeOptions>();
-    r->eval.trials = 6;
-    r->eval.jobs = 2;
+    // 24 paired trials per family (192 episodes, ~3.5 min on 2 cores) on the test seeds: the
+    // README's fpc and no-supervisor rows, with an interval that says something.
+    r->eval.trials = 24;
     r->eval.out = "results/demo";
     r->eval.configs = {"fpc", "no-supervisor"};
     r->eval.title = "fpc demo";

@@ -26,20 +26,6 @@ namespace fpc {
 namespace fs = std::filesystem;
 using ojson = nlohmann::ordered_json;
 
-std::pair<int, int> parse_shard(const std::string& spec) {
-  const auto slash = spec.find('/');
-  try {
-    if (slash != std::string::npos) {
-      std::size_t a = 0, b = 0;
-      const int i = std::stoi(spec.substr(0, slash), &a);
-      const int n = std::stoi(spec.substr(slash + 1), &b);
-      if (a == slash && b == spec.size() - slash - 1 && n >= 1 && i >= 0 && i < n) return {i, n};
-    }
-  } catch (const std::logic_error&) {
-  }
-  throw std::invalid_argument("--shard '" + spec + "': expected I/N with 0 <= I < N");
-}
-
 namespace {
 
 // Episode bookkeeping for stats.json (the answer distribution is the writer's). Only counts and
@@ -225,7 +211,73 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
   progress.finish();
 }
 
+// What an output was made from and with (stats.json "options"; the shard is its own field).
+// Paths are absolute, so a resubmitted job from another directory still matches.
+ojson options_json(const GenDataOptions& o) {
+  auto absolute = [](const std::string& p) { return p.empty() ? p : fs::absolute(p).lexically_normal().string(); };
+  ojson hdf5 = ojson::array();
+  for (const auto& f : o.hdf5_files) hdf5.push_back(absolute(f));
+  return {{"rlds", absolute(o.rlds_dir)},
+          {"hdf5", hdf5},
+          {"spec", o.spec},
+          {"split", o.split},
+          {"camera", o.camera},
+          {"window", o.labels.window},
+          {"delta_g", o.labels.delta_g},
+          {"delta", to_string(o.labels.delta)},
+          {"format", to_string(o.format)},
+          {"examples", o.prompt.examples},
+          {"base_frame_note", o.prompt.base_frame_note},
+          {"corrections", o.corrections},
+          {"max_episodes", o.max_episodes},
+          {"skip_corrupt", o.skip_corrupt},
+          {"instruction", o.instruction}};
+}
+
+// The output must not be, contain or lie inside an input: writing there would overwrite the
+// dataset (its dataset_info.json) or make the next run read its own records.
+void check_output_apart(const GenDataOptions& o) {
+  const fs::path out = fs::weakly_canonical(fs::absolute(o.out));
+  auto inside = [](const fs::path& a, const fs::path& b) {  // a is b or lies under it
+    auto ia = a.begin(), ib = b.begin();
+    for (; ib != b.end() && !ib->empty(); ++ia, ++ib)
+      if (ia == a.end() || *ia != *ib) return false;
+    return true;
+  };
+  std::vector<std::pair<std::string, bool>> inputs;  // path, is a directory
+  if (!o.rlds_dir.empty()) inputs.emplace_back(o.rlds_dir, true);
+  for (const auto& f : o.hdf5_files) inputs.emplace_back(f, false);
+  for (const auto& [path, directory] : inputs) {
+    std::error_code ec;
+    const fs::path in = fs::weakly_canonical(fs::absolute(path), ec);
+    if (ec) continue;  // the reader names a missing input
+    if (inside(in, out) || (directory && inside(out, in)) || (!directory && out == in))
+      throw std::invalid_argument("gen-data: --out '" + o.out + "' " +
+                                  (out == in         ? "is"
+                                   : inside(in, out) ? "contains"
+                                                     : "is inside") +
+                                  " the input '" + path + "'; write the dataset somewhere else");
+  }
+}
+
+std::string shard_name(const GenDataOptions& o) {
+  return std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count);
+}
+
 }  // namespace
+
+nlohmann::json complete_failure_dataset(const GenDataOptions& o) {
+  const fs::path out(o.out);
+  std::error_code ec;
+  if (!fs::is_regular_file(out / kFailureJsonl, ec) || !fs::is_regular_file(out / "stats.json", ec)) return nullptr;
+  try {
+    const ojson s = ojson::parse(read_file((out / "stats.json").string()));
+    if (s.value("shard", "") == shard_name(o) && s.contains("options") && s["options"] == options_json(o))
+      return nlohmann::json::parse(s.dump());
+  } catch (const std::exception&) {
+  }
+  return nullptr;
+}
 
 nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("gen-data: --out is required");
@@ -244,6 +296,7 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
       spec_name = "libero";
     }
   }
+  check_output_apart(o);
   const DatasetSpec spec = load_dataset_spec(spec_name);
   LanguageConfig lang = spec.language;
   const std::string camera = o.camera.empty() ? (o.rlds_dir.empty() ? spec.hdf5_camera : spec.camera) : o.camera;
@@ -265,7 +318,8 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   j["delta"] = to_string(o.labels.delta);
   j["format"] = to_string(o.format);
   j["examples"] = o.prompt.examples;
-  j["shard"] = std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count);
+  j["shard"] = shard_name(o);
+  j["options"] = options_json(o);
   j.update(stats.to_json());
   j.update(writer.answer_stats());
   writer.finish(j);
@@ -307,7 +361,7 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
     std::string text;
   };
   std::vector<Line> lines;
-  ojson stats, info;
+  ojson stats, info, agreed = ojson::object();
   std::vector<std::string> shards;
   for (const std::string& in : inputs) {
     const std::string jsonl = (fs::path(in) / kFailureJsonl).string();
@@ -331,6 +385,11 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
       // The image: hard-linked (or copied) into the merged tree.
       const ojson& images = rec.contains("images") ? rec["images"] : ojson::array({rec.value("image", "")});
       for (const auto& rel : images) {
+        // An image path must stay inside its output directory (no "..", not absolute).
+        const fs::path rel_path = fs::path(rel.get<std::string>()).lexically_normal();
+        if (rel_path.empty() || rel_path.is_absolute() || *rel_path.begin() == "..")
+          throw DataError("gen-data merge: '" + jsonl + "' line " + std::to_string(n) + ": image path '" +
+                          rel.get<std::string>() + "' leaves the output directory");
         const fs::path src = fs::path(in) / rel.get<std::string>();
         const fs::path dst = fs::path(out) / rel.get<std::string>();
         if (fs::equivalent(fs::path(in), fs::path(out))) continue;
@@ -346,6 +405,15 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
     ojson s = ojson::parse(read_file((fs::path(in) / "stats.json").string()));
     shards.push_back(s.value("shard", "?"));
     s.erase("shard");
+    // Settings every shard shares (not summed: their arrays would be concatenated).
+    for (const char* key : {"options", "language"}) {
+      if (!s.contains(key)) continue;
+      if (!agreed.contains(key)) agreed[key] = s[key];
+      if (s[key] != agreed[key])
+        throw DataError("gen-data merge: '" + in + "' was made with other options than '" + inputs.front() +
+                        "' (stats.json \"" + key + "\": " + s[key].dump() + " vs " + agreed[key].dump() + ")");
+      s.erase(key);
+    }
     if (stats.is_null()) {
       stats = s;
       info = ojson::parse(read_file((fs::path(in) / "dataset_info.json").string()));
@@ -358,7 +426,9 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   std::stable_sort(lines.begin(), lines.end(), [](const Line& a, const Line& b) {
     return std::tie(a.dataset, a.split, a.episode, a.step) < std::tie(b.dataset, b.split, b.episode, b.step);
   });
+  check_shards_complete(shards, "gen-data merge");
   fs::create_directories(out);
+  for (auto it = agreed.begin(); it != agreed.end(); ++it) stats[it.key()] = it.value();
   stats["merged_from"] = shards;
   write_file_atomic((fs::path(out) / "dataset_info.json").string(), info.dump(2) + "\n");
   write_file_atomic((fs::path(out) / "stats.json").string(), stats.dump(2) + "\n");

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "core/shard.h"  // parse_shard: --shard I/N or slurm
 #include "data/dataset_spec.h"
 #include "data/failure_labels.h"
 #include "data/failure_writer.h"
@@ -43,12 +44,13 @@ struct GenDataOptions {
 // skip_corrupt (then the bad episode is counted in stats and skipped).
 nlohmann::json generate_failure_dataset(const GenDataOptions& options);
 
+// stats.json's content when OUT already holds a complete output of exactly these options and
+// shard (`--skip-done`: a resubmitted array job reruns only unfinished shards), else null.
+nlohmann::json complete_failure_dataset(const GenDataOptions& options);
+
 // Joins the outputs of `fpc gen-data --shard I/N` runs into one directory, identical to what a
 // single run would have written.
 nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, const std::string& out);
-
-// "I/N" -> (I, N); throws std::invalid_argument.
-std::pair<int, int> parse_shard(const std::string& spec);
 
 // The camera a failure dataset's images come from (gen-data or sim failures output), as the
 // runtime names cameras: its stats.json "camera", else the suffix of its first record's image

@@ -16,9 +16,7 @@ namespace {
 // 12.5 -> 125 ms with the default policy, against 228 ms and 21 ms with PASSIVE (bench/busy_core.sh).
 // libgomp reads the variable once, when it is loaded, and the learn module is the first thing in
 // fpc that loads it; so it is set here, before dlopen, unless the user chose a policy.
-void configure_thread_pools() {
-  ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/0);
-}
+void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/0); }
 
 }  // namespace
 

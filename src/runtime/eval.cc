@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <numeric>
 #include <set>
@@ -12,6 +13,7 @@
 #include "core/atomic_file.h"
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
+#include "core/shard.h"
 #include "data/jpeg.h"
 #include "data/png.h"
 #include "data/rlds_writer.h"
@@ -32,6 +34,12 @@ std::pair<double, double> wilson_interval(int k, int n) {
   const double center = (p + z2n / 2) / (1 + z2n);
   const double half = z * std::sqrt(p * (1 - p) / n + z2n / (4.0 * n)) / (1 + z2n);
   return {std::max(0.0, center - half), std::min(1.0, center + half)};
+}
+
+std::uint64_t split_seed(const std::string& split) {
+  if (split == "tune") return kTuneSeed;
+  if (split == "test") return kTestSeed;
+  throw std::invalid_argument("--split '" + split + "': expected tune or test");
 }
 
 EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
@@ -94,6 +102,7 @@ struct EpisodeJobSpec {
   sim::TaskFamily family;
   int trial;
   int config;
+  int index;  // in the whole grid
 };
 
 struct EpisodeOut {
@@ -162,7 +171,7 @@ double percentile(std::vector<double> v, double q) {
 // Where the gripper first closed in the block tasks (drawer excluded): how often on the named
 // block, and there the median offsets from the expert's grasp pose. Grasps that fail split into
 // "the wrong block" (grounding) and "the right block, badly" (precision, timing).
-nlohmann::json first_close_summary(const std::vector<nlohmann::json>& episodes, const std::string& config) {
+nlohmann::json first_close_summary(const nlohmann::json& episodes, const std::string& config) {
   int n = 0, closed = 0, on_target = 0;
   std::vector<double> xy, z;
   for (const auto& e : episodes) {
@@ -214,6 +223,263 @@ nlohmann::json paired(const std::vector<int>& a, const std::vector<int>& b) {
       {"pairs", n}, {"difference", mean}, {"ci95", {mean - half, mean + half}}, {"a_only", a_only}, {"b_only", b_only}};
 }
 
+// Per-step latencies in episodes.jsonl, to the microsecond (`fpc eval merge` summarises them).
+nlohmann::json rounded(const std::vector<double>& ms) {
+  nlohmann::json a = nlohmann::json::array();
+  for (double v : ms) a.push_back(std::round(v * 1000) / 1000);
+  return a;
+}
+
+std::string sheet_file(const nlohmann::json& row) {
+  char file[160];
+  std::snprintf(file, sizeof file, "sheets/%s_%s_trial%d.png", row["config"].get<std::string>().c_str(),
+                row["task"].get<std::string>().c_str(), row["trial"].get<int>());
+  return file;
+}
+
+bool corrected_success(const nlohmann::json& row) {
+  return row["corrections"].get<int>() > 0 && row["success"].get<bool>();
+}
+
+// The contact sheets of a run: in grid order, up to (sheets + 1) / 2 episodes the supervisor
+// corrected into a success, then the first failure and the first success. A function of the
+// ordered episode rows alone, so a merge of shards picks exactly what one run picks.
+nlohmann::json select_sheets(const nlohmann::json& rows, int sheets) {
+  int corrected = 0, failed = 0, succeeded = 0;
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& e : rows) {
+    const bool success = e["success"];
+    std::string why;
+    if (corrected_success(e) && corrected < (sheets + 1) / 2) {
+      why = "the supervisor corrected it, success";
+      ++corrected;
+    } else if (!success && !failed && sheets > 1) {
+      why = "failure";
+      ++failed;
+    } else if (success && !succeeded && sheets > 2) {
+      why = "success";
+      ++succeeded;
+    }
+    if (why.empty() || static_cast<int>(list.size()) >= sheets) continue;
+    list.push_back({{"title", e["config"].get<std::string>() + ", " + e["task"].get<std::string>() + " trial " +
+                                  std::to_string(e["trial"].get<int>()) + ": " + why + " (\"" +
+                                  e["instruction"].get<std::string>() + "\")"},
+                    {"file", sheet_file(e)}});
+  }
+  return list;
+}
+
+// The episodes of one process (a shard, or the whole grid) whose frames may end up on a sheet:
+// every episode select_sheets could pick from any merge of shards is among its own shard's first
+// M corrected successes, first M + 1 successes or first failure (M = (sheets + 1) / 2).
+class SheetCandidates {
+ public:
+  explicit SheetCandidates(int sheets) : sheets_(sheets) {}
+  bool keep(const nlohmann::json& row) {
+    if (sheets_ <= 0) return false;
+    const int m = (sheets_ + 1) / 2;
+    const bool success = row["success"];
+    bool keep = false;
+    if (corrected_success(row) && corrected_ < m) keep = true, ++corrected_;
+    if (success && succeeded_ < m + 1) keep = true, ++succeeded_;
+    if (!success && failed_ < 1) keep = true, ++failed_;
+    return keep;
+  }
+
+ private:
+  int sheets_, corrected_ = 0, succeeded_ = 0, failed_ = 0;
+};
+
+void remove_unselected_sheets(const std::string& out, const nlohmann::json& selected) {
+  std::set<std::string> keep;
+  for (const auto& s : selected) keep.insert(s["file"].get<std::string>());
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(fs::path(out) / "sheets", ec))
+    if (entry.path().extension() == ".png" && !keep.count("sheets/" + entry.path().filename().string()))
+      fs::remove(entry.path(), ec);
+}
+
+// What defines a run (results.json "options", "config_order", "not_applicable" and each
+// configuration's resolved settings): two outputs with equal headers ran the same grid.
+nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& configs,
+                           const std::vector<std::string>& names, const nlohmann::json& not_applicable) {
+  const ControllerConfig& c = o.controller;
+  nlohmann::json options = {{"tasks", nlohmann::json::array()},
+                            {"trials", o.trials},
+                            {"split", o.split},
+                            {"seed", o.seed},
+                            {"seeds", {o.seed, o.seed + static_cast<std::uint64_t>(o.trials) - 1}},
+                            {"shard", std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count)},
+                            {"policy", o.policy},
+                            {"supervisor", o.supervisor},
+                            {"supervisor_model", o.supervisor_model},
+                            {"no_correction_model", o.no_correction_model},
+                            {"supervisor_camera", c.supervisor_camera},
+                            {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
+                            {"correction_mode", to_string(c.mode)},
+                            {"max_retries", c.max_retries},
+                            {"small_step", c.steps.small_step},
+                            {"large_step", c.steps.large_step},
+                            {"lookahead", c.lookahead},
+                            {"replan", c.replan},
+                            {"on_failure", to_string(c.on_failure)},
+                            {"on_policy_failure", to_string(c.on_policy_failure)},
+                            {"fusion", to_string(c.fusion.method)},
+                            {"fusion_history", c.fusion.history},  // 0: the chunk length
+                            {"alpha", c.fusion.alpha},
+                            {"lambda", c.fusion.lambda},
+                            {"delta_g", c.trigger.delta_g},
+                            {"max_translation", c.safety.max_translation},
+                            {"debounce", c.safety.debounce_steps},
+                            {"image_size", o.image_size},
+                            {"expert_noise", o.expert_noise},
+                            {"sheets", o.sheets},
+                            {"jobs", o.jobs},
+                            {"variant", o.variant}};
+  for (auto f : o.families) options["tasks"].push_back(sim::to_string(f));
+  nlohmann::json meta = nlohmann::json::array();
+  for (const auto& cfg : configs)
+    meta.push_back({{"name", cfg.name},
+                    {"supervised", cfg.supervised},
+                    {"supervisor", cfg.supervised ? cfg.supervisor : "none"},
+                    {"perturb", cfg.perturb},
+                    {"fusion", to_string(cfg.controller.fusion.method)},
+                    {"correction_mode", to_string(cfg.controller.mode)}});
+  return {{"options", options}, {"config_order", names}, {"not_applicable", not_applicable}, {"configs", meta}};
+}
+
+nlohmann::json header_of(const nlohmann::json& results) {
+  nlohmann::json meta = nlohmann::json::array();
+  for (const auto& name : results.at("config_order")) {
+    const auto& c = results.at("configs").at(name.get<std::string>());
+    meta.push_back({{"name", name},
+                    {"supervised", c.at("supervised")},
+                    {"supervisor", c.at("supervisor")},
+                    {"perturb", c.at("perturb")},
+                    {"fusion", c.at("fusion")},
+                    {"correction_mode", c.at("correction_mode")}});
+  }
+  return {{"options", results.at("options")},
+          {"config_order", results.at("config_order")},
+          {"not_applicable", results.at("not_applicable")},
+          {"configs", meta}};
+}
+
+// Equal runs: everything but the number of parallel jobs (and, for shards of one grid, the shard).
+bool same_run(const nlohmann::json& results, nlohmann::json header, bool any_shard = false) {
+  nlohmann::json other = header_of(results);
+  for (nlohmann::json* h : {&header, &other}) {
+    (*h)["options"].erase("jobs");
+    if (any_shard) (*h)["options"].erase("shard");
+  }
+  return other == header;
+}
+
+// Tables, comparisons and sheets of a run from its header and its episode rows in grid order.
+nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json& episodes) {
+  nlohmann::json results;
+  results["options"] = header["options"];
+  const auto& tasks = header["options"]["tasks"];
+  std::map<std::string, std::vector<int>> success_by_config;  // in (family, trial) order
+  for (const auto& meta : header["configs"]) {
+    const std::string name = meta["name"];
+    nlohmann::json cj;
+    int all_k = 0, all_g = 0, all_n = 0, calls = 0, failures = 0, corrections = 0, disturbances = 0, stopped = 0;
+    int policy_failures = 0;
+    std::map<std::string, int> kinds;
+    std::vector<double> keyframe_ms, step_ms;
+    double rate_sum = 0, grasp_sum = 0;
+    for (const auto& task : tasks) {
+      int k = 0, g = 0, cnt = 0;
+      for (const auto& e : episodes) {
+        if (e["config"] != name || e["task"] != task) continue;
+        ++cnt;
+        k += e["success"].get<bool>();
+        g += e["grasped"].get<bool>();
+        calls += e["supervisor_calls"].get<int>();
+        failures += e["supervisor_failures"].get<int>();
+        policy_failures += e["policy_failures"].get<int>();
+        corrections += e["corrections"].get<int>();
+        disturbances += e["disturbances"].get<int>();
+        stopped += e["stopped"].get<bool>();
+        for (const auto& [kind, v] : e["answers"].items()) kinds[kind] += v.get<int>();
+        for (const auto& v : e["keyframe_ms"]) keyframe_ms.push_back(v.get<double>());
+        for (const auto& v : e["step_ms"]) step_ms.push_back(v.get<double>());
+        success_by_config[name].push_back(e["success"].get<bool>());
+      }
+      cj["tasks"][task.get<std::string>()] = {{"grasp", rate(g, cnt)}, {"task", rate(k, cnt)}};
+      all_k += k;
+      all_g += g;
+      all_n += cnt;
+      rate_sum += cnt ? static_cast<double>(k) / cnt : 0;
+      grasp_sum += cnt ? static_cast<double>(g) / cnt : 0;
+    }
+    const double nf = static_cast<double>(tasks.size());
+    cj["average"] = {{"task", rate(all_k, all_n)}, {"grasp", rate(all_g, all_n)}};
+    cj["average"]["task"]["rate"] = rate_sum / nf;
+    cj["average"]["grasp"]["rate"] = grasp_sum / nf;
+    cj["episodes"] = all_n;
+    for (const char* key : {"supervised", "supervisor", "perturb", "fusion", "correction_mode"}) cj[key] = meta[key];
+    cj["supervisor_calls_per_episode"] = all_n ? static_cast<double>(calls) / all_n : 0.0;
+    cj["corrections_per_episode"] = all_n ? static_cast<double>(corrections) / all_n : 0.0;
+    cj["supervisor_failures"] = failures;
+    cj["policy_failures"] = policy_failures;
+    cj["disturbances"] = disturbances;
+    cj["stopped"] = stopped;
+    cj["answers"] = kinds;
+    cj["first_close"] = first_close_summary(episodes, name);
+    cj["latency"] = {{"non_keyframe", latency_summary(step_ms)}, {"keyframe", latency_summary(keyframe_ms)}};
+    results["configs"][name] = cj;
+  }
+  const std::vector<std::string> names = header["config_order"];
+  results["config_order"] = names;
+  results["not_applicable"] = header["not_applicable"];
+  results["episodes"] = episodes.size();
+  nlohmann::json comparisons = nlohmann::json::object();
+  auto compare = [&](const std::string& a, const std::string& b) {
+    if (success_by_config.count(a) && success_by_config.count(b))
+      comparisons[a + " vs " + b] = paired(success_by_config[a], success_by_config[b]);
+  };
+  compare("fpc", "no-supervisor");
+  compare("fpc+perturb", "no-supervisor+perturb");
+  for (const auto& c : names)
+    if (c != "fpc" && c != "no-supervisor") compare("fpc", c);
+  results["comparisons"] = comparisons;
+  auto avg = [&](const std::string& c) -> double {
+    return results["configs"].contains(c) ? results["configs"][c]["average"]["task"]["rate"].get<double>() : NAN;
+  };
+  if (results["configs"].contains("fpc+perturb") && results["configs"].contains("no-supervisor+perturb"))
+    results["disturbance_drop"] = {{"no-supervisor", avg("no-supervisor") - avg("no-supervisor+perturb")},
+                                   {"fpc", avg("fpc") - avg("fpc+perturb")}};
+  results["sheets"] = select_sheets(episodes, header["options"]["sheets"].get<int>());
+  return results;
+}
+
+// results.json (last: its presence means the output is complete), episodes.csv / .jsonl,
+// results.md and report.html.
+void write_eval_outputs(const std::string& out, const nlohmann::json& results, const nlohmann::json& episodes) {
+  // A server's error text may be cut inside a UTF-8 character: such bytes become U+FFFD, they
+  // never stop the writer.
+  constexpr auto kReplace = nlohmann::json::error_handler_t::replace;
+  fs::create_directories(out);
+  std::ostringstream csv;
+  csv << "config,task,trial,seed,success,grasped,steps,stopped,keyframes,disturbances,supervisor_calls,corrections,"
+         "supervisor_failures,policy_ms_per_step\n";
+  for (const auto& e : episodes)
+    csv << e["config"].get<std::string>() << ',' << e["task"].get<std::string>() << ',' << e["trial"] << ','
+        << e["seed"] << ',' << int(e["success"].get<bool>()) << ',' << int(e["grasped"].get<bool>()) << ','
+        << e["steps"] << ',' << int(e["stopped"].get<bool>()) << ',' << e["keyframes"] << ',' << e["disturbances"]
+        << ',' << e["supervisor_calls"] << ',' << e["corrections"] << ',' << e["supervisor_failures"] << ','
+        << e["policy_ms_per_step"].get<double>() << '\n';
+  write_file_atomic((fs::path(out) / "episodes.csv").string(), csv.str());
+  std::ostringstream jl;
+  for (const auto& e : episodes) jl << e.dump(-1, ' ', false, kReplace) << '\n';
+  write_file_atomic((fs::path(out) / "episodes.jsonl").string(), jl.str());
+  write_file_atomic((fs::path(out) / "results.md").string(), results_markdown(results));
+  write_file_atomic((fs::path(out) / "report.html").string(), results_html(results));
+  write_file_atomic((fs::path(out) / "results.json").string(), results.dump(2, ' ', false, kReplace) + "\n");
+}
+
 }  // namespace
 
 nlohmann::json run_eval(const EvalOptions& o) {
@@ -223,6 +489,13 @@ nlohmann::json run_eval(const EvalOptions& o) {
   if (o.jobs < 1) throw std::invalid_argument("eval: --jobs must be >= 1");
   if (o.record_format != "jpeg" && o.record_format != "png")
     throw std::invalid_argument("eval: --record-format '" + o.record_format + "': expected jpeg or png");
+  if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
+    throw std::invalid_argument("eval: bad shard");
+  if (o.record && o.shard_count > 1)
+    throw std::invalid_argument(
+        "eval: --record with --shard: fpc eval merge does not join recordings; record in one "
+        "process");
+  if (o.sheets < 0) throw std::invalid_argument("eval: --sheets must be >= 0");
   std::vector<std::string> names = o.configs;
   if (o.perturb.enabled())
     for (const char* extra : {"no-supervisor+perturb", "fpc+perturb"})
@@ -258,7 +531,19 @@ nlohmann::json run_eval(const EvalOptions& o) {
       throw std::invalid_argument("supervisor model '" + dir + "' was trained on another camera than '" +
                                   o.supervisor_model + "'");
   }
+  const nlohmann::json header = eval_header(o, configs, names, not_applicable);
+  if (o.skip_done && fs::is_regular_file(fs::path(o.out) / "results.json")) {
+    try {
+      nlohmann::json done = nlohmann::json::parse(read_file((fs::path(o.out) / "results.json").string()));
+      if (same_run(done, header)) {
+        done["skipped"] = true;
+        return done;
+      }
+    } catch (const nlohmann::json::exception&) {
+    }
+  }
   fs::create_directories(o.out);
+  fs::remove(fs::path(o.out) / "results.json");  // results.json appears last: present means complete
   // Batch-1 inference is dispatch-bound: one torch thread is as fast as two or faster (bench_learn
   // on the 2-core machine: 13.0 vs 13.7 ms a chunk for the shipped policy, 13.6 vs 17-19 ms for
   // the earlier two-camera one), so parallel episodes, not threads, use the cores.
@@ -266,10 +551,14 @@ nlohmann::json run_eval(const EvalOptions& o) {
   // Check the policy loads before starting workers (a clear error, once).
   if (o.policy != "expert") load_policy(o.policy, threads, o.remote);
 
+  // The (task, trial, configuration) grid in one fixed order; shard I/N runs the jobs whose
+  // index is I mod N, and `fpc eval merge` puts them back in this order.
   std::vector<EpisodeJobSpec> jobs;
+  int index = 0;
   for (sim::TaskFamily f : o.families)
     for (int i = 0; i < o.trials; ++i)
-      for (int c = 0; c < static_cast<int>(configs.size()); ++c) jobs.push_back({f, i, c});
+      for (int c = 0; c < static_cast<int>(configs.size()); ++c, ++index)
+        if (index % o.shard_count == o.shard_index) jobs.push_back({f, i, c, index});
   const int n = static_cast<int>(jobs.size());
 
   std::map<std::string, std::unique_ptr<RldsWriter>> writers;
@@ -278,13 +567,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
       writers[c.name] = std::make_unique<RldsWriter>((fs::path(o.out) / "rlds" / c.name).string(), "fpc_eval", "train",
                                                      static_cast<std::int64_t>(o.trials * o.families.size()));
   nlohmann::json episodes = nlohmann::json::array();
-  std::map<std::string, std::vector<double>> keyframe_ms, step_ms;
-  struct Sheet {
-    std::string title, file;
-    std::vector<Frame> frames;
-  };
-  std::vector<Sheet> sheets;
-  int sheet_corrected = 0, sheet_failed = 0, sheet_success = 0;
+  SheetCandidates candidates(o.sheets);
   Progress progress(o.title, "episodes", n);
   ordered_parallel(
       n, o.jobs,
@@ -339,7 +622,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
                            {"text", call.text},
                            {"early", call.early},
                            {"wait_ms", 1000 * call.wait_s}});
-        out.row = {{"config", cfg.name},
+        out.row = {{"job", job.index},
+                   {"config", cfg.name},
                    {"task", sim::to_string(job.family)},
                    {"trial", job.trial},
                    {"seed", seed},
@@ -364,8 +648,9 @@ nlohmann::json run_eval(const EvalOptions& o) {
                      {"workspace", log.safety.workspace},
                      {"debounced", log.safety.debounced}}},
                    {"policy_ms_per_step", log.steps ? 1000 * policy_s / log.steps : 0.0},
+                   {"keyframe_ms", rounded(out.keyframe_ms)},
+                   {"step_ms", rounded(out.step_ms)},
                    {"calls", calls}};
-        out.corrected_success = log.corrections > 0 && log.outcome.success;
         out.frames = std::move(log.frames);
         if (o.record)
           out.example = sim::serialize_episode(to_episode_result(env, log, o.record_format == "png"), job.trial);
@@ -373,31 +658,12 @@ nlohmann::json run_eval(const EvalOptions& o) {
       },
       [&](int k, EpisodeOut&& e) {
         const std::string& name = e.row["config"].get_ref<const std::string&>();
-        auto& km = keyframe_ms[name];
-        km.insert(km.end(), e.keyframe_ms.begin(), e.keyframe_ms.end());
-        auto& sm = step_ms[name];
-        sm.insert(sm.end(), e.step_ms.begin(), e.step_ms.end());
         if (o.record) writers[name]->write(e.example);
-        const bool success = e.row["success"];
-        std::string why;
-        if (e.corrected_success && sheet_corrected < (o.sheets + 1) / 2) {
-          why = "the supervisor corrected it, success";
-          ++sheet_corrected;
-        } else if (!success && !sheet_failed && o.sheets > 1) {
-          why = "failure";
-          ++sheet_failed;
-        } else if (success && !sheet_success && o.sheets > 2) {
-          why = "success";
-          ++sheet_success;
-        }
-        if (!why.empty() && static_cast<int>(sheets.size()) < o.sheets && !e.frames.empty()) {
-          char file[128];
-          std::snprintf(file, sizeof file, "sheets/%s_%s_trial%d.png", name.c_str(),
-                        e.row["task"].get<std::string>().c_str(), e.row["trial"].get<int>());
-          std::string title = name + ", " + e.row["task"].get<std::string>() + " trial " +
-                              std::to_string(e.row["trial"].get<int>()) + ": " + why + " (\"" +
-                              e.row["instruction"].get<std::string>() + "\")";
-          sheets.push_back({title, file, std::move(e.frames)});
+        if (candidates.keep(e.row) && !e.frames.empty()) {
+          std::vector<sim::Image> frames;
+          for (const auto& f : e.frames) frames.push_back({f.width, f.height, f.rgb});
+          fs::create_directories(fs::path(o.out) / "sheets");
+          sim::write_contact_sheet((fs::path(o.out) / sheet_file(e.row)).string(), frames, 8);
         }
         episodes.push_back(std::move(e.row));
         progress.update(k + 1);
@@ -407,127 +673,88 @@ nlohmann::json run_eval(const EvalOptions& o) {
     writer->finish(sim::sim_features(o.image_size, true, o.record_format),
                    "fpc eval closed-loop episodes, configuration " + name + ".");
 
-  // Aggregate.
-  nlohmann::json results;
-  results["options"] = {{"tasks", nlohmann::json::array()},
-                        {"trials", o.trials},
-                        {"seed", o.seed},
-                        {"policy", o.policy},
-                        {"supervisor", o.supervisor},
-                        {"supervisor_model", o.supervisor_model},
-                        {"no_correction_model", o.no_correction_model},
-                        {"supervisor_camera", o.controller.supervisor_camera},
-                        {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
-                        {"correction_mode", to_string(o.controller.mode)},
-                        {"max_retries", o.controller.max_retries},
-                        {"small_step", o.controller.steps.small_step},
-                        {"large_step", o.controller.steps.large_step},
-                        {"lookahead", o.controller.lookahead},
-                        {"on_failure", to_string(o.controller.on_failure)},
-                        {"fusion", to_string(o.controller.fusion.method)},
-                        {"fusion_history", o.controller.fusion.history},  // 0: the chunk length
-                        {"jobs", o.jobs},
-                        {"variant", o.variant}};
-  for (auto f : o.families) results["options"]["tasks"].push_back(sim::to_string(f));
-  std::map<std::string, std::vector<int>> success_by_config;  // in (family, trial) order
-  for (const auto& c : configs) {
-    nlohmann::json cj;
-    int all_k = 0, all_g = 0, all_n = 0, calls = 0, failures = 0, corrections = 0, disturbances = 0, stopped = 0;
-    int policy_failures = 0;
-    std::map<std::string, int> kinds;
-    double rate_sum = 0, grasp_sum = 0;
-    for (auto f : o.families) {
-      int k = 0, g = 0, cnt = 0;
-      for (const auto& e : episodes) {
-        if (e["config"] != c.name || e["task"] != sim::to_string(f)) continue;
-        ++cnt;
-        k += e["success"].get<bool>();
-        g += e["grasped"].get<bool>();
-        calls += e["supervisor_calls"].get<int>();
-        failures += e["supervisor_failures"].get<int>();
-        policy_failures += e["policy_failures"].get<int>();
-        corrections += e["corrections"].get<int>();
-        disturbances += e["disturbances"].get<int>();
-        stopped += e["stopped"].get<bool>();
-        for (const auto& [kind, v] : e["answers"].items()) kinds[kind] += v.get<int>();
-        success_by_config[c.name].push_back(e["success"].get<bool>());
-      }
-      cj["tasks"][sim::to_string(f)] = {{"grasp", rate(g, cnt)}, {"task", rate(k, cnt)}};
-      all_k += k;
-      all_g += g;
-      all_n += cnt;
-      rate_sum += cnt ? static_cast<double>(k) / cnt : 0;
-      grasp_sum += cnt ? static_cast<double>(g) / cnt : 0;
-    }
-    const double nf = static_cast<double>(o.families.size());
-    cj["average"] = {{"task", rate(all_k, all_n)}, {"grasp", rate(all_g, all_n)}};
-    cj["average"]["task"]["rate"] = rate_sum / nf;
-    cj["average"]["grasp"]["rate"] = grasp_sum / nf;
-    cj["episodes"] = all_n;
-    cj["supervised"] = c.supervised;
-    cj["supervisor"] = c.supervised ? c.supervisor : "none";
-    cj["perturb"] = c.perturb;
-    cj["fusion"] = to_string(c.controller.fusion.method);
-    cj["correction_mode"] = to_string(c.controller.mode);
-    cj["supervisor_calls_per_episode"] = all_n ? static_cast<double>(calls) / all_n : 0.0;
-    cj["corrections_per_episode"] = all_n ? static_cast<double>(corrections) / all_n : 0.0;
-    cj["supervisor_failures"] = failures;
-    cj["policy_failures"] = policy_failures;
-    cj["disturbances"] = disturbances;
-    cj["stopped"] = stopped;
-    cj["answers"] = kinds;
-    cj["first_close"] = first_close_summary(episodes, c.name);
-    cj["latency"] = {{"non_keyframe", latency_summary(step_ms[c.name])},
-                     {"keyframe", latency_summary(keyframe_ms[c.name])}};
-    results["configs"][c.name] = cj;
-  }
-  results["config_order"] = names;
-  results["not_applicable"] = not_applicable;
-  nlohmann::json comparisons = nlohmann::json::object();
-  auto compare = [&](const std::string& a, const std::string& b) {
-    if (success_by_config.count(a) && success_by_config.count(b))
-      comparisons[a + " vs " + b] = paired(success_by_config[a], success_by_config[b]);
-  };
-  compare("fpc", "no-supervisor");
-  compare("fpc+perturb", "no-supervisor+perturb");
-  for (const auto& c : names)
-    if (c != "fpc" && c != "no-supervisor") compare("fpc", c);
-  results["comparisons"] = comparisons;
-  auto avg = [&](const std::string& c) -> double {
-    return results["configs"].contains(c) ? results["configs"][c]["average"]["task"]["rate"].get<double>() : NAN;
-  };
-  if (results["configs"].contains("fpc+perturb") && results["configs"].contains("no-supervisor+perturb"))
-    results["disturbance_drop"] = {{"no-supervisor", avg("no-supervisor") - avg("no-supervisor+perturb")},
-                                   {"fpc", avg("fpc") - avg("fpc+perturb")}};
-  nlohmann::json sheet_list = nlohmann::json::array();
-  fs::create_directories(fs::path(o.out) / "sheets");
-  for (const auto& s : sheets) {
-    std::vector<sim::Image> frames;
-    for (const auto& f : s.frames) frames.push_back({f.width, f.height, f.rgb});
-    sim::write_contact_sheet((fs::path(o.out) / s.file).string(), frames, 8);
-    sheet_list.push_back({{"title", s.title}, {"file", s.file}});
-  }
-  results["sheets"] = sheet_list;
+  nlohmann::json results = summarize_eval(header, episodes);
+  const nlohmann::json selected = results["sheets"];
+  remove_unselected_sheets(o.out, selected);
+  write_eval_outputs(o.out, results, episodes);
+  return results;
+}
 
-  // A server's error text may be cut inside a UTF-8 character: such bytes become U+FFFD, they
-  // never stop the writer.
-  constexpr auto kReplace = nlohmann::json::error_handler_t::replace;
-  write_file_atomic((fs::path(o.out) / "results.json").string(), results.dump(2, ' ', false, kReplace) + "\n");
-  std::ostringstream csv;
-  csv << "config,task,trial,seed,success,grasped,steps,stopped,keyframes,disturbances,supervisor_calls,corrections,"
-         "supervisor_failures,policy_ms_per_step\n";
-  for (const auto& e : episodes)
-    csv << e["config"].get<std::string>() << ',' << e["task"].get<std::string>() << ',' << e["trial"] << ','
-        << e["seed"] << ',' << int(e["success"].get<bool>()) << ',' << int(e["grasped"].get<bool>()) << ','
-        << e["steps"] << ',' << int(e["stopped"].get<bool>()) << ',' << e["keyframes"] << ',' << e["disturbances"]
-        << ',' << e["supervisor_calls"] << ',' << e["corrections"] << ',' << e["supervisor_failures"] << ','
-        << e["policy_ms_per_step"].get<double>() << '\n';
-  write_file_atomic((fs::path(o.out) / "episodes.csv").string(), csv.str());
-  std::ostringstream jl;
-  for (const auto& e : episodes) jl << e.dump(-1, ' ', false, kReplace) << '\n';
-  write_file_atomic((fs::path(o.out) / "episodes.jsonl").string(), jl.str());
-  write_file_atomic((fs::path(o.out) / "results.md").string(), results_markdown(results));
-  write_file_atomic((fs::path(o.out) / "report.html").string(), results_html(results));
+nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::string& out, int sheets) {
+  if (inputs.empty()) throw std::invalid_argument("eval merge: no inputs");
+  nlohmann::json header, rows = nlohmann::json::array();
+  std::vector<std::string> shards;
+  std::map<std::string, fs::path> sheet_source;  // sheet file -> the shard directory holding it
+  for (const std::string& in : inputs) {
+    const fs::path dir(in);
+    const fs::path results_file = dir / "results.json", episodes_file = dir / "episodes.jsonl";
+    if (!fs::is_regular_file(results_file))
+      throw std::invalid_argument("eval merge: '" + in + "' has no results.json (not a finished fpc eval output)");
+    nlohmann::json r;
+    try {
+      r = nlohmann::json::parse(read_file(results_file.string()));
+    } catch (const nlohmann::json::exception& e) {
+      throw std::invalid_argument("eval merge: '" + results_file.string() + "': " + e.what());
+    }
+    nlohmann::json h;
+    try {
+      h = header_of(r);
+      (void)h["options"].at("shard").get<std::string>();
+      (void)r.at("episodes").get<int>();
+    } catch (const nlohmann::json::exception& e) {
+      throw std::invalid_argument("eval merge: '" + results_file.string() + "': " + e.what() +
+                                  " (not written by this fpc eval)");
+    }
+    shards.push_back(h["options"]["shard"]);
+    if (header.is_null()) header = h;
+    if (!same_run(r, header, /*any_shard=*/true))
+      throw std::invalid_argument("eval merge: '" + in + "' was run with other options or configurations than '" +
+                                  inputs.front() + "' (results.json \"header\" differs)");
+    std::ifstream f(episodes_file);
+    if (!f) throw std::invalid_argument("eval merge: '" + in + "' has no episodes.jsonl");
+    std::string line;
+    int n = 0, count = 0;
+    while (std::getline(f, line)) {
+      ++n;
+      nlohmann::json row;
+      try {
+        row = nlohmann::json::parse(line);
+        (void)row.at("job").get<int>();
+      } catch (const nlohmann::json::exception& e) {
+        throw std::invalid_argument("eval merge: '" + episodes_file.string() + "' line " + std::to_string(n) + ": " +
+                                    e.what());
+      }
+      if (fs::is_regular_file(dir / sheet_file(row))) sheet_source[sheet_file(row)] = dir;
+      rows.push_back(std::move(row));
+      ++count;
+    }
+    if (count != r["episodes"].get<int>())
+      throw std::invalid_argument("eval merge: '" + episodes_file.string() + "' has " + std::to_string(count) +
+                                  " episodes, results.json says " + r["episodes"].dump());
+  }
+  check_shards_complete(shards, "eval merge");
+  std::stable_sort(rows.begin(), rows.end(), [](const nlohmann::json& a, const nlohmann::json& b) {
+    return a["job"].get<int>() < b["job"].get<int>();
+  });
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    if (rows[i]["job"].get<int>() != static_cast<int>(i))
+      throw std::invalid_argument("eval merge: episode " + std::to_string(i) + " of the grid is " +
+                                  (i && rows[i]["job"] == rows[i - 1]["job"] ? "repeated" : "missing"));
+  header["options"]["shard"] = "0/1";
+  if (sheets >= 0) header["options"]["sheets"] = sheets;
+  nlohmann::json results = summarize_eval(header, rows);
+  results["merged_from"] = shards;
+  fs::create_directories(fs::path(out) / "sheets");
+  for (const auto& s : results["sheets"]) {
+    const std::string file = s["file"];
+    const auto it = sheet_source.find(file);
+    if (it == sheet_source.end()) throw std::invalid_argument("eval merge: no shard holds the contact sheet " + file);
+    if (fs::exists(fs::path(out) / file) && fs::equivalent(it->second / file, fs::path(out) / file)) continue;
+    const std::string tmp = (fs::path(out) / file).string() + ".tmp";
+    fs::copy_file(it->second / file, tmp, fs::copy_options::overwrite_existing);
+    fs::rename(tmp, fs::path(out) / file);
+  }
+  write_eval_outputs(out, results, rows);
   return results;
 }
 

@@ -27,6 +27,10 @@
 
 namespace fpc::runtime {
 
+inline constexpr std::uint64_t kTuneSeed = 100000, kTestSeed = 200000, kSplitSize = 100000;
+// The first seed of a split ("tune" or "test"); throws std::invalid_argument.
+std::uint64_t split_seed(const std::string& split);
+
 struct EvalOptions {
   std::vector<sim::TaskFamily> families;
   int trials = 24;  // per family and configuration
@@ -45,7 +49,13 @@ struct EvalOptions {
   policy::RemoteOptions remote;
   double expert_noise = 0.0;
   ControllerConfig controller;  // the base every configuration starts from
-  std::uint64_t seed = 100000;  // trial i uses scene seed seed + i (away from training seeds)
+  // Scene seeds: trial i uses seed + i. Defaults were chosen on the tuning range (kTuneSeed...)
+  // only; figures are reported on the test range (kTestSeed...). Both are far from the seeds
+  // training data is recorded with (0...).
+  std::string split = "test";  // tune | test | custom (an explicit --seed)
+  std::uint64_t seed = kTestSeed;
+  int shard_index = 0, shard_count = 1;  // run the grid's jobs with index % count == index
+  bool skip_done = false;                // OUT already holds this run's complete results: return them
   std::string out;
   int jobs = 1;
   int threads = 0;  // torch threads per job (0: one, the fastest for batch-1 inference)
@@ -72,6 +82,11 @@ EvalConfig resolve_config(const std::string& name, const EvalOptions& options); 
 // Runs the evaluation, writes OUT/results.json, episodes.csv, results.md and report.html, and
 // returns results.json's content.
 nlohmann::json run_eval(const EvalOptions& options);
+
+// `fpc eval merge`: joins the outputs of `fpc eval --shard I/N` runs of one grid into OUT, the
+// same results.json (latency figures aside), tables, report and sheets one process writes.
+// sheets >= 0 overrides the shards' --sheets. Throws std::invalid_argument naming the input.
+nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::string& out, int sheets = -1);
 
 // Markdown tables of a results.json (what fpc eval prints).
 std::string results_markdown(const nlohmann::json& results);
