@@ -75,6 +75,11 @@ void add_gen_data_command(CLI::App& app) {
   cmd->add_flag("--skip-done", o->skip_done,
                 "do nothing when --out already holds a complete output of the same options and shard");
   cmd->add_flag("--skip-corrupt", o->gen.skip_corrupt, "skip bad episodes (counted in stats.json) instead of failing");
+  o->gen.threads = available_cores();
+  cmd->add_option("--threads", o->gen.threads,
+                  "RLDS: threads checking, decoding and writing episodes (the output is the same for any count)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   cmd->add_option("--instruction", o->gen.instruction, "instruction for HDF5 files that have none");
   cmd->add_option("--window", o->gen.labels.window, "frames k kept before each keyframe")->capture_default_str();
   cmd->add_option("--delta-g", o->gen.labels.delta_g, "keyframe threshold on |g_t - g_{t-1}|")->capture_default_str();

@@ -26,6 +26,11 @@ class AtomicFile {
 };
 
 void write_file_atomic(const std::string& path, std::string_view data);
+// A file that belongs to an output whose completeness another file marks (gen-data's images:
+// fpc_failure.jsonl appears last): created in place in one system call, which on 2 cores took
+// gen-data on 100 Bridge shards (7600 images) from 0.25 to 0.20 s against write_file_atomic. An
+// existing file is replaced atomically; a failed write removes the file. Throws on failure.
+void write_new_file(const std::string& path, std::string_view data);
 std::string read_file(const std::string& path);  // throws DataError naming the file
 
 }  // namespace fpc

@@ -19,6 +19,12 @@ template <typename MakeState, typename Work, typename Consume>
 void ordered_parallel(int n, int threads, MakeState make_state, Work work, Consume consume) {
   using State = decltype(make_state());
   using Result = decltype(work(std::declval<State&>(), 0));
+  if (threads <= 1 || n <= 1) {  // on the calling thread: no hand-offs
+    if (n <= 0) return;
+    State state = make_state();
+    for (int k = 0; k < n; ++k) consume(k, work(state, k));
+    return;
+  }
   std::vector<std::optional<Result>> slots(static_cast<std::size_t>(n));
   std::mutex mutex;
   std::condition_variable ready;

@@ -14,6 +14,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "data/example.h"
 #include "data/hdf5_episodes.h"
@@ -35,6 +36,17 @@ struct Stats {
                episodes_without_instruction = 0, episodes_skipped = 0, steps_read = 0, keyframes = 0;
   ojson skipped = ojson::array();
 
+  void add(const Stats& b) {
+    episodes_read += b.episodes_read;
+    episodes_labelled += b.episodes_labelled;
+    episodes_without_keyframes += b.episodes_without_keyframes;
+    episodes_without_instruction += b.episodes_without_instruction;
+    episodes_skipped += b.episodes_skipped;
+    steps_read += b.steps_read;
+    keyframes += b.keyframes;
+    for (const auto& s : b.skipped) skipped.push_back(s);
+  }
+
   ojson to_json() const {
     ojson j;
     j["episodes_read"] = episodes_read;
@@ -49,8 +61,10 @@ struct Stats {
   }
 };
 
-// Labels an episode's retained frames and writes them.
-void write_episode(const Episode& ep, const LabelConfig& config, FailureWriter& writer, Stats& stats) {
+// Labels an episode's retained frames, writes their images and hands the prepared records to
+// `emit` in frame order.
+void write_episode(const Episode& ep, const LabelConfig& config, const FailureWriter& writer,
+                   FailureWriter::PromptCache& cache, Stats& stats, const std::function<void(PreparedRecord&&)>& emit) {
   const std::vector<FrameLabel> labels = label_episode(ep, config);
   if (labels.empty()) {
     ++stats.episodes_without_keyframes;
@@ -74,7 +88,7 @@ void write_episode(const Episode& ep, const LabelConfig& config, FailureWriter& 
     r.delta = label.delta;
     r.answer = classify_delta(label.delta, writer.language());
     r.image = ep.images[label.step];
-    writer.add(r);
+    emit(writer.prepare(r, cache));
   }
 }
 
@@ -89,14 +103,88 @@ void skip(Stats& stats, const std::string& file, std::int64_t record, std::int64
 }
 
 // Uses one decoded episode: counts it and writes its frames, or skips it when it has no instruction.
-void use_episode(Episode& ep, const GenDataOptions& o, FailureWriter& writer, Stats& stats) {
+void use_episode(Episode& ep, const GenDataOptions& o, const FailureWriter& writer, FailureWriter::PromptCache& cache,
+                 Stats& stats, const std::function<void(PreparedRecord&&)>& emit) {
   ++stats.episodes_read;
   stats.steps_read += ep.steps();
   if (ep.instruction.empty() || ep.instruction.find_first_not_of(" \t\r\n") == std::string::npos) {
     ++stats.episodes_without_instruction;
     return;
   }
-  write_episode(ep, o.labels, writer, stats);
+  write_episode(ep, o.labels, writer, cache, stats, emit);
+}
+
+// One record of a TFRecord file, as the sequential pass over its framing found it: an episode
+// of this shard to decode, or a skip (with its reason) for a record that cannot be read.
+struct RecordItem {
+  std::int64_t record = 0, index = 0;
+  std::uint64_t offset = 0;
+  std::string_view bytes;  // into the mapped file; empty for a skip
+  std::string error;       // a skip: why (thrown as it is without --skip-corrupt)
+  bool counts = false;     // shows in the progress count (a readable record of this shard)
+};
+
+// What decoding, labelling and writing the images of one record gave (on a worker thread), for
+// the in-order consumer: the stats it adds, its prepared records, or the error that stopped it.
+struct RecordResult {
+  Stats stats;
+  std::vector<PreparedRecord> records;
+  std::string error;
+};
+
+// One TFRecord file of the split, framed: its records of this shard (to decode) and skips.
+struct FramedFile {
+  std::string path, file;
+  std::unique_ptr<TFRecordReader> reader;  // keeps the mapping the items' views point into
+  std::vector<RecordItem> items;
+};
+
+// The framing of one file in a single pass (length CRCs; data CRCs are checked per record, by
+// whoever decodes it). Read errors become items, so they surface in record order.
+FramedFile frame_file(const GenDataOptions& o, const RldsSplit& split, std::size_t f, std::int64_t first_index,
+                      std::vector<char>& buffer) {
+  FramedFile ff;
+  ff.path = split.files[f];
+  ff.file = fs::path(ff.path).filename().string();
+  const std::int64_t expected = split.shard_lengths[f];
+  try {
+    // One process reads whole files (into `buffer`); a shard touches only its own records.
+    ff.reader = o.shard_count == 1 ? std::make_unique<TFRecordReader>(ff.path, true, &buffer)
+                                   : std::make_unique<TFRecordReader>(ff.path, false);
+  } catch (const DataError& e) {
+    for (std::int64_t r = 0; r < expected; ++r)
+      if (wanted(o, first_index + r)) ff.items.push_back({r, first_index + r, 0, {}, e.what(), false});
+    ff.items.push_back({-1, -1, 0, {}, e.what(), false});
+    return ff;
+  }
+  std::int64_t record = 0;
+  while (true) {
+    const std::int64_t index = first_index + record;
+    std::string_view bytes;
+    try {
+      if (!ff.reader->next(bytes, /*verify_data=*/false)) break;
+    } catch (const DataError& e) {
+      // The framing is lost: the rest of this file cannot be read.
+      if (wanted(o, index)) ff.items.push_back({record, index, 0, {}, e.what(), false});
+      ff.items.push_back({-1, -1, 0, {}, e.what(), false});
+      for (std::int64_t r = record + 1; r < expected; ++r)
+        if (wanted(o, first_index + r))
+          ff.items.push_back({r, first_index + r, 0, {}, "after an unreadable record", false});
+      return ff;
+    }
+    if (wanted(o, index)) ff.items.push_back({record, index, ff.reader->record_offset(), bytes, {}, true});
+    ++record;
+    if (o.max_episodes >= 0 && first_index + record >= o.max_episodes) break;
+  }
+  const bool complete = o.max_episodes < 0 || first_index + expected <= o.max_episodes;
+  if (complete && record != expected) {
+    const std::string why = "'" + ff.path + "' holds " + std::to_string(record) + " records, dataset_info.json says " +
+                            std::to_string(expected);
+    ff.items.push_back({-1, -1, 0, {}, why, false});  // an error even when no missing record is this shard's
+    for (std::int64_t r = record; r < expected; ++r)
+      if (wanted(o, first_index + r)) ff.items.push_back({r, first_index + r, 0, {}, why, false});
+  }
+  return ff;
 }
 
 void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera, FailureWriter& writer,
@@ -107,74 +195,95 @@ void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::
   std::int64_t total = split.episodes();
   if (o.max_episodes >= 0) total = std::min(total, o.max_episodes);
   Progress progress("gen-data " + info.name + "/" + split.name, "episodes", total);
-  ExampleRecord example;
-  Episode ep;
-  std::int64_t first_index = 0, seen = 0;
+  std::int64_t seen = 0;
   const bool need_state = o.labels.delta == DeltaMode::kState;
-  for (std::size_t f = 0; f < split.files.size(); ++f) {
-    const std::string& path = split.files[f];
-    const std::string file = fs::path(path).filename().string();
-    const std::int64_t expected = split.shard_lengths[f];
-    if (o.max_episodes >= 0 && first_index >= o.max_episodes) break;
-    std::optional<TFRecordReader> reader;
+  const int threads = o.threads > 0 ? o.threads : available_cores();
+  std::vector<std::int64_t> first;  // the files to read and their first episode index
+  for (std::int64_t f = 0, index = 0; f < static_cast<std::int64_t>(split.files.size()); ++f) {
+    if (o.max_episodes >= 0 && index >= o.max_episodes) break;
+    first.push_back(index);
+    index += split.shard_lengths[static_cast<std::size_t>(f)];
+  }
+
+  // Decoding, labelling and writing a record's images: on any thread.
+  struct State {
+    ExampleRecord example;
+    Episode ep;
+    FailureWriter::PromptCache cache;
+    std::vector<char> buffer;  // the file being read (whole files per thread)
+  };
+  auto work = [&](State& st, const FramedFile& ff, const RecordItem& item) {
+    RecordResult out;
+    if (!item.error.empty()) return out;
     try {
-      reader.emplace(path, /*populate=*/o.shard_count == 1);  // a shard touches only its own records
+      if (!TFRecordReader::data_intact(item.bytes))
+        throw DataError("'" + ff.path + "' record " + std::to_string(item.record) + " at byte " +
+                        std::to_string(item.offset) + ": data CRC mismatch (corrupt record)");
+      st.example.parse(item.bytes, "'" + ff.path + "' record " + std::to_string(item.record));
+      st.ep = Episode{};
+      decode_rlds_episode(st.example, spec, camera, need_state, st.ep);
+      st.ep.dataset = info.name;
+      st.ep.split = split.name;
+      st.ep.file = ff.file;
+      st.ep.record = item.record;
+      st.ep.index = item.index;
+      use_episode(st.ep, o, writer, st.cache, out.stats,
+                  [&](PreparedRecord&& r) { out.records.push_back(std::move(r)); });
     } catch (const DataError& e) {
-      if (!o.skip_corrupt) throw;
-      for (std::int64_t r = 0; r < expected; ++r)
-        if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, e.what());
-      first_index += expected;
-      continue;
+      out = RecordResult{};
+      out.error = e.what();
     }
-    std::int64_t record = 0;
-    while (true) {
-      const std::int64_t index = first_index + record;
-      const bool mine = wanted(o, index);
-      std::string_view bytes;
-      try {
-        if (!reader->next(bytes, /*verify_data=*/mine)) break;
-      } catch (const DataError& e) {
-        if (!o.skip_corrupt) throw;
-        if (mine) skip(stats, file, record, index, e.what());
-        if (reader->resumable()) {
-          ++record;
-          continue;
-        }
-        // The framing is lost: the rest of this file cannot be read.
-        for (std::int64_t r = record + 1; r < expected; ++r)
-          if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, "after an unreadable record");
-        record = expected;
-        break;
-      }
-      if (mine) {
-        try {
-          example.parse(bytes, "'" + path + "' record " + std::to_string(record));
-          ep = Episode{};
-          decode_rlds_episode(example, spec, camera, need_state, ep);
-          ep.dataset = info.name;
-          ep.split = split.name;
-          ep.file = file;
-          ep.record = record;
-          ep.index = index;
-          use_episode(ep, o, writer, stats);
-        } catch (const DataError& e) {
-          if (!o.skip_corrupt) throw;
-          skip(stats, file, record, index, e.what());
-        }
-        progress.update(++seen);
-      }
-      ++record;
-      if (o.max_episodes >= 0 && first_index + record >= o.max_episodes) break;
-    }
-    const bool complete = o.max_episodes < 0 || first_index + expected <= o.max_episodes;
-    if (complete && record != expected) {
-      const std::string why = "'" + path + "' holds " + std::to_string(record) + " records, dataset_info.json says " +
-                              std::to_string(expected);
+    return out;
+  };
+  // Counting and appending: on this thread, in record order, so the output is the same for any
+  // number of threads.
+  auto consume = [&](const FramedFile& ff, const RecordItem& item, RecordResult&& r) {
+    const std::string& why = item.error.empty() ? r.error : item.error;
+    if (!why.empty()) {
       if (!o.skip_corrupt) throw DataError(why);
-      for (std::int64_t r = record; r < expected; ++r)
-        if (wanted(o, first_index + r)) skip(stats, file, r, first_index + r, why);
+      if (item.record >= 0) skip(stats, ff.file, item.record, item.index, why);
+    } else {
+      stats.add(r.stats);
+      for (auto& rec : r.records) writer.append(std::move(rec));
     }
-    first_index += expected;
+    if (item.counts) progress.update(++seen);
+  };
+
+  const int files = static_cast<int>(first.size());
+  if (files >= 2 * threads || threads == 1) {
+    // Whole files per thread (real datasets have hundreds of shards): no barrier between files.
+    struct FileResult {
+      FramedFile ff;
+      std::vector<RecordResult> results;
+    };
+    ordered_parallel(
+        files, threads, [] { return std::make_unique<State>(); },
+        [&](std::unique_ptr<State>& st, int f) {
+          FileResult fr{
+              frame_file(o, split, static_cast<std::size_t>(f), first[static_cast<std::size_t>(f)], st->buffer), {}};
+          for (const RecordItem& item : fr.ff.items) {
+            fr.results.push_back(work(*st, fr.ff, item));
+            // A read error ends the run without --skip-corrupt: no point writing the rest.
+            if (!o.skip_corrupt && !(item.error.empty() && fr.results.back().error.empty())) break;
+          }
+          fr.ff.reader.reset();  // the buffer is this thread's next file; the consumer needs no bytes
+          for (RecordItem& item : fr.ff.items) item.bytes = {};
+          return fr;
+        },
+        [&](int, FileResult&& fr) {
+          for (std::size_t k = 0; k < fr.results.size(); ++k) consume(fr.ff, fr.ff.items[k], std::move(fr.results[k]));
+        });
+  } else {
+    // Few files: the records of each file across the threads.
+    std::vector<char> buffer;
+    for (int f = 0; f < files; ++f) {
+      const FramedFile ff =
+          frame_file(o, split, static_cast<std::size_t>(f), first[static_cast<std::size_t>(f)], buffer);
+      ordered_parallel(
+          static_cast<int>(ff.items.size()), threads, [] { return std::make_unique<State>(); },
+          [&](std::unique_ptr<State>& st, int k) { return work(*st, ff, ff.items[static_cast<std::size_t>(k)]); },
+          [&](int k, RecordResult&& r) { consume(ff, ff.items[static_cast<std::size_t>(k)], std::move(r)); });
+    }
   }
   progress.finish();
 }
@@ -190,6 +299,7 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
   if (o.max_episodes >= 0) total = std::min(total, o.max_episodes);
   Progress progress("gen-data hdf5", "episodes", total);
   std::int64_t seen = 0;
+  FailureWriter::PromptCache cache;
   for (std::size_t f = 0; f < o.hdf5_files.size(); ++f) {
     const std::string& path = o.hdf5_files[f];
     inputs.push_back({{"kind", "hdf5"}, {"path", path}, {"split", o.split}});
@@ -199,7 +309,7 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
         [&](Episode& ep) {
           ep.split = o.split;
           ep.index = index + ep.record;
-          use_episode(ep, o, writer, stats);
+          use_episode(ep, o, writer, cache, stats, [&](PreparedRecord&& r) { writer.append(std::move(r)); });
           progress.update(++seen);
         },
         [&](std::int64_t demo, const std::string& why) {

@@ -38,6 +38,8 @@ struct GenDataOptions {
   bool skip_corrupt = false;
   bool corrections = true;  // false: the paper's "w/o correction" data (Yes./No. only)
   std::string instruction;  // HDF5 files without one
+  int threads = 0;          // RLDS: threads decoding and writing episodes (0: the cores available); any
+                            // count writes the same output
 };
 
 // Runs the generator; returns stats.json's content. Throws DataError on bad input unless

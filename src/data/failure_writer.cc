@@ -29,20 +29,19 @@ FailureWriter::FailureWriter(std::string out, OutputFormat format, PromptConfig 
       corrections_(corrections),
       jsonl_((fs::path(out_) / kFailureJsonl).string()) {}
 
-// The prompt (~1 kB) is the same for every frame of an episode and event, so it is built and
-// JSON-escaped once.
-const std::string& FailureWriter::escaped_prompt(const FailureRecord& r) {
+// The prompt is built and JSON-escaped once per episode and event.
+const std::string& FailureWriter::escaped_prompt(const FailureRecord& r, PromptCache& cache) const {
   std::string key = std::to_string(r.episode) + '\n' + std::string(to_string(r.event)) + '\n';
   key += r.instruction;
-  if (key != prompt_key_) {
+  if (key != cache.key) {
     const std::string prompt = build_prompt(r.instruction, r.event, language_, prompt_);
-    prompt_json_ = ojson((format_ == OutputFormat::kShareGpt ? "<image>" : "<image>\n") + prompt).dump();
-    prompt_key_ = std::move(key);
+    cache.json = ojson((format_ == OutputFormat::kShareGpt ? "<image>" : "<image>\n") + prompt).dump();
+    cache.key = std::move(key);
   }
-  return prompt_json_;
+  return cache.json;
 }
 
-void FailureWriter::add(const FailureRecord& record) {
+PreparedRecord FailureWriter::prepare(const FailureRecord& record, PromptCache& cache) const {
   FailureRecord stripped;
   if (!corrections_) {  // the label stays; its clauses go
     stripped = record;
@@ -55,55 +54,64 @@ void FailureWriter::add(const FailureRecord& record) {
   std::string image = "images/";
   image.append(r.dataset).append("/").append(r.split).append("/").append(name).append(r.camera);
   image.append(".").append(image_extension(sniff_image(r.image)));
-  write_file_atomic((fs::path(out_) / image).string(), r.image);
+  write_new_file((fs::path(out_) / image).string(), r.image);  // fpc_failure.jsonl, written last, marks completion
 
   // The record, assembled from pieces; exactly what dumping it as one ordered JSON object gives.
-  const std::string answer = render_answer(r.answer, language_);
+  PreparedRecord out;
+  out.answer = render_answer(r.answer, language_);
   const ojson meta = {{"dataset", r.dataset},        {"split", r.split}, {"file", r.file},
                       {"episode", r.episode},        {"step", r.step},   {"keyframe", r.keyframe},
                       {"event", to_string(r.event)}, {"delta", r.delta}};
-  const std::string& prompt = escaped_prompt(r);
-  line_.clear();
+  const std::string& prompt = escaped_prompt(r, cache);
+  std::string& line = out.line;
   if (format_ == OutputFormat::kShareGpt) {
-    line_ += R"({"messages":[{"role":"user","content":)";
-    line_ += prompt;
-    line_ += R"(},{"role":"assistant","content":)";
-    line_ += ojson(answer).dump();
-    line_ += R"(}],"images":[)";
-    line_ += ojson(image).dump();
-    line_ += "]";
+    line += R"({"messages":[{"role":"user","content":)";
+    line += prompt;
+    line += R"(},{"role":"assistant","content":)";
+    line += ojson(out.answer).dump();
+    line += R"(}],"images":[)";
+    line += ojson(image).dump();
+    line += "]";
   } else {
-    line_ += R"({"image":)";
-    line_ += ojson(image).dump();
-    line_ += R"(,"conversations":[{"from":"human","value":)";
-    line_ += prompt;
-    line_ += R"(},{"from":"gpt","value":)";
-    line_ += ojson(answer).dump();
-    line_ += "}]";
+    line += R"({"image":)";
+    line += ojson(image).dump();
+    line += R"(,"conversations":[{"from":"human","value":)";
+    line += prompt;
+    line += R"(},{"from":"gpt","value":)";
+    line += ojson(out.answer).dump();
+    line += "}]";
   }
-  line_ += R"(,"meta":)";
-  line_ += meta.dump();
-  line_ += "}\n";
-  jsonl_.write(line_);
+  line += R"(,"meta":)";
+  line += meta.dump();
+  line += "}\n";
+  out.approve = r.answer.approve;
+  out.has_correction = r.answer.has_correction();
+  out.pre_keyframe = r.step < r.keyframe;
+  out.event = r.event;
+  out.axes = r.answer.axes;
+  return out;
+}
 
+void FailureWriter::append(PreparedRecord&& r) {
+  jsonl_.write(r.line);
   // The answer distribution.
   ++frames_;
-  const bool yes = r.answer.approve;
+  const bool yes = r.approve;
   (yes ? yes_ : no_)++;
-  no_without_clause_ += !yes && !r.answer.has_correction();
+  no_without_clause_ += !yes && !r.has_correction;
   by_event_[std::string(to_string(r.event))][yes ? "yes" : "no"]++;
-  if (r.step < r.keyframe) {
+  if (r.pre_keyframe) {
     ++pre_keyframe_;
     pre_keyframe_yes_ += yes;
   }
   for (int i = 0; i < kAxes; ++i) {
-    const AxisClause& c = r.answer.axes[i];
+    const AxisClause& c = r.axes[i];
     if (!c.present() || yes) continue;
     const Axis axis = static_cast<Axis>(i);
     by_axis_[std::string(axis_name(axis))][language_.directions.word({axis, c.sign})]
             [c.magnitude == Magnitude::kLarge ? "large" : "small"]++;
   }
-  answers_[answer]++;
+  answers_[r.answer]++;
 }
 
 ojson FailureWriter::answer_stats() const {

@@ -5,6 +5,7 @@
 // simulator's annotated failures write through it.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -33,12 +34,31 @@ struct FailureRecord {
   std::string_view image;  // encoded JPEG/PNG bytes, written as they are
 };
 
+// A record ready to append: its image already written, its JSONL line and what the answer
+// statistics need.
+struct PreparedRecord {
+  std::string line;  // with its newline
+  std::string answer;
+  bool approve = false, has_correction = false, pre_keyframe = false;
+  GripperEvent event = GripperEvent::kClose;
+  std::array<AxisClause, kAxes> axes{};
+};
+
 class FailureWriter {
  public:
   // `corrections` false: the paper's "w/o correction" data, answers Yes./No. only.
   FailureWriter(std::string out, OutputFormat format, PromptConfig prompt, LanguageConfig language,
                 bool corrections = true);
-  void add(const FailureRecord& record);
+  void add(const FailureRecord& record) { append(prepare(record, cache_)); }
+
+  // The two halves of add, for writing from several threads: prepare (any thread, each with its
+  // own cache) writes the image and builds the line; append (one thread, in record order) writes
+  // the line and counts the answer, so the output is the same for any number of threads.
+  struct PromptCache {
+    std::string key, json;  // the prompt (~1 kB) is the same for every frame of an episode and event
+  };
+  PreparedRecord prepare(const FailureRecord& record, PromptCache& cache) const;
+  void append(PreparedRecord&& record);
   // The answer distribution so far: retained_frames, answers_yes/no, pre_keyframe_frames/yes,
   // by_event, by_axis, answers (by text).
   nlohmann::ordered_json answer_stats() const;
@@ -48,14 +68,14 @@ class FailureWriter {
   const LanguageConfig& language() const { return language_; }
 
  private:
-  const std::string& escaped_prompt(const FailureRecord& r);
+  const std::string& escaped_prompt(const FailureRecord& r, PromptCache& cache) const;
   std::string out_;
   OutputFormat format_;
   PromptConfig prompt_;
   LanguageConfig language_;
   bool corrections_ = true;
   AtomicFile jsonl_;
-  std::string line_, prompt_json_, prompt_key_;
+  PromptCache cache_;
   std::int64_t frames_ = 0, yes_ = 0, no_ = 0, pre_keyframe_ = 0, pre_keyframe_yes_ = 0;
   std::int64_t no_without_clause_ = 0;  // "No." bare: the pose is off only along directions not offered
   std::map<std::string, std::map<std::string, std::int64_t>> by_event_;

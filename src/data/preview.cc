@@ -87,6 +87,17 @@ void write_failure_preview(const std::string& out_dir, int max_windows) {
   };
   std::vector<std::pair<std::string, std::vector<Frame>>> windows;  // (title, frames)
   std::map<std::string, int> counts;
+  // The answer distribution is in stats.json (gen-data, sim failures and merge write it): then
+  // only the first windows' lines are read, not the whole file.
+  bool counted = false;
+  try {
+    const auto stats = nlohmann::json::parse(read_file((fs::path(out_dir) / "stats.json").string()));
+    if (stats.contains("answers") && stats["answers"].is_object()) {
+      for (const auto& [answer, n] : stats["answers"].items()) counts[answer] = n.get<int>();
+      counted = true;
+    }
+  } catch (const std::exception&) {
+  }
   std::ifstream in(fs::path(out_dir) / "fpc_failure.jsonl");
   std::string line;
   std::string current;
@@ -96,12 +107,15 @@ void write_failure_preview(const std::string& out_dir, int max_windows) {
     const std::string answer = sharegpt ? r["messages"][1]["content"] : r["conversations"][1]["value"];
     const std::string image = sharegpt ? r["images"][0] : r["image"];
     const auto& m = r["meta"];
-    counts[answer]++;
+    if (!counted) counts[answer]++;
     const std::string key = m["dataset"].get<std::string>() + " ep " + std::to_string(m["episode"].get<long>()) + " " +
                             m["event"].get<std::string>() + " at t=" + std::to_string(m["keyframe"].get<int>());
     if (key != current) {
       current = key;
-      if (static_cast<int>(windows.size()) >= max_windows) continue;
+      if (static_cast<int>(windows.size()) >= max_windows) {
+        if (counted) break;  // every window is complete and the answers are counted
+        continue;
+      }
       windows.push_back({key, {}});
     } else if (windows.empty() || windows.back().first != key) {
       continue;

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/atomic_file.h"
 
@@ -14,8 +15,10 @@ namespace fpc {
 class MappedFile {
  public:
   // populate: map every page up front (fast for files read whole); otherwise pages fault in
-  // as they are touched (better when only some records are used). Throws DataError.
-  explicit MappedFile(const std::string& path, bool populate = true);
+  // as they are touched (better when only some records are used). With a buffer, the file is
+  // read into it instead (faster still for files read whole; the views live as long as the
+  // buffer's contents). Only regular files open. Throws DataError.
+  explicit MappedFile(const std::string& path, bool populate = true, std::vector<char>* buffer = nullptr);
   ~MappedFile();
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
@@ -26,17 +29,22 @@ class MappedFile {
   std::string path_;
   const char* data_ = nullptr;
   std::size_t size_ = 0;
+  bool mapped_ = false;
 };
 
 class TFRecordReader {
  public:
-  explicit TFRecordReader(const std::string& path, bool populate = true);
+  explicit TFRecordReader(const std::string& path, bool populate = true, std::vector<char>* buffer = nullptr);
 
   // Reads the next record into `record` (a view into the mapped file) and returns true, or
   // returns false at the end of the file. verify_data = false skips the data CRC (the length CRC
   // is always checked), for records the caller will not use. Throws DataError naming the file,
   // record index and byte offset on a truncated record or a CRC mismatch.
   bool next(std::string_view& record, bool verify_data = true);
+
+  // For a view next() returned with verify_data = false (the mapping still open): true when its
+  // data CRC, which follows it in the file, matches. Safe to call from any thread.
+  static bool data_intact(std::string_view record);
 
   // After a DataError: true when only the record's data was bad (a data CRC mismatch) and next()
   // can go on with the following record; false when the framing is lost.
