@@ -143,6 +143,42 @@ try:
     stats = json.loads(read(os.path.join(bad_out, "stats.json"), "r")) if r.returncode == 0 else {}
     check("skip-corrupt", r.returncode == 0 and stats.get("episodes_skipped") == 1, r.stderr)
 
+    # --threads: the same bytes for any count, whole files per thread (5 files, 2 threads) and
+    # records of a file across threads (5 files, 3 threads), clean and with a corrupt shard.
+    many = os.path.join(tmp, "many")
+    os.makedirs(many)
+    shutil.copy(os.path.join(BRIDGE, "features.json"), many)
+    info = json.loads(read(os.path.join(BRIDGE, "dataset_info.json"), "r"))
+    shard_bytes = read(os.path.join(BRIDGE, SHARD))
+    info["splits"] = [dict(info["splits"][0], shardLengths=["25"] * 5, numBytes=str(5 * len(shard_bytes)))]
+    open(os.path.join(many, "dataset_info.json"), "w").write(json.dumps(info))
+    for i in range(5):
+        open(os.path.join(many, f"bridge_dataset-train.tfrecord-{i:05d}-of-00005"), "wb").write(
+            bytes(data) if i == 3 else shard_bytes)
+
+    def tree(d):
+        return {os.path.relpath(os.path.join(root, f), d): read(os.path.join(root, f))
+                for root, _, files in os.walk(d) for f in files}
+
+    for extra in ([], ["--skip-corrupt"]):
+        outs = {}
+        for t in (1, 2, 3):
+            outs[t] = os.path.join(tmp, f"threads{t}{len(extra)}")
+            r = fpc("gen-data", "--rlds", many, "--out", outs[t], "--threads", str(t), "--quiet", *extra)
+            if extra:
+                check(f"--threads {t} --skip-corrupt", r.returncode == 0, r.stderr)
+            else:
+                check(f"--threads {t} stops at the corrupt shard", r.returncode == 1 and
+                      "tfrecord-00003-of-00005" in r.stderr and "CRC mismatch" in r.stderr and
+                      not os.path.exists(os.path.join(outs[t], "fpc_failure.jsonl")), r.stderr)
+        if extra:
+            ref = tree(outs[1])
+            check("--threads: identical outputs", len(ref) > 300 and ref == tree(outs[2]) == tree(outs[3]),
+                  [sorted(set(ref) ^ set(tree(outs[2])))[:3]])
+            stats = json.loads(ref["stats.json"])
+            check("--threads: the corrupt episode skipped", stats["episodes_skipped"] == 1 and
+                  stats["episodes_read"] == 124 and stats["skipped"][0]["episode"] == 75 + stats["skipped"][0]["record"], stats["skipped"])
+
     r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "x"), "--delta", "sideways")
     check("bad delta", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
 
