@@ -58,6 +58,33 @@ try:
     lines = open(os.path.join(fo, "fpc_failure.jsonl")).read().splitlines() if r.returncode == 0 else []
     check("failures records", len(lines) == 6, len(lines))
     check("failures preview", os.path.exists(os.path.join(fo, "preview.svg")))
+
+    # Failure data from the shipped policy's own rollouts: every keyframe it reaches, labelled by
+    # physics (Yes) or the oracle's correction (No), the same records for any --jobs.
+    policy = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "models", "policy")
+    outs = []
+    for jobs in ("1", "2"):
+        ro = os.path.join(tmp, "rollouts" + jobs)
+        r = fpc("sim", "failures", "--policy", policy, "--task", "pick_place", "--episodes", "2", "--camera",
+                "wrist", "--out", ro, "--jobs", jobs)
+        check("rollout failures", r.returncode == 0 and "rollouts of" in r.stdout, r.stdout + r.stderr)
+        outs.append(ro)
+    lines = open(os.path.join(outs[0], "fpc_failure.jsonl")).read().splitlines()
+    check("rollout failures: same records for 1 and 2 jobs",
+          lines == open(os.path.join(outs[1], "fpc_failure.jsonl")).read().splitlines())
+    stats = json.load(open(os.path.join(outs[0], "stats.json")))
+    recs = [json.loads(x) for x in lines]
+    check("rollout failures: a record per keyframe the policy reached", len(recs) == stats["keyframes"] >= 2 and
+          stats["camera"] == "image_1" and stats["inputs"][0]["seed"] == 300000, stats)
+    answers = [rec["messages"][1]["content"] for rec in recs]
+    check("rollout failures: Yes or No with the oracle's correction",
+          all(a == "Yes." or a.startswith("No.") for a in answers) and
+          stats["answers_yes"] + stats["answers_no"] == len(recs), answers)
+    img = open(os.path.join(outs[0], recs[0]["images"][0]), "rb").read()
+    check("rollout failures: the wrist image as JPEG", img[:2] == b"\xff\xd8" and "_wrist.jpg" in recs[0]["images"][0],
+          recs[0]["images"][0])
+    r = fpc("sim", "failures", "--policy", os.path.join(tmp, "nowhere"), "--task", "drawer", "--out", outs[0])
+    check("rollout failures: a missing policy", r.returncode != 0 and "nowhere" in r.stderr, r.stderr)
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
 

@@ -7,6 +7,7 @@
 #include "apps/commands.h"
 #include "core/atomic_file.h"
 #include "data/png.h"
+#include "runtime/rollout_failures.h"
 #include "sim/failures.h"
 #include "sim/recorder.h"
 
@@ -100,15 +101,19 @@ void add_sim_command(CLI::App& app) {
 
   struct FailureArgs {
     sim::FailureOptions o;
-    std::string task = "all", perturb = "0.01:0.1";
+    std::string task = "all", perturb = "0.01:0.1", policy;
     bool no_examples = false, quiet = false;
+    CLI::Option* seed = nullptr;
   };
   auto f = std::make_shared<FailureArgs>();
   CLI::App* failures =
       sim_cmd->add_subcommand("failures", "annotated failure data: perturbed keyframes labelled by their outcome");
   failures->add_option("--task", f->task, "pick_place, stack, put_in, drawer or all")->capture_default_str();
   failures->add_option("--episodes", f->o.episodes, "episodes per task family")->capture_default_str();
-  failures->add_option("--seed", f->o.seed, "first seed")->capture_default_str();
+  f->seed = failures->add_option("--seed", f->o.seed, "first seed (with --policy: 300000)");
+  failures->add_option("--policy", f->policy,
+                       "label the keyframes of this policy's own closed-loop rollouts (a model directory) instead "
+                       "of the expert's perturbed ones");
   failures->add_option("--out", f->o.out, "output directory (the gen-data record format)")->required();
   failures->add_option("--perturb", f->perturb, "offset magnitudes MIN:MAX metres")->capture_default_str();
   failures->add_option("--perturb-fraction", f->o.perturb_fraction, "fraction of keyframes perturbed")
@@ -125,6 +130,27 @@ void add_sim_command(CLI::App& app) {
     f->o.families = families_of(f->task);
     f->o.perturb = sim::parse_perturb(f->perturb);
     f->o.prompt.examples = !f->no_examples;
+    if (!f->policy.empty()) {
+      runtime::RolloutFailureOptions r;
+      r.families = f->o.families;
+      r.episodes = f->o.episodes;
+      if (f->seed->count() > 0) r.seed = f->o.seed;
+      r.policy = f->policy;
+      r.controller.prompt = f->o.prompt;
+      r.controller.supervisor_camera =
+          f->o.camera == "wrist" ? "image_1" : f->o.camera;  // what the supervisor is shown
+      r.out = f->o.out;
+      r.jobs = f->o.jobs;
+      r.image_size = f->o.image_size;
+      r.variant = f->o.variant;
+      r.corrections = f->o.corrections;
+      const auto s = runtime::generate_rollout_failures(r);
+      if (f->quiet) return;
+      std::cout << "sim failures: " << s["retained_frames"] << " records (" << s["answers_yes"] << " Yes, "
+                << s["answers_no"] << " No) from " << s["inputs"][0]["episodes"] << " rollouts of " << r.policy << " ("
+                << s["rollouts_succeeded"] << " succeeded) -> " << f->o.out << "/fpc_failure.jsonl\n";
+      return;
+    }
     const auto s = sim::generate_sim_failures(f->o);
     if (f->quiet) return;
     std::cout << "sim failures: " << s["retained_frames"] << " records (" << s["answers_yes"] << " Yes, "

@@ -1,0 +1,172 @@
+#include "runtime/rollout_failures.h"
+
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "core/ordered_parallel.h"
+#include "core/progress.h"
+#include "data/failure_dataset.h"
+#include "data/failure_writer.h"
+#include "data/jpeg.h"
+#include "data/preview.h"
+#include "runtime/policy_loader.h"
+#include "runtime/sim_env.h"
+#include "sim/episode.h"
+#include "sim/failures.h"
+#include "sim/oracle.h"
+
+namespace fpc::runtime {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Keyframe {
+  int step = 0;
+  GripperEvent event = GripperEvent::kClose;
+  AxisDelta correction{};
+  bool success = false;
+  std::string image;  // JPEG
+};
+
+struct RolloutOut {
+  sim::TaskInstance task;
+  std::vector<Keyframe> keyframes;
+  bool success = false;
+};
+
+// The labeller in the supervisor's seat: physics decides Yes or No, the oracle the correction.
+class LabellingSupervisor final : public Supervisor {
+ public:
+  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, std::vector<Keyframe>& out, const int& step)
+      : env_(env), language_(language), out_(out), step_(step) {}
+  SupervisorReply ask(const SupervisorQuery& q) override {
+    Keyframe k;
+    k.step = step_;
+    k.event = q.event;
+    sim::Scene probe(env_.scene());
+    k.success = sim::gripper_change_succeeds(probe, env_.task(), q.event == GripperEvent::kClose);
+    k.correction = sim::oracle_correction(env_.scene(), env_.task(), q.event);
+    Answer answer;
+    if (!k.success) {
+      answer = classify_delta(k.correction, language_);
+      answer.approve = false;
+    }
+    if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
+    out_.push_back(std::move(k));
+    return {true, render_answer(answer, language_), {}};
+  }
+
+ private:
+  const SimEnv& env_;
+  LanguageConfig language_;
+  std::vector<Keyframe>& out_;
+  const int& step_;
+};
+
+// The environment, counting steps for the labeller.
+class CountingEnv final : public Env {
+ public:
+  explicit CountingEnv(SimEnv& env) : env_(env) {}
+  const std::string& instruction() const override { return env_.instruction(); }
+  int max_steps() const override { return env_.max_steps(); }
+  void observe(const std::vector<std::string>& cameras, Observation& out) override { env_.observe(cameras, out); }
+  void step(const Action& action) override {
+    env_.step(action);
+    ++step_;
+  }
+  Outcome outcome() const override { return env_.outcome(); }
+  Workspace workspace() const override { return env_.workspace(); }
+  std::array<double, 3> commanded_position() const override { return env_.commanded_position(); }
+  bool disturb() override { return env_.disturb(); }
+  const int& step() const { return step_; }
+
+ private:
+  SimEnv& env_;
+  int step_ = 0;
+};
+
+}  // namespace
+
+nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
+  if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures --policy: no episodes");
+  if (o.out.empty()) throw std::invalid_argument("sim failures --policy: --out is required");
+  if (o.controller.supervisor_camera != "image_0" && o.controller.supervisor_camera != "image_1")
+    throw std::invalid_argument("sim failures --policy: --camera must be image_0 or wrist");
+  if (o.policy.empty() || o.policy == "expert")
+    throw std::invalid_argument("sim failures --policy: a model directory or TorchScript file");
+  load_policy(o.policy, 1, {});  // a clear error, once, before the workers start
+  const std::vector<sim::EpisodeJob> jobs = sim::episode_jobs(o.families, o.episodes, o.seed);
+  const int n = static_cast<int>(jobs.size());
+  struct Worker {
+    std::unique_ptr<sim::SimWorker> sim;
+    std::unique_ptr<learn::PolicyBackend> policy;
+  };
+  fs::create_directories(o.out);
+  fs::remove(fs::path(o.out) / kFailureJsonl);
+  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.controller.prompt, o.controller.language, o.corrections);
+  Progress progress("sim failures (policy rollouts)", "episodes", n);
+  std::int64_t keyframes = 0, rollouts_succeeded = 0;
+  const std::string camera = o.controller.supervisor_camera == "image_1" ? "wrist" : o.controller.supervisor_camera;
+  ordered_parallel(
+      n, o.jobs,
+      [&] {
+        auto w = std::make_unique<Worker>();
+        w->sim = sim::make_sim_worker(o.image_size);
+        w->policy = load_policy(o.policy, 1, {});
+        return w;
+      },
+      [&](std::unique_ptr<Worker>& w, int k) {
+        const sim::EpisodeJob& job = jobs[static_cast<std::size_t>(k)];
+        SimEnv env(w->sim->scene, w->sim->renderer, job.family, job.seed, o.variant);
+        CountingEnv counting(env);
+        RolloutOut out;
+        out.task = env.task();
+        LabellingSupervisor labeller(env, o.controller.language, out.keyframes, counting.step());
+        ControllerConfig cc = o.controller;
+        cc.seed = job.seed;
+        const EpisodeLog log = run_episode(counting, *w->policy, &labeller, cc);
+        out.success = log.outcome.success;
+        return out;
+      },
+      [&](int k, RolloutOut&& e) {
+        const std::string file =
+            "fpc rollout " + sim::to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
+        for (const Keyframe& l : e.keyframes) {
+          FailureRecord r;
+          r.dataset = "fpc_rollout";
+          r.split = "train";
+          r.file = file;
+          r.camera = camera;
+          r.instruction = e.task.instruction;
+          r.episode = k;
+          r.step = r.keyframe = l.step;
+          r.event = l.event;
+          r.delta = l.correction;
+          if (!l.success) {
+            r.answer = classify_delta(l.correction, writer.language());
+            r.answer.approve = false;
+          }
+          r.image = l.image;
+          writer.add(r);
+          ++keyframes;
+        }
+        rollouts_succeeded += e.success;
+        progress.update(k + 1);
+      });
+  progress.finish();
+  nlohmann::ordered_json stats;
+  stats["inputs"] = {
+      {{"kind", "policy rollouts"}, {"policy", o.policy}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
+  stats["camera"] = canonical_camera(o.controller.supervisor_camera);
+  stats["examples"] = o.controller.prompt.examples;
+  stats["keyframes"] = keyframes;
+  stats["rollouts_succeeded"] = rollouts_succeeded;
+  stats.update(writer.answer_stats());
+  writer.finish(stats);
+  write_failure_preview(o.out);
+  return nlohmann::json::parse(stats.dump());
+}
+
+}  // namespace fpc::runtime

@@ -1,0 +1,37 @@
+// `fpc sim failures --policy DIR`: failure data from the policy's own closed-loop rollouts (the
+// paper's simulation-annotated failures, DAgger-like). The policy runs through the controller
+// (fusion, keyframe trigger, safety) on its own seeds; at every keyframe it reaches, the scene is
+// copied and the gripper change carried out in the copy: it worked -> "Yes."; it failed -> "No."
+// with the oracle's correction. The image is the one the supervisor is shown (its camera), the
+// prompt the runtime's. The rollout goes on with that label as the supervisor's answer, so later
+// keyframes are the states an FPC loop with a good supervisor reaches. Records are written in
+// the `fpc gen-data` format, so `fpc train supervisor` takes them beside `fpc sim failures` data.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "runtime/controller.h"
+#include "sim/tasks.h"
+
+namespace fpc::runtime {
+
+struct RolloutFailureOptions {
+  std::vector<sim::TaskFamily> families;
+  int episodes = 25;            // per family
+  std::uint64_t seed = 300000;  // away from training (0...), tuning (100000...) and test (200000...) seeds
+  std::string policy;           // model directory or TorchScript file
+  ControllerConfig controller;  // fusion, language, supervisor camera, corrections
+  std::string out;
+  int jobs = 1;
+  int image_size = 128;
+  bool variant = false;
+  bool corrections = true;  // false: Yes./No. only
+};
+
+// Returns stats.json's content.
+nlohmann::json generate_rollout_failures(const RolloutFailureOptions& options);
+
+}  // namespace fpc::runtime
