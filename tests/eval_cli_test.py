@@ -71,6 +71,27 @@ try:
           res.get("config_order") == ["fpc"] and "no-examples" in res.get("not_applicable", {}) and
           "no-examples: not applicable" in r.stdout, r.stdout + r.stderr)
 
+    # The cross-platform evaluation: a supervisor trained on drawer records only (its config names
+    # the family), compared with the full one on a seen and an unseen family.
+    cf = os.path.join(tmp, "cross_data")
+    r = fpc("sim", "failures", "--task", "drawer", "--episodes", "2", "--camera", "wrist", "--out", cf, "--quiet")
+    cm = os.path.join(tmp, "cross_model")
+    r2 = fpc("train", "supervisor", "--data", cf, "--out", cm, "--steps", "5", "--batch", "8")
+    check("cross model trained", r.returncode == 0 and r2.returncode == 0 and
+          json.load(open(os.path.join(cm, "config.json")))["families"] == ["drawer"], r.stderr + r2.stderr)
+    co = os.path.join(tmp, "cross")
+    r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--tasks", "drawer,pick_place", "--trials", "2",
+            "--configs", "fpc", "--cross-model", cm, "--out", co)
+    res = json.load(open(os.path.join(co, "results.json"))) if r.returncode == 0 else {}
+    x = res.get("cross_platform") or {}
+    check("cross-platform table", r.returncode == 0 and res.get("config_order") == ["fpc", "no-supervisor", "fpc+cross"]
+          and [(t["task"], t["seen"]) for t in x.get("tasks", [])] == [("drawer", True), ("pick_place", False)] and
+          x["unseen"]["fpc+cross vs fpc"]["pairs"] == 2 and "cross-platform capability" in r.stdout and
+          "paper Fig. 7 form" in open(os.path.join(co, "report.html")).read(), r.stdout + r.stderr)
+    r = fpc("eval", "--policy", "expert", "--tasks", "drawer", "--trials", "1", "--configs", "fpc",
+            "--cross-model", os.path.join(SRC, "models", "supervisor"), "--out", os.path.join(tmp, "bad"))
+    check("cross model without families", r.returncode != 0 and "names no task families" in r.stderr, r.stderr)
+
     r = fpc("eval", "--policy", "expert", "--configs", "fpc+sideways", "--out", os.path.join(tmp, "bad"))
     check("bad config", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
     r = fpc("eval", "--policy", os.path.join(tmp, "nowhere"), "--configs", "fpc", "--out", os.path.join(tmp, "bad"))

@@ -89,6 +89,9 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--no-correction-model", o.no_correction_model,
                   "no-correction-data configuration: a supervisor trained on --no-correction data (the paper's "
                   "w/o correction)");
+  cmd->add_option("--cross-model", o.cross_model,
+                  "the supervisor's cross-platform capability: a supervisor trained on some task families "
+                  "(fpc+cross, compared with fpc family by family)");
   c.supervisor_camera = "auto";
   cmd->add_option("--supervisor-camera", c.supervisor_camera,
                   "camera the supervisor sees: image_0, image_1 (wrist), or auto (the embedded model's own; image_0, "

@@ -4,12 +4,14 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <stdexcept>
 
 #include "core/atomic_file.h"
@@ -571,6 +573,36 @@ std::string failure_data_camera(const std::string& dir) {
   const auto us = image.rfind('_'), dot = image.rfind('.');
   if (us == std::string::npos || dot == std::string::npos || dot < us) return "";
   return canonical_camera(image.substr(us + 1, dot - us - 1));
+}
+
+std::vector<std::string> failure_data_families(const std::string& dir) {
+  std::set<std::string> families;
+  const fs::path stats = fs::path(dir) / "stats.json";
+  if (fs::exists(stats)) {
+    const nlohmann::json j = nlohmann::json::parse(read_file(stats.string()), nullptr, false);
+    if (j.is_object() && j.contains("families") && j["families"].is_array()) {
+      for (const auto& f : j["families"])
+        if (f.is_string()) families.insert(f.get<std::string>());
+      return {families.begin(), families.end()};
+    }
+  }
+  const std::string jsonl = (fs::path(dir) / kFailureJsonl).string();
+  std::ifstream in(jsonl);
+  if (!in) throw DataError("cannot open '" + jsonl + "'");
+  std::string line;
+  while (std::getline(in, line)) {
+    const nlohmann::json r = nlohmann::json::parse(line, nullptr, false);
+    if (!r.is_object() || !r.contains("meta") || !r["meta"].contains("file") || !r["meta"]["file"].is_string())
+      return {};
+    const std::string file = r["meta"]["file"];
+    std::string family;
+    for (const char* prefix : {"fpc sim ", "fpc rollout "})
+      if (file.rfind(prefix, 0) == 0)
+        family = file.substr(std::strlen(prefix), file.find(" seed ") - std::strlen(prefix));
+    if (family.empty() || file.find(" seed ") == std::string::npos) return {};
+    families.insert(family);
+  }
+  return {families.begin(), families.end()};
 }
 
 LanguageConfig failure_data_language(const std::string& dir) {

@@ -58,6 +58,10 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
 // runtime names cameras: its stats.json "camera", else the suffix of its first record's image
 // (..._wrist.jpg); fpc's sim calls its wrist camera image_1. Empty when neither says.
 std::string failure_data_camera(const std::string& dir);
+// The task families of fpc's sim a failure dataset was made from (stats.json "families", else
+// its records' meta.file, "fpc sim|rollout FAMILY seed N"), sorted; empty when the records are
+// not all from the sim (a robot dataset). Throws DataError naming the file.
+std::vector<std::string> failure_data_families(const std::string& dir);
 // The language a failure dataset's answers are written in (stats.json "language"; the default
 // language for datasets older than the field). Throws DataError naming the file.
 LanguageConfig failure_data_language(const std::string& dir);

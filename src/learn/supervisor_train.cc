@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <regex>
+#include <set>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -222,6 +223,23 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
     if (camera.empty()) camera = c;
   }
 
+  // The sim task families the records come from (the cross-platform evaluation tells seen from
+  // unseen ones); null when any directory is not sim data.
+  nlohmann::json families = nlohmann::json::array();
+  {
+    std::set<std::string> all;
+    bool known = true;
+    for (const std::string& d : o.data) {
+      const auto f = failure_data_families(d);
+      known = known && !f.empty();
+      all.insert(f.begin(), f.end());
+    }
+    if (known)
+      for (const auto& f : all) families.push_back(f);
+    else
+      families = nullptr;
+  }
+
   SupervisorNet net(tokenizer.size());
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   const int start = run.restore(net.ptr(), optimizer);
@@ -229,6 +247,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                     {{"kind", "supervisor"},
                      {"camera", camera.empty() ? nlohmann::json(nullptr) : nlohmann::json(camera)},
                      {"language", to_json(lang)},
+                     {"families", families},
                      {"model",
                       {{"image_size", kImage},
                        {"max_words", kWords},

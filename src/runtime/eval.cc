@@ -82,13 +82,18 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
       c.perturb = true;
     } else if (m == "oracle") {
       c.supervisor = "oracle";
+    } else if (m == "cross") {
+      if (o.cross_model.empty())
+        throw std::invalid_argument("eval config '" + spec + "': +cross needs --cross-model DIR");
+      c.supervisor = "embedded";
+      c.supervisor_model = o.cross_model;
     } else if (m == "paper" || m == "hold") {
       c.controller.mode = parse_correction_mode(m);
     } else if (m == "lookahead") {
       if (c.controller.lookahead == 0) c.controller.lookahead = 5;
     } else {
       throw std::invalid_argument("eval config '" + spec + "': unknown modifier '+" + m +
-                                  "' (perturb, oracle, paper, hold, lookahead)");
+                                  "' (perturb, oracle, paper, hold, lookahead, cross)");
     }
   }
   if (c.supervised && c.supervisor != "embedded" && c.supervisor != "oracle" && c.supervisor != "openai")
@@ -299,6 +304,54 @@ void remove_unselected_sheets(const std::string& out, const nlohmann::json& sele
       fs::remove(entry.path(), ec);
 }
 
+// The task families the --cross-model supervisor was trained on (its config.json "families").
+nlohmann::json cross_families(const EvalOptions& o) {
+  if (o.cross_model.empty()) return nullptr;
+  const fs::path config = fs::path(o.cross_model) / "config.json";
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(config.string()));
+  } catch (const std::exception& e) {
+    throw std::invalid_argument("--cross-model '" + o.cross_model + "': " + e.what());
+  }
+  if (!j.contains("families") || !j["families"].is_array() || j["families"].empty())
+    throw std::invalid_argument(
+        "--cross-model '" + o.cross_model + "': " + config.string() +
+        " names no task families (train it with fpc train supervisor on fpc sim failures data)");
+  return j["families"];
+}
+
+// The cross-platform table: per family, whether the +cross supervisor saw it in training, and
+// the task success of no-supervisor, fpc (a supervisor trained on every family) and fpc+cross;
+// paired differences over the unseen families.
+nlohmann::json cross_platform(const nlohmann::json& header, const nlohmann::json& episodes) {
+  const auto& seen = header["options"]["cross_families"];
+  if (!seen.is_array()) return nullptr;
+  nlohmann::json rows = nlohmann::json::array();
+  std::map<std::string, std::vector<int>> unseen;  // config -> successes on unseen families, paired order
+  for (const auto& task : header["options"]["tasks"]) {
+    const bool was_seen = std::find(seen.begin(), seen.end(), task) != seen.end();
+    nlohmann::json row = {{"task", task}, {"seen", was_seen}};
+    for (const char* config : {"no-supervisor", "fpc", "fpc+cross"}) {
+      int k = 0, n = 0;
+      for (const auto& e : episodes) {
+        if (e["config"] != config || e["task"] != task) continue;
+        ++n;
+        k += e["success"].get<bool>();
+        if (!was_seen) unseen[config].push_back(e["success"].get<bool>());
+      }
+      row[config] = rate(k, n);
+    }
+    rows.push_back(row);
+  }
+  nlohmann::json out = {{"model", header["options"]["cross_model"]}, {"families_seen", seen}, {"tasks", rows}};
+  if (!unseen["fpc+cross"].empty()) {
+    out["unseen"] = {{"fpc+cross vs no-supervisor", paired(unseen["fpc+cross"], unseen["no-supervisor"])},
+                     {"fpc+cross vs fpc", paired(unseen["fpc+cross"], unseen["fpc"])}};
+  }
+  return out;
+}
+
 // What defines a run (results.json "options", "config_order", "not_applicable" and each
 // configuration's resolved settings): two outputs with equal headers ran the same grid.
 nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& configs,
@@ -314,6 +367,8 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"supervisor", o.supervisor},
                             {"supervisor_model", o.supervisor_model},
                             {"no_correction_model", o.no_correction_model},
+                            {"cross_model", o.cross_model},
+                            {"cross_families", cross_families(o)},
                             {"supervisor_camera", c.supervisor_camera},
                             {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
                             {"correction_mode", to_string(c.mode)},
@@ -452,6 +507,8 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     results["disturbance_drop"] = {{"no-supervisor", avg("no-supervisor") - avg("no-supervisor+perturb")},
                                    {"fpc", avg("fpc") - avg("fpc+perturb")}};
   results["sheets"] = select_sheets(episodes, header["options"]["sheets"].get<int>());
+  if (header["options"].contains("cross_families") && header["options"]["cross_families"].is_array())
+    results["cross_platform"] = cross_platform(header, episodes);
   return results;
 }
 
@@ -499,6 +556,9 @@ nlohmann::json run_eval(const EvalOptions& o) {
   std::vector<std::string> names = o.configs;
   if (o.perturb.enabled())
     for (const char* extra : {"no-supervisor+perturb", "fpc+perturb"})
+      if (std::find(names.begin(), names.end(), extra) == names.end()) names.push_back(extra);
+  if (!o.cross_model.empty())
+    for (const char* extra : {"fpc", "no-supervisor", "fpc+cross"})
       if (std::find(names.begin(), names.end(), extra) == names.end()) names.push_back(extra);
   // A configuration that measures nothing with its backend is not run but named: the embedded
   // supervisor and the oracle never read the prompt's examples, so "no-examples" would equal "fpc".

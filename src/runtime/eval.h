@@ -11,7 +11,8 @@
 //   no-examples    the prompt without its example samples
 //   latest, mean, no-decay, act, adaptive   fpc with another fusion method
 //   +perturb       motion disturbance at keyframes (--perturb); +oracle  the oracle supervisor;
-//   +paper / +hold correction mode;  +lookahead  early supervisor queries
+//   +paper / +hold correction mode;  +lookahead  early supervisor queries;
+//   +cross         the supervisor in --cross-model (trained on some task families only)
 #pragma once
 
 #include <cstdint>
@@ -42,6 +43,10 @@ struct EvalOptions {
   // The paper's "w/o correction": a supervisor trained on Yes/No-only data (gen-data / sim failures
   // --no-correction), for the no-correction-data configuration.
   std::string no_correction_model;
+  // The supervisor's cross-platform capability (paper Fig. 7, in fpc's suite): a supervisor
+  // trained on some task families (its config.json "families"), used by +cross configurations
+  // (fpc+cross is added when set) and compared with the full one family by family, seen and unseen.
+  std::string cross_model;
   OpenAiOptions openai;
   // A model directory, a TorchScript .pt file, "expert", or a policy server (ws://HOST:PORT,
   // http://HOST:PORT/act, http://HOST:PORT/api/inference) reached with `remote`.

@@ -113,6 +113,22 @@ std::vector<Table> tables(const nlohmann::json& r) {
                           cm(f["median_xy_offset_m"]), cm(f["median_z_offset_m"])});
   }
   if (!close.rows.empty()) out.push_back(close);
+
+  if (r.contains("cross_platform") && r["cross_platform"].is_object()) {
+    const auto& x = r["cross_platform"];
+    std::string seen;
+    for (const auto& f : x["families_seen"]) seen += (seen.empty() ? "" : ", ") + f.get<std::string>();
+    Table cross{
+        "Supervisor cross-platform capability: task success, % (paper Fig. 7 form; fpc+cross's supervisor "
+        "was trained on " +
+            seen + " only)",
+        {"Task", "In fpc+cross's training", "no-supervisor", "fpc (trained on every family)", "fpc+cross"},
+        {}};
+    for (const auto& row : x["tasks"])
+      cross.rows.push_back({row["task"], row["seen"].get<bool>() ? "seen" : "unseen", rate_ci(row["no-supervisor"]),
+                            rate_ci(row["fpc"]), rate_ci(row["fpc+cross"])});
+    out.push_back(cross);
+  }
   return out;
 }
 
@@ -128,6 +144,13 @@ std::vector<std::string> findings(const nlohmann::json& r) {
   if (r.contains("not_applicable"))
     for (const auto& [name, why] : r["not_applicable"].items())
       lines.push_back(name + ": not applicable, not run (" + why.get<std::string>() + ")");
+  if (r.contains("cross_platform") && r["cross_platform"].is_object() && r["cross_platform"].contains("unseen"))
+    for (const auto& [key, d] : r["cross_platform"]["unseen"].items())
+      if (!d.is_null())
+        lines.push_back("cross-platform, on the task families its supervisor never saw: " + key + " " +
+                        signed_points(d["difference"]) + " points [95% CI " + signed_points(d["ci95"][0]) + ", " +
+                        signed_points(d["ci95"][1]) + "] over " + std::to_string(d["pairs"].get<int>()) +
+                        " paired trials");
   if (r.contains("disturbance_drop"))
     lines.push_back("drop under motion disturbance: " + pct(r["disturbance_drop"]["no-supervisor"]) +
                     " points without the supervisor, " + pct(r["disturbance_drop"]["fpc"]) + " points with FPC");

@@ -159,6 +159,9 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   nlohmann::ordered_json stats;
   stats["inputs"] = {
       {{"kind", "policy rollouts"}, {"policy", o.policy}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
+  nlohmann::ordered_json families = nlohmann::ordered_json::array();
+  for (sim::TaskFamily f : o.families) families.push_back(sim::to_string(f));
+  stats["families"] = families;
   stats["camera"] = canonical_camera(o.controller.supervisor_camera);
   stats["examples"] = o.controller.prompt.examples;
   stats["keyframes"] = keyframes;

@@ -156,6 +156,9 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   progress.finish();
   nlohmann::ordered_json stats;
   stats["inputs"] = {{{"kind", "sim"}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
+  nlohmann::ordered_json families = nlohmann::ordered_json::array();
+  for (TaskFamily f : o.families) families.push_back(to_string(f));
+  stats["families"] = families;
   stats["perturb"] = {{"min", o.perturb.min}, {"max", o.perturb.max}, {"fraction", o.perturb_fraction}};
   stats["camera"] = canonical_camera(o.camera);
   stats["examples"] = o.prompt.examples;
