@@ -61,6 +61,27 @@ check("fuse bad method", r.returncode != 0 and "median" in r.stderr, r.stderr)
 r = run(["fuse", "--beta", "1.0"], json.dumps(chunk) + "\n")
 check("fuse bad beta", r.returncode != 0 and "beta" in r.stderr, r.stderr)
 
+# Numeric options are checked where they are parsed: ranges by name, no nan or inf anywhere.
+for args, why in [(["serve-supervisor", "--port", "70000"], "--port: '70000' is out of range"),
+                  (["serve", "--port", "-1"], "--port: '-1' is out of range"),
+                  (["gen-data", "--rlds", "x", "--out", "y", "--window", "-1"], "--window: '-1' is out of range"),
+                  (["gen-data", "--rlds", "x", "--out", "y", "--delta-g", "nan"], "--delta-g: expected a finite number"),
+                  (["sim", "record", "--out", "y", "--noise", "nan"], "--noise: expected a finite number"),
+                  (["sim", "record", "--out", "y", "--size", "0"], "--size: '0' is out of range"),
+                  (["sim", "record", "--out", "y", "--size", "-5"], "--size: '-5' is out of range"),
+                  (["eval", "--out", "y", "--alpha", "inf"], "--alpha: expected a finite number"),
+                  (["eval", "--out", "y", "--trials", "0"], "--trials: '0' is out of range"),
+                  (["eval", "--out", "y", "--timeout", "0"], "--timeout: '0' is out of range"),
+                  (["fuse", "--eps", "0"], "--eps: '0' is out of range"),
+                  (["fuse", "--lambda", "-inf"], "--lambda: expected a finite number")]:
+    r = run(args, "")
+    check(f"option check {' '.join(args)}", r.returncode != 0 and why in r.stderr, r.stderr)
+# Finite inputs too large to fuse (1.7e308: their products overflow) are a clear error, never "null".
+big = {"chunk": [[1.7e308, 0, 0, 0, 0, 0, 1]] * 2}
+r = run(["fuse"], json.dumps(big) + "\n" + json.dumps(big) + "\n")
+check("fuse 1.7e308", r.returncode == 1 and "null" not in r.stdout and "stdin line 1: the fused action is not finite"
+      in r.stderr, r.stdout + r.stderr)
+
 if failures:
     print("\n".join(failures))
     sys.exit(1)

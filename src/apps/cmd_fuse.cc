@@ -1,6 +1,7 @@
 // fpc fuse: dual-stream (or baseline) fusion over a stream of chunks on standard input.
 // In:  one JSON line per control step t = 0, 1, ...: {"chunk": [[7 numbers] x H]} (row 0 = step t).
 // Out: one JSON line per step: {"t": t, "action": [7 numbers]}.
+#include <cmath>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -63,6 +64,11 @@ int run_fuse(const FuseOptions& options) {
         throw std::invalid_argument("field 'chunk': " + std::to_string(chunk.size()) +
                                     " rows, but the first line had " + std::to_string(stream->history().horizon()));
       const Action fused = stream->step(chunk);
+      for (double v : fused.v)
+        if (!std::isfinite(v))
+          throw std::invalid_argument(
+              "the fused action is not finite: the chunks' values are too large to fuse in double precision "
+              "(products of two of them overflow)");
       nlohmann::ordered_json out = {{"t", t}, {"action", fused.v}};
       std::cout << out.dump() << '\n' << std::flush;
     } catch (const std::exception& e) {

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "apps/commands.h"
+#include "apps/option_checks.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"fpc: FPC-VLA, a VLA policy with a failure-predicting VLM supervisor and dual-stream action fusion"};
@@ -15,6 +16,7 @@ int main(int argc, char** argv) {
   fpc::apps::add_sim_command(app);
   fpc::apps::add_learn_commands(app);
   fpc::apps::add_runtime_commands(app);
+  fpc::apps::add_option_checks(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
