@@ -78,6 +78,25 @@ TEST(Crc32c, KnownVectorAndBothPathsAgree) {
     EXPECT_EQ(crc32c(buf.data(), n), crc32c_portable(buf.data(), n)) << n;
 }
 
+// A JPEG cut short or with damaged entropy-coded data decodes without a libjpeg error, only
+// warnings: those must make decode_jpeg refuse it (a truncated image once got "No. Move
+// forward..." where the whole one gets "Yes.").
+TEST(Jpeg, TruncatedAndCorruptDataAreRefused) {
+  std::vector<std::uint8_t> rgb(64 * 64 * 3);
+  for (std::size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<std::uint8_t>((i * 37) % 251);
+  const std::string jpeg = encode_jpeg(rgb.data(), 64, 64, 90);
+  EXPECT_EQ(decode_jpeg(jpeg, "whole").width, 64);
+  try {
+    decode_jpeg(jpeg.substr(0, jpeg.size() / 2), "'half.jpg'");
+    FAIL() << "a truncated JPEG decoded";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("'half.jpg': corrupt or truncated JPEG data"), std::string::npos) << e.what();
+  }
+  std::string damaged = jpeg;
+  for (std::size_t i = damaged.size() / 2; i < damaged.size() / 2 + 64; ++i) damaged[i] = static_cast<char>(0xFF);
+  EXPECT_THROW(decode_jpeg(damaged, "damaged"), DataError);
+}
+
 TEST(TFRecord, WriterOutputReadsBackIdenticallyAndAppearsOnlyOnCommit) {
   const fs::path dir = temp_dir("roundtrip");
   const std::string path = (dir / "x.tfrecord").string();

@@ -179,6 +179,48 @@ try:
             check("--threads: the corrupt episode skipped", stats["episodes_skipped"] == 1 and
                   stats["episodes_read"] == 124 and stats["skipped"][0]["episode"] == 75 + stats["skipped"][0]["record"], stats["skipped"])
 
+    # JPEGs damaged inside a record whose CRCs are recomputed: copied through unless --check-images.
+    import crc32c
+
+    def masked(data):
+        c = crc32c.crc32c(data)
+        return ((((c >> 15) | (c << 17)) & 0xFFFFFFFF) + 0xA282EAD8) & 0xFFFFFFFF
+
+    raw = bytearray(read(os.path.join(BRIDGE, SHARD)))
+    off = 0
+    for _ in range(2):  # record 2: episode 2, the first with a keyframe
+        off += 16 + int.from_bytes(raw[off:off + 8], "little")
+    length = int.from_bytes(raw[off:off + 8], "little")
+    record = raw[off + 12:off + 12 + length]
+    pos, damaged = 0, 0
+    while True:
+        start = record.find(b"\xff\xd8\xff", pos)
+        if start < 0:
+            break
+        end = record.find(b"\xff\xd9", start)
+        mid = (start + end) // 2
+        record[mid:mid + 16] = b"\x00" * 16  # inside the entropy-coded data: libjpeg warns, decodes on
+        damaged += 1
+        pos = end
+    raw[off + 12:off + 12 + length] = record
+    raw[off + 12 + length:off + 16 + length] = masked(bytes(record)).to_bytes(4, "little")
+    bad_jpeg = os.path.join(tmp, "bad_jpeg")
+    os.makedirs(bad_jpeg)
+    for f in ("dataset_info.json", "features.json"):
+        shutil.copy(os.path.join(BRIDGE, f), bad_jpeg)
+    open(os.path.join(bad_jpeg, SHARD), "wb").write(bytes(raw))
+    r = fpc("gen-data", "--rlds", bad_jpeg, "--out", os.path.join(tmp, "bj0"), "--quiet")
+    check("damaged JPEGs behind valid CRCs are copied without --check-images", damaged > 5 and r.returncode == 0,
+          r.stderr)
+    r = fpc("gen-data", "--rlds", bad_jpeg, "--out", os.path.join(tmp, "bj1"), "--check-images")
+    check("--check-images refuses them", r.returncode == 1 and "record 2 step" in r.stderr and
+          "corrupt or truncated JPEG data" in r.stderr, r.stderr)
+    r = fpc("gen-data", "--rlds", bad_jpeg, "--out", os.path.join(tmp, "bj2"), "--check-images", "--skip-corrupt",
+            "--quiet")
+    st = json.loads(read(os.path.join(tmp, "bj2", "stats.json"), "r")) if r.returncode == 0 else {}
+    check("--check-images --skip-corrupt skips the episode", st.get("episodes_skipped") == 1 and
+          st["skipped"][0]["record"] == 2, r.stderr)
+
     r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "x"), "--delta", "sideways")
     check("bad delta", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
 

@@ -75,6 +75,9 @@ void add_gen_data_command(CLI::App& app) {
   cmd->add_flag("--skip-done", o->skip_done,
                 "do nothing when --out already holds a complete output of the same options and shard");
   cmd->add_flag("--skip-corrupt", o->gen.skip_corrupt, "skip bad episodes (counted in stats.json) instead of failing");
+  cmd->add_flag("--check-images", o->gen.check_images,
+                "decode every retained frame's image: corrupt image data behind a valid CRC is an error (or, with "
+                "--skip-corrupt, a skipped episode) instead of a copied file");
   o->gen.threads = available_cores();
   cmd->add_option("--threads", o->gen.threads,
                   "RLDS: threads checking, decoding and writing episodes (the output is the same for any count)")

@@ -20,6 +20,7 @@
 #include "core/progress.h"
 #include "data/example.h"
 #include "data/hdf5_episodes.h"
+#include "data/jpeg.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
 #include "supervisor/language_json.h"
@@ -65,9 +66,13 @@ struct Stats {
 
 // Labels an episode's retained frames, writes their images and hands the prepared records to
 // `emit` in frame order.
-void write_episode(const Episode& ep, const LabelConfig& config, const FailureWriter& writer,
+void write_episode(const Episode& ep, const LabelConfig& config, bool check_images, const FailureWriter& writer,
                    FailureWriter::PromptCache& cache, Stats& stats, const std::function<void(PreparedRecord&&)>& emit) {
   const std::vector<FrameLabel> labels = label_episode(ep, config);
+  if (check_images)  // before any image is written: a bad frame skips the whole episode
+    for (const FrameLabel& label : labels)
+      decode_image(ep.images[label.step], "'" + ep.file + "' record " + std::to_string(ep.record) + " step " +
+                                              std::to_string(label.step) + " " + ep.camera);
   if (labels.empty()) {
     ++stats.episodes_without_keyframes;
     return;
@@ -113,7 +118,7 @@ void use_episode(Episode& ep, const GenDataOptions& o, const FailureWriter& writ
     ++stats.episodes_without_instruction;
     return;
   }
-  write_episode(ep, o.labels, writer, cache, stats, emit);
+  write_episode(ep, o.labels, o.check_images, writer, cache, stats, emit);
 }
 
 // One record of a TFRecord file, as the sequential pass over its framing found it: an episode
@@ -343,6 +348,7 @@ ojson options_json(const GenDataOptions& o) {
           {"corrections", o.corrections},
           {"max_episodes", o.max_episodes},
           {"skip_corrupt", o.skip_corrupt},
+          {"check_images", o.check_images},
           {"instruction", o.instruction}};
 }
 

@@ -36,10 +36,11 @@ struct GenDataOptions {
   std::int64_t max_episodes = -1;        // only episodes with index < max_episodes
   int shard_index = 0, shard_count = 1;  // this process takes episodes with index % count == index
   bool skip_corrupt = false;
-  bool corrections = true;  // false: the paper's "w/o correction" data (Yes./No. only)
-  std::string instruction;  // HDF5 files without one
-  int threads = 0;          // RLDS: threads decoding and writing episodes (0: the cores available); any
-                            // count writes the same output
+  bool corrections = true;    // false: the paper's "w/o correction" data (Yes./No. only)
+  bool check_images = false;  // decode every retained frame's image (refuses corrupt data whose CRC is valid)
+  std::string instruction;    // HDF5 files without one
+  int threads = 0;            // RLDS: threads decoding and writing episodes (0: the cores available); any
+                              // count writes the same output
 };
 
 // Runs the generator; returns stats.json's content. Throws DataError on bad input unless

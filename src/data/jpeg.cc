@@ -24,7 +24,11 @@ void on_error(j_common_ptr info) {
   (*info->err->format_message)(info, err->message);
   std::longjmp(err->jump, 1);
 }
-void on_message(j_common_ptr, int) {}  // libjpeg's warnings are not errors here
+// Nothing is printed; libjpeg's warnings (level -1: corrupt or truncated data) are counted, as its
+// own emit_message does, so decode_jpeg can refuse such an image.
+void on_message(j_common_ptr info, int level) {
+  if (level < 0) ++info->err->num_warnings;
+}
 }  // namespace
 
 std::string encode_jpeg(const std::uint8_t* rgb, int width, int height, int quality, bool rotate180) {
@@ -107,11 +111,13 @@ RgbImage decode_jpeg(std::string_view bytes, const std::string& what, std::int64
         out[x * 3 + ch] = static_cast<std::uint8_t>((inverted ? p[ch] : 255 - p[ch]) * k / 255);
     }
   }
-  if (err.mgr.num_warnings > 0) {
-    jpeg_destroy_decompress(&d);
-    throw DataError(what + ": corrupt JPEG data (" + std::to_string(err.mgr.num_warnings) + " warnings)");
-  }
   jpeg_finish_decompress(&d);
+  if (err.mgr.num_warnings > 0) {
+    char message[JMSG_LENGTH_MAX] = "";
+    (*d.err->format_message)(reinterpret_cast<j_common_ptr>(&d), message);  // the last warning
+    jpeg_destroy_decompress(&d);
+    throw DataError(what + ": corrupt or truncated JPEG data (" + std::string(message) + ")");
+  }
   jpeg_destroy_decompress(&d);
   return image;
 }
