@@ -221,6 +221,34 @@ try:
     check("--check-images --skip-corrupt skips the episode", st.get("episodes_skipped") == 1 and
           st["skipped"][0]["record"] == 2, r.stderr)
 
+    # --skip-corrupt on an input that is all corrupt: an error, not an empty dataset.
+    junk = os.path.join(tmp, "junk")
+    os.makedirs(junk)
+    for f in ("dataset_info.json", "features.json"):
+        shutil.copy(os.path.join(BRIDGE, f), junk)
+    open(os.path.join(junk, SHARD), "wb").write(b"\x07" * 4096)
+    r = fpc("gen-data", "--rlds", junk, "--out", os.path.join(tmp, "junk_out"), "--skip-corrupt")
+    check("all corrupt with --skip-corrupt", r.returncode == 1 and "all 25 episodes were skipped" in r.stderr and
+          not os.path.exists(os.path.join(tmp, "junk_out", "fpc_failure.jsonl")), r.stderr)
+
+    # A shard cut at a record boundary: train policy applies gen-data's rule (the file must hold
+    # the records dataset_info.json lists).
+    cut = os.path.join(tmp, "cut")
+    os.makedirs(cut)
+    for f in ("dataset_info.json", "features.json"):
+        shutil.copy(os.path.join(BRIDGE, f), cut)
+    raw, off = read(os.path.join(BRIDGE, SHARD)), 0
+    for _ in range(12):
+        off += 16 + int.from_bytes(raw[off:off + 8], "little")
+    open(os.path.join(cut, SHARD), "wb").write(raw[:off])
+    r = fpc("gen-data", "--rlds", cut, "--out", os.path.join(tmp, "cut_out"))
+    check("cut shard: gen-data", r.returncode == 1 and "holds 12 records, dataset_info.json says 25" in r.stderr,
+          r.stderr)
+    r = fpc("train", "policy", "--data", cut, "--out", os.path.join(tmp, "cut_model"), "--steps", "1", "--no-state",
+            "--spec", "bridge", "--cameras", "image_0")
+    check("cut shard: train policy", r.returncode == 1 and "holds 12 records, dataset_info.json says 25" in r.stderr,
+          r.stderr)
+
     r = fpc("gen-data", "--rlds", BRIDGE, "--out", os.path.join(tmp, "x"), "--delta", "sideways")
     check("bad delta", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
 

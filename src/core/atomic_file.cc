@@ -23,6 +23,20 @@ std::string temp_name(const std::string& path) {
 [[noreturn]] void fail(const std::string& what, const std::string& path) {
   throw std::runtime_error(what + " '" + path + "': " + std::strerror(errno));
 }
+
+// Writes all of data to fd (retrying short writes and EINTR); false with errno set on failure.
+bool write_all(int fd, std::string_view data) {
+  const char* p = data.data();
+  std::size_t left = data.size();
+  while (left > 0) {
+    const ssize_t n = ::write(fd, p, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    p += n;
+    left -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
 }  // namespace
 
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), temp_(temp_name(path_)) {
@@ -70,17 +84,11 @@ void write_file_atomic(const std::string& path, std::string_view data) {
     fd = ::open(dir.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0644);
   }
   if (fd >= 0) {
-    const char* p = data.data();
-    std::size_t left = data.size();
-    while (left > 0) {
-      const ssize_t n = ::write(fd, p, left);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) {
-        ::close(fd);
-        fail("cannot write", path);
-      }
-      p += n;
-      left -= static_cast<std::size_t>(n);
+    if (!write_all(fd, data)) {
+      const int err = errno;
+      ::close(fd);
+      errno = err;
+      fail("cannot write", path);
     }
     const std::string proc = "/proc/self/fd/" + std::to_string(fd);
     int rc = ::linkat(AT_FDCWD, proc.c_str(), AT_FDCWD, path.c_str(), AT_SYMLINK_FOLLOW);
@@ -117,20 +125,12 @@ void write_new_file(const std::string& path, std::string_view data) {
     if (errno == EEXIST) return write_file_atomic(path, data);  // replaced atomically
     fail("cannot create", path);
   }
-  const char* p = data.data();
-  std::size_t left = data.size();
-  while (left > 0) {
-    const ssize_t n = ::write(fd, p, left);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const int err = errno;
-      ::close(fd);
-      ::unlink(path.c_str());
-      errno = err;
-      fail("cannot write", path);
-    }
-    p += n;
-    left -= static_cast<std::size_t>(n);
+  if (!write_all(fd, data)) {
+    const int err = errno;
+    ::close(fd);
+    ::unlink(path.c_str());
+    errno = err;
+    fail("cannot write", path);
   }
   if (::close(fd) != 0) {
     const int err = errno;

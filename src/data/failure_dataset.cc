@@ -440,6 +440,10 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   j["options"] = options_json(o);
   j.update(stats.to_json());
   j.update(writer.answer_stats());
+  if (stats.episodes_read == 0 && stats.episodes_skipped > 0)  // --skip-corrupt skipped everything
+    throw DataError("gen-data: all " + std::to_string(stats.episodes_skipped) +
+                    " episodes were skipped as corrupt (first: " + stats.skipped.front().value("reason", "") +
+                    "); nothing written");
   writer.finish(j);
   return nlohmann::json::parse(j.dump());
 }

@@ -42,10 +42,13 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
     ExampleRecord ex;
     for (const auto& split : info.splits) {
       if (split.name != "train") continue;
-      for (const auto& file : split.files) {
+      for (std::size_t f = 0; f < split.files.size(); ++f) {
+        const std::string& file = split.files[f];
         TFRecordReader reader(file);
         std::string_view rec;
+        std::int64_t records = 0;
         while (reader.next(rec)) {
+          ++records;
           ex.parse(rec, "'" + file + "' record " + std::to_string(reader.record_index()));
           EpisodeData e;
           std::vector<std::vector<torch::Tensor>> views;
@@ -79,6 +82,10 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
           e.images = torch::stack(steps);
           episodes.push_back(std::move(e));
         }
+        // gen-data's rule: a file must hold the records dataset_info.json lists for it.
+        if (records != split.shard_lengths[f])
+          throw DataError("'" + file + "' holds " + std::to_string(records) + " records, dataset_info.json says " +
+                          std::to_string(split.shard_lengths[f]));
       }
     }
   }
