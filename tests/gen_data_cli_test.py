@@ -221,6 +221,18 @@ try:
     check("--check-images --skip-corrupt skips the episode", st.get("episodes_skipped") == 1 and
           st["skipped"][0]["record"] == 2, r.stderr)
 
+    # A FIFO as dataset_info.json: a clear error, never a wait for a writer.
+    fifo = os.path.join(tmp, "fifo")
+    os.makedirs(fifo)
+    shutil.copy(os.path.join(BRIDGE, "features.json"), fifo)
+    os.mkfifo(os.path.join(fifo, "dataset_info.json"))
+    try:
+        r = subprocess.run([FPC, "gen-data", "--rlds", fifo, "--out", os.path.join(tmp, "fifo_out")],
+                           capture_output=True, text=True, timeout=20)
+        check("FIFO dataset_info.json", r.returncode == 1 and "not a regular file" in r.stderr, r.stderr)
+    except subprocess.TimeoutExpired:
+        check("FIFO dataset_info.json", False, "blocked")
+
     # --skip-corrupt on an input that is all corrupt: an error, not an empty dataset.
     junk = os.path.join(tmp, "junk")
     os.makedirs(junk)
