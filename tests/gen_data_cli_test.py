@@ -221,6 +221,25 @@ try:
     check("--check-images --skip-corrupt skips the episode", st.get("episodes_skipped") == 1 and
           st["skipped"][0]["record"] == 2, r.stderr)
 
+    # Metadata is not trusted: a features.json without its fields, nesting far deeper than tfds
+    # writes, and a spec with an action part of size 0 are errors naming the file.
+    meta = os.path.join(tmp, "meta")
+    shutil.copytree(BRIDGE, meta)
+    deep = {"pythonClassName": "x"}
+    for _ in range(500):
+        deep = {"featuresDict": {"features": {"a": deep}}}
+    for content, why in ((b'{"featuresDict":{}}', "key 'features' not found"),
+                         (json.dumps(deep).encode(), "nested more than 32 levels")):
+        open(os.path.join(meta, "features.json"), "wb").write(content)
+        r = fpc("inspect", meta)
+        check(f"features.json: {why}", r.returncode == 1 and "features.json" in r.stderr and why in r.stderr, r.stderr)
+    shutil.copy(os.path.join(BRIDGE, "features.json"), meta)
+    spec0 = os.path.join(tmp, "spec0.json")
+    open(spec0, "w").write(json.dumps({"name": "x", "action": [{"key": "steps/action", "size": 0},
+                                                               {"key": "steps/action", "size": 7}]}))
+    r = fpc("gen-data", "--rlds", meta, "--spec", spec0, "--out", os.path.join(tmp, "meta_out"))
+    check("spec with an action part of size 0", r.returncode == 1 and "has size 0" in r.stderr, r.stderr)
+
     # A FIFO as dataset_info.json: a clear error, never a wait for a writer.
     fifo = os.path.join(tmp, "fifo")
     os.makedirs(fifo)

@@ -83,6 +83,9 @@ DatasetSpec parse_spec(const std::string& text, const std::string& where) {
     int total = 0;
     for (const auto& part : j.at("action")) {
       spec.action.push_back({part.at("key").get<std::string>(), part.at("size").get<int>()});
+      if (spec.action.back().size < 1 || spec.action.back().size > 7)
+        throw DataError(where + ": field 'action': part '" + spec.action.back().key + "' has size " +
+                        std::to_string(spec.action.back().size) + " (expected 1 to 7)");
       total += spec.action.back().size;
     }
     if (total != 7) throw DataError(where + ": field 'action': parts add up to " + std::to_string(total) + ", not 7");

@@ -56,36 +56,45 @@ nlohmann::json read_json(const std::string& path) {
 
 std::vector<std::int64_t> dims(const nlohmann::json& shape) {
   std::vector<std::int64_t> d;
-  if (shape.contains("dimensions"))
-    for (const auto& x : shape["dimensions"])
+  if (shape.is_object() && shape.contains("dimensions"))
+    for (const auto& x : shape.at("dimensions"))
       d.push_back(x.is_string() ? std::stoll(x.get<std::string>()) : x.get<int64_t>());
   return d;
 }
 
-// Walks tfds's serialized FeaturesDict tree, flattening names with '/'.
-void walk_features(const nlohmann::json& node, const std::string& prefix, std::vector<RldsFeature>& out) {
+// Walks tfds's serialized FeaturesDict tree, flattening names with '/'. Every access is checked
+// (.at, object tests): a malformed features.json is a json exception, which the caller turns
+// into an error naming the file; nesting deeper than any tfds feature is refused.
+void walk_features(const nlohmann::json& node, const std::string& prefix, std::vector<RldsFeature>& out,
+                   int depth = 0) {
+  if (depth > 32) throw DataError("features nested more than 32 levels deep at '" + prefix + "'");
+  if (!node.is_object()) throw DataError("feature '" + prefix + "' is not an object");
   const std::string cls = node.value("pythonClassName", "");
   if (node.contains("featuresDict")) {
-    for (const auto& [name, child] : node["featuresDict"]["features"].items())
-      walk_features(child, prefix.empty() ? name : prefix + "/" + name, out);
+    const auto& features = node.at("featuresDict").at("features");
+    if (!features.is_object()) throw DataError("feature '" + prefix + "': featuresDict.features is not an object");
+    for (const auto& [name, child] : features.items())
+      walk_features(child, prefix.empty() ? name : prefix + "/" + name, out, depth + 1);
     return;
   }
   if (node.contains("sequence")) {  // a Dataset feature (steps): its inner feature, same prefix
-    walk_features(node["sequence"]["feature"], prefix, out);
+    walk_features(node.at("sequence").at("feature"), prefix, out, depth + 1);
     return;
   }
   RldsFeature f;
   f.name = prefix;
   if (node.contains("image")) {
     f.kind = "image";
-    f.shape = dims(node["image"].value("shape", nlohmann::json::object()));
-    f.dtype = node["image"].value("dtype", "uint8");
-    f.encoding = node["image"].value("encodingFormat", "png");
+    const auto& image = node.at("image");
+    f.shape = dims(image.value("shape", nlohmann::json::object()));
+    f.dtype = image.value("dtype", "uint8");
+    f.encoding = image.value("encodingFormat", "png");
   } else if (node.contains("tensor")) {
     f.kind = cls.find("Scalar") != std::string::npos ? "scalar" : "tensor";
-    f.shape = dims(node["tensor"].value("shape", nlohmann::json::object()));
-    f.dtype = node["tensor"].value("dtype", "?");
-    f.encoding = node["tensor"].value("encoding", "none");
+    const auto& tensor = node.at("tensor");
+    f.shape = dims(tensor.value("shape", nlohmann::json::object()));
+    f.dtype = tensor.value("dtype", "?");
+    f.encoding = tensor.value("encoding", "none");
   } else if (node.contains("text") || cls.find("Text") != std::string::npos) {
     f.kind = "text";
     f.dtype = "string";
@@ -144,7 +153,17 @@ RldsInfo read_rlds_info(const std::string& dir) {
     throw DataError("'" + info_path + "': bad number (" + e.what() + ")");
   }
   const std::string features_path = (fs::path(dir) / "features.json").string();
-  if (fs::exists(features_path)) walk_features(read_json(features_path), "", info.features);
+  if (fs::exists(features_path)) {
+    try {
+      walk_features(read_json(features_path), "", info.features);
+    } catch (const nlohmann::json::exception& e) {
+      throw DataError("'" + features_path + "': " + e.what());
+    } catch (const DataError& e) {
+      throw DataError("'" + features_path + "': " + e.what());
+    } catch (const std::logic_error& e) {
+      throw DataError("'" + features_path + "': bad number (" + e.what() + ")");
+    }
+  }
   return info;
 }
 
