@@ -226,7 +226,7 @@ try:
     meta = os.path.join(tmp, "meta")
     shutil.copytree(BRIDGE, meta)
     deep = {"pythonClassName": "x"}
-    for _ in range(500):
+    for _ in range(200):  # 400 JSON levels (Python's encoder stops near 1000)
         deep = {"featuresDict": {"features": {"a": deep}}}
     for content, why in ((b'{"featuresDict":{}}', "key 'features' not found"),
                          (json.dumps(deep).encode(), "nested more than 32 levels")):
