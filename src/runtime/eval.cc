@@ -814,6 +814,7 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
     fs::copy_file(it->second / file, tmp, fs::copy_options::overwrite_existing);
     fs::rename(tmp, fs::path(out) / file);
   }
+  remove_unselected_sheets(out, results["sheets"]);  // an earlier run's sheets in OUT
   write_eval_outputs(out, results, rows);
   return results;
 }
