@@ -29,6 +29,8 @@ PACKAGES=(
   python3-httpx python3-pydantic python3-anyio python3-distro python3-sniffio python3-tqdm
   # the Python module (import fpc) and its tests
   pybind11-dev python3-dev python3-pytest
+  # libFuzzer targets (scripts/fuzz.sh): clang with its sanitizer and fuzzer runtimes
+  clang libclang-rt-14-dev
   # a one-node Slurm cluster for the tests of scripts/slurm (tests/slurm_test.py starts it)
   slurmctld slurmd slurm-client munge
 )

@@ -47,6 +47,13 @@ add_test(NAME slurm_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/slurm
                                  ${PROJECT_SOURCE_DIR})
 set_tests_properties(slurm_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# The libFuzzer targets (fuzz/), 10 s each, when clang is there (scripts/setup.sh installs it).
+find_program(FPC_CLANGXX clang++)
+if(FPC_CLANGXX)
+  add_test(NAME fuzz_smoke COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh 10 ${PROJECT_BINARY_DIR})
+  set_tests_properties(fuzz_smoke PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+endif()
+
 # Remote policies and fpc serve against the real peer code (../shared/peers or $FPC_PEERS).
 add_test(NAME policy_protocol_test
          COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/policy_protocol_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})

@@ -50,6 +50,19 @@ TEST(MsgpackNumpy, RejectsTruncatedAndInconsistentMessages) {
   EXPECT_THROW(bad.to_doubles("x"), std::runtime_error);
 }
 
+// A header that claims more elements than the frame has bytes is refused before anything is
+// allocated for it (5 bytes claiming 2^31 entries took the fuzzer's process out of memory).
+TEST(MsgpackNumpy, RefusesLengthsTheFrameCannotHold) {
+  for (const std::string frame : {std::string("\xdd\x7f\xff\xff\xff", 5), std::string("\xdf\x7f\xff\xff\xff", 5)}) {
+    try {
+      unpack(frame, "frame");
+      FAIL() << "accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("size overflow"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(PolicySpec, RotationVectorsAndEulerAngles) {
   auto near = [](std::array<double, 3> a, std::array<double, 3> b) {
     for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], b[i], 1e-12) << i;

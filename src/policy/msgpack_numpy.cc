@@ -334,7 +334,12 @@ std::string pack(const Value& v) {
 Value unpack(const std::string& bytes, const std::string& what) {
   try {
     std::size_t offset = 0;
-    msgpack::object_handle h = msgpack::unpack(bytes.data(), bytes.size(), offset);
+    // A header may claim any length (array32 of 2^32 entries in 5 bytes), and msgpack-cxx allocates
+    // for the claim before reading the entries: every element takes at least one byte, so no
+    // honest frame claims more elements or bytes than it has (found by fuzz/msgpack_numpy.cc).
+    const std::size_t n = bytes.size();
+    const msgpack::unpack_limit limit(/*array=*/n, /*map=*/n / 2, /*str=*/n, /*bin=*/n, /*ext=*/n, /*depth=*/64);
+    msgpack::object_handle h = msgpack::unpack(bytes.data(), n, offset, nullptr, nullptr, limit);
     if (offset != bytes.size())
       throw std::runtime_error(std::to_string(bytes.size() - offset) + " bytes after the first object");
     return from_object(h.get(), 0);

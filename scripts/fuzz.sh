@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined) for the parsers that read
+# untrusted bytes: the supervisor's answers (fuzz/answer_parse.cc), openpi's msgpack-numpy frames
+# (fuzz/msgpack_numpy.cc) and tf.Example records (fuzz/tf_example.cc). Seed corpora come from
+# real inputs: the Bridge shard's records, the prompt's example answers, an openpi frame.
+# Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=30] [BUILD_DIR=build]   (the main build provides the
+# generated tf.Example code); a crash leaves its input in build-fuzz/ and exits non-zero.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-30}
+build=${2:-build}
+out=build-fuzz
+mkdir -p "$out"
+cxx=${CXX_FUZZ:-clang++}
+flags=(-std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -Isrc)
+proto="$build/src/data/proto"
+[ -f "$proto/example.pb.cc" ] || { echo "fuzz.sh: build the project first ($proto/example.pb.cc missing)" >&2; exit 1; }
+"$cxx" "${flags[@]}" fuzz/answer_parse.cc src/supervisor/answer_parse.cc src/supervisor/answer_render.cc \
+  src/supervisor/language.cc -o "$out/answer_parse"
+# C++17: clang's C++20 mode rejects Value's map of pairs of the still incomplete Value (GCC takes it).
+"$cxx" "${flags[@]}" -std=c++17 fuzz/msgpack_numpy.cc src/policy/msgpack_numpy.cc -o "$out/msgpack_numpy"
+"$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/tf_example.cc src/data/example.cc "$proto/example.pb.cc" \
+  -lprotobuf -o "$out/tf_example"
+
+# Seed corpora from real inputs.
+for t in answer_parse msgpack_numpy tf_example; do mkdir -p "$out/corpus_$t"; done
+/usr/bin/python3 - "$out" <<'PY'
+import os, sys
+out = sys.argv[1]
+answers = ["Yes.", "No.", "No. Move left. Small. Move up. Large.", "No. Rotate counterclockwise. Small.",
+           "no - move forward, large\n move down small", "Yes. Move up. Small."]
+for i, a in enumerate(answers):
+    open(os.path.join(out, "corpus_answer_parse", f"seed{i}"), "w").write(a)
+raw = open("data/rlds/bridge_dataset/1.0.0/bridge_dataset-train.tfrecord-00000-of-00001", "rb").read()
+off = 0
+for i in range(3):
+    n = int.from_bytes(raw[off:off + 8], "little")
+    open(os.path.join(out, "corpus_tf_example", f"record{i}"), "wb").write(raw[off + 12:off + 12 + n][:20000])
+    off += 16 + n
+try:
+    import msgpack
+    frame = {"actions": {b"__ndarray__": True, b"data": bytes(16 * 7 * 8), b"dtype": "<f8", b"shape": [16, 7]},
+             "server_timing": {"infer_ms": 1.5}}
+    open(os.path.join(out, "corpus_msgpack_numpy", "frame"), "wb").write(msgpack.packb(frame))
+except ImportError:
+    open(os.path.join(out, "corpus_msgpack_numpy", "frame"), "wb").write(b"\x81\xa1a\x01")
+PY
+status=0
+for t in answer_parse msgpack_numpy tf_example; do
+  log="$out/$t.log"
+  if "$out/$t" -max_total_time="$seconds" -rss_limit_mb=2048 -artifact_prefix="$out/$t-" "$out/corpus_$t" \
+      > "$log" 2>&1; then
+    echo "$t: $(grep -o 'Done [0-9]* runs in [0-9]* second' "$log" | tail -1)s, no crash"
+  else
+    status=1
+    echo "$t: CRASH (see $log)"
+    tail -30 "$log"
+  fi
+done
+exit $status
