@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined) for the parsers that read
 # untrusted bytes: the supervisor's answers (fuzz/answer_parse.cc), openpi's msgpack-numpy frames
-# (fuzz/msgpack_numpy.cc) and tf.Example records (fuzz/tf_example.cc). Seed corpora come from
+# (fuzz/msgpack_numpy.cc), tf.Example records (fuzz/tf_example.cc) and TFRecord files
+# (fuzz/tfrecord.cc). Seed corpora come from
 # real inputs: the Bridge shard's records, the prompt's example answers, an openpi frame.
 # Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=30] [BUILD_DIR=build]   (the main build provides the
 # generated tf.Example code); a crash leaves its input in build-fuzz/ and exits non-zero.
@@ -21,9 +22,10 @@ proto="$build/src/data/proto"
 "$cxx" "${flags[@]}" -std=c++17 fuzz/msgpack_numpy.cc src/policy/msgpack_numpy.cc -o "$out/msgpack_numpy"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/tf_example.cc src/data/example.cc "$proto/example.pb.cc" \
   -lprotobuf -o "$out/tf_example"
+"$cxx" "${flags[@]}" fuzz/tfrecord.cc src/data/tfrecord.cc src/data/crc32c.cc src/core/atomic_file.cc -o "$out/tfrecord"
 
 # Seed corpora from real inputs.
-for t in answer_parse msgpack_numpy tf_example; do mkdir -p "$out/corpus_$t"; done
+for t in answer_parse msgpack_numpy tf_example tfrecord; do mkdir -p "$out/corpus_$t"; done
 /usr/bin/python3 - "$out" <<'PY'
 import os, sys
 out = sys.argv[1]
@@ -37,6 +39,19 @@ for i in range(3):
     n = int.from_bytes(raw[off:off + 8], "little")
     open(os.path.join(out, "corpus_tf_example", f"record{i}"), "wb").write(raw[off + 12:off + 12 + n][:20000])
     off += 16 + n
+# Small TFRecord files: two framed records (the real shard's records are 140 kB each).
+import struct
+try:
+    import crc32c
+    def masked(b):
+        c = crc32c.crc32c(b)
+        return ((((c >> 15) | (c << 17)) & 0xFFFFFFFF) + 0xA282EAD8) & 0xFFFFFFFF
+    def frame(b):
+        h = struct.pack("<Q", len(b))
+        return h + struct.pack("<I", masked(h)) + b + struct.pack("<I", masked(b))
+    open(os.path.join(out, "corpus_tfrecord", "two"), "wb").write(frame(b"hello") + frame(raw[12:12 + 300]))
+except ImportError:
+    open(os.path.join(out, "corpus_tfrecord", "head"), "wb").write(raw[:4096])
 try:
     import msgpack
     frame = {"actions": {b"__ndarray__": True, b"data": bytes(16 * 7 * 8), b"dtype": "<f8", b"shape": [16, 7]},
@@ -46,7 +61,7 @@ except ImportError:
     open(os.path.join(out, "corpus_msgpack_numpy", "frame"), "wb").write(b"\x81\xa1a\x01")
 PY
 status=0
-for t in answer_parse msgpack_numpy tf_example; do
+for t in answer_parse msgpack_numpy tf_example tfrecord; do
   log="$out/$t.log"
   if "$out/$t" -max_total_time="$seconds" -rss_limit_mb=2048 -artifact_prefix="$out/$t-" "$out/corpus_$t" \
       > "$log" 2>&1; then
@@ -57,4 +72,5 @@ for t in answer_parse msgpack_numpy tf_example; do
     tail -30 "$log"
   fi
 done
+rm -f /dev/shm/fpc_fuzz_tfrecord.*
 exit $status
