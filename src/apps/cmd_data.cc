@@ -43,7 +43,6 @@ void add_shard_of_command(CLI::App& app) {
 }
 
 void add_gen_data_command(CLI::App& app) {
-  add_shard_of_command(app);
   struct Options {
     GenDataOptions gen;
     std::string delta = "action", format = "sharegpt", shard = "0/1";

@@ -15,6 +15,7 @@ void add_answer_command(CLI::App& app);
 void add_prompt_command(CLI::App& app);
 void add_inspect_command(CLI::App& app);
 void add_gen_data_command(CLI::App& app);
+void add_shard_of_command(CLI::App& app);  // fpc shard-of SPEC
 void add_sim_command(CLI::App& app);
 void add_learn_commands(CLI::App& app);
 void add_runtime_commands(CLI::App& app);

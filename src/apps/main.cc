@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   fpc::apps::add_prompt_command(app);
   fpc::apps::add_inspect_command(app);
   fpc::apps::add_gen_data_command(app);
+  fpc::apps::add_shard_of_command(app);
   fpc::apps::add_sim_command(app);
   fpc::apps::add_learn_commands(app);
   fpc::apps::add_runtime_commands(app);

@@ -38,7 +38,7 @@ const std::map<std::string, Bounds>& bounds() {
   return b;
 }
 
-// A number (what std::stod reads whole), or nullopt.
+// True when s is a number, all of it (what std::stod reads whole), with its value in v.
 bool parse_number(const std::string& s, double& v) {
   if (s.empty()) return false;
   try {

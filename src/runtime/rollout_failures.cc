@@ -26,7 +26,7 @@ struct Keyframe {
   int step = 0;
   GripperEvent event = GripperEvent::kClose;
   AxisDelta correction{};
-  bool success = false;
+  Answer answer;      // the label: Yes, or No with the oracle's correction
   std::string image;  // JPEG
 };
 
@@ -39,52 +39,28 @@ struct RolloutOut {
 // The labeller in the supervisor's seat: physics decides Yes or No, the oracle the correction.
 class LabellingSupervisor final : public Supervisor {
  public:
-  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, std::vector<Keyframe>& out, const int& step)
-      : env_(env), language_(language), out_(out), step_(step) {}
+  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, std::vector<Keyframe>& out)
+      : env_(env), language_(language), out_(out) {}
   SupervisorReply ask(const SupervisorQuery& q) override {
     Keyframe k;
-    k.step = step_;
+    k.step = env_.steps();
     k.event = q.event;
     sim::Scene probe(env_.scene());
-    k.success = sim::gripper_change_succeeds(probe, env_.task(), q.event == GripperEvent::kClose);
     k.correction = sim::oracle_correction(env_.scene(), env_.task(), q.event);
-    Answer answer;
-    if (!k.success) {
-      answer = classify_delta(k.correction, language_);
-      answer.approve = false;
+    if (!sim::gripper_change_succeeds(probe, env_.task(), q.event == GripperEvent::kClose)) {
+      k.answer = classify_delta(k.correction, language_);
+      k.answer.approve = false;
     }
     if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
+    SupervisorReply reply{true, render_answer(k.answer, language_), {}};
     out_.push_back(std::move(k));
-    return {true, render_answer(answer, language_), {}};
+    return reply;
   }
 
  private:
   const SimEnv& env_;
   LanguageConfig language_;
   std::vector<Keyframe>& out_;
-  const int& step_;
-};
-
-// The environment, counting steps for the labeller.
-class CountingEnv final : public Env {
- public:
-  explicit CountingEnv(SimEnv& env) : env_(env) {}
-  const std::string& instruction() const override { return env_.instruction(); }
-  int max_steps() const override { return env_.max_steps(); }
-  void observe(const std::vector<std::string>& cameras, Observation& out) override { env_.observe(cameras, out); }
-  void step(const Action& action) override {
-    env_.step(action);
-    ++step_;
-  }
-  Outcome outcome() const override { return env_.outcome(); }
-  Workspace workspace() const override { return env_.workspace(); }
-  std::array<double, 3> commanded_position() const override { return env_.commanded_position(); }
-  bool disturb() override { return env_.disturb(); }
-  const int& step() const { return step_; }
-
- private:
-  SimEnv& env_;
-  int step_ = 0;
 };
 
 }  // namespace
@@ -120,13 +96,12 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
       [&](std::unique_ptr<Worker>& w, int k) {
         const sim::EpisodeJob& job = jobs[static_cast<std::size_t>(k)];
         SimEnv env(w->sim->scene, w->sim->renderer, job.family, job.seed, o.variant);
-        CountingEnv counting(env);
         RolloutOut out;
         out.task = env.task();
-        LabellingSupervisor labeller(env, o.controller.language, out.keyframes, counting.step());
+        LabellingSupervisor labeller(env, o.controller.language, out.keyframes);
         ControllerConfig cc = o.controller;
         cc.seed = job.seed;
-        const EpisodeLog log = run_episode(counting, *w->policy, &labeller, cc);
+        const EpisodeLog log = run_episode(env, *w->policy, &labeller, cc);
         out.success = log.outcome.success;
         return out;
       },
@@ -144,10 +119,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
           r.step = r.keyframe = l.step;
           r.event = l.event;
           r.delta = l.correction;
-          if (!l.success) {
-            r.answer = classify_delta(l.correction, writer.language());
-            r.answer.approve = false;
-          }
+          r.answer = l.answer;
           r.image = l.image;
           writer.add(r);
           ++keyframes;

@@ -34,6 +34,7 @@ class SimEnv final : public Env {
   const sim::Scene& scene() const { return scene_; }
   const sim::TaskInstance& task() const { return task_; }
   const sim::TaskMetrics& metrics() const { return metrics_; }
+  int steps() const { return t_; }  // steps taken so far
 
  private:
   sim::Scene& scene_;
