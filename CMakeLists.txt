@@ -26,6 +26,14 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   add_compile_options(-Wno-restrict)
 endif()
 
+# -DFPC_SANITIZE=address,undefined: the whole project (and its tests) under ASan + UBSan, in its own
+# build directory (scripts/sanitize.sh); libtorch is loaded uninstrumented, at run time.
+set(FPC_SANITIZE "" CACHE STRING "sanitizers to build with (e.g. address,undefined)")
+if(FPC_SANITIZE)
+  add_compile_options(-fsanitize=${FPC_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=${FPC_SANITIZE})
+endif()
+
 enable_testing()
 add_subdirectory(src)
 add_subdirectory(tests)

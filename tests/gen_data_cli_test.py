@@ -310,6 +310,73 @@ try:
         check("hdf5 jpeg", read(os.path.join(out_h5, recs[0]["images"][0]))[:3] == b"\xff\xd8\xff")
     r = fpc("inspect", h5)
     check("inspect hdf5", r.returncode == 0 and "demos: 2" in r.stdout and "2 keyframes" in r.stdout, r.stdout + r.stderr)
+
+    # HDF5 that lies: NaN actions, 0 x 0 and 70000-wide images, sparse datasets declaring 10^7
+    # steps or 200 GB of pixels. Errors name the file and group; --skip-corrupt skips them.
+    bad_h5 = os.path.join(tmp, "bad.hdf5")
+    with h5py.File(bad_h5, "w") as f:
+        data = f.create_group("data")
+        data.attrs["problem_info"] = json.dumps({"language_instruction": "put the black bowl on the plate"})
+
+        def demo(d, T=20, actions=None, image_shape=(16, 16)):
+            g = data.create_group(f"demo_{d}")
+            if actions is None:
+                actions = np.zeros((T, 7))
+                actions[:, 6] = np.where(np.arange(T) < 10, -1.0, 1.0)
+            g["actions"] = actions
+            g["obs/agentview_rgb"] = np.full((T,) + image_shape + (3,), 90, np.uint8)
+            g["obs/ee_states"] = np.zeros((T, 6))
+            return g
+
+        demo(0)
+        nan = np.zeros((20, 7))
+        nan[5, 2] = np.nan
+        demo(1, actions=nan)
+        demo(2, image_shape=(0, 0))
+        demo(3, T=2, image_shape=(1, 70000))
+        g = data.create_group("demo_4")
+        g.create_dataset("actions", shape=(10 ** 7, 7), dtype="f8", chunks=(1024, 7))
+        g = demo(5, T=1000)
+        del g["obs/agentview_rgb"]
+        g.create_dataset("obs/agentview_rgb", shape=(1000, 8192, 8192, 3), dtype="u1", chunks=(1, 64, 64, 3))
+    check("the lying HDF5 file is small (sparse)", os.path.getsize(bad_h5) < 5 << 20, os.path.getsize(bad_h5))
+    out_bad = os.path.join(tmp, "bad_h5")
+    r = fpc("gen-data", "--hdf5", bad_h5, "--spec", "libero", "--out", out_bad)
+    check("HDF5 NaN action: an error naming file, group, row and column", r.returncode == 1 and
+          "bad.hdf5' group data/demo_1: dataset 'actions' row 5 column 2 is nan" in r.stderr, r.stderr)
+    r = fpc("gen-data", "--hdf5", bad_h5, "--spec", "libero", "--out", out_bad, "--skip-corrupt", "--quiet")
+    st = json.loads(read(os.path.join(out_bad, "stats.json"), "r")) if r.returncode == 0 else {}
+    reasons = " | ".join(x["reason"] for x in st.get("skipped", []))
+    check("HDF5 --skip-corrupt: 5 demos skipped, each with its file and group, 1 read",
+          r.returncode == 0 and st["episodes_skipped"] == 5 and st["episodes_read"] == 1 and
+          all(f"group data/demo_{d}" in reasons for d in range(1, 6)), r.stderr + reasons)
+    for what in ("0 x 0 images", "70000 x 1 images", "10000000 x 7", "MB of pixels"):
+        check(f"HDF5: {what} refused before reading", what in reasons, reasons)
+
+    # shardLengths that disagree with the shard (25 records), with --skip-corrupt too.
+    lying = os.path.join(tmp, "lying")
+    os.makedirs(lying)
+    shutil.copy(os.path.join(BRIDGE, "features.json"), lying)
+    info = json.loads(read(os.path.join(BRIDGE, "dataset_info.json"), "r"))
+    for lengths, shard, why in ((["1000000000000"], raw, "bytes hold at most"),
+                                (["24"], raw, "holds more than the 24 records"),
+                                (["-3"], raw, "shardLengths[0]: \"-3\" is not an integer"),
+                                (["12abc"], raw, "shardLengths[0]: \"12abc\" is not an integer")):
+        info["splits"][0]["shardLengths"] = lengths
+        open(os.path.join(lying, "dataset_info.json"), "w").write(json.dumps(info))
+        open(os.path.join(lying, SHARD), "wb").write(shard)
+        r = subprocess.run([FPC, "gen-data", "--rlds", lying, "--out", os.path.join(tmp, "lying_out"), "--skip-corrupt"],
+                           capture_output=True, text=True, timeout=60)
+        check(f"shardLengths {lengths} with --skip-corrupt: an error ({why})", r.returncode == 1 and why in r.stderr and
+              "dataset_info.json" in r.stderr and not os.path.exists(os.path.join(tmp, "lying_out", "stats.json")), r.stderr)
+    info["splits"][0]["shardLengths"] = ["25"]
+    open(os.path.join(lying, "dataset_info.json"), "w").write(json.dumps(info))
+    open(os.path.join(lying, SHARD), "wb").write(raw[:off])  # cut after 12 records
+    r = fpc("gen-data", "--rlds", lying, "--out", os.path.join(tmp, "lying_out"), "--skip-corrupt", "--quiet")
+    st = json.loads(read(os.path.join(tmp, "lying_out", "stats.json"), "r")) if r.returncode == 0 else {}
+    check("a shard short of 13 records with --skip-corrupt: read 12 + skipped 13 = 25, one entry",
+          r.returncode == 0 and st["episodes_read"] == 12 and st["episodes_skipped"] == 13 and
+          len(st["skipped"]) == 1 and st["skipped"][0]["records"] == 13, st.get("skipped", r.stderr))
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
 

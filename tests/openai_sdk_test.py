@@ -149,9 +149,13 @@ try:
           nf.text)
     opt = httpx.request("OPTIONS", base + "/chat/completions")
     check("OPTIONS: 204 with Allow", opt.status_code == 204 and "POST" in opt.headers.get("allow", ""), opt.headers)
-    big = httpx.post(base + "/chat/completions", content=b"x" * 20000,
-                     headers={"content-type": "application/x-www-form-urlencoded"})
-    check("a large form body: 413 with a JSON error", big.status_code == 413 and "error" in big.json(), big.text)
+    try:  # refused from its Content-Length; a client still writing may see the close before the 413
+        big = httpx.post(base + "/chat/completions", content=b"x" * (17 << 20)).status_code
+    except httpx.TransportError as e:
+        big = type(e).__name__
+    check(f"a body over --max-body (16 MB) is refused ({big}), and the server goes on",
+          big in (413, "WriteError", "ReadError", "RemoteProtocolError") and
+          httpx.get(base.replace("/v1", "") + "/health").status_code == 200, big)
 
     # fpc eval-supervisor: openai against the server = embedded, record for record.
     emb = fpc("eval-supervisor", "--data", data, "--out", os.path.join(tmp, "embedded.json"))
@@ -192,10 +196,14 @@ try:
     files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Files)
     threading.Thread(target=files.serve_forever, daemon=True).start()
     remote = subprocess.Popen([FPC, "serve-supervisor", "--port", "0", "--threads", "1", "--allow-remote-images"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=dict(os.environ, FPC_SUPERVISOR_API_KEY="sk-test"))
     procs.append(remote)
     rbase = re.search(r"(http://127\.0\.0\.1:\d+/v1)", remote.stdout.readline()).group(1)
-    rc = openai.OpenAI(base_url=rbase, api_key="unused", max_retries=0)
+    e = error_of(lambda: openai.OpenAI(base_url=rbase, api_key="sk-wrong", max_retries=0).models.list())
+    check("with FPC_SUPERVISOR_API_KEY set, a wrong key: AuthenticationError", isinstance(e, openai.AuthenticationError)
+          and e.code == "invalid_api_key", e)
+    rc = openai.OpenAI(base_url=rbase, api_key="sk-test", max_retries=0)
     got = rc.chat.completions.create(model="fpc-supervisor", messages=[{"role": "user", "content": [
         {"type": "image_url", "image_url": {"url": f"http://127.0.0.1:{files.server_port}/frame.png"}},
         {"type": "text", "text": prompt}]}]).choices[0].message.content

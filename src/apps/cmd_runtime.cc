@@ -28,6 +28,22 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// SIGINT and SIGTERM go to one thread that calls `stop` (a server's stop is not async-signal-safe,
+// so it never runs inside a signal handler). Call before the server starts its threads, so they
+// inherit the blocked mask.
+void stop_on_signals(void (*stop)()) {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  std::thread([set, stop] {
+    int sig = 0;
+    sigwait(&set, &sig);
+    stop();
+  }).detach();
+}
+
 std::vector<sim::TaskFamily> parse_families(const std::string& spec) {
   if (spec == "all") return sim::all_task_families();
   std::vector<sim::TaskFamily> out;
@@ -316,7 +332,11 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--port", so->server.port, "port (0: any free port)")->capture_default_str();
     cmd->add_option("--workers", so->server.threads, "connections served at once (one policy copy each)")
         ->capture_default_str();
-    cmd->add_option("--max-connections", so->server.max_connections, "open connections at most")->capture_default_str();
+    cmd->add_option("--max-connections", so->server.max_connections, "open connections at most (one more gets 503)")
+        ->capture_default_str();
+    cmd->add_option("--request-timeout", so->server.request_timeout_s,
+                    "seconds a client may take to open its websocket (a slower one is dropped)")
+        ->capture_default_str();
     cmd->add_option("--serve-key-env", *api_key_env,
                     "environment variable with the key clients must send (Authorization: Api-Key KEY); unset: none")
         ->capture_default_str();
@@ -335,17 +355,7 @@ void add_runtime_commands(CLI::App& app) {
       so->controller = e.controller;
       so->threads = e.threads > 0 ? e.threads : 1;
       if (const char* key = std::getenv(api_key_env->c_str())) so->server.api_key = key;
-      // Signals go to one thread that stops the server (never inside a signal handler).
-      sigset_t set;
-      sigemptyset(&set);
-      sigaddset(&set, SIGINT);
-      sigaddset(&set, SIGTERM);
-      pthread_sigmask(SIG_BLOCK, &set, nullptr);
-      std::thread([set] {
-        int sig = 0;
-        sigwait(&set, &sig);
-        serve::stop_policy_server();
-      }).detach();
+      stop_on_signals(serve::stop_policy_server);
       serve::serve_policy(*so, [&](int port) {
         std::cout << "serve: " << (so->chunk ? "policy chunks" : "FPC") << " around " << so->policy << ", spec "
                   << so->spec << ", on ws://" << so->server.host << ":" << port
@@ -418,15 +428,26 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--max-pixels", s->max_pixels, "images whose header claims more pixels are refused")
         ->capture_default_str();
     cmd->add_option("--max-body", s->max_body_bytes, "request body limit, bytes")->capture_default_str();
+    cmd->add_option("--max-connections", s->max_connections, "open connections at most (one more gets 503)")
+        ->capture_default_str();
+    cmd->add_option("--request-timeout", s->read_timeout_s,
+                    "seconds a request's headers and body may take to arrive (a slower client is dropped)")
+        ->capture_default_str();
+    cmd->add_option("--http-threads", s->http_threads, "requests handled at once (answers take turns on the model)")
+        ->capture_default_str();
+    auto api_key_env = std::make_shared<std::string>("FPC_SUPERVISOR_API_KEY");
+    cmd->add_option("--api-key-env", *api_key_env,
+                    "environment variable with the key clients must send (Authorization: Bearer KEY); unset: none")
+        ->capture_default_str();
     cmd->add_flag("--allow-remote-images", s->allow_remote_images,
                   "fetch http(s):// image URLs (data URLs always work)");
-    cmd->callback([s] {
+    cmd->callback([s, api_key_env] {
       if (s->model_dir == "models/supervisor") s->model_dir = models_dir() + "/supervisor";
-      std::signal(SIGINT, [](int) { runtime::stop_server(); });
-      std::signal(SIGTERM, [](int) { runtime::stop_server(); });
+      if (const char* key = std::getenv(api_key_env->c_str())) s->api_key = key;
+      stop_on_signals(runtime::stop_server);
       runtime::serve_supervisor(*s, [&](int port) {
         std::cout << "serve-supervisor: " << s->model_dir << " on http://" << s->host << ":" << port << "/v1"
-                  << std::endl;
+                  << (s->api_key.empty() ? "" : " (API key required)") << std::endl;
       });
     });
   }

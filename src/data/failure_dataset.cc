@@ -109,6 +109,16 @@ void skip(Stats& stats, const std::string& file, std::int64_t record, std::int64
   stats.skipped.push_back({{"file", file}, {"record", record}, {"episode", episode}, {"reason", why}});
 }
 
+// This shard's episodes among indices [from, to).
+std::int64_t wanted_in(const GenDataOptions& o, std::int64_t from, std::int64_t to) {
+  if (o.max_episodes >= 0) to = std::min(to, o.max_episodes);
+  if (to <= from) return 0;
+  const auto below = [&](std::int64_t i) {  // how many of [0, i) are this shard's
+    return i / o.shard_count + (i % o.shard_count > o.shard_index ? 1 : 0);
+  };
+  return below(to) - below(from);
+}
+
 // Uses one decoded episode: counts it and writes its frames, or skips it when it has no instruction.
 void use_episode(Episode& ep, const GenDataOptions& o, const FailureWriter& writer, FailureWriter::PromptCache& cache,
                  Stats& stats, const std::function<void(PreparedRecord&&)>& emit) {
@@ -129,6 +139,8 @@ struct RecordItem {
   std::string_view bytes;  // into the mapped file; empty for a skip
   std::string error;       // a skip: why (thrown as it is without --skip-corrupt)
   bool counts = false;     // shows in the progress count (a readable record of this shard)
+  std::int64_t run = 1;    // a skip of records [record, record + run): one item, whatever their number
+  bool fatal = false;      // dataset_info.json contradicts the file: an error even with --skip-corrupt
 };
 
 // What decoding, labelling and writing the images of one record gave (on a worker thread), for
@@ -146,6 +158,13 @@ struct FramedFile {
   std::vector<RecordItem> items;
 };
 
+// Skips records [from, to) of a file, as one item (a shardLengths entry may claim billions).
+void skip_run(const GenDataOptions& o, FramedFile& ff, std::int64_t first_index, std::int64_t from, std::int64_t to,
+              const std::string& why) {
+  if (wanted_in(o, first_index + from, first_index + to) > 0)
+    ff.items.push_back({from, first_index + from, 0, {}, why, false, to - from, false});
+}
+
 // The framing of one file in a single pass (length CRCs; data CRCs are checked per record, by
 // whoever decodes it). Read errors become items, so they surface in record order.
 FramedFile frame_file(const GenDataOptions& o, const RldsSplit& split, std::size_t f, std::int64_t first_index,
@@ -159,9 +178,23 @@ FramedFile frame_file(const GenDataOptions& o, const RldsSplit& split, std::size
     ff.reader = o.shard_count == 1 ? std::make_unique<TFRecordReader>(ff.path, true, &buffer)
                                    : std::make_unique<TFRecordReader>(ff.path, false);
   } catch (const DataError& e) {
-    for (std::int64_t r = 0; r < expected; ++r)
-      if (wanted(o, first_index + r)) ff.items.push_back({r, first_index + r, 0, {}, e.what(), false});
+    skip_run(o, ff, first_index, 0, expected, e.what());
     ff.items.push_back({-1, -1, 0, {}, e.what(), false});
+    return ff;
+  }
+  // A record takes at least 16 bytes of framing: a count the file cannot hold is a wrong
+  // dataset_info.json, not a corrupt record (episode numbers and image names follow from it).
+  const std::int64_t fit = static_cast<std::int64_t>(ff.reader->size() / 16);
+  if (expected > fit) {
+    ff.items.push_back({-1,
+                        -1,
+                        0,
+                        {},
+                        "'" + ff.path + "': dataset_info.json says " + std::to_string(expected) + " records, but its " +
+                            std::to_string(ff.reader->size()) + " bytes hold at most " + std::to_string(fit),
+                        false,
+                        1,
+                        true});
     return ff;
   }
   std::int64_t record = 0;
@@ -174,9 +207,19 @@ FramedFile frame_file(const GenDataOptions& o, const RldsSplit& split, std::size
       // The framing is lost: the rest of this file cannot be read.
       if (wanted(o, index)) ff.items.push_back({record, index, 0, {}, e.what(), false});
       ff.items.push_back({-1, -1, 0, {}, e.what(), false});
-      for (std::int64_t r = record + 1; r < expected; ++r)
-        if (wanted(o, first_index + r))
-          ff.items.push_back({r, first_index + r, 0, {}, "after an unreadable record", false});
+      skip_run(o, ff, first_index, record + 1, expected, "after an unreadable record");
+      return ff;
+    }
+    if (record == expected) {  // one more than dataset_info.json says: its numbering is wrong
+      ff.items.push_back({-1,
+                          -1,
+                          0,
+                          {},
+                          "'" + ff.path + "' holds more than the " + std::to_string(expected) +
+                              " records dataset_info.json says (shardLengths)",
+                          false,
+                          1,
+                          true});
       return ff;
     }
     if (wanted(o, index)) ff.items.push_back({record, index, ff.reader->record_offset(), bytes, {}, true});
@@ -188,8 +231,7 @@ FramedFile frame_file(const GenDataOptions& o, const RldsSplit& split, std::size
     const std::string why = "'" + ff.path + "' holds " + std::to_string(record) + " records, dataset_info.json says " +
                             std::to_string(expected);
     ff.items.push_back({-1, -1, 0, {}, why, false});  // an error even when no missing record is this shard's
-    for (std::int64_t r = record; r < expected; ++r)
-      if (wanted(o, first_index + r)) ff.items.push_back({r, first_index + r, 0, {}, why, false});
+    skip_run(o, ff, first_index, record, expected, why);
   }
   return ff;
 }
@@ -247,8 +289,19 @@ void generate_rlds(const GenDataOptions& o, const DatasetSpec& spec, const std::
   auto consume = [&](const FramedFile& ff, const RecordItem& item, RecordResult&& r) {
     const std::string& why = item.error.empty() ? r.error : item.error;
     if (!why.empty()) {
-      if (!o.skip_corrupt) throw DataError(why);
-      if (item.record >= 0) skip(stats, ff.file, item.record, item.index, why);
+      if (!o.skip_corrupt || item.fatal) throw DataError(why);
+      if (item.record >= 0 && item.run == 1) {
+        skip(stats, ff.file, item.record, item.index, why);
+      } else if (item.record >= 0) {  // a run: one entry with its count
+        const std::int64_t n = wanted_in(o, item.index, item.index + item.run);
+        stats.episodes_skipped += n;
+        stats.skipped.push_back({{"file", ff.file},
+                                 {"record", item.record},
+                                 {"episode", item.index},
+                                 {"records", item.run},
+                                 {"skipped", n},
+                                 {"reason", why}});
+      }
     } else {
       stats.add(r.stats);
       for (auto& rec : r.records) writer.append(std::move(rec));

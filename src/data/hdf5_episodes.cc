@@ -1,6 +1,7 @@
 #include <H5Cpp.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <vector>
@@ -13,6 +14,11 @@
 namespace fpc {
 
 namespace {
+
+// Limits on what a file's metadata may declare, checked before anything is allocated.
+constexpr hsize_t kMaxSteps = 1000000;
+constexpr hsize_t kMaxSide = 8192;
+constexpr hsize_t kMaxEpisodeBytes = hsize_t{4} << 30;
 
 struct Demo {
   long number;
@@ -72,6 +78,10 @@ std::vector<double> read_matrix(H5::Group& demo, const std::string& key, int col
   if (static_cast<int>(d[1]) < columns)
     throw DataError(where + ": dataset '" + key + "' has " + std::to_string(d[1]) + " columns, need " +
                     std::to_string(columns));
+  // Sizes come from the file: a sparse dataset may declare far more than it holds.
+  if (d[0] > kMaxSteps || d[1] > 4096)
+    throw DataError(where + ": dataset '" + key + "' is " + std::to_string(d[0]) + " x " + std::to_string(d[1]) +
+                    " (more than " + std::to_string(kMaxSteps) + " steps or 4096 columns)");
   rows = d[0];
   std::vector<double> v(d[0] * d[1]);
   ds.read(v.data(), H5::PredType::NATIVE_DOUBLE);
@@ -81,6 +91,10 @@ std::vector<double> read_matrix(H5::Group& demo, const std::string& key, int col
       for (int c = 0; c < columns; ++c) w[r * columns + c] = v[r * d[1] + c];
     v.swap(w);
   }
+  for (std::size_t i = 0; i < v.size(); ++i)
+    if (!std::isfinite(v[i]))
+      throw DataError(where + ": dataset '" + key + "' row " + std::to_string(i / columns) + " column " +
+                      std::to_string(i % columns) + " is " + std::to_string(v[i]));
   return v;
 }
 
@@ -136,6 +150,12 @@ void read_demo(H5::Group& demo, const DatasetSpec& spec, const std::string& came
                     std::to_string(steps) + ", H, W, 3)");
   if (images.getDataType().getClass() != H5T_INTEGER || images.getDataType().getSize() != 1)
     throw DataError(where + ": dataset '" + image_key + "' is not uint8");
+  if (d[1] < 1 || d[2] < 1 || d[1] > kMaxSide || d[2] > kMaxSide)
+    throw DataError(where + ": dataset '" + image_key + "' has " + std::to_string(d[2]) + " x " + std::to_string(d[1]) +
+                    " images (1 to " + std::to_string(kMaxSide) + " pixels a side)");
+  if (d[0] * d[1] * d[2] * 3 > kMaxEpisodeBytes)
+    throw DataError(where + ": dataset '" + image_key + "' holds " + std::to_string(d[0] * d[1] * d[2] * 3 >> 20) +
+                    " MB of pixels (at most " + std::to_string(kMaxEpisodeBytes >> 20) + " MB an episode)");
   std::vector<std::uint8_t> pixels(d[0] * d[1] * d[2] * 3);
   images.read(pixels.data(), H5::PredType::NATIVE_UINT8);
   ep.camera = camera;
@@ -184,6 +204,9 @@ void for_each_episode(const std::string& path, const DatasetSpec& spec, const st
       continue;
     } catch (const H5::Exception& e) {
       bad(static_cast<std::int64_t>(i), where + ": " + e.getDetailMsg());
+      continue;
+    } catch (const std::exception& e) {  // e.g. an image the JPEG encoder refuses, out of memory
+      bad(static_cast<std::int64_t>(i), where + ": " + e.what());
       continue;
     }
     ep.dataset = stem;

@@ -1,5 +1,6 @@
 #include "data/rlds.h"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -54,11 +55,32 @@ nlohmann::json read_json(const std::string& path) {
   }
 }
 
-std::vector<std::int64_t> dims(const nlohmann::json& shape) {
+// A count of tfds's JSON (a number, or a string holding one, as tfds writes int64s): an integer
+// in [lo, hi], or an error naming `what`.
+std::int64_t count_of(const nlohmann::json& x, const std::string& what, std::int64_t lo = 0,
+                      std::int64_t hi = std::int64_t{1} << 48) {
+  std::int64_t v = 0;
+  bool ok = false;
+  if (x.is_number_integer()) {
+    ok = !(x.is_number_unsigned() && x.get<std::uint64_t>() > static_cast<std::uint64_t>(hi));
+    v = ok ? x.get<std::int64_t>() : 0;
+  } else if (x.is_string()) {
+    const std::string t = x.get<std::string>();
+    const char* end = t.data() + t.size();
+    const auto r = std::from_chars(t.data(), end, v);
+    ok = !t.empty() && r.ec == std::errc() && r.ptr == end;
+  }
+  if (!ok || v < lo || v > hi)
+    throw DataError(what + ": " + x.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
+                    " is not an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return v;
+}
+
+std::vector<std::int64_t> dims(const nlohmann::json& shape, const std::string& feature) {
   std::vector<std::int64_t> d;
   if (shape.is_object() && shape.contains("dimensions"))
     for (const auto& x : shape.at("dimensions"))
-      d.push_back(x.is_string() ? std::stoll(x.get<std::string>()) : x.get<int64_t>());
+      d.push_back(count_of(x, "feature '" + feature + "': shape dimension", -1, std::int64_t{1} << 32));
   return d;
 }
 
@@ -86,13 +108,13 @@ void walk_features(const nlohmann::json& node, const std::string& prefix, std::v
   if (node.contains("image")) {
     f.kind = "image";
     const auto& image = node.at("image");
-    f.shape = dims(image.value("shape", nlohmann::json::object()));
+    f.shape = dims(image.value("shape", nlohmann::json::object()), prefix);
     f.dtype = image.value("dtype", "uint8");
     f.encoding = image.value("encodingFormat", "png");
   } else if (node.contains("tensor")) {
     f.kind = cls.find("Scalar") != std::string::npos ? "scalar" : "tensor";
     const auto& tensor = node.at("tensor");
-    f.shape = dims(tensor.value("shape", nlohmann::json::object()));
+    f.shape = dims(tensor.value("shape", nlohmann::json::object()), prefix);
     f.dtype = tensor.value("dtype", "?");
     f.encoding = tensor.value("encoding", "none");
   } else if (node.contains("text") || cls.find("Text") != std::string::npos) {
@@ -135,11 +157,12 @@ RldsInfo read_rlds_info(const std::string& dir) {
     for (const auto& s : j.at("splits")) {
       RldsSplit split;
       split.name = s.at("name").get<std::string>();
-      for (const auto& l : s.at("shardLengths"))
-        split.shard_lengths.push_back(l.is_string() ? std::stoll(l.get<std::string>()) : l.get<std::int64_t>());
-      if (s.contains("numBytes"))
-        split.num_bytes = s["numBytes"].is_string() ? std::stoll(s["numBytes"].get<std::string>())
-                                                    : s["numBytes"].get<std::int64_t>();
+      const auto& lengths = s.at("shardLengths");
+      if (!lengths.is_array()) throw DataError("split '" + split.name + "': shardLengths is not an array");
+      for (std::size_t i = 0; i < lengths.size(); ++i)
+        split.shard_lengths.push_back(
+            count_of(lengths[i], "split '" + split.name + "' shardLengths[" + std::to_string(i) + "]"));
+      if (s.contains("numBytes")) split.num_bytes = count_of(s["numBytes"], "split '" + split.name + "' numBytes");
       const std::string tmpl = s.value("filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}");
       for (std::size_t i = 0; i < split.shard_lengths.size(); ++i)
         split.files.push_back(
@@ -149,8 +172,8 @@ RldsInfo read_rlds_info(const std::string& dir) {
     }
   } catch (const nlohmann::json::exception& e) {
     throw DataError("'" + info_path + "': " + e.what());
-  } catch (const std::logic_error& e) {
-    throw DataError("'" + info_path + "': bad number (" + e.what() + ")");
+  } catch (const DataError& e) {
+    throw DataError("'" + info_path + "': " + e.what());
   }
   const std::string features_path = (fs::path(dir) / "features.json").string();
   if (fs::exists(features_path)) {

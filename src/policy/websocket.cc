@@ -2,10 +2,13 @@
 #include "policy/websocket.h"
 
 #define ASIO_STANDALONE
+#include <algorithm>
+#include <cctype>
 #include <condition_variable>
 #include <deque>
 #include <map>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <thread>
 #include <websocketpp/client.hpp>
 #include <websocketpp/config/asio_no_tls.hpp>
@@ -178,16 +181,58 @@ struct WsServer::Impl {
   std::function<std::unique_ptr<WsSession>()> factory;
   Server server;
   int port = 0;
-  std::mutex m;
+  mutable std::mutex m;
   std::map<websocketpp::connection_hdl, std::shared_ptr<WsSession>, std::owner_less<websocketpp::connection_hdl>>
       sessions;
+  // Every open TCP connection (a connection object lives until its last I/O handler is done, so
+  // counting the live ones cannot drift the way a counter decremented on every exit path can).
+  std::vector<websocketpp::connection_hdl> connections;
 
   std::shared_ptr<WsSession> session(websocketpp::connection_hdl h) {
     std::lock_guard<std::mutex> lock(m);
     auto it = sessions.find(h);
     return it == sessions.end() ? nullptr : it->second;
   }
+
+  // Counts `h` in; false when the server is full.
+  bool admit(websocketpp::connection_hdl h) {
+    std::lock_guard<std::mutex> lock(m);
+    connections.erase(std::remove_if(connections.begin(), connections.end(), [](const auto& c) { return c.expired(); }),
+                      connections.end());
+    if (static_cast<int>(connections.size()) >= options.max_connections) return false;
+    connections.push_back(h);
+    return true;
+  }
+
+  HttpResponse answer(const HttpRequest& req) {
+    if (req.method == "GET" && req.target == "/healthz") return {200, "text/plain", "OK\n", {}};
+    if (req.header("Transfer-Encoding").find("chunked") != std::string::npos)
+      return error(411, "send the body with a Content-Length (chunked request bodies are not read)");
+    if (options.http) {
+      try {
+        if (auto r = options.http(req)) return *r;
+      } catch (const std::exception& e) {
+        return error(500, std::string("internal error: ") + e.what());
+      }
+    }
+    if (!options.websocket) return error(404, "no route " + req.method + " " + req.target);
+    return {404, "text/plain", "not found: GET /healthz, or open a websocket\n", {}};
+  }
+
+  static HttpResponse error(int status, const std::string& message) {
+    nlohmann::json e = {{"error", {{"message", message}, {"type", "server_error"}, {"code", status}}}};
+    return {status, "application/json", e.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), {}};
+  }
 };
+
+std::string HttpRequest::header(const std::string& name) const {
+  for (const auto& [k, v] : headers)
+    if (k.size() == name.size() && std::equal(k.begin(), k.end(), name.begin(), [](char a, char b) {
+          return std::tolower(static_cast<unsigned char>(a)) == std::tolower(static_cast<unsigned char>(b));
+        }))
+      return v;
+  return "";
+}
 
 WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSession>()> factory)
     : impl_(std::make_unique<Impl>()) {
@@ -199,30 +244,46 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
   s.clear_error_channels(websocketpp::log::elevel::all);
   s.init_asio();
   s.set_reuse_addr(true);
-  s.set_listen_backlog(128);
+  s.set_listen_backlog(std::max(1, o.listen_backlog));
   s.set_max_message_size(o.max_message_bytes);
+  s.set_max_http_body_size(o.max_body_bytes);
+  // The whole request (websocket upgrade, or HTTP headers and body) must arrive in time.
+  s.set_open_handshake_timeout(std::max(1L, static_cast<long>(o.request_timeout_s * 1000)));
+  s.set_tcp_pre_init_handler([&d](websocketpp::connection_hdl h) {
+    auto con = d.server.get_con_from_hdl(h);
+    asio::ip::tcp::socket& sock = con->get_raw_socket();
+    asio::error_code ec;
+    sock.set_option(asio::ip::tcp::no_delay(true), ec);  // no Nagle stall on small replies
+    if (d.admit(h)) return;
+    // Full: a 503 before anything is read, and the connection closes.
+    const std::string body = R"({"error":{"message":"connection limit reached","type":"server_error","code":503}})";
+    const std::string reply =
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\nRetry-After: 1\r\n"
+        "Connection: close\r\nContent-Length: " +
+        std::to_string(body.size()) + "\r\n\r\n" + body;
+    asio::write(sock, asio::buffer(reply), ec);
+    sock.shutdown(asio::ip::tcp::socket::shutdown_both, ec);
+  });
   s.set_http_handler([&d](websocketpp::connection_hdl h) {
     auto con = d.server.get_con_from_hdl(h);
-    const std::string path = con->get_resource();
-    if (path == "/healthz") {
-      con->set_status(websocketpp::http::status_code::ok);
-      con->set_body("OK\n");
-      return;
-    }
-    if (d.options.http) {
-      auto [status, body] = d.options.http(path);
-      if (status > 0) {
-        con->set_status(static_cast<websocketpp::http::status_code::value>(status));
-        con->append_header("Content-Type", "application/json");
-        con->set_body(body);
-        return;
-      }
-    }
-    con->set_status(websocketpp::http::status_code::not_found);
-    con->set_body("not found: GET /healthz, or open a websocket\n");
+    HttpRequest req;
+    req.method = con->get_request().get_method();
+    req.target = con->get_resource();
+    req.body = con->get_request_body();
+    for (const auto& [k, v] : con->get_request().get_headers()) req.headers.emplace_back(k, v);
+    const HttpResponse res = d.answer(req);
+    con->set_status(static_cast<websocketpp::http::status_code::value>(res.status));
+    con->append_header("Content-Type", res.content_type);
+    for (const auto& [k, v] : res.headers) con->append_header(k, v);
+    con->append_header("Connection", "close");  // one request per connection
+    con->set_body(res.body);
   });
   s.set_validate_handler([&d](websocketpp::connection_hdl h) {
     auto con = d.server.get_con_from_hdl(h);
+    if (!d.options.websocket) {
+      con->set_status(websocketpp::http::status_code::bad_request, "this server speaks plain HTTP, not websockets");
+      return false;
+    }
     if (!d.options.api_key.empty() && con->get_request_header("Authorization") != "Api-Key " + d.options.api_key) {
       con->set_status(websocketpp::http::status_code::unauthorized, "missing or wrong Authorization: Api-Key");
       return false;
@@ -299,6 +360,13 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
 WsServer::~WsServer() = default;
 
 int WsServer::port() const { return impl_->port; }
+
+int WsServer::open_connections() const {
+  std::lock_guard<std::mutex> lock(impl_->m);
+  int n = 0;
+  for (const auto& c : impl_->connections) n += c.expired() ? 0 : 1;
+  return n;
+}
 
 void WsServer::run() {
   std::vector<std::thread> extra;

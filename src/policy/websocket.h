@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -49,15 +50,36 @@ class WsSession {
   virtual std::string on_message(const std::string& bytes) = 0;
 };
 
+// One plain-HTTP request, read whole (headers and a Content-Length body) before the handler runs.
+struct HttpRequest {
+  std::string method, target, body;  // target: the path with any query
+  std::vector<std::pair<std::string, std::string>> headers;
+  std::string header(const std::string& name) const;  // case-insensitive; "" when absent
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+// Limits hold for every connection, websocket or HTTP: the I/O is asynchronous, so a slow client
+// holds a connection slot until its deadline, never a thread.
 struct WsServerOptions {
   std::string host = "127.0.0.1";
-  int port = 8000;      // 0: any free port
-  std::string api_key;  // non-empty: the upgrade needs "Authorization: Api-Key KEY"
-  int threads = 2;      // connections served at once
-  int max_connections = 64;
+  int port = 8000;           // 0: any free port
+  std::string api_key;       // non-empty: the upgrade needs "Authorization: Api-Key KEY"
+  int threads = 2;           // connections served at once
+  int max_connections = 64;  // open TCP connections; one more is answered 503 and closed
   std::size_t max_message_bytes = 64u << 20;
-  // Extra plain-HTTP GET routes besides /healthz: path -> (status, JSON body).
-  std::function<std::pair<int, std::string>(const std::string& path)> http;
+  bool websocket = true;                   // false: a plain HTTP server (upgrades are refused)
+  double request_timeout_s = 10;           // a request's headers and body must arrive within this
+  std::size_t max_body_bytes = 16u << 20;  // HTTP request bodies; larger ones get 413 unread
+  int listen_backlog = 128;
+  // Plain-HTTP requests besides GET /healthz: a response, or nullopt for 404. An exception
+  // becomes a 500 with its text; the handler runs on a server thread.
+  std::function<std::optional<HttpResponse>(const HttpRequest&)> http;
 };
 
 class WsServer {
@@ -66,8 +88,9 @@ class WsServer {
   WsServer(const WsServerOptions& options, std::function<std::unique_ptr<WsSession>()> session);
   ~WsServer();
   int port() const;  // the bound port
-  void run();        // serves until stop()
-  void stop();       // from any thread or a signal handler's thread
+  int open_connections() const;
+  void run();   // serves until stop()
+  void stop();  // from any thread or a signal handler's thread
 
  private:
   struct Impl;

@@ -74,8 +74,11 @@ struct ServeOptions {
   int threads = 0;
   std::string model_name = "fpc-supervisor";
   std::int64_t max_pixels = 4096ll * 4096;  // images whose header claims more are refused before decoding
-  std::size_t max_body_bytes = 32u << 20;   // request bodies
-  double read_timeout_s = 10;               // a client that sends slower is dropped
+  std::size_t max_body_bytes = 16u << 20;   // request bodies; larger ones get 413 before they are read
+  double read_timeout_s = 10;               // a request's headers and body must arrive within this
+  int max_connections = 32;                 // open connections; one more gets 503
+  int http_threads = 4;                     // requests handled at once (answers still take turns on the model)
+  std::string api_key;                      // non-empty: /v1/* needs "Authorization: Bearer KEY"
   bool allow_remote_images = false;         // fetch http:// image URLs (data URLs always work)
 };
 // `fpc serve-supervisor`: the embedded supervisor behind an OpenAI-compatible API: POST

@@ -1,16 +1,19 @@
 // `fpc serve-supervisor`: the embedded supervisor behind the OpenAI chat-completions API, as
 // the official SDKs and llama.cpp's server clients expect it: strict response types (ids,
 // created, usage), server-sent-event streaming, the model name checked, errors with type,
-// param and code, any image format Debian's libraries decode, and limits on bodies, pixels
-// and slow clients.
+// param and code, any image format Debian's libraries decode, an optional API key, and limits
+// on bodies, pixels, connections and slow clients (policy::WsServer's asynchronous HTTP: a
+// client that trickles its request holds a connection slot until its deadline, never a thread).
 #include <httplib.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -18,29 +21,20 @@
 #include "data/base64.h"
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
+#include "policy/websocket.h"
 #include "runtime/supervisor_client.h"
 
 namespace fpc::runtime {
 
 namespace {
 
-std::atomic<httplib::Server*> g_server{nullptr};
+std::atomic<policy::WsServer*> g_server{nullptr};
 
 // An OpenAI error: {"error": {"message", "type", "param", "code"}}.
 struct ApiError {
   int status;
   std::string message, type, param, code;
 };
-
-void send_error(httplib::Response& res, const ApiError& e) {
-  res.status = e.status;
-  nlohmann::json err = {{"message", e.message},
-                        {"type", e.type},
-                        {"param", e.param.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.param)},
-                        {"code", e.code.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.code)}};
-  res.set_content(nlohmann::json{{"error", err}}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace),
-                  "application/json");
-}
 
 ApiError bad(const std::string& message, const std::string& param, const std::string& code = "invalid_value") {
   return {400, message, "invalid_request_error", param, code};
@@ -187,56 +181,44 @@ std::string completion_id() {
 
 }  // namespace
 
+namespace {
+
+policy::HttpResponse json_response(const nlohmann::json& j, int status = 200) {
+  return {status, "application/json", j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), {}};
+}
+
+policy::HttpResponse error_response(const ApiError& e) {
+  nlohmann::json err = {{"message", e.message},
+                        {"type", e.type},
+                        {"param", e.param.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.param)},
+                        {"code", e.code.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.code)}};
+  return json_response({{"error", err}}, e.status);
+}
+
+// Compares the client's Authorization header with the expected one in time independent of where
+// they differ.
+bool same_secret(const std::string& got, const std::string& want) {
+  if (got.size() != want.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < got.size(); ++i) diff |= static_cast<unsigned char>(got[i] ^ want[i]);
+  return diff == 0;
+}
+
+}  // namespace
+
 void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_ready) {
   auto backend = learn::learn_api().load_supervisor(o.model_dir, o.threads);
   std::mutex mutex;  // one answer at a time: the model runs on all cores
   const std::int64_t started = static_cast<std::int64_t>(std::time(nullptr));
-  httplib::Server server;
-  server.set_payload_max_length(o.max_body_bytes);
-  server.set_tcp_nodelay(true);  // no 40 ms Nagle / delayed-ACK stall on kept-alive connections
-  const auto sec = static_cast<time_t>(o.read_timeout_s);
-  server.set_read_timeout(sec, static_cast<time_t>((o.read_timeout_s - static_cast<double>(sec)) * 1e6));
   const nlohmann::json model_entry = {
       {"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
-  server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-    if (!res.body.empty()) return;
-    if (res.status == 404)
-      send_error(
-          res,
-          {404, "no route " + req.method + " " + req.path + " (POST /v1/chat/completions, GET /v1/models, GET /health)",
-           "invalid_request_error", "", "not_found"});
-    else if (res.status == 413)
-      send_error(res, {413, "the request body is too large (or, without Content-Type: application/json, over 8 KB)",
-                       "invalid_request_error", "", "payload_too_large"});
-    else
-      send_error(res, {res.status, "HTTP " + std::to_string(res.status), "invalid_request_error", "", ""});
-  });
-  server.Options(R"(.*)", [](const httplib::Request&, httplib::Response& res) {
-    res.status = 204;
-    res.set_header("Allow", "GET, POST, OPTIONS");
-    res.set_header("Access-Control-Allow-Origin", "*");
-    res.set_header("Access-Control-Allow-Methods", "GET, POST, OPTIONS");
-    res.set_header("Access-Control-Allow-Headers", "Authorization, Content-Type");
-  });
-  server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
-    res.set_content("{\"status\":\"ok\"}", "application/json");
-  });
-  server.Get("/v1/models", [&](const httplib::Request&, httplib::Response& res) {
-    res.set_content(nlohmann::json{{"object", "list"}, {"data", nlohmann::json::array({model_entry})}}.dump(),
-                    "application/json");
-  });
-  server.Get(R"(/v1/models/(.+))", [&](const httplib::Request& req, httplib::Response& res) {
-    if (req.matches[1] != o.model_name)
-      return send_error(res, {404, "The model '" + std::string(req.matches[1]) + "' does not exist",
-                              "invalid_request_error", "model", "model_not_found"});
-    res.set_content(model_entry.dump(), "application/json");
-  });
-  server.Post("/v1/chat/completions", [&](const httplib::Request& req, httplib::Response& res) {
+
+  auto chat = [&](const policy::HttpRequest& req) -> policy::HttpResponse {
     nlohmann::json j;
     try {
       j = nlohmann::json::parse(req.body);
     } catch (const std::exception& e) {
-      return send_error(res, bad(std::string("the body is not JSON: ") + e.what(), "", "invalid_json"));
+      return error_response(bad(std::string("the body is not JSON: ") + e.what(), "", "invalid_json"));
     }
     ChatRequest r;
     RgbImage img;
@@ -244,7 +226,9 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
       r = parse_request(j, o.model_name);
       img = fetch_image(o, r.image_url);
     } catch (const ApiError& e) {
-      return send_error(res, e);
+      return error_response(e);
+    } catch (const nlohmann::json::exception& e) {  // a field of the wrong JSON type
+      return error_response(bad(std::string("a field has the wrong type: ") + e.what(), "", "invalid_type"));
     }
     std::string answer;
     {
@@ -269,14 +253,13 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
                            {"message", {{"role", "assistant"}, {"content", answer}}},
                            {"logprobs", nullptr},
                            {"finish_reason", finish}});
-      const nlohmann::json out = {{"id", id},
-                                  {"object", "chat.completion"},
-                                  {"created", created},
-                                  {"model", o.model_name},
-                                  {"choices", choices},
-                                  {"usage", usage},
-                                  {"system_fingerprint", nullptr}};
-      return res.set_content(out.dump(), "application/json");
+      return json_response({{"id", id},
+                            {"object", "chat.completion"},
+                            {"created", created},
+                            {"model", o.model_name},
+                            {"choices", choices},
+                            {"usage", usage},
+                            {"system_fingerprint", nullptr}});
     }
     // Server-sent events: the role, the content, the finish reason, (usage), [DONE].
     std::string sse;
@@ -300,24 +283,62 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
     }
     if (r.include_usage) event(nlohmann::json::array(), {{"usage", usage}});
     sse += "data: [DONE]\n\n";
-    res.set_header("Cache-Control", "no-cache");
-    res.set_content(sse, "text/event-stream");
-  });
-  int port = o.port;
-  if (port == 0) {
-    port = server.bind_to_any_port(o.host);
-  } else if (!server.bind_to_port(o.host, port)) {
-    throw std::runtime_error("serve-supervisor: cannot listen on " + o.host + ":" + std::to_string(port));
+    return {200, "text/event-stream", sse, {{"Cache-Control", "no-cache"}}};
+  };
+
+  policy::WsServerOptions w;
+  w.host = o.host;
+  w.port = o.port;
+  w.threads = std::max(1, o.http_threads);
+  w.max_connections = std::max(1, o.max_connections);
+  w.websocket = false;
+  w.request_timeout_s = o.read_timeout_s;
+  w.max_body_bytes = o.max_body_bytes;
+  w.http = [&](const policy::HttpRequest& req) -> std::optional<policy::HttpResponse> {
+    std::string path = req.target.substr(0, req.target.find('?'));
+    if (req.method == "OPTIONS")
+      return policy::HttpResponse{204,
+                                  "text/plain",
+                                  "",
+                                  {{"Allow", "GET, POST, OPTIONS"},
+                                   {"Access-Control-Allow-Origin", "*"},
+                                   {"Access-Control-Allow-Methods", "GET, POST, OPTIONS"},
+                                   {"Access-Control-Allow-Headers", "Authorization, Content-Type"}}};
+    if (req.method == "GET" && path == "/health") return json_response({{"status", "ok"}});
+    if (path.rfind("/v1/", 0) == 0 && !o.api_key.empty() &&
+        !same_secret(req.header("Authorization"), "Bearer " + o.api_key))
+      return error_response({401, "missing or wrong API key (send Authorization: Bearer KEY)", "invalid_request_error",
+                             "", "invalid_api_key"});
+    if (req.method == "GET" && path == "/v1/models")
+      return json_response({{"object", "list"}, {"data", nlohmann::json::array({model_entry})}});
+    if (req.method == "GET" && path.rfind("/v1/models/", 0) == 0) {
+      const std::string name = path.substr(11);
+      if (name != o.model_name)
+        return error_response(
+            {404, "The model '" + name + "' does not exist", "invalid_request_error", "model", "model_not_found"});
+      return json_response(model_entry);
+    }
+    if (req.method == "POST" && path == "/v1/chat/completions") return chat(req);
+    return error_response(
+        {404, "no route " + req.method + " " + path + " (POST /v1/chat/completions, GET /v1/models, GET /health)",
+         "invalid_request_error", "", "not_found"});
+  };
+  std::unique_ptr<policy::WsServer> server;
+  try {
+    server = std::make_unique<policy::WsServer>(w, nullptr);
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    if (what.rfind("serve: ", 0) == 0) what = what.substr(7);
+    throw std::runtime_error("serve-supervisor: " + what);
   }
-  if (port < 0) throw std::runtime_error("serve-supervisor: cannot listen on " + o.host);
-  g_server = &server;
-  if (on_ready) on_ready(port);
-  server.listen_after_bind();
+  g_server = server.get();
+  if (on_ready) on_ready(server->port());
+  server->run();
   g_server = nullptr;
 }
 
 void stop_server() {
-  if (httplib::Server* s = g_server.load()) s->stop();
+  if (policy::WsServer* s = g_server.load()) s->stop();
 }
 
 }  // namespace fpc::runtime
