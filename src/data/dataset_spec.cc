@@ -70,7 +70,9 @@ PoseFormat parse_pose(const std::string& s, const std::string& where) {
   throw DataError(where + ": field 'pose': unknown format '" + s + "' (expected euler, quaternion or axis_angle)");
 }
 
-DatasetSpec parse_spec(const std::string& text, const std::string& where) {
+}  // namespace
+
+DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
@@ -136,19 +138,17 @@ DatasetSpec parse_spec(const std::string& text, const std::string& where) {
   return spec;
 }
 
-}  // namespace
-
 std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero", "fpc_sim"}; }
 
 DatasetSpec load_dataset_spec(const std::string& name_or_path) {
-  if (name_or_path == "bridge") return parse_spec(kBridge, "built-in spec 'bridge'");
-  if (name_or_path == "fractal") return parse_spec(kFractal, "built-in spec 'fractal'");
-  if (name_or_path == "libero") return parse_spec(kLibero, "built-in spec 'libero'");
-  if (name_or_path == "fpc_sim") return parse_spec(kFpcSim, "built-in spec 'fpc_sim'");
+  if (name_or_path == "bridge") return parse_dataset_spec(kBridge, "built-in spec 'bridge'");
+  if (name_or_path == "fractal") return parse_dataset_spec(kFractal, "built-in spec 'fractal'");
+  if (name_or_path == "libero") return parse_dataset_spec(kLibero, "built-in spec 'libero'");
+  if (name_or_path == "fpc_sim") return parse_dataset_spec(kFpcSim, "built-in spec 'fpc_sim'");
   if (!std::filesystem::exists(name_or_path))
     throw DataError("dataset spec '" + name_or_path +
                     "': neither a built-in (bridge, fractal, libero, fpc_sim) nor a file");
-  return parse_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
+  return parse_dataset_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
 }
 
 std::string guess_spec(const std::string& name) {

@@ -57,6 +57,8 @@ struct DatasetSpec {
 
 // "bridge", "fractal", "libero", or a path to a JSON spec file. Throws naming the file/field.
 DatasetSpec load_dataset_spec(const std::string& name_or_path);
+// A spec from its JSON text; `where` names it in errors (DataError, for any bad input).
+DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where);
 std::vector<std::string> builtin_spec_names();
 // The built-in spec that fits a dataset name (bridge_dataset -> bridge, ...), or "".
 std::string guess_spec(const std::string& dataset_name);

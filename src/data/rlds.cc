@@ -47,9 +47,9 @@ const RldsFeature* RldsInfo::feature(const std::string& name) const {
 
 namespace {
 
-nlohmann::json read_json(const std::string& path) {
+nlohmann::json parse_json(const std::string& text, const std::string& path) {
   try {
-    return nlohmann::json::parse(read_file(path));
+    return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw DataError("'" + path + "': not valid JSON (" + e.what() + ")");
   }
@@ -144,13 +144,22 @@ std::string shard_name(std::string tmpl, const std::string& dataset, const std::
 }  // namespace
 
 RldsInfo read_rlds_info(const std::string& dir) {
-  RldsInfo info;
-  info.dir = dir;
   const std::string info_path = (fs::path(dir) / "dataset_info.json").string();
   if (!fs::exists(info_path))
     throw DataError("'" + dir + "' is not an RLDS dataset version directory (no dataset_info.json)");
-  const nlohmann::json j = read_json(info_path);
+  const std::string features_path = (fs::path(dir) / "features.json").string();
+  const std::string info = read_file(info_path);
+  if (!fs::exists(features_path)) return parse_rlds_info(dir, info, nullptr);
+  const std::string features = read_file(features_path);
+  return parse_rlds_info(dir, info, &features);
+}
+
+RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, const std::string* features_text) {
+  RldsInfo info;
+  info.dir = dir;
+  const std::string info_path = (fs::path(dir) / "dataset_info.json").string();
   try {
+    const nlohmann::json j = parse_json(info_text, info_path);
     info.name = j.at("name").get<std::string>();
     info.version = j.value("version", fs::path(dir).filename().string());
     info.file_format = j.value("fileFormat", "tfrecord");
@@ -173,18 +182,19 @@ RldsInfo read_rlds_info(const std::string& dir) {
   } catch (const nlohmann::json::exception& e) {
     throw DataError("'" + info_path + "': " + e.what());
   } catch (const DataError& e) {
-    throw DataError("'" + info_path + "': " + e.what());
+    throw DataError(std::string(e.what()).rfind("'" + info_path + "'", 0) == 0 ? e.what()
+                                                                               : "'" + info_path + "': " + e.what());
   }
-  const std::string features_path = (fs::path(dir) / "features.json").string();
-  if (fs::exists(features_path)) {
+  if (features_text) {
+    const std::string features_path = (fs::path(dir) / "features.json").string();
     try {
-      walk_features(read_json(features_path), "", info.features);
+      walk_features(parse_json(*features_text, features_path), "", info.features);
     } catch (const nlohmann::json::exception& e) {
       throw DataError("'" + features_path + "': " + e.what());
     } catch (const DataError& e) {
-      throw DataError("'" + features_path + "': " + e.what());
-    } catch (const std::logic_error& e) {
-      throw DataError("'" + features_path + "': bad number (" + e.what() + ")");
+      throw DataError(std::string(e.what()).rfind("'" + features_path + "'", 0) == 0
+                          ? e.what()
+                          : "'" + features_path + "': " + e.what());
     }
   }
   return info;

@@ -44,6 +44,9 @@ struct RldsInfo {
 
 // Reads dataset_info.json and features.json of an RLDS version directory. Throws DataError.
 RldsInfo read_rlds_info(const std::string& dir);
+// The same from the files' text (features_text may be null: no features.json); errors name the
+// files under `dir`.
+RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, const std::string* features_text);
 
 // Decodes one episode record into `episode` with the spec's keys and conventions; the camera's
 // image bytes are moved out of `example`. Throws DataError naming record and field.

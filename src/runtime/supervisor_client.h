@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "runtime/chat_wire.h"
 #include "runtime/env.h"
 #include "supervisor/prompt.h"
 
@@ -61,9 +62,7 @@ std::unique_ptr<Supervisor> make_embedded_supervisor(const std::string& model_di
 // response body (throws std::runtime_error naming what is missing).
 std::string chat_request_body(const OpenAiOptions& options, const Frame& image, const std::string& prompt);
 std::string chat_request_body(const OpenAiOptions& options, const std::string& jpeg, const std::string& prompt);
-// The answer: choices[0].message.content, or reasoning_content when a reasoning model left
-// content null.
-std::string chat_response_text(const std::string& body);
+// The answer: chat_response_text (runtime/chat_wire.h).
 // The model ids a server lists at GET {base_url}/models (throws naming the URL when it cannot).
 std::vector<std::string> list_models(const OpenAiOptions& options);
 

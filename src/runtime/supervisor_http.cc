@@ -234,22 +234,6 @@ std::string chat_request_body(const OpenAiOptions& o, const Frame& image, const 
   return chat_request_body(o, encode_jpeg(image.rgb.data(), image.width, image.height, o.jpeg_quality), prompt);
 }
 
-std::string chat_response_text(const std::string& body) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(body);
-  } catch (const std::exception& e) {
-    throw std::runtime_error(std::string("chat completion response: not JSON (") + e.what() + ")");
-  }
-  if (!j.contains("choices") || !j["choices"].is_array() || j["choices"].empty())
-    throw std::runtime_error("chat completion response: no 'choices'");
-  const auto& message = j["choices"][0].value("message", nlohmann::json::object());
-  if (message.contains("content") && message["content"].is_string()) return message["content"].get<std::string>();
-  if (message.contains("reasoning_content") && message["reasoning_content"].is_string())
-    return message["reasoning_content"].get<std::string>();  // a reasoning model left content null
-  throw std::runtime_error("chat completion response: 'choices[0].message.content' is not text");
-}
-
 std::vector<std::string> list_models(const OpenAiOptions& o) {
   const policy::UrlParts url = policy::split_url(o.base_url);
   ClientPool pool(url.host, false);

@@ -22,6 +22,7 @@
 #include "data/jpeg.h"
 #include "learn/learn_api.h"
 #include "policy/websocket.h"
+#include "runtime/chat_wire.h"
 #include "runtime/supervisor_client.h"
 
 namespace fpc::runtime {
@@ -29,16 +30,6 @@ namespace fpc::runtime {
 namespace {
 
 std::atomic<policy::WsServer*> g_server{nullptr};
-
-// An OpenAI error: {"error": {"message", "type", "param", "code"}}.
-struct ApiError {
-  int status;
-  std::string message, type, param, code;
-};
-
-ApiError bad(const std::string& message, const std::string& param, const std::string& code = "invalid_value") {
-  return {400, message, "invalid_request_error", param, code};
-}
 
 int count_words(const std::string& s) {
   std::istringstream in(s);
@@ -56,95 +47,20 @@ std::string first_words(const std::string& s, int n) {
   return out;
 }
 
-struct ChatRequest {
-  std::string prompt;
-  std::string image_url;
-  int images = 0;
-  bool stream = false, include_usage = false;
-  int n = 1;
-  int max_tokens = 0;  // 0: no limit
-};
-
-ChatRequest parse_request(const nlohmann::json& j, const std::string& served) {
-  if (!j.is_object()) throw bad("the body must be a JSON object", "");
-  if (!j.contains("model") || !j["model"].is_string()) throw bad("'model' is required (a string)", "model", "missing");
-  if (j["model"] != served)
-    throw ApiError{404,
-                   "The model '" + j["model"].get<std::string>() + "' does not exist; this server serves '" + served +
-                       "' (GET /v1/models)",
-                   "invalid_request_error", "model", "model_not_found"};
-  if (!j.contains("messages") || !j["messages"].is_array() || j["messages"].empty())
-    throw bad("'messages' must be a non-empty array", "messages");
-  ChatRequest r;
-  const nlohmann::json* user = nullptr;
-  for (const auto& m : j["messages"]) {
-    if (!m.is_object() || !m.contains("role") || !m["role"].is_string())
-      throw bad("every message needs a 'role'", "messages");
-    if (m["role"] == "user") user = &m;
-  }
-  if (!user) throw bad("no message with role 'user'", "messages");
-  const nlohmann::json content = user->value("content", nlohmann::json());
-  if (content.is_string()) {
-    r.prompt = content.get<std::string>();
-  } else if (content.is_array()) {
-    for (const auto& part : content) {  // text parts joined in order
-      const std::string type = part.is_object() ? part.value("type", "") : "";
-      if (type == "text") {
-        if (!part.contains("text") || !part["text"].is_string()) throw bad("a text part without 'text'", "messages");
-        r.prompt += part["text"].get<std::string>();
-      } else if (type == "image_url") {
-        const nlohmann::json& u = part.value("image_url", nlohmann::json());
-        const nlohmann::json url = u.is_string() ? u : u.value("url", nlohmann::json());
-        if (!url.is_string()) throw bad("an image_url part without 'url'", "messages");
-        r.image_url = url.get<std::string>();
-        ++r.images;
-      } else {
-        throw bad("content part type '" + type + "' (text or image_url)", "messages");
-      }
-    }
-  } else {
-    throw bad("the user message's 'content' must be a string or an array of parts", "messages");
-  }
-  if (r.images == 0)
-    throw bad("the supervisor answers about an image: the user message needs an image_url part", "messages",
-              "image_required");
-  if (r.images > 1) throw bad("one image per request (the keyframe image)", "messages");
-  if (r.prompt.empty()) throw bad("the user message needs a text part (the prompt)", "messages", "prompt_required");
-  r.stream = j.value("stream", false);
-  if (j.contains("stream_options") && j["stream_options"].is_object())
-    r.include_usage = j["stream_options"].value("include_usage", false);
-  if (j.contains("n") && !j["n"].is_null()) {
-    if (!j["n"].is_number_integer() || j["n"].get<int>() < 1 || j["n"].get<int>() > 16)
-      throw bad("'n' must be an integer in [1, 16]", "n");
-    r.n = j["n"].get<int>();
-  }
-  for (const char* key : {"max_tokens", "max_completion_tokens"}) {
-    if (!j.contains(key) || j[key].is_null()) continue;
-    if (!j[key].is_number_integer() || j[key].get<int>() < 1)
-      throw bad(std::string("'") + key + "' must be a positive integer", key);
-    r.max_tokens = r.max_tokens ? std::min(r.max_tokens, j[key].get<int>()) : j[key].get<int>();
-  }
-  if (j.contains("temperature") && !j["temperature"].is_null()) {
-    if (!j["temperature"].is_number() || j["temperature"].get<double>() < 0 || j["temperature"].get<double>() > 2)
-      throw bad("'temperature' must be a number in [0, 2]", "temperature");
-  }
-  return r;
-}
-
 RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
   if (url.rfind("data:", 0) == 0) {
     const std::string marker = ";base64,";
     const auto at = url.find(marker);
-    if (at == std::string::npos) throw bad("a data URL must be base64 (data:image/...;base64,...)", "messages");
+    if (at == std::string::npos) throw bad_request("a data URL must be base64 (data:image/...;base64,...)", "messages");
     try {
       return decode_image(base64_decode(url.substr(at + marker.size()), "base64 image"), "the image", o.max_pixels);
     } catch (const std::exception& e) {
-      throw bad(e.what(), "messages", "invalid_image");
+      throw bad_request(e.what(), "messages", "invalid_image");
     }
   }
   if (url.rfind("http://", 0) == 0 || url.rfind("https://", 0) == 0) {
     if (!o.allow_remote_images)
-      throw bad(
+      throw bad_request(
           "remote image URLs are not fetched (start fpc serve-supervisor with --allow-remote-images); send a "
           "data:image/...;base64 URL",
           "messages", "remote_image_disabled");
@@ -158,15 +74,16 @@ RgbImage fetch_image(const ServeOptions& o, const std::string& url) {
       return body.size() <= o.max_body_bytes;
     });
     if (!res || res->status != 200)
-      throw bad("cannot fetch the image " + url + (res ? ": HTTP " + std::to_string(res->status) : ""), "messages",
-                "invalid_image");
+      throw bad_request("cannot fetch the image " + url + (res ? ": HTTP " + std::to_string(res->status) : ""),
+                        "messages", "invalid_image");
     try {
       return decode_image(body, url, o.max_pixels);
     } catch (const std::exception& e) {
-      throw bad(e.what(), "messages", "invalid_image");
+      throw bad_request(e.what(), "messages", "invalid_image");
     }
   }
-  throw bad("image URLs must be data: URLs (or http(s):// with --allow-remote-images)", "messages", "invalid_image");
+  throw bad_request("image URLs must be data: URLs (or http(s):// with --allow-remote-images)", "messages",
+                    "invalid_image");
 }
 
 std::string completion_id() {
@@ -214,21 +131,13 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
       {"id", o.model_name}, {"object", "model"}, {"created", started}, {"owned_by", "fpc"}};
 
   auto chat = [&](const policy::HttpRequest& req) -> policy::HttpResponse {
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(req.body);
-    } catch (const std::exception& e) {
-      return error_response(bad(std::string("the body is not JSON: ") + e.what(), "", "invalid_json"));
-    }
     ChatRequest r;
     RgbImage img;
     try {
-      r = parse_request(j, o.model_name);
+      r = parse_chat_request(req.body, o.model_name);
       img = fetch_image(o, r.image_url);
     } catch (const ApiError& e) {
       return error_response(e);
-    } catch (const nlohmann::json::exception& e) {  // a field of the wrong JSON type
-      return error_response(bad(std::string("a field has the wrong type: ") + e.what(), "", "invalid_type"));
     }
     std::string answer;
     {
