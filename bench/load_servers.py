@@ -86,7 +86,6 @@ class Hostile:
         self.proc.stdout.readline()  # started
 
     def stop(self):
-        self.proc.stdin = None
         self.proc.send_signal(2)
         out = self.proc.communicate(timeout=30)[0]
         self.counts = json.loads(out.strip().splitlines()[-1])

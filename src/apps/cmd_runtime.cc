@@ -430,7 +430,7 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--max-body", s->max_body_bytes, "request body limit, bytes")->capture_default_str();
     cmd->add_option("--max-connections", s->max_connections, "open connections at most (one more gets 503)")
         ->capture_default_str();
-    cmd->add_option("--request-timeout", s->read_timeout_s,
+    cmd->add_option("--request-timeout", s->request_timeout_s,
                     "seconds a request's headers and body may take to arrive (a slower client is dropped)")
         ->capture_default_str();
     cmd->add_option("--http-threads", s->http_threads, "requests handled at once (answers take turns on the model)")

@@ -158,8 +158,8 @@ RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, c
   RldsInfo info;
   info.dir = dir;
   const std::string info_path = (fs::path(dir) / "dataset_info.json").string();
+  const nlohmann::json j = parse_json(info_text, info_path);
   try {
-    const nlohmann::json j = parse_json(info_text, info_path);
     info.name = j.at("name").get<std::string>();
     info.version = j.value("version", fs::path(dir).filename().string());
     info.file_format = j.value("fileFormat", "tfrecord");
@@ -182,19 +182,17 @@ RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, c
   } catch (const nlohmann::json::exception& e) {
     throw DataError("'" + info_path + "': " + e.what());
   } catch (const DataError& e) {
-    throw DataError(std::string(e.what()).rfind("'" + info_path + "'", 0) == 0 ? e.what()
-                                                                               : "'" + info_path + "': " + e.what());
+    throw DataError("'" + info_path + "': " + e.what());
   }
   if (features_text) {
     const std::string features_path = (fs::path(dir) / "features.json").string();
+    const nlohmann::json features = parse_json(*features_text, features_path);
     try {
-      walk_features(parse_json(*features_text, features_path), "", info.features);
+      walk_features(features, "", info.features);
     } catch (const nlohmann::json::exception& e) {
       throw DataError("'" + features_path + "': " + e.what());
     } catch (const DataError& e) {
-      throw DataError(std::string(e.what()).rfind("'" + features_path + "'", 0) == 0
-                          ? e.what()
-                          : "'" + features_path + "': " + e.what());
+      throw DataError("'" + features_path + "': " + e.what());
     }
   }
   return info;

@@ -29,7 +29,7 @@ struct WsClient::Impl {
   Client client;
   std::thread io;
   Client::connection_ptr con;
-  mutable std::mutex m;
+  std::mutex m;
   std::condition_variable cv;
   State state = State::kClosed;
   int generation = 0;
@@ -181,7 +181,7 @@ struct WsServer::Impl {
   std::function<std::unique_ptr<WsSession>()> factory;
   Server server;
   int port = 0;
-  mutable std::mutex m;
+  std::mutex m;
   std::map<websocketpp::connection_hdl, std::shared_ptr<WsSession>, std::owner_less<websocketpp::connection_hdl>>
       sessions;
   // Every open TCP connection (a connection object lives until its last I/O handler is done, so
@@ -288,12 +288,7 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
       con->set_status(websocketpp::http::status_code::unauthorized, "missing or wrong Authorization: Api-Key");
       return false;
     }
-    std::lock_guard<std::mutex> lock(d.m);
-    if (static_cast<int>(d.sessions.size()) >= d.options.max_connections) {
-      con->set_status(websocketpp::http::status_code::service_unavailable, "connection limit reached");
-      return false;
-    }
-    return true;
+    return true;  // the connection limit was applied at accept (tcp_pre_init)
   });
   s.set_open_handler([&d](websocketpp::connection_hdl h) {
     std::shared_ptr<WsSession> session;
@@ -360,13 +355,6 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
 WsServer::~WsServer() = default;
 
 int WsServer::port() const { return impl_->port; }
-
-int WsServer::open_connections() const {
-  std::lock_guard<std::mutex> lock(impl_->m);
-  int n = 0;
-  for (const auto& c : impl_->connections) n += c.expired() ? 0 : 1;
-  return n;
-}
 
 void WsServer::run() {
   std::vector<std::thread> extra;

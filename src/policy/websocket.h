@@ -88,9 +88,8 @@ class WsServer {
   WsServer(const WsServerOptions& options, std::function<std::unique_ptr<WsSession>()> session);
   ~WsServer();
   int port() const;  // the bound port
-  int open_connections() const;
-  void run();   // serves until stop()
-  void stop();  // from any thread or a signal handler's thread
+  void run();        // serves until stop()
+  void stop();       // from any thread or a signal handler's thread
 
  private:
   struct Impl;

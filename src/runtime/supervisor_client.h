@@ -74,7 +74,7 @@ struct ServeOptions {
   std::string model_name = "fpc-supervisor";
   std::int64_t max_pixels = 4096ll * 4096;  // images whose header claims more are refused before decoding
   std::size_t max_body_bytes = 16u << 20;   // request bodies; larger ones get 413 before they are read
-  double read_timeout_s = 10;               // a request's headers and body must arrive within this
+  double request_timeout_s = 10;            // a request's headers and body must arrive within this
   int max_connections = 32;                 // open connections; one more gets 503
   int http_threads = 4;                     // requests handled at once (answers still take turns on the model)
   std::string api_key;                      // non-empty: /v1/* needs "Authorization: Bearer KEY"

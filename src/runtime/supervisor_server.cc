@@ -96,10 +96,6 @@ std::string completion_id() {
   return buf;
 }
 
-}  // namespace
-
-namespace {
-
 policy::HttpResponse json_response(const nlohmann::json& j, int status = 200) {
   return {status, "application/json", j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), {}};
 }
@@ -201,7 +197,7 @@ void serve_supervisor(const ServeOptions& o, const std::function<void(int)>& on_
   w.threads = std::max(1, o.http_threads);
   w.max_connections = std::max(1, o.max_connections);
   w.websocket = false;
-  w.request_timeout_s = o.read_timeout_s;
+  w.request_timeout_s = o.request_timeout_s;
   w.max_body_bytes = o.max_body_bytes;
   w.http = [&](const policy::HttpRequest& req) -> std::optional<policy::HttpResponse> {
     std::string path = req.target.substr(0, req.target.find('?'));
