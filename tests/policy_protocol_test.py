@@ -53,6 +53,24 @@ def free_port():
         return s.getsockname()[1]
 
 
+def wait_client(port, timeout=120):
+    """Waits until some process holds an established TCP connection to `port` (a client that
+    started: under ASan on a busy machine fpc eval takes seconds to reach its first step)."""
+    end = time.time() + timeout
+    while time.time() < end:
+        for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+            try:
+                rows = open(table).read().splitlines()[1:]
+            except OSError:
+                continue
+            for row in rows:
+                f = row.split()
+                if f[3] == "01" and int(f[1].rsplit(":", 1)[1], 16) == port:
+                    return True
+        time.sleep(0.05)
+    return False
+
+
 def wait_port(port, proc, timeout=60):
     end = time.time() + timeout
     while time.time() < end:
@@ -235,7 +253,8 @@ try:
     ev = subprocess.Popen([FPC, "eval", "--policy", f"ws://127.0.0.1:{port}", "--tasks", "pick_place", "--trials", "2",
                            "--configs", "no-supervisor", "--policy-timeout", "1", "--policy-retries", "1", "--out",
                            killed], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    wait_client(port)
+    time.sleep(1.0)
     server.kill()
     out, err = ev.communicate(timeout=120)
     rows = episodes(killed) if ev.returncode == 0 else []
@@ -255,7 +274,8 @@ try:
     ev = subprocess.Popen([FPC, "eval", "--policy", f"ws://127.0.0.1:{fixed}", "--tasks", "pick_place", "--trials", "2",
                            "--configs", "no-supervisor", "--policy-timeout", "2", "--policy-retries", "5", "--out", back],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
+    wait_client(fixed)
+    time.sleep(1.0)
     first.kill()
     first.wait()
     second = subprocess.Popen([FPC] + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
