@@ -557,6 +557,20 @@ TEST(DatasetSpec, GripperConventionsMapToOneIsClosed) {
   EXPECT_EQ(spec.camera, "image");
 }
 
+TEST(DatasetSpec, NumbersOutsideIntAreErrorsNotUndefinedBehaviour) {
+  // fuzz/dataset_meta.cc found get<int>() of 3e83 (undefined behaviour under UBSan).
+  for (const char* text : {R"({"name": "x", "action": [{"key": "a", "size": 3e83}]})",
+                           R"({"name": "x", "action": [{"key": "a", "size": 7}], "state": {"key": "s", "size": 1e40}})",
+                           R"({"name": "x", "action": [{"key": "a", "size": 99999999999999999999}]})"}) {
+    try {
+      parse_dataset_spec(text, "spec");
+      FAIL() << text;
+    } catch (const DataError& e) {
+      EXPECT_NE(std::string(e.what()).find("expected an integer"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(DatasetSpec, SpecFileErrorsNameTheField) {
   const fs::path spec = temp_dir("specfile") / "s.json";
   write_file_atomic(spec.string(), R"({"name": "x", "action": [{"key": "a", "size": 6}]})");

@@ -134,6 +134,14 @@ TEST(PolicySpec, ErrorsNameTheFileAndField) {
   std::ofstream(path)
       << R"({"images": [{"key": "im", "camera": "image_0"}], "action": {"gripper_convention": "relative"}})";
   EXPECT_THROW(load_policy_spec(path), std::invalid_argument);
+  // Numbers no int holds are errors, not undefined behaviour in the conversion.
+  std::ofstream(path) << R"({"name": "x", "images": [{"key": "im", "camera": "image_0", "width": 3e83}]})";
+  try {
+    load_policy_spec(path);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("images[0].width"), std::string::npos) << e.what();
+  }
 }
 
 TEST(PolicySpec, ImagesArePaddedAsTheServersNeed) {

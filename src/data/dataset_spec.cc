@@ -1,6 +1,7 @@
 #include "data/dataset_spec.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
@@ -70,6 +71,16 @@ PoseFormat parse_pose(const std::string& s, const std::string& where) {
   throw DataError(where + ": field 'pose': unknown format '" + s + "' (expected euler, quaternion or axis_angle)");
 }
 
+// An integer field in [lo, hi]. nlohmann's get<int>() of a number like 3e83 is undefined
+// behaviour (found by fuzz/dataset_meta.cc under UBSan), so the type and range come first.
+int int_field(const nlohmann::json& v, const std::string& where, const std::string& field, int lo, int hi) {
+  if (!v.is_number_integer() || v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi ||
+      (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)))
+    throw DataError(where + ": field '" + field + "': expected an integer in [" + std::to_string(lo) + ", " +
+                    std::to_string(hi) + "], got " + v.dump());
+  return static_cast<int>(v.get<std::int64_t>());
+}
+
 }  // namespace
 
 DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where) {
@@ -84,7 +95,8 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
     spec.name = j.at("name").get<std::string>();
     int total = 0;
     for (const auto& part : j.at("action")) {
-      spec.action.push_back({part.at("key").get<std::string>(), part.at("size").get<int>()});
+      spec.action.push_back(
+          {part.at("key").get<std::string>(), int_field(part.at("size"), where, "action", -1000000, 1000000)});
       if (spec.action.back().size < 1 || spec.action.back().size > 7)
         throw DataError(where + ": field 'action': part '" + spec.action.back().key + "' has size " +
                         std::to_string(spec.action.back().size) + " (expected 1 to 7)");
@@ -95,8 +107,8 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
     if (j.contains("state")) {
       const auto& s = j["state"];
       spec.state_key = s.at("key").get<std::string>();
-      spec.state_size = s.at("size").get<int>();
-      spec.state_offset = s.value("offset", 0);
+      spec.state_size = int_field(s.at("size"), where, "state", 0, 1000000);
+      spec.state_offset = s.contains("offset") ? int_field(s["offset"], where, "state", -1000000, 1000000) : 0;
       spec.state_pose = parse_pose(s.value("pose", "euler"), where);
       const int needed = spec.state_pose == PoseFormat::kQuaternion ? 7 : 6;
       if (spec.state_offset < 0 || spec.state_offset + needed > spec.state_size)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -109,6 +110,21 @@ const std::map<std::string, const char*>& presets() {
 
 [[noreturn]] void fail(const std::string& where, const std::string& field, const std::string& why) {
   throw std::invalid_argument(where + ": field '" + field + "': " + why);
+}
+
+// An integer in [lo, hi]. nlohmann's get<int>() of 3e83 is undefined behaviour, so the type and
+// range come first.
+int int_value(const nlohmann::json& v, int lo, int hi, const std::string& where, const std::string& field) {
+  if (!v.is_number_integer() || v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi ||
+      (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)))
+    fail(where, field, "expected an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return static_cast<int>(v.get<std::int64_t>());
+}
+
+// The same for field `key` of an object, `fallback` when absent.
+int int_field(const nlohmann::json& parent, const std::string& key, int fallback, int lo, int hi,
+              const std::string& where, const std::string& field) {
+  return parent.contains(key) ? int_value(parent[key], lo, hi, where, field) : fallback;
 }
 
 std::string dtype_code(const std::string& s, const std::string& where, const std::string& field) {
@@ -232,8 +248,8 @@ PolicySpec parse_policy_spec(const nlohmann::json& j, const std::string& where) 
     s.camera = im.value("camera", "");
     if (s.key.empty()) fail(where, f + ".key", "missing");
     if (s.camera != "image_0" && s.camera != "image_1") fail(where, f + ".camera", "expected image_0 or image_1");
-    s.width = im.value("width", 0);
-    s.height = im.value("height", 0);
+    s.width = int_field(im, "width", 0, 0, 1 << 16, where, f + ".width");
+    s.height = int_field(im, "height", 0, 0, 1 << 16, where, f + ".height");
     const std::string r = im.value("resize", s.width > 0 ? "resize" : "none");
     if (r == "none") {
       s.resize = ImageResize::kNone;
@@ -268,7 +284,7 @@ PolicySpec parse_policy_spec(const nlohmann::json& j, const std::string& where) 
   const nlohmann::json a = j.value("action", nlohmann::json::object());
   ActionSpec& s = p.action;
   s.key = a.value("key", s.key);
-  s.dim = a.value("dim", s.dim);
+  s.dim = int_field(a, "dim", s.dim, -1000000, 1000000, where, "action.dim");
   if (s.dim < 1 || s.dim > 64) fail(where, "action.dim", "must be in [1, 64]");
   auto indices = [&](const char* name, std::array<int, 3>& out) {
     if (!a.contains(name)) return;
@@ -277,7 +293,9 @@ PolicySpec parse_policy_spec(const nlohmann::json& j, const std::string& where) 
       return;
     }
     if (!a[name].is_array() || a[name].size() != 3) fail(where, std::string("action.") + name, "expected 3 indices");
-    for (int k = 0; k < 3; ++k) out[static_cast<std::size_t>(k)] = a[name][static_cast<std::size_t>(k)].get<int>();
+    for (int k = 0; k < 3; ++k)
+      out[static_cast<std::size_t>(k)] =
+          int_value(a[name][static_cast<std::size_t>(k)], -1000000, 1000000, where, std::string("action.") + name);
   };
   indices("translation", s.translation);
   indices("rotation_indices", s.rotation);
