@@ -96,6 +96,96 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
   EXPECT_GT(net->named_parameters()["film.weight"].abs().sum().item<double>(), 0.0);
 }
 
+// FiLM's readers: the mean of the word embeddings cannot tell "stack the red block on the green
+// block" from "stack the green block on the red block"; the attention reader (learned queries
+// over the words and their positions) and the positional "words" reader can.
+TEST(Learn, FilmAttentionReadsWordOrderWhereTheMeanCannot) {
+  torch::manual_seed(3);
+  const auto words = [](std::vector<int64_t> ids) {
+    ids.resize(16, 0);
+    return torch::tensor(ids).unsqueeze(0);
+  };
+  // stack the red block on the green block / ... green ... red ...
+  const auto forward = words({3, 4, 5, 6, 7, 4, 8, 6}), reverse = words({3, 4, 8, 6, 7, 4, 5, 6});
+  for (const std::string input : {"mean", "attention", "words"}) {
+    PolicyConfig c;
+    c.vocab = 12;
+    c.film = true;
+    c.film_input = input;
+    PolicyNet net(c);
+    torch::NoGradGuard no_grad;
+    auto named = net->named_parameters();
+    named["film.weight"].normal_(0, 0.5);  // zero at initialisation: the identity for any input
+    if (input == "attention") named["film_queries"].normal_(0, 1);
+    const double diff = (net->film_modulation(forward) - net->film_modulation(reverse)).abs().max().item<double>();
+    if (input == "mean")
+      EXPECT_LT(diff, 1e-5) << input;
+    else
+      EXPECT_GT(diff, 1e-3) << input;
+  }
+}
+
+// The VLM sequence carries the words only up to the batch's longest instruction; padding is
+// masked, so an instruction's cognition token is the same alone as beside a longer one.
+TEST(Learn, CognitionIgnoresPaddingWhateverTheBatch) {
+  torch::manual_seed(4);
+  PolicyConfig c;
+  c.vocab = 12;
+  c.film = true;
+  c.film_input = "attention";
+  c.state = true;
+  c.keypoints = true;
+  c.state_mean.assign(kStateDim, 0.0);
+  c.state_std.assign(kStateDim, 1.0);
+  c.cameras = {"image_1"};
+  PolicyNet net(c);
+  net->eval();
+  torch::NoGradGuard no_grad;
+  net->named_parameters()["film.weight"].normal_(0, 0.5);
+  auto images = torch::rand({2, 1, 3, 96, 96});
+  auto state = torch::randn({2, kStateDim});
+  auto words = torch::zeros({2, 16}, torch::kInt64);
+  words[0].narrow(0, 0, 8).copy_(torch::tensor({3, 4, 5, 6, 7, 4, 8, 6}));
+  words[1].narrow(0, 0, 3).copy_(torch::tensor({9, 4, 10}));
+  const auto both = net->cognition(images, words, state);
+  const auto alone = net->cognition(images.narrow(0, 1, 1), words.narrow(0, 1, 1), state.narrow(0, 1, 1));
+  EXPECT_LT((both[1] - alone[0]).abs().max().item<double>(), 1e-5);
+  // And the words do matter: another instruction gives another Z.
+  auto other = words.narrow(0, 1, 1).clone();
+  other[0][2] = 11;
+  const auto changed = net->cognition(images.narrow(0, 1, 1), other, state.narrow(0, 1, 1));
+  EXPECT_GT((changed[0] - alone[0]).abs().max().item<double>(), 1e-4);
+}
+
+TEST(Learn, PolicyWithAttentionFilmTrainsSavesAndLoads) {
+  TrainPolicyOptions o;
+  o.data = {tiny_dataset().string()};
+  o.out = (work() / "policy_attention").string();
+  o.steps = 30;
+  o.batch = 8;
+  o.checkpoint_every = 30;
+  o.holdout = 0.25;
+  o.threads = 1;
+  o.film_input = "attention";
+  train_policy(o);
+  const auto config = nlohmann::json::parse(read_file((fs::path(o.out) / "config.json").string()));
+  EXPECT_EQ(config["model"]["film_input"], "attention");
+  PolicyNet net(PolicyConfig::from_json(config["model"]));
+  torch::load(net, (fs::path(o.out) / "model.pt").string());
+  auto named = net->named_parameters();
+  EXPECT_GT(named["film.weight"].abs().sum().item<double>(), 0.0);
+  ASSERT_TRUE(named.contains("film_queries"));
+  EXPECT_EQ(named["film_queries"].size(0), kFilmQueries);
+  auto policy = load_policy(o.out, 1);
+  const auto wrist = test_image(64, 5);
+  PolicyObservation obs;
+  obs.images = {wrist.data()};
+  obs.width = obs.height = 64;
+  obs.pose = {0.5, 0.0, 0.2, 0.0};
+  obs.instruction = "put the red block on the white plate";
+  EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
+}
+
 TEST(Learn, PolicyConfigRejectsBadValuesAndReadsOldConfigs) {
   PolicyConfig c;
   c.vocab = 10;
@@ -109,6 +199,9 @@ TEST(Learn, PolicyConfigRejectsBadValuesAndReadsOldConfigs) {
   j["film_input"] = "sum";
   EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);
   j["film_input"] = "words";
+  EXPECT_NO_THROW(PolicyConfig::from_json(j));
+  j["film_input"] = "attention";
+  EXPECT_NO_THROW(PolicyConfig::from_json(j));
   EXPECT_EQ(old.repeats, 1);
   j["patch"] = 10;  // does not divide 96
   EXPECT_THROW(PolicyConfig::from_json(j), std::invalid_argument);

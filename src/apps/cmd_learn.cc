@@ -29,9 +29,10 @@ void add_learn_commands(CLI::App& app) {
   policy->add_flag("!--no-film", p->film, "no instruction modulation (FiLM) of the conv encoder");
   policy
       ->add_option("--film-input", p->film_input,
-                   "what FiLM reads: words (position by position) or mean (bag of words)")
+                   "what FiLM reads: attention (learned queries over the positioned words), words (position by "
+                   "position) or mean (bag of words)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"words", "mean"}));
+      ->check(CLI::IsMember({"attention", "words", "mean"}));
   policy->add_option("--image-size", p->image_size, "network input side in pixels (camera images are resized)")
       ->capture_default_str()
       ->check(CLI::Range(16, 512));

@@ -1,4 +1,7 @@
+#include <malloc.h>
+
 #include <cstdlib>
+#include <cstring>
 #include <stdexcept>
 
 #include "core/module.h"
@@ -18,11 +21,27 @@ namespace {
 // fpc that loads it; so it is set here, before dlopen, unless the user chose a policy.
 void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/0); }
 
+// A training step allocates and frees tensors of 0.1-10 MB by the hundred. glibc serves every
+// block above its mmap threshold (128 kB at start, raised only as such blocks are freed) with a
+// fresh mmap and returns it with munmap, and trims the heap's top above 128 kB, so the next step
+// faults the same pages in again: in a VM a page fault costs microseconds, and on the 2-core VM a
+// batch-32 policy training step spent a quarter of its time there (190 -> 138 ms with the heap
+// kept, bench/train_step.sh). Blocks up to 32 MB (glibc's ceiling for the dynamic threshold) come
+// from the heap, and up to 256 MB of freed heap stays mapped for the next step. A user's own
+// malloc settings (MALLOC_*_ variables or glibc.malloc tunables) win.
+void configure_allocator() {
+  if (std::getenv("MALLOC_MMAP_THRESHOLD_") || std::getenv("MALLOC_TRIM_THRESHOLD_")) return;
+  if (const char* tunables = std::getenv("GLIBC_TUNABLES"); tunables && std::strstr(tunables, "glibc.malloc.")) return;
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
+
 }  // namespace
 
 const LearnApi& learn_api() {
   static const LearnApi* api = [] {
     configure_thread_pools();
+    configure_allocator();
     return reinterpret_cast<const LearnApi* (*)()>(load_module_entry("learn", "fpc_learn_api"))();
   }();
   return *api;

@@ -31,7 +31,8 @@ nlohmann::json PolicyConfig::to_json() const {
 
 namespace {
 void check_film_input(const std::string& v, const std::string& who) {
-  if (v != "mean" && v != "words") throw std::invalid_argument(who + " must be mean or words");
+  if (v != "mean" && v != "words" && v != "attention")
+    throw std::invalid_argument(who + " must be mean, words or attention");
 }
 }  // namespace
 
@@ -199,10 +200,14 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   const int tokens = views * grid * grid + (c.state ? 1 : 0);
   conv_encoder_ = register_module("conv_encoder", conv_encoder(64));
   if (c.film) {  // zero-initialised: the encoder starts unmodulated
-    const int in = c.film_input == "words" ? c.max_words * d : d;
+    const int in = c.film_input == "words" ? c.max_words * d : c.film_input == "attention" ? kFilmQueries * d : d;
     film_ = register_module("film", torch::nn::Linear(in, 2 * (kFilmChannels[0] + kFilmChannels[1])));
     torch::nn::init::zeros_(film_->weight);
     torch::nn::init::zeros_(film_->bias);
+    if (c.film_input == "attention") {
+      film_queries_ = register_parameter("film_queries", torch::randn({kFilmQueries, d}) * 0.02);
+      film_pos_ = register_parameter("film_pos", torch::randn({1, c.max_words, d}) * 0.02);
+    }
   }
   patch_encoder_ =
       register_module("patch_encoder", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, 64, c.patch).stride(c.patch)));
@@ -237,6 +242,30 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   if (c.aux_weight > 0) aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
 }
 
+torch::Tensor PolicyNetImpl::film_modulation(const torch::Tensor& words) {
+  return film_modulation(word_embedding_->forward(words), words);
+}
+
+torch::Tensor PolicyNetImpl::film_modulation(const torch::Tensor& embedded, const torch::Tensor& words) {
+  if (!config_.film) throw std::logic_error("policy: film_modulation of a model without FiLM");
+  auto keep = words.ne(0).unsqueeze(2).to(torch::kFloat32);
+  torch::Tensor sentence;
+  if (config_.film_input == "words") {
+    sentence = (embedded * keep).flatten(1);  // [B, W*d]
+  } else if (config_.film_input == "attention") {
+    // Each learned query reads the words with their positions: [B, W, d] keys -> [B, Q, d]. The
+    // queries start near zero, so each starts as the mean; with the positions one can learn to
+    // read the block to take and another the place ("red on green" vs "green on red").
+    auto keys = embedded + film_pos_;
+    auto scores = torch::matmul(film_queries_.unsqueeze(0), keys.transpose(1, 2)) / std::sqrt(double(config_.width));
+    scores = scores.masked_fill(words.eq(0).unsqueeze(1), -1e9);  // [B, Q, W]; no word at all: uniform
+    sentence = torch::matmul(torch::softmax(scores, 2), embedded * keep).flatten(1);  // [B, Q*d]
+  } else {
+    sentence = (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);  // [B, d]
+  }
+  return film_->forward(sentence);
+}
+
 torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch::Tensor& words,
                                        const torch::Tensor& state) {
   const int grid = config_.image_size / config_.patch;
@@ -246,15 +275,11 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
                                 std::to_string(config_.cameras.size()));
   auto flat = images.flatten(0, 1);                 // [B*V, 3, S, S]
   auto embedded = word_embedding_->forward(words);  // [B, W, d]
-  // FiLM: the instruction (its padded word sequence, or the mean of its word embeddings) gives
-  // per channel (1 + gamma) and beta after the 2nd and 3rd convs; without it those points pass
-  // through unchanged.
+  // FiLM: the instruction gives per channel (1 + gamma) and beta after the 2nd and 3rd convs;
+  // without it those points pass through unchanged.
   std::vector<torch::Tensor> film_parts;
   if (config_.film) {
-    auto keep = words.ne(0).unsqueeze(2).to(torch::kFloat32);
-    auto sentence = config_.film_input == "words" ? (embedded * keep).flatten(1)  // [B, W*d]
-                                                  : (embedded * keep).sum(1) / keep.sum(1).clamp_min(1);
-    auto mod = film_->forward(sentence).repeat_interleave(V, 0);  // [B*V, 2 * (48 + 64)]
+    auto mod = film_modulation(embedded, words).repeat_interleave(V, 0);  // [B*V, 2 * (48 + 64)]
     film_parts = mod.split({kFilmChannels[0], kFilmChannels[0], kFilmChannels[1], kFilmChannels[1]}, 1);
   }
   auto film = [&](const torch::Tensor& x, int k) {
@@ -276,11 +301,19 @@ torch::Tensor PolicyNetImpl::cognition(const torch::Tensor& images, const torch:
   std::vector<torch::Tensor> parts = {bos_.expand({B, 1, -1}), vision};
   if (config_.state) parts.push_back(state_in_->forward(state).unsqueeze(1));
   const int64_t prefix = 1 + vision.size(1) + (config_.state ? 1 : 0);
-  parts.push_back(embedded);
+  // Only the words up to the batch's longest instruction enter the sequence: the padding after
+  // them is masked out of attention, so dropping it changes nothing at COG (and, at 16 word
+  // slots for instructions of 4-8 words, saves a fifth of the VLM). COG keeps its position.
+  const auto used = words.ne(0).any(0).nonzero();
+  const int64_t length = used.numel() ? used.max().item<int64_t>() + 1 : 0;
+  const auto sentence_words = words.narrow(1, 0, length);
+  parts.push_back(embedded.narrow(1, 0, length));
   parts.push_back(cog_.expand({B, 1, -1}));
-  auto sequence = torch::cat(parts, 1) + vlm_pos_;
+  const auto positions = torch::cat({vlm_pos_.narrow(1, 0, prefix + length), vlm_pos_.narrow(1, -1, 1)}, 1);
+  auto sequence = torch::cat(parts, 1) + positions;
   // Padding words are masked out of attention.
-  auto pad = torch::cat({torch::zeros({B, prefix}, torch::kBool), words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
+  auto pad = torch::cat(
+      {torch::zeros({B, prefix}, torch::kBool), sentence_words.eq(0), torch::zeros({B, 1}, torch::kBool)}, 1);
   auto x = sequence.transpose(0, 1);  // [S, B, d]
   for (const auto& block : *vlm_) x = block->as<VlmBlock>()->forward(x, pad);
   auto z = vlm_norm_->forward(x[-1]);  // the COG token: Z [B, d]

@@ -10,7 +10,8 @@
 //             feature fires, Levine et al. 2016) and the state, beyond the paper: a from-scratch
 //             transformer learns to attend to a few-pixel block slowly, and the DiT then sees
 //             an almost constant Z (measured, docs/paper-notes.md)
-//   FiLM:     optionally the instruction (its words position by position, or their mean)
+//   FiLM:     optionally the instruction (learned queries attending over its positioned words, its
+//             words position by position, or their mean)
 //             scales and shifts the conv encoder's channels (Perez et al. 2018, as RT-1
 //             does), beyond the paper: the keypoints then mark the blocks the instruction
 //             names, not every block
@@ -31,7 +32,8 @@
 
 namespace fpc::learn {
 
-inline constexpr int kStateDim = 5;  // x, y, z, yaw, last gripper command
+inline constexpr int kStateDim = 5;     // x, y, z, yaw, last gripper command
+inline constexpr int kFilmQueries = 2;  // film_input "attention": what to take, and where to put it
 
 struct PolicyConfig {
   int image_size = 96;  // the network's input (images are resized)
@@ -47,7 +49,8 @@ struct PolicyConfig {
   bool state = false;                              // a proprioceptive token
   bool keypoints = false;                          // the spatial-softmax / state shortcut into Z
   bool film = false;                               // the instruction modulates the conv encoder (FiLM)
-  std::string film_input = "mean";                 // FiLM reads the mean word embedding or the "words"
+  std::string film_input = "mean";                 // FiLM reads the mean word embedding, the "words" or
+                                                   // "attention" (learned queries over the positioned words)
   int repeats = 1;                                 // diffusion samples per Z in the loss (CogACT)
   std::vector<double> state_mean, state_std;       // kStateDim each, when state
   int train_timesteps = 100;
@@ -80,6 +83,9 @@ class PolicyNetImpl : public torch::nn::Module {
   // images [B, V, 3, S, S] float in [0, 1] (V cameras); words [B, max_words] int64; state
   // [B, kStateDim] standardised (ignored unless config.state) -> Z [B, d]
   torch::Tensor cognition(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state);
+  // words [B, max_words] -> FiLM's per-channel gamma and beta for the conv encoder [B, 2 * (48 + 64)]
+  // (a model with FiLM only).
+  torch::Tensor film_modulation(const torch::Tensor& words);
   // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> the prediction [B, H, 7] (noise or x0)
   torch::Tensor denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z);
   // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7].
@@ -91,10 +97,12 @@ class PolicyNetImpl : public torch::nn::Module {
   const PolicyConfig& config() const { return config_; }
 
  private:
+  torch::Tensor film_modulation(const torch::Tensor& embedded, const torch::Tensor& words);
   PolicyConfig config_;
   DiffusionSchedule schedule_;
   torch::nn::Sequential conv_encoder_{nullptr};
   torch::nn::Linear film_{nullptr};
+  torch::Tensor film_queries_, film_pos_;  // film_input "attention": [Q, d] queries, [1, W, d] positions
   torch::nn::Conv2d patch_encoder_{nullptr};
   torch::nn::Linear projector_{nullptr};
   torch::nn::Embedding word_embedding_{nullptr};

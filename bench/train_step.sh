@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The policy's training step: `fpc train policy` (batch 32, the shipped recipe's network) on a
+# small recording, milliseconds per step from its train_log.jsonl (steps 20-100, so loading and
+# warm-up are left out), with fpc's allocator settings (the default) against glibc's own (kept
+# when any glibc.malloc tunable is set: here the no-op glibc.malloc.perturb=0), in alternating
+# pairs, idle and beside one process that keeps a core busy.
+# Usage: bench/train_step.sh [BUILD_DIR=build] [PAIRS=3] [THREADS=2]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build}
+pairs=${2:-3}
+threads=${3:-2}
+work=$(mktemp -d /tmp/fpc_bench_step.XXXXXX)
+busy_pid=
+stop_busy() {
+  if [ -n "$busy_pid" ]; then kill "$busy_pid" 2>/dev/null || true; wait "$busy_pid" 2>/dev/null || true; fi
+  busy_pid=
+}
+trap 'stop_busy; rm -rf "$work"' EXIT
+"$build/fpc" sim record --task all --episodes 4 --seed 0 --noise 0.01 --out "$work/sim" --quiet
+step_ms() {  # $1: fpc|glibc -> ms per step over steps 20-100
+  local env_=(env -u GLIBC_TUNABLES)
+  [ "$1" = glibc ] && env_=(env GLIBC_TUNABLES=glibc.malloc.perturb=0)
+  rm -rf "$work/m"
+  "${env_[@]}" "$build/fpc" train policy --data "$work/sim" --out "$work/m" --steps 100 --threads "$threads" \
+    --film-input attention --checkpoint-every 1000 >/dev/null 2>&1
+  /usr/bin/python3 -c '
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+print("%.1f" % ((rows[99]["wall_s"] - rows[19]["wall_s"]) / 80 * 1000))' "$work/m/train_log.jsonl"
+}
+median() { tr ' ' '\n' | sort -g | awk '{ v[NR] = $1 } END { print v[int((NR + 1) / 2)] }'; }
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'); $threads torch threads"
+for load in idle busy; do
+  [ "$load" = busy ] && { sh -c 'while :; do :; done' & busy_pid=$!; sleep 0.3; }
+  f=() g=()
+  for _ in $(seq "$pairs"); do
+    f+=("$(step_ms fpc)")
+    g+=("$(step_ms glibc)")
+  done
+  stop_busy
+  mf=$(echo "${f[*]}" | median)
+  mg=$(echo "${g[*]}" | median)
+  awk -v l="$load" -v f="$mf" -v g="$mg" -v fa="${f[*]}" -v ga="${g[*]}" 'BEGIN {
+    printf "%-5s step: fpc allocator %6.1f ms (%s), glibc default %6.1f ms (%s), %.2fx\n", l, f, fa, g, ga, g / f }'
+done
