@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The policy's training step: `fpc train policy` (batch 32, the shipped recipe's network) on a
 # small recording, milliseconds per step from its train_log.jsonl (steps 20-100, so loading and
-# warm-up are left out), with fpc's allocator settings (the default) against glibc's own (kept
-# when any glibc.malloc tunable is set: here the no-op glibc.malloc.perturb=0), in alternating
-# pairs, idle and beside one process that keeps a core busy.
-# Usage: bench/train_step.sh [BUILD_DIR=build] [PAIRS=3] [THREADS=2]
+# warm-up are left out), in three set-ups run in turn: fpc's default (the batch split over the
+# threads, data parallel, and fpc's allocator settings), --step-parts 1 (one batch, intra-op
+# threads), and --step-parts 1 with glibc's allocator defaults (kept when any glibc.malloc
+# tunable is set: here the no-op glibc.malloc.perturb=0), which is how fpc trained before; idle
+# and beside one process that keeps a core busy.
+# Usage: bench/train_step.sh [BUILD_DIR=build] [ROUNDS=3] [THREADS=2]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build}
@@ -18,12 +20,13 @@ stop_busy() {
 }
 trap 'stop_busy; rm -rf "$work"' EXIT
 "$build/fpc" sim record --task all --episodes 4 --seed 0 --noise 0.01 --out "$work/sim" --quiet
-step_ms() {  # $1: fpc|glibc -> ms per step over steps 20-100
-  local env_=(env -u GLIBC_TUNABLES)
+step_ms() {  # $1: fpc|intra|glibc -> ms per step over steps 20-100
+  local env_=(env -u GLIBC_TUNABLES) parts=0
+  [ "$1" != fpc ] && parts=1
   [ "$1" = glibc ] && env_=(env GLIBC_TUNABLES=glibc.malloc.perturb=0)
   rm -rf "$work/m"
   "${env_[@]}" "$build/fpc" train policy --data "$work/sim" --out "$work/m" --steps 100 --threads "$threads" \
-    --film-input attention --checkpoint-every 1000 >/dev/null 2>&1
+    --film-input attention --step-parts "$parts" --checkpoint-every 1000 >/dev/null 2>&1
   /usr/bin/python3 -c '
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
@@ -33,14 +36,17 @@ median() { tr ' ' '\n' | sort -g | awk '{ v[NR] = $1 } END { print v[int((NR + 1
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'); $threads torch threads"
 for load in idle busy; do
   [ "$load" = busy ] && { sh -c 'while :; do :; done' & busy_pid=$!; sleep 0.3; }
-  f=() g=()
+  f=() i=() g=()
   for _ in $(seq "$pairs"); do
     f+=("$(step_ms fpc)")
+    i+=("$(step_ms intra)")
     g+=("$(step_ms glibc)")
   done
   stop_busy
   mf=$(echo "${f[*]}" | median)
+  mi=$(echo "${i[*]}" | median)
   mg=$(echo "${g[*]}" | median)
-  awk -v l="$load" -v f="$mf" -v g="$mg" -v fa="${f[*]}" -v ga="${g[*]}" 'BEGIN {
-    printf "%-5s step: fpc allocator %6.1f ms (%s), glibc default %6.1f ms (%s), %.2fx\n", l, f, fa, g, ga, g / f }'
+  awk -v l="$load" -v f="$mf" -v i="$mi" -v g="$mg" -v fa="${f[*]}" -v ia="${i[*]}" -v ga="${g[*]}" 'BEGIN {
+    printf "%-5s fpc %6.1f ms (%s) | --step-parts 1: %6.1f ms (%s) | and glibc malloc: %6.1f ms (%s) | %.2fx, %.2fx\n",
+      l, f, fa, i, ia, g, ga, i / f, g / f }'
 done

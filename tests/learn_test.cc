@@ -186,6 +186,28 @@ TEST(Learn, PolicyWithAttentionFilmTrainsSavesAndLoads) {
   EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
 }
 
+// The batch split over two threads (data parallel): each part draws from its own generator and
+// two gradients add up the same in either order, so two runs give the same losses step by step.
+TEST(Learn, DataParallelTrainingStepIsReproducible) {
+  std::vector<std::vector<double>> runs;
+  for (int run = 0; run < 2; ++run) {
+    TrainPolicyOptions o;
+    o.data = {tiny_dataset().string()};
+    o.out = (work() / ("policy_parts" + std::to_string(run))).string();
+    o.steps = 20;
+    o.batch = 16;
+    o.checkpoint_every = 20;
+    o.holdout = 0.25;
+    o.threads = 2;
+    train_policy(o);
+    const auto config = nlohmann::json::parse(read_file((fs::path(o.out) / "config.json").string()));
+    EXPECT_EQ(config["train"]["step_parts"], 2);
+    runs.push_back(losses(fs::path(o.out) / "train_log.jsonl"));
+  }
+  ASSERT_EQ(runs[0].size(), 20u);
+  EXPECT_EQ(runs[0], runs[1]);
+}
+
 TEST(Learn, PolicyConfigRejectsBadValuesAndReadsOldConfigs) {
   PolicyConfig c;
   c.vocab = 10;

@@ -20,6 +20,12 @@ void add_learn_commands(CLI::App& app) {
   policy->add_option("--seed", p->seed, "seed")->capture_default_str();
   policy->add_option("--threads", p->threads, "torch threads (0: all cores)")->capture_default_str();
   policy->add_option("--lr", p->lr, "learning rate")->capture_default_str();
+  policy
+      ->add_option("--step-parts", p->step_parts,
+                   "threads that split each step's batch, one intra-op thread each (0: one per thread, "
+                   ">= 8 samples each; 1: intra-op threads only)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
   policy->add_option("--spec", p->spec, "dataset spec (default: from the dataset name)");
   policy->add_option("--cameras", p->cameras, "cameras the policy sees (image_0 third person, image_1 wrist)")
       ->delimiter(',')

@@ -35,6 +35,10 @@ struct TrainPolicyOptions {
   int repeats = 2;      // diffusion samples per cognition token per step (CogACT's repeated diffusion)
   // The shipped policy: 6500 steps, then --resume to 13000 (models/README.md); threads 0: all cores.
   int steps = 6500, batch = 32, threads = 0;
+  // Threads that split each step's batch (data parallel, one intra-op thread each); 0: one per
+  // torch thread with >= 8 samples each; 1: the whole batch on one thread, its kernels on
+  // `threads` intra-op threads.
+  int step_parts = 0;
   std::uint64_t seed = 0;
   double lr = 1e-3;  // peak; 3e-4 measured too slow for 4000 steps
   bool resume = false;

@@ -1,9 +1,12 @@
 // fpc train policy, and the embedded policy backend.
+#include <exception>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "core/error.h"
 #include "core/progress.h"
+#include "core/shard.h"
 #include "data/dataset_spec.h"
 #include "data/example.h"
 #include "data/jpeg.h"
@@ -118,6 +121,17 @@ torch::Tensor chunk_for(const EpisodeData& e, int t, int horizon, const ActionSt
   return torch::tensor(v).view({horizon, 7});
 }
 
+// How many threads share a training step's batch by default: one per torch thread, each with at
+// least 8 samples (below that the per-kernel overhead dominates again).
+int step_parts(int threads, int batch) { return std::max(1, std::min(threads, batch / 8)); }
+
+std::uint64_t part_seed(std::uint64_t seed, int step, int part) {
+  std::uint64_t x = seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(step) * 0xBF58476D1CE4E5B9ull +
+                    static_cast<std::uint64_t>(part + 1) * 0x94D049BB133111EBull;
+  x ^= x >> 31;
+  return x * 0xD6E8FEB86659D5BBull;
+}
+
 class EmbeddedPolicy final : public PolicyBackend {
  public:
   EmbeddedPolicy(const std::string& dir, int threads) {
@@ -172,7 +186,7 @@ class EmbeddedPolicy final : public PolicyBackend {
 
 nlohmann::json train_policy(const TrainPolicyOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("train policy: --out is required");
-  set_threads(o.threads);
+  set_threads(o.threads > 0 ? o.threads : available_cores());
   torch::manual_seed(o.seed);
   auto gen = at::detail::createCPUGenerator(o.seed);
   fs::create_directories(o.out);
@@ -232,6 +246,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   for (std::size_t i = 0; i < episodes.size(); ++i)
     words[i] = torch::tensor(tokenizer.encode(episodes[i].instruction, config.max_words), torch::kInt64);
 
+  const int threads = o.threads > 0 ? o.threads : available_cores();
+  const int parts = o.step_parts > 0 ? std::min(o.step_parts, o.batch) : step_parts(threads, o.batch);
   PolicyNet net(config);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   const int start_step = run.restore(net.ptr(), optimizer);
@@ -251,6 +267,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                         {"steps", o.steps},
                                         {"batch", o.batch},
                                         {"seed", o.seed},
+                                        {"threads", threads},
+                                        {"step_parts", parts},
                                         {"lr", o.lr},
                                         {"lr_schedule", "linear warm-up 100 steps, cosine decay to 10%"},
                                         {"weight_decay", 1e-4},
@@ -268,30 +286,64 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   net->train();
   double recent = 0;
   int recent_n = 0;
-  for (int step = start_step; step < o.steps; ++step) {
-    auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
+  // The loss and gradient of samples [begin, end) of the step's batch, scaled by their share of
+  // the batch (so the parts' gradients add up to the whole batch's mean).
+  auto run_part = [&](const torch::Tensor& idx, int begin, int end, torch::Generator& g) {
     std::vector<torch::Tensor> imgs, ws, chunks, states;
-    for (int b = 0; b < o.batch; ++b) {
+    for (int b = begin; b < end; ++b) {
       const auto [e, t] = samples[idx[b].item<int64_t>()];
       imgs.push_back(episodes[e].images[t]);
       ws.push_back(words[e]);
       chunks.push_back(chunk_for(episodes[e], t, config.horizon, stats));
       if (config.state) states.push_back(state_tensor(episodes[e].states[t], config));
     }
-    auto batch_images = torch::stack(imgs);  // [B, V, 3, S, S]
-    auto images = prepare_images(batch_images.flatten(0, 1), true, gen).view(batch_images.sizes());
+    auto batch_images = torch::stack(imgs);  // [b, V, 3, S, S]
+    auto images = prepare_images(batch_images.flatten(0, 1), true, g).view(batch_images.sizes());
     auto loss = net->loss(images, torch::stack(ws), config.state ? torch::stack(states) : torch::Tensor(),
-                          torch::stack(chunks), gen);
+                          torch::stack(chunks), g);
+    const double share = static_cast<double>(end - begin) / o.batch;
+    (loss * share).backward();
+    return loss.item<double>() * share;
+  };
+  for (int step = start_step; step < o.steps; ++step) {
+    auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
     // Learning rate: linear warm-up over the first 100 steps, then cosine decay to 10%.
     const double warm = std::min(1.0, (step + 1) / 100.0);
     const double cosine = 0.55 + 0.45 * std::cos(M_PI * step / std::max(1, o.steps));
     for (auto& group : optimizer.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(o.lr * warm * cosine);
     optimizer.zero_grad();
-    loss.backward();
+    double l = 0;
+    if (parts == 1) {
+      l = run_part(idx, 0, o.batch, gen);
+    } else {
+      // Data parallel: each part of the batch runs forward and backward on its own thread with
+      // one intra-op thread, and the gradients accumulate into the shared parameters (libtorch's
+      // accumulation is thread safe). At this network's size most kernels are too small to
+      // split well, and each split wakes the other thread; on the 2-core VM a step took 110 ms
+      // in two parts against 125 ms with 2 intra-op threads (bench/train_step.sh). Each part
+      // draws its augmentation and noise from its own generator, seeded by (seed, step, part).
+      std::vector<double> losses(parts);
+      std::vector<std::exception_ptr> errors(parts);
+      std::vector<std::thread> workers;
+      for (int p = 0; p < parts; ++p)
+        workers.emplace_back([&, p] {
+          try {
+            at::set_num_threads(1);
+            auto g = at::detail::createCPUGenerator(part_seed(o.seed, step, p));
+            losses[p] = run_part(idx, p * o.batch / parts, (p + 1) * o.batch / parts, g);
+          } catch (...) {
+            errors[p] = std::current_exception();
+          }
+        });
+      for (auto& w : workers) w.join();
+      at::set_num_threads(threads);
+      for (const auto& e : errors)
+        if (e) std::rethrow_exception(e);
+      for (double v : losses) l += v;
+    }
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
     optimizer.step();
-    const double l = loss.item<double>();
     if (o.steps - step <= 100) {  // the reported loss: the mean of the last 100 steps
       recent += l;
       ++recent_n;
