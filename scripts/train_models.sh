@@ -30,10 +30,9 @@ log "expert demonstrations (train: seeds 0-199 per family; held out: seeds 1000-
 "$fpc" sim record --task all --episodes 10 --seed 1000 --out "$work/sim_heldout" --jobs 2 --quiet
 log "DART demonstrations for the policy (noisy transit, clean labels; seeds 0-199 per family)"
 "$fpc" sim record --task all --episodes 200 --seed 0 --noise 0.01 --out "$work/sim_dart" --jobs 2 --quiet
-log "policy (the shipped recipe: wrist camera, 6500 steps, then on to 13000)"
-"$fpc" train policy --data "$work/sim_dart" --out "$work/models/policy" --cameras image_1 --steps 6500 --batch 32 --seed 0
-"$fpc" train policy --data "$work/sim_dart" --out "$work/models/policy" --cameras image_1 --steps 13000 --batch 32 \
-    --seed 0 --resume
+log "policy (the shipped recipe: wrist camera, FiLM by attention, 10000 steps)"
+"$fpc" train policy --data "$work/sim_dart" --out "$work/models/policy" --cameras image_1 --steps 10000 --batch 32 \
+    --film-input attention --seed 0
 "$fpc" eval --policy "$work/models/policy" --tasks all --trials 6 --configs no-supervisor --out "$work/policy_check" --jobs 2
 
 log "supervisors per gen-data delta mode"

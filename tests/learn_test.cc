@@ -88,7 +88,7 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
   EXPECT_EQ(config["model"]["horizon"], 16);
   EXPECT_EQ(config["train"]["steps"], 60);
   EXPECT_EQ(config["model"]["film"], true);
-  EXPECT_EQ(config["model"]["film_input"], "mean");
+  EXPECT_EQ(config["model"]["film_input"], "attention");
   EXPECT_EQ(config["model"]["repeats"], 2);
   // FiLM starts as the identity (zero weights) and must have been trained through the encoder.
   PolicyNet net(PolicyConfig::from_json(config["model"]));

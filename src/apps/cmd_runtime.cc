@@ -216,7 +216,7 @@ void print_results(const nlohmann::json& results, const std::string& out) {
 // Trains the default models with the commands of models/README.md (when the demo finds none).
 void train_default_models(const std::string& dir) {
   const fs::path d(dir), work = d / "_training";
-  std::cerr << "demo: no shipped models in " << dir << "; training them (about 45 minutes on 2 cores)\n";
+  std::cerr << "demo: no shipped models in " << dir << "; training them (about 30 minutes on 2 cores)\n";
   if (!fs::exists(d / "policy" / "model.pt")) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
@@ -228,10 +228,7 @@ void train_default_models(const std::string& dir) {
     learn::TrainPolicyOptions p;
     p.data = {rec.out};
     p.out = (d / "policy").string();
-    learn::learn_api().train_policy(p);  // 6500 steps, then on to 13000 with a fresh cosine schedule
-    p.resume = true;
-    p.steps = 13000;
-    learn::learn_api().train_policy(p);
+    learn::learn_api().train_policy(p);  // the defaults are the shipped recipe
   }
   if (!fs::exists(d / "supervisor" / "model.pt")) {
     sim::FailureOptions f;

@@ -26,15 +26,17 @@ struct TrainPolicyOptions {
   bool state = true;      // a proprioceptive token (x, y, z, yaw, last gripper command)
   bool keypoints = true;  // spatial-softmax keypoints and the state added to Z (beyond the paper)
   bool film = true;       // the instruction modulates the conv encoder (FiLM, beyond the paper)
-  // What FiLM reads: "mean" (the mean word embedding, a bag of words) or "words" (each word
-  // with its position, so "stack the red block on the green block" differs from its reverse;
-  // measured worse: 17.7% vs 28.1% closed loop, docs/paper-notes.md).
-  std::string film_input = "mean";
+  // What FiLM reads: "attention" (two learned queries over the words and their positions, so
+  // "stack the red block on the green block" differs from its reverse), "mean" (the mean word
+  // embedding, a bag of words; the policy before) or "words" (a linear map of the positioned
+  // words; measured worse than the mean). Attention measured best on the tuning seeds
+  // (docs/paper-notes.md).
+  std::string film_input = "attention";
   int image_size = 96;  // the network's input side (camera images are resized to it)
   int patch = 24;       // patch size of the vision tokens at 96 px: 24 -> 4 x 4 per camera
   int repeats = 2;      // diffusion samples per cognition token per step (CogACT's repeated diffusion)
-  // The shipped policy: 6500 steps, then --resume to 13000 (models/README.md); threads 0: all cores.
-  int steps = 6500, batch = 32, threads = 0;
+  // The shipped policy: these defaults (models/README.md); threads 0: all available cores.
+  int steps = 10000, batch = 32, threads = 0;
   // Threads that split each step's batch (data parallel, one intra-op thread each); 0: one per
   // torch thread with >= 8 samples each; 1: the whole batch on one thread, its kernels on
   // `threads` intra-op threads.

@@ -1,7 +1,10 @@
 // fpc train policy, and the embedded policy backend.
+#include <condition_variable>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <mutex>
 #include <thread>
 
 #include "core/error.h"
@@ -131,6 +134,81 @@ std::uint64_t part_seed(std::uint64_t seed, int step, int part) {
   x ^= x >> 31;
   return x * 0xD6E8FEB86659D5BBull;
 }
+
+// The threads that run parts 1..n-1 of every step's batch (the calling thread runs part 0), one
+// intra-op thread each, kept for the whole training: a thread started per step begins each step
+// with cold thread-local state (oneDNN's scratchpad, its malloc arena) and faults those pages in
+// again (measured: 26k page faults a second, a step 153 ms instead of 110).
+class PartWorkers {
+ public:
+  explicit PartWorkers(int parts) : errors_(static_cast<std::size_t>(parts)) {
+    for (int p = 1; p < parts; ++p) threads_.emplace_back([this, p] { loop(p); });
+  }
+  PartWorkers(const PartWorkers&) = delete;
+  PartWorkers& operator=(const PartWorkers&) = delete;
+  ~PartWorkers() {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+      ++generation_;
+    }
+    start_.notify_all();
+    for (auto& t : threads_) t.join();
+  }
+  // Runs job(p) for every part p and waits for all; rethrows the first part's error.
+  void run(const std::function<void(int)>& job) {
+    {
+      std::lock_guard lock(mutex_);
+      job_ = &job;
+      pending_ = static_cast<int>(threads_.size());
+      std::fill(errors_.begin(), errors_.end(), nullptr);
+      ++generation_;
+    }
+    start_.notify_all();
+    try {
+      job(0);
+    } catch (...) {
+      errors_[0] = std::current_exception();
+    }
+    std::unique_lock lock(mutex_);
+    done_.wait(lock, [&] { return pending_ == 0; });
+    for (const auto& e : errors_)
+      if (e) std::rethrow_exception(e);
+  }
+
+ private:
+  void loop(int part) {
+    at::set_num_threads(1);
+    std::uint64_t seen = 0;
+    for (;;) {
+      const std::function<void(int)>* job = nullptr;
+      {
+        std::unique_lock lock(mutex_);
+        start_.wait(lock, [&] { return generation_ != seen; });
+        seen = generation_;
+        if (stop_) return;
+        job = job_;
+      }
+      std::exception_ptr error;
+      try {
+        (*job)(part);
+      } catch (...) {
+        error = std::current_exception();
+      }
+      std::lock_guard lock(mutex_);
+      errors_[static_cast<std::size_t>(part)] = error;
+      if (--pending_ == 0) done_.notify_one();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable start_, done_;
+  std::vector<std::thread> threads_;
+  std::vector<std::exception_ptr> errors_;
+  const std::function<void(int)>* job_ = nullptr;
+  std::uint64_t generation_ = 0;
+  int pending_ = 0;
+  bool stop_ = false;
+};
 
 class EmbeddedPolicy final : public PolicyBackend {
  public:
@@ -305,6 +383,11 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     (loss * share).backward();
     return loss.item<double>() * share;
   };
+  std::unique_ptr<PartWorkers> workers;
+  if (parts > 1) {
+    at::set_num_threads(1);  // the calling thread runs part 0
+    workers = std::make_unique<PartWorkers>(parts);
+  }
   for (int step = start_step; step < o.steps; ++step) {
     auto idx = torch::randint(0, static_cast<int64_t>(samples.size()), {o.batch}, gen, torch::kInt64);
     // Learning rate: linear warm-up over the first 100 steps, then cosine decay to 10%.
@@ -324,22 +407,10 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       // in two parts against 125 ms with 2 intra-op threads (bench/train_step.sh). Each part
       // draws its augmentation and noise from its own generator, seeded by (seed, step, part).
       std::vector<double> losses(parts);
-      std::vector<std::exception_ptr> errors(parts);
-      std::vector<std::thread> workers;
-      for (int p = 0; p < parts; ++p)
-        workers.emplace_back([&, p] {
-          try {
-            at::set_num_threads(1);
-            auto g = at::detail::createCPUGenerator(part_seed(o.seed, step, p));
-            losses[p] = run_part(idx, p * o.batch / parts, (p + 1) * o.batch / parts, g);
-          } catch (...) {
-            errors[p] = std::current_exception();
-          }
-        });
-      for (auto& w : workers) w.join();
-      at::set_num_threads(threads);
-      for (const auto& e : errors)
-        if (e) std::rethrow_exception(e);
+      workers->run([&](int p) {
+        auto g = at::detail::createCPUGenerator(part_seed(o.seed, step, p));
+        losses[p] = run_part(idx, p * o.batch / parts, (p + 1) * o.batch / parts, g);
+      });
       for (double v : losses) l += v;
     }
     torch::nn::utils::clip_grad_norm_(net->parameters(), 1.0);
@@ -353,6 +424,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
     progress.update(step + 1);
   }
   progress.finish();
+  workers.reset();
+  at::set_num_threads(threads);  // the held-out evaluation below runs one batch at a time
   save_atomic((fs::path(o.out) / "model.pt").string(), [&](const std::string& p) { torch::save(net, p); });
 
   // Open-loop error on held-out episodes: MSE of the first predicted action (unnormalised) and
