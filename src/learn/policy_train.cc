@@ -425,7 +425,9 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   }
   progress.finish();
   workers.reset();
-  at::set_num_threads(threads);  // the held-out evaluation below runs one batch at a time
+  // The held-out evaluation below samples one step at a time, on one thread as `fpc eval` runs
+  // its policy (batch-1 kernels are too small to split).
+  at::set_num_threads(1);
   save_atomic((fs::path(o.out) / "model.pt").string(), [&](const std::string& p) { torch::save(net, p); });
 
   // Open-loop error on held-out episodes: MSE of the first predicted action (unnormalised) and
