@@ -25,8 +25,8 @@ void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwri
 // block above its mmap threshold (128 kB at start, raised only as such blocks are freed) with a
 // fresh mmap and returns it with munmap, and trims the heap's top above 128 kB, so the next step
 // faults the same pages in again: in a VM a page fault costs microseconds, and on the 2-core VM a
-// batch-32 policy training step took 180 ms with glibc's defaults and 125 ms with the heap kept
-// (349 vs 198 ms beside a busy core; bench/train_step.sh). Blocks up to 32 MB (glibc's ceiling for the dynamic
+// batch-32 policy training step took 189 ms with glibc's defaults and 145 ms with the heap kept
+// (342 vs 186 ms beside a busy core; bench/train_step.sh). Blocks up to 32 MB (glibc's ceiling for the dynamic
 // threshold) come from the heap, and up to 256 MB of freed heap stays mapped for the next step. A user's own malloc
 // settings (MALLOC_*_ variables or glibc.malloc tunables) win.
 void configure_allocator() {

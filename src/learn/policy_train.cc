@@ -138,7 +138,7 @@ std::uint64_t part_seed(std::uint64_t seed, int step, int part) {
 // The threads that run parts 1..n-1 of every step's batch (the calling thread runs part 0), one
 // intra-op thread each, kept for the whole training: a thread started per step begins each step
 // with cold thread-local state (oneDNN's scratchpad, its malloc arena) and faults those pages in
-// again (measured: 26k page faults a second, a step 153 ms instead of 110).
+// again (measured on the real data: 26k page faults a second, a step 153 ms instead of 77).
 class PartWorkers {
  public:
   explicit PartWorkers(int parts) : errors_(static_cast<std::size_t>(parts)) {
@@ -403,8 +403,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       // Data parallel: each part of the batch runs forward and backward on its own thread with
       // one intra-op thread, and the gradients accumulate into the shared parameters (libtorch's
       // accumulation is thread safe). At this network's size most kernels are too small to
-      // split well, and each split wakes the other thread; on the 2-core VM a step took 110 ms
-      // in two parts against 125 ms with 2 intra-op threads (bench/train_step.sh). Each part
+      // split well, and each split wakes the other thread; on the 2-core VM a step took 96 ms
+      // in two parts against 145 ms with 2 intra-op threads (bench/train_step.sh). Each part
       // draws its augmentation and noise from its own generator, seeded by (seed, step, part).
       std::vector<double> losses(parts);
       workers->run([&](int p) {
