@@ -9,7 +9,6 @@
 
 #include "core/error.h"
 #include "core/progress.h"
-#include "core/shard.h"
 #include "data/dataset_spec.h"
 #include "data/example.h"
 #include "data/jpeg.h"
@@ -264,7 +263,7 @@ class EmbeddedPolicy final : public PolicyBackend {
 
 nlohmann::json train_policy(const TrainPolicyOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("train policy: --out is required");
-  set_threads(o.threads > 0 ? o.threads : available_cores());
+  const int threads = set_threads(o.threads);
   torch::manual_seed(o.seed);
   auto gen = at::detail::createCPUGenerator(o.seed);
   fs::create_directories(o.out);
@@ -324,7 +323,6 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   for (std::size_t i = 0; i < episodes.size(); ++i)
     words[i] = torch::tensor(tokenizer.encode(episodes[i].instruction, config.max_words), torch::kInt64);
 
-  const int threads = o.threads > 0 ? o.threads : available_cores();
   const int parts = o.step_parts > 0 ? std::min(o.step_parts, o.batch) : step_parts(threads, o.batch);
   PolicyNet net(config);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));

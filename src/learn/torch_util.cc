@@ -4,9 +4,9 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <thread>
 
 #include "core/atomic_file.h"
+#include "core/shard.h"
 
 namespace fpc::learn {
 
@@ -43,9 +43,10 @@ torch::Tensor prepare_images(const torch::Tensor& images, bool augment, torch::G
   return ((x - mean) * contrast + mean * brightness).clamp(0, 1);
 }
 
-void set_threads(int threads) {
-  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+int set_threads(int threads) {
+  const int n = threads > 0 ? threads : available_cores();
   torch::set_num_threads(n);
+  return n;
 }
 
 void save_atomic(const std::string& path, const std::function<void(const std::string&)>& save) {

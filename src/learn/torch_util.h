@@ -19,7 +19,7 @@ torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int s
 // uint8 [B, 3, S, S] -> float [0, 1]; with `augment`, random shifts (+-4 px) and brightness /
 // contrast jitter (+-10%), drawn from `generator`.
 torch::Tensor prepare_images(const torch::Tensor& images, bool augment, torch::Generator& generator);
-void set_threads(int threads);  // 0: all cores (libtorch's default is 1 here)
+int set_threads(int threads);  // 0: the available cores (libtorch's default is 1 here); returns the count
 // Runs save(temp_path) (e.g. torch::save), then renames the file into place.
 void save_atomic(const std::string& path, const std::function<void(const std::string&)>& save);
 void write_json_atomic(const std::string& path, const nlohmann::json& j);
