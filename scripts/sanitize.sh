@@ -17,10 +17,12 @@ if [ ! -f "$dir/build.ninja" ]; then
     -DFPC_SANITIZE=address,undefined
 fi
 cmake --build "$dir" -j"$(nproc)"
-# Leak checking is off: LeakSanitizer's tracer crashed (signal 11) at the exit of a process with
-# libtorch's OpenMP threads (fpc train supervisor); with it on, every leak reported was Mesa's
-# (scripts/lsan.supp). Edit detect_leaks below to look again.
-export ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=0"
+# Leak checking is on. intercept_tls_get_addr=0: GCC 12's libasan predates the fix for
+# google/sanitizers#1267 (LeakSanitizer's tracer faulted, signal 11, walking the dynamic TLS of
+# libtorch's OpenMP threads at exit). The cost: a pointer kept only in the thread-local storage of
+# a library loaded later with dlopen would be reported as a leak (a false report, never a missed
+# leak). Leaks in uninstrumented Debian libraries are listed in scripts/lsan.supp; none of fpc's.
+export ASAN_OPTIONS="detect_leaks=1:intercept_tls_get_addr=0:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=0"
 export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 ctest --test-dir "$dir" --output-on-failure -j"$(nproc)" --timeout 1800 \

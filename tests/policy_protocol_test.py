@@ -53,9 +53,10 @@ def free_port():
         return s.getsockname()[1]
 
 
-def wait_client(port, timeout=120):
+def wait_client(port, timeout=120, exclude=()):
     """Waits until some process holds an established TCP connection to `port` (a client that
-    started: under ASan on a busy machine fpc eval takes seconds to reach its first step)."""
+    started: under ASan on a busy machine fpc eval takes seconds to reach its first step), from a
+    client port not in `exclude`; returns that client port, or None at the timeout."""
     end = time.time() + timeout
     while time.time() < end:
         for table in ("/proc/net/tcp", "/proc/net/tcp6"):
@@ -65,10 +66,11 @@ def wait_client(port, timeout=120):
                 continue
             for row in rows:
                 f = row.split()
-                if f[3] == "01" and int(f[1].rsplit(":", 1)[1], 16) == port:
-                    return True
+                local, remote = int(f[1].rsplit(":", 1)[1], 16), int(f[2].rsplit(":", 1)[1], 16)
+                if f[3] == "01" and local == port and remote not in exclude:
+                    return remote
         time.sleep(0.05)
-    return False
+    return None
 
 
 def wait_port(port, proc, timeout=60):
@@ -253,7 +255,9 @@ try:
     ev = subprocess.Popen([FPC, "eval", "--policy", f"ws://127.0.0.1:{port}", "--tasks", "pick_place", "--trials", "2",
                            "--configs", "no-supervisor", "--policy-timeout", "1", "--policy-retries", "1", "--out",
                            killed], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_client(port)
+    # eval first connects once to check the policy, then once per worker: kill the server once an
+    # episode runs (a second connection), not while eval is still starting (a start-up error).
+    wait_client(port, exclude=(wait_client(port),))
     time.sleep(1.0)
     server.kill()
     out, err = ev.communicate(timeout=120)
