@@ -3,6 +3,7 @@
 // annotated failure data.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -286,6 +287,45 @@ TEST(Sim, FailureDataIsLabelledByOutcomeAndBalanced) {
     }
   }
   EXPECT_EQ(lines, 24);
+}
+
+TEST(Sim, PoseLabelsSayNoWheneverTheHandIsOffTheExpertsPose) {
+  // --label pose: the paper's generator rule, not physics. A displaced keyframe is No with its
+  // correction whenever some axis is off by more than delta_small, even when the grasp would hold.
+  const fs::path out = temp_dir("failures_pose");
+  FailureOptions o;
+  o.families = {TaskFamily::kPickPlace, TaskFamily::kPutIn};
+  o.episodes = 6;
+  o.out = out.string();
+  o.image_size = 64;
+  o.perturb = {0.01, 0.03};  // near misses the fingers mostly forgive
+  o.perturb_fraction = 1.0;
+  o.label = FailureOptions::Label::kPose;
+  const auto s = generate_sim_failures(o);
+  EXPECT_EQ(s["label"], "pose");
+  EXPECT_EQ(s["perturbed_keyframes"], 24);
+  std::ifstream in(out / "fpc_failure.jsonl");
+  int no = 0, off = 0;
+  for (std::string line; std::getline(in, line);) {
+    const auto r = nlohmann::json::parse(line);
+    const ParseResult p = parse_answer(r["messages"][1]["content"].get<std::string>(), LanguageConfig{});
+    ASSERT_TRUE(p.ok);
+    const auto& d = r["meta"]["delta"];
+    bool is_off = false;
+    for (int i = 0; i < 4; ++i) is_off = is_off || std::abs(d[i].get<double>()) > LanguageConfig{}.delta_small;
+    EXPECT_EQ(!p.answer.approve, is_off) << r.dump();
+    no += !p.answer.approve;
+    off += is_off;
+  }
+  EXPECT_EQ(no, off);
+  EXPECT_GE(no, 12);
+  // Physics forgives many of these offsets: labelled by outcome, the same frames say Yes more often.
+  FailureOptions physics = o;
+  physics.label = FailureOptions::Label::kPhysics;
+  physics.max_tries = 1;
+  physics.out = temp_dir("failures_physics").string();
+  const auto sp = generate_sim_failures(physics);
+  EXPECT_GT(sp["answers_yes"].get<int>(), s["answers_yes"].get<int>());
 }
 
 }  // namespace

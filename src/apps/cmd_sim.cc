@@ -101,7 +101,7 @@ void add_sim_command(CLI::App& app) {
 
   struct FailureArgs {
     sim::FailureOptions o;
-    std::string task = "all", perturb = "0.01:0.1", policy;
+    std::string task = "all", perturb = "0.01:0.1", policy, label = "physics";
     bool no_examples = false, quiet = false;
     CLI::Option* seed = nullptr;
   };
@@ -118,6 +118,13 @@ void add_sim_command(CLI::App& app) {
   failures->add_option("--perturb", f->perturb, "offset magnitudes MIN:MAX metres")->capture_default_str();
   failures->add_option("--perturb-fraction", f->o.perturb_fraction, "fraction of keyframes perturbed")
       ->capture_default_str();
+  failures
+      ->add_option("--label", f->label,
+                   "physics (the gripper change carried out: Yes when it works) or pose (the paper's "
+                   "generator and the oracle: No whenever the hand is off the expert's pose by more than "
+                   "delta_small)")
+      ->check(CLI::IsMember({"physics", "pose"}))
+      ->capture_default_str();
   failures->add_flag("--variant", f->o.variant, "visual variants");
   failures->add_option("--camera", f->o.camera, "the view recorded: image_0 (third person) or wrist")
       ->capture_default_str();
@@ -130,7 +137,10 @@ void add_sim_command(CLI::App& app) {
     f->o.families = families_of(f->task);
     f->o.perturb = sim::parse_perturb(f->perturb);
     f->o.prompt.examples = !f->no_examples;
+    f->o.label = f->label == "pose" ? sim::FailureOptions::Label::kPose : sim::FailureOptions::Label::kPhysics;
     if (!f->policy.empty()) {
+      if (f->label != "physics")
+        throw CLI::ValidationError("--label", "with --policy the keyframes are labelled by physics");
       runtime::RolloutFailureOptions r;
       r.families = f->o.families;
       r.episodes = f->o.episodes;

@@ -95,7 +95,8 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
         l.perturbed = perturb;
         // A displaced keyframe should show a failure: offsets are redrawn (up to max_tries) until
         // the gripper change fails in physics; if none does, the last one is labelled by its outcome.
-        for (int attempt = 0; attempt < (perturb ? o.max_tries : 1); ++attempt) {
+        const bool by_pose = o.label == FailureOptions::Label::kPose;
+        for (int attempt = 0; attempt < (perturb && !by_pose ? o.max_tries : 1); ++attempt) {
           Scene probe(scene);
           std::array<double, 3> offset{0, 0, 0};
           if (perturb) perturber.draw(offset);
@@ -105,7 +106,8 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           const Pose nominal = scene.hand(), at = probe.hand();
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
                           std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
-          l.success = gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+          l.success = by_pose ? classify_delta(l.correction, LanguageConfig{}).approve
+                              : gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
           if (!perturb || !l.success) break;
         }
         l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
@@ -160,6 +162,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   for (TaskFamily f : o.families) families.push_back(to_string(f));
   stats["families"] = families;
   stats["perturb"] = {{"min", o.perturb.min}, {"max", o.perturb.max}, {"fraction", o.perturb_fraction}};
+  stats["label"] = o.label == FailureOptions::Label::kPose ? "pose" : "physics";
   stats["camera"] = canonical_camera(o.camera);
   stats["examples"] = o.prompt.examples;
   stats["keyframes"] = keyframes;
