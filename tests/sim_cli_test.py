@@ -85,6 +85,15 @@ try:
           recs[0]["images"][0])
     r = fpc("sim", "failures", "--policy", os.path.join(tmp, "nowhere"), "--task", "drawer", "--out", outs[0])
     check("rollout failures: a missing policy", r.returncode != 0 and "nowhere" in r.stderr, r.stderr)
+    r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--task", "drawer", "--out", outs[0])
+    check("rollout failures: --label pose refused (physics labels them)", r.returncode != 0 and "--label" in r.stderr,
+          r.stderr)
+    r = fpc("sim", "failures", "--label", "outcome", "--task", "drawer", "--out", outs[0])
+    check("failures: an unknown --label", r.returncode != 0 and "--label" in r.stderr, r.stderr)
+    fp = os.path.join(tmp, "fail_pose")
+    r = fpc("sim", "failures", "--task", "drawer", "--episodes", "2", "--label", "pose", "--out", fp, "--quiet")
+    stats = json.load(open(os.path.join(fp, "stats.json"))) if r.returncode == 0 else {}
+    check("failures --label pose", stats.get("label") == "pose" and stats.get("keyframes") == 4, r.stderr)
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
 
