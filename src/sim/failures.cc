@@ -93,8 +93,9 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
         l.step = t;
         l.event = a.gripper() > scene.gripper_command() ? GripperEvent::kClose : GripperEvent::kOpen;
         l.perturbed = perturb;
-        // A displaced keyframe should show a failure: offsets are redrawn (up to max_tries) until
-        // the gripper change fails in physics; if none does, the last one is labelled by its outcome.
+        // Physics labels: a displaced keyframe should show a failure, so offsets are redrawn (up to
+        // max_tries) until the gripper change fails; if none does, the last one is labelled by its
+        // outcome. Pose labels: one offset, labelled by the displacement itself.
         const bool by_pose = o.label == FailureOptions::Label::kPose;
         for (int attempt = 0; attempt < (perturb && !by_pose ? o.max_tries : 1); ++attempt) {
           Scene probe(scene);
