@@ -85,9 +85,24 @@ try:
           recs[0]["images"][0])
     r = fpc("sim", "failures", "--policy", os.path.join(tmp, "nowhere"), "--task", "drawer", "--out", outs[0])
     check("rollout failures: a missing policy", r.returncode != 0 and "nowhere" in r.stderr, r.stderr)
-    r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--task", "drawer", "--out", outs[0])
-    check("rollout failures: --label pose refused (physics labels them)", r.returncode != 0 and "--label" in r.stderr,
-          r.stderr)
+    # --label pose: the same rollouts (steered by physics), the records labelled by the pose rule in
+    # x, y and z, Large corrections left out.
+    rp = os.path.join(tmp, "rollouts_pose")
+    r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--task", "pick_place", "--episodes", "2",
+            "--camera", "wrist", "--out", rp, "--quiet")
+    pstats = json.load(open(os.path.join(rp, "stats.json"))) if r.returncode == 0 else {}
+    precs = [json.loads(x) for x in open(os.path.join(rp, "fpc_failure.jsonl"))] if r.returncode == 0 else []
+    check("rollout failures --label pose: the same keyframes, Large ones left out",
+          pstats.get("label") == "pose" and pstats.get("keyframes", 0) + pstats.get("dropped_large", 0) == len(recs) and
+          [p["images"] for p in precs] == [q["images"] for q in recs if q["images"] in [p["images"] for p in precs]],
+          r.stderr + str(pstats))
+    def pose_ok(rec):
+        a, d = rec["messages"][1]["content"], rec["meta"]["delta"]
+        off = any(abs(v) > 0.01 for v in d[:3])
+        return (a.startswith("No.") == off and "Rotate" not in a and "Large" not in a and
+                all(abs(v) <= 0.1 for v in d[:3]))
+    check("rollout failures --label pose: No exactly when x, y or z is off by more than 1 cm, no rotation",
+          precs and all(pose_ok(p) for p in precs), [p["messages"][1]["content"] for p in precs])
     r = fpc("sim", "failures", "--label", "outcome", "--task", "drawer", "--out", outs[0])
     check("failures: an unknown --label", r.returncode != 0 and "--label" in r.stderr, r.stderr)
     fp = os.path.join(tmp, "fail_pose")

@@ -122,7 +122,7 @@ void add_sim_command(CLI::App& app) {
       ->add_option("--label", f->label,
                    "physics (the gripper change carried out: Yes when it works) or pose (the paper's "
                    "generator and the oracle: No whenever the hand is off the expert's pose by more than "
-                   "delta_small)")
+                   "delta_small; with --policy: in x, y and z, Large corrections left out)")
       ->check(CLI::IsMember({"physics", "pose"}))
       ->capture_default_str();
   failures->add_flag("--variant", f->o.variant, "visual variants");
@@ -139,9 +139,9 @@ void add_sim_command(CLI::App& app) {
     f->o.prompt.examples = !f->no_examples;
     f->o.label = f->label == "pose" ? sim::FailureOptions::Label::kPose : sim::FailureOptions::Label::kPhysics;
     if (!f->policy.empty()) {
-      if (f->label != "physics")
-        throw CLI::ValidationError("--label", "with --policy the keyframes are labelled by physics");
       runtime::RolloutFailureOptions r;
+      r.label = f->label == "pose" ? runtime::RolloutFailureOptions::Label::kPose
+                                   : runtime::RolloutFailureOptions::Label::kPhysics;
       r.families = f->o.families;
       r.episodes = f->o.episodes;
       if (f->seed->count() > 0) r.seed = f->o.seed;

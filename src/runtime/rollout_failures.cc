@@ -26,8 +26,9 @@ struct Keyframe {
   int step = 0;
   GripperEvent event = GripperEvent::kClose;
   AxisDelta correction{};
-  Answer answer;      // the label: Yes, or No with the oracle's correction
-  std::string image;  // JPEG
+  Answer answer;         // the label: Yes, or No with the oracle's correction
+  std::string image;     // JPEG
+  bool dropped = false;  // pose labels: a Large correction, not recorded
 };
 
 struct RolloutOut {
@@ -36,11 +37,13 @@ struct RolloutOut {
   bool success = false;
 };
 
-// The labeller in the supervisor's seat: physics decides Yes or No, the oracle the correction.
+// The labeller in the supervisor's seat: physics decides Yes or No, the oracle the correction; the
+// rollout goes on with that answer. Pose labels record the pose rule in x, y and z instead.
 class LabellingSupervisor final : public Supervisor {
  public:
-  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, std::vector<Keyframe>& out)
-      : env_(env), language_(language), out_(out) {}
+  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, RolloutFailureOptions::Label label,
+                      std::vector<Keyframe>& out)
+      : env_(env), language_(language), label_(label), out_(out) {}
   SupervisorReply ask(const SupervisorQuery& q) override {
     Keyframe k;
     k.step = env_.steps();
@@ -52,7 +55,13 @@ class LabellingSupervisor final : public Supervisor {
       k.answer.approve = false;
     }
     if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
-    SupervisorReply reply{true, render_answer(k.answer, language_), {}};
+    SupervisorReply reply{true, render_answer(k.answer, language_), {}};  // steered by physics
+    if (label_ == RolloutFailureOptions::Label::kPose) {
+      AxisDelta translation = k.correction;
+      translation[static_cast<int>(Axis::kRz)] = 0;
+      k.answer = classify_delta(translation, language_);
+      for (const AxisClause& c : k.answer.axes) k.dropped = k.dropped || c.magnitude == Magnitude::kLarge;
+    }
     out_.push_back(std::move(k));
     return reply;
   }
@@ -60,6 +69,7 @@ class LabellingSupervisor final : public Supervisor {
  private:
   const SimEnv& env_;
   LanguageConfig language_;
+  RolloutFailureOptions::Label label_;
   std::vector<Keyframe>& out_;
 };
 
@@ -83,7 +93,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   fs::remove(fs::path(o.out) / kFailureJsonl);
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.controller.prompt, o.controller.language, o.corrections);
   Progress progress("sim failures (policy rollouts)", "episodes", n);
-  std::int64_t keyframes = 0, rollouts_succeeded = 0;
+  std::int64_t keyframes = 0, rollouts_succeeded = 0, dropped = 0;
   const std::string camera = o.controller.supervisor_camera == "image_1" ? "wrist" : o.controller.supervisor_camera;
   ordered_parallel(
       n, o.jobs,
@@ -98,7 +108,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         SimEnv env(w->sim->scene, w->sim->renderer, job.family, job.seed, o.variant);
         RolloutOut out;
         out.task = env.task();
-        LabellingSupervisor labeller(env, o.controller.language, out.keyframes);
+        LabellingSupervisor labeller(env, o.controller.language, o.label, out.keyframes);
         ControllerConfig cc = o.controller;
         cc.seed = job.seed;
         const EpisodeLog log = run_episode(env, *w->policy, &labeller, cc);
@@ -109,6 +119,10 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         const std::string file =
             "fpc rollout " + sim::to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
         for (const Keyframe& l : e.keyframes) {
+          if (l.dropped) {
+            ++dropped;
+            continue;
+          }
           FailureRecord r;
           r.dataset = "fpc_rollout";
           r.split = "train";
@@ -136,7 +150,9 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   stats["families"] = families;
   stats["camera"] = canonical_camera(o.controller.supervisor_camera);
   stats["examples"] = o.controller.prompt.examples;
+  stats["label"] = o.label == RolloutFailureOptions::Label::kPose ? "pose" : "physics";
   stats["keyframes"] = keyframes;
+  stats["dropped_large"] = dropped;
   stats["rollouts_succeeded"] = rollouts_succeeded;
   stats.update(writer.answer_stats());
   writer.finish(stats);

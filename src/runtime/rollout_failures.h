@@ -29,6 +29,12 @@ struct RolloutFailureOptions {
   int image_size = 128;
   bool variant = false;
   bool corrections = true;  // false: Yes./No. only
+  // The records' labels. kPhysics: the physics outcome, the oracle's correction on a No.
+  // kPose: the pose rule in x, y and z (No with the oracle's translation whenever it is over
+  // delta_small on some axis); the rotation is not labelled (from the wrist camera a supervisor
+  // learned its direction at chance), and keyframes with a Large correction (a wrong block, a
+  // far miss) are left out. Either way the rollout is steered by the physics label.
+  enum class Label { kPhysics, kPose } label = Label::kPhysics;
 };
 
 // Returns stats.json's content.
