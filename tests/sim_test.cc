@@ -300,7 +300,7 @@ TEST(Sim, PoseLabelsSayNoWheneverTheHandIsOffTheExpertsPose) {
   o.image_size = 64;
   o.perturb = {0.01, 0.03};  // near misses the fingers mostly forgive
   o.perturb_fraction = 1.0;
-  o.label = FailureOptions::Label::kPose;
+  o.label = FailureLabel::kPose;
   const auto s = generate_sim_failures(o);
   EXPECT_EQ(s["label"], "pose");
   EXPECT_EQ(s["perturbed_keyframes"], 24);
@@ -321,7 +321,7 @@ TEST(Sim, PoseLabelsSayNoWheneverTheHandIsOffTheExpertsPose) {
   EXPECT_GE(no, 12);
   // Physics forgives many of these offsets: labelled by outcome, the same frames say Yes more often.
   FailureOptions physics = o;
-  physics.label = FailureOptions::Label::kPhysics;
+  physics.label = FailureLabel::kPhysics;
   physics.max_tries = 1;
   physics.out = temp_dir("failures_physics").string();
   const auto sp = generate_sim_failures(physics);

@@ -137,11 +137,10 @@ void add_sim_command(CLI::App& app) {
     f->o.families = families_of(f->task);
     f->o.perturb = sim::parse_perturb(f->perturb);
     f->o.prompt.examples = !f->no_examples;
-    f->o.label = f->label == "pose" ? sim::FailureOptions::Label::kPose : sim::FailureOptions::Label::kPhysics;
+    f->o.label = f->label == "pose" ? sim::FailureLabel::kPose : sim::FailureLabel::kPhysics;
     if (!f->policy.empty()) {
       runtime::RolloutFailureOptions r;
-      r.label = f->label == "pose" ? runtime::RolloutFailureOptions::Label::kPose
-                                   : runtime::RolloutFailureOptions::Label::kPhysics;
+      r.label = f->o.label;
       r.families = f->o.families;
       r.episodes = f->o.episodes;
       if (f->seed->count() > 0) r.seed = f->o.seed;

@@ -41,7 +41,7 @@ struct RolloutOut {
 // rollout goes on with that answer. Pose labels record the pose rule in x, y and z instead.
 class LabellingSupervisor final : public Supervisor {
  public:
-  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, RolloutFailureOptions::Label label,
+  LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, sim::FailureLabel label,
                       std::vector<Keyframe>& out)
       : env_(env), language_(language), label_(label), out_(out) {}
   SupervisorReply ask(const SupervisorQuery& q) override {
@@ -56,7 +56,7 @@ class LabellingSupervisor final : public Supervisor {
     }
     if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
     SupervisorReply reply{true, render_answer(k.answer, language_), {}};  // steered by physics
-    if (label_ == RolloutFailureOptions::Label::kPose) {
+    if (label_ == sim::FailureLabel::kPose) {
       AxisDelta translation = k.correction;
       translation[static_cast<int>(Axis::kRz)] = 0;
       k.answer = classify_delta(translation, language_);
@@ -69,7 +69,7 @@ class LabellingSupervisor final : public Supervisor {
  private:
   const SimEnv& env_;
   LanguageConfig language_;
-  RolloutFailureOptions::Label label_;
+  sim::FailureLabel label_;
   std::vector<Keyframe>& out_;
 };
 
@@ -150,7 +150,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   stats["families"] = families;
   stats["camera"] = canonical_camera(o.controller.supervisor_camera);
   stats["examples"] = o.controller.prompt.examples;
-  stats["label"] = o.label == RolloutFailureOptions::Label::kPose ? "pose" : "physics";
+  stats["label"] = sim::to_string(o.label);
   stats["keyframes"] = keyframes;
   stats["dropped_large"] = dropped;
   stats["rollouts_succeeded"] = rollouts_succeeded;

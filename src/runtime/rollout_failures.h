@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "runtime/controller.h"
+#include "sim/failures.h"
 #include "sim/tasks.h"
 
 namespace fpc::runtime {
@@ -34,7 +35,7 @@ struct RolloutFailureOptions {
   // delta_small on some axis); the rotation is not labelled (from the wrist camera a supervisor
   // learned its direction at chance), and keyframes with a Large correction (a wrong block, a
   // far miss) are left out. Either way the rollout is steered by the physics label.
-  enum class Label { kPhysics, kPose } label = Label::kPhysics;
+  sim::FailureLabel label = sim::FailureLabel::kPhysics;
 };
 
 // Returns stats.json's content.

@@ -96,7 +96,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
         // Physics labels: a displaced keyframe should show a failure, so offsets are redrawn (up to
         // max_tries) until the gripper change fails; if none does, the last one is labelled by its
         // outcome. Pose labels: one offset, labelled by the displacement itself.
-        const bool by_pose = o.label == FailureOptions::Label::kPose;
+        const bool by_pose = o.label == FailureLabel::kPose;
         for (int attempt = 0; attempt < (perturb && !by_pose ? o.max_tries : 1); ++attempt) {
           Scene probe(scene);
           std::array<double, 3> offset{0, 0, 0};
@@ -163,7 +163,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   for (TaskFamily f : o.families) families.push_back(to_string(f));
   stats["families"] = families;
   stats["perturb"] = {{"min", o.perturb.min}, {"max", o.perturb.max}, {"fraction", o.perturb_fraction}};
-  stats["label"] = o.label == FailureOptions::Label::kPose ? "pose" : "physics";
+  stats["label"] = to_string(o.label);
   stats["camera"] = canonical_camera(o.camera);
   stats["examples"] = o.prompt.examples;
   stats["keyframes"] = keyframes;

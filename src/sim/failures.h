@@ -17,6 +17,13 @@
 
 namespace fpc::sim {
 
+// How a failure record is labelled. kPhysics: the gripper change is carried out in a copy of the
+// scene, Yes when it works. kPose: the paper's dataset-generator rule, the one the oracle
+// supervisor follows in the loop: No with the correction whenever the hand is off the expert's
+// pose by more than delta_small on some axis, Yes otherwise, whatever physics would make of it.
+enum class FailureLabel { kPhysics, kPose };
+inline const char* to_string(FailureLabel l) { return l == FailureLabel::kPose ? "pose" : "physics"; }
+
 struct FailureOptions {
   std::vector<TaskFamily> families;
   int episodes = 10;  // per family
@@ -31,12 +38,8 @@ struct FailureOptions {
   int image_size = 128;
   std::string camera = "image_0";  // or "wrist": the view the supervisor is shown
   bool corrections = true;         // false: the paper's "w/o correction" data (Yes./No. only)
-  // How a keyframe is labelled. kPhysics: the gripper change is carried out in a copy of the
-  // scene, Yes when it works (displaced keyframes are redrawn until one fails). kPose: the
-  // paper's dataset-generator rule, the one the oracle supervisor follows in the loop: No with
-  // the correction whenever the hand is off the expert's pose by more than delta_small on some
-  // axis, Yes otherwise, whatever physics would make of it (one draw per displaced keyframe).
-  enum class Label { kPhysics, kPose } label = Label::kPhysics;
+  // Physics: displaced keyframes are redrawn until one fails; pose: one draw per displaced keyframe.
+  FailureLabel label = FailureLabel::kPhysics;
 };
 
 nlohmann::json generate_sim_failures(const FailureOptions& options);
