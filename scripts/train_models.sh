@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Trains the embedded models from `fpc sim` data and measures them: the supervisor on held-out
-# sim failures (wrist camera: the shipped models/supervisor; third-person camera: comparison) and,
+# Trains the embedded models from `fpc sim` data and measures them: the policy first (the shipped
+# supervisor learns from its rollouts), then the supervisor on held-out sim failures (wrist
+# camera: the shipped models/supervisor; third-person camera: comparison) and,
 # per gen-data delta mode, on held-out gen-data records; the policy's open-loop error on held-out
 # episodes. Models land in WORK_DIR/models; copy them to models/ to ship.
 # Usage: scripts/train_models.sh [WORK_DIR=out/train_models] [FPC=build/fpc]
@@ -11,20 +12,6 @@ fpc=${2:-build/fpc}
 mkdir -p "$work"
 log() { echo "[$(date +%H:%M:%S)] $*"; }
 
-log "annotated failures (train: seeds 0-99 per family; held out: seeds 1000-1019)"
-for camera in wrist image_0; do
-  "$fpc" sim failures --task all --episodes 100 --seed 0 --camera $camera --out "$work/fail_${camera}_train" --jobs 2 --quiet
-  "$fpc" sim failures --task all --episodes 20 --seed 1000 --camera $camera --out "$work/fail_${camera}_heldout" --jobs 2 --quiet
-done
-log "supervisor on the wrist camera (shipped)"
-"$fpc" train supervisor --data "$work/fail_wrist_train" --out "$work/models/supervisor" --steps 3000 --batch 64 --seed 0
-"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_wrist_heldout" \
-    --out "$work/models/supervisor/eval_heldout.json"
-log "supervisor on the third-person camera (comparison)"
-"$fpc" train supervisor --data "$work/fail_image_0_train" --out "$work/sup_image_0" --steps 3000 --batch 64 --seed 0
-"$fpc" eval-supervisor --model "$work/sup_image_0" --data "$work/fail_image_0_heldout" \
-    --out "$work/sup_image_0/eval_heldout.json"
-
 log "expert demonstrations (train: seeds 0-199 per family; held out: seeds 1000-1009)"
 "$fpc" sim record --task all --episodes 200 --seed 0 --out "$work/sim_train" --jobs 2 --quiet
 "$fpc" sim record --task all --episodes 10 --seed 1000 --out "$work/sim_heldout" --jobs 2 --quiet
@@ -34,6 +21,31 @@ log "policy (the shipped recipe: wrist camera, FiLM by attention, 10000 steps)"
 "$fpc" train policy --data "$work/sim_dart" --out "$work/models/policy" --cameras image_1 --steps 10000 --batch 32 \
     --film-input attention --seed 0
 "$fpc" eval --policy "$work/models/policy" --tasks all --trials 6 --configs no-supervisor --out "$work/policy_check" --jobs 2
+
+log "pose-labelled failures: the expert's displaced keyframes (train: seeds 0-99 per family; held out: 1000-1019)"
+"$fpc" sim failures --label pose --task all --episodes 100 --seed 0 --camera wrist --out "$work/fail_wrist_pose_train" --jobs 2 --quiet
+"$fpc" sim failures --label pose --task all --episodes 20 --seed 1000 --camera wrist --out "$work/fail_wrist_pose_heldout" --jobs 2 --quiet
+log "pose-labelled failures: the policy's own rollout keyframes (train: seeds 300000-300099; held out: 400000-400024)"
+"$fpc" sim failures --policy "$work/models/policy" --label pose --task all --episodes 100 --seed 300000 --camera wrist \
+    --out "$work/rollouts_wrist_pose_train" --jobs 2 --quiet
+"$fpc" sim failures --policy "$work/models/policy" --label pose --task all --episodes 25 --seed 400000 --camera wrist \
+    --out "$work/rollouts_wrist_pose_heldout" --jobs 2 --quiet
+log "supervisor on the wrist camera (shipped): both pose-labelled sets"
+"$fpc" train supervisor --data "$work/fail_wrist_pose_train" "$work/rollouts_wrist_pose_train" --out "$work/models/supervisor" \
+    --steps 3000 --batch 64 --seed 0
+"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_wrist_pose_heldout" \
+    --out "$work/models/supervisor/eval_heldout.json"
+"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/rollouts_wrist_pose_heldout" \
+    --out "$work/models/supervisor/eval_heldout_rollouts.json"
+
+log "physics-labelled failures (the previous recipe; held out: seeds 1000-1019) and the third-person camera (comparison)"
+for camera in wrist image_0; do
+  "$fpc" sim failures --task all --episodes 100 --seed 0 --camera $camera --out "$work/fail_${camera}_train" --jobs 2 --quiet
+  "$fpc" sim failures --task all --episodes 20 --seed 1000 --camera $camera --out "$work/fail_${camera}_heldout" --jobs 2 --quiet
+done
+"$fpc" train supervisor --data "$work/fail_image_0_train" --out "$work/sup_image_0" --steps 3000 --batch 64 --seed 0
+"$fpc" eval-supervisor --model "$work/sup_image_0" --data "$work/fail_image_0_heldout" \
+    --out "$work/sup_image_0/eval_heldout.json"
 
 log "supervisors per gen-data delta mode"
 for mode in action state cumulative; do

@@ -16,6 +16,7 @@
 #include "learn/learn_api.h"
 #include "policy/policy_spec.h"
 #include "runtime/eval.h"
+#include "runtime/rollout_failures.h"
 #include "runtime/supervisor_client.h"
 #include "runtime/supervisor_eval.h"
 #include "serve/policy_server.h"
@@ -216,7 +217,7 @@ void print_results(const nlohmann::json& results, const std::string& out) {
 // Trains the default models with the commands of models/README.md (when the demo finds none).
 void train_default_models(const std::string& dir) {
   const fs::path d(dir), work = d / "_training";
-  std::cerr << "demo: no shipped models in " << dir << "; training them (about 30 minutes on 2 cores)\n";
+  std::cerr << "demo: no shipped models in " << dir << "; training them (about 35 minutes on 2 cores)\n";
   if (!fs::exists(d / "policy" / "model.pt")) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
@@ -231,15 +232,27 @@ void train_default_models(const std::string& dir) {
     learn::learn_api().train_policy(p);  // the defaults are the shipped recipe
   }
   if (!fs::exists(d / "supervisor" / "model.pt")) {
+    // The shipped recipe (models/README.md): the expert's displaced keyframes and the policy's own
+    // rollout keyframes, both labelled by pose (the rollouts without their Large corrections).
     sim::FailureOptions f;
     f.families = sim::all_task_families();
     f.episodes = 100;
     f.camera = "wrist";
-    f.out = (work / "fail_wrist_train").string();
+    f.label = sim::FailureLabel::kPose;
+    f.out = (work / "fail_wrist_pose").string();
     f.jobs = 2;
     sim::generate_sim_failures(f);
+    runtime::RolloutFailureOptions r;
+    r.families = f.families;
+    r.episodes = 100;  // seeds 300000 up
+    r.policy = (d / "policy").string();
+    r.controller.supervisor_camera = "image_1";  // the wrist camera
+    r.label = sim::FailureLabel::kPose;
+    r.out = (work / "rollouts_wrist_pose").string();
+    r.jobs = 2;
+    runtime::generate_rollout_failures(r);
     learn::TrainSupervisorOptions s;
-    s.data = {f.out};
+    s.data = {f.out, r.out};
     s.out = (d / "supervisor").string();
     learn::learn_api().train_supervisor(s);
   }
