@@ -88,8 +88,14 @@ try:
           and [(t["task"], t["seen"]) for t in x.get("tasks", [])] == [("drawer", True), ("pick_place", False)] and
           x["unseen"]["fpc+cross vs fpc"]["pairs"] == 2 and "cross-platform capability" in r.stdout and
           "paper Fig. 7 form" in open(os.path.join(co, "report.html")).read(), r.stdout + r.stderr)
+    # a supervisor whose config.json names no families (as models trained before fpc recorded them)
+    nf = os.path.join(tmp, "cross_model_no_families")
+    shutil.copytree(cm, nf)
+    config = json.load(open(os.path.join(nf, "config.json")))
+    del config["families"]
+    json.dump(config, open(os.path.join(nf, "config.json"), "w"))
     r = fpc("eval", "--policy", "expert", "--tasks", "drawer", "--trials", "1", "--configs", "fpc",
-            "--cross-model", os.path.join(SRC, "models", "supervisor"), "--out", os.path.join(tmp, "bad"))
+            "--cross-model", nf, "--out", os.path.join(tmp, "bad"))
     check("cross model without families", r.returncode != 0 and "names no task families" in r.stderr, r.stderr)
 
     r = fpc("eval", "--policy", "expert", "--configs", "fpc+sideways", "--out", os.path.join(tmp, "bad"))
