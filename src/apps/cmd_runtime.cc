@@ -217,8 +217,11 @@ void print_results(const nlohmann::json& results, const std::string& out) {
 // Trains the default models with the commands of models/README.md (when the demo finds none).
 void train_default_models(const std::string& dir) {
   const fs::path d(dir), work = d / "_training";
-  std::cerr << "demo: no shipped models in " << dir << "; training them (about 35 minutes on 2 cores)\n";
-  if (!fs::exists(d / "policy" / "model.pt")) {
+  const bool policy = !fs::exists(d / "policy" / "model.pt");
+  std::cerr << "demo: " << (policy ? "no shipped models" : "no shipped supervisor") << " in " << dir
+            << (policy ? "; training them (about 35 minutes on 2 cores)\n"
+                       : "; training it on the policy's rollouts (about 10 minutes on 2 cores)\n");
+  if (policy) {
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
     rec.episodes = 200;
