@@ -38,11 +38,12 @@ log "supervisor on the wrist camera (shipped): both pose-labelled sets"
 "$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/rollouts_wrist_pose_heldout" \
     --out "$work/models/supervisor/eval_heldout_rollouts.json"
 
-log "physics-labelled failures (the previous recipe; held out: seeds 1000-1019) and the third-person camera (comparison)"
-for camera in wrist image_0; do
-  "$fpc" sim failures --task all --episodes 100 --seed 0 --camera $camera --out "$work/fail_${camera}_train" --jobs 2 --quiet
-  "$fpc" sim failures --task all --episodes 20 --seed 1000 --camera $camera --out "$work/fail_${camera}_heldout" --jobs 2 --quiet
-done
+log "physics-labelled failures (the previous recipe): the shipped supervisor on held-out wrist records (seeds 1000-1019)"
+"$fpc" sim failures --task all --episodes 20 --seed 1000 --camera wrist --out "$work/fail_wrist_heldout" --jobs 2 --quiet
+"$fpc" eval-supervisor --model "$work/models/supervisor" --data "$work/fail_wrist_heldout" --out "$work/supervisor_physics_heldout.json"
+log "the third-person camera (comparison, physics labels)"
+"$fpc" sim failures --task all --episodes 100 --seed 0 --camera image_0 --out "$work/fail_image_0_train" --jobs 2 --quiet
+"$fpc" sim failures --task all --episodes 20 --seed 1000 --camera image_0 --out "$work/fail_image_0_heldout" --jobs 2 --quiet
 "$fpc" train supervisor --data "$work/fail_image_0_train" --out "$work/sup_image_0" --steps 3000 --batch 64 --seed 0
 "$fpc" eval-supervisor --model "$work/sup_image_0" --data "$work/fail_image_0_heldout" \
     --out "$work/sup_image_0/eval_heldout.json"
