@@ -70,6 +70,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   const int n = static_cast<int>(jobs.size());
   const World& w = world();
   const int camera = o.camera == "wrist" ? w.camera_wrist : w.camera_image0;
+  const LanguageConfig language{};  // the records' answers, and the pose rule's thresholds
 
   auto run = [&](const EpisodeJob& job, Scene& scene, Renderer& renderer) {
     EpisodeLabels out;
@@ -107,7 +108,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           const Pose nominal = scene.hand(), at = probe.hand();
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
                           std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
-          l.success = by_pose ? classify_delta(l.correction, LanguageConfig{}).approve
+          l.success = by_pose ? classify_delta(l.correction, language).approve
                               : gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
           if (!perturb || !l.success) break;
         }
@@ -122,7 +123,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   };
   std::filesystem::create_directories(o.out);
   std::filesystem::remove(std::filesystem::path(o.out) / kFailureJsonl);
-  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, LanguageConfig{}, o.corrections);
+  FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, language, o.corrections);
   Progress progress("sim failures", "episodes", n);
   std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
   ordered_parallel(
