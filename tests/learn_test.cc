@@ -5,9 +5,12 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
+#include "data/failure_writer.h"
+#include "data/jpeg.h"
 #include "learn/learn_functions.h"
 #include "learn/normalizer.h"
 #include "learn/policy_model.h"
@@ -15,6 +18,7 @@
 #include "sim/failures.h"
 #include "sim/recorder.h"
 #include "supervisor/answer.h"
+#include "supervisor/prompt.h"
 
 namespace fpc::learn {
 namespace {
@@ -338,6 +342,69 @@ TEST(Learn, SupervisorTextAlwaysParses) {
   // The records' camera (sim failures' default, the third-person image_0) is the model's.
   const auto config = nlohmann::json::parse(std::ifstream(o.out + "/config.json"));
   EXPECT_EQ(config["camera"], "image_0");
+}
+
+// A bag of words cannot tell "stack the red block on the green block" from its reverse; word
+// slots can. The same image, Yes for one order and No for the other: only --word-input
+// positions learns it.
+TEST(Learn, SupervisorWordPositionsReadWordOrderWhereTheMeanCannot) {
+  const std::string data = (work() / "word_order").string();
+  const std::string right = "stack the red block on the green block",
+                    reverse = "stack the green block on the red block";
+  const LanguageConfig lang;
+  {
+    FailureWriter w(data, OutputFormat::kShareGpt, PromptConfig{}, lang);
+    const auto img = test_image(96, 7);
+    const std::string jpeg = encode_jpeg(img.data(), 96, 96, 90);
+    for (int i = 0; i < 16; ++i) {
+      FailureRecord r;
+      r.dataset = "order";
+      r.split = "train";
+      r.file = "word order";
+      r.camera = "image_1";
+      r.instruction = i % 2 ? reverse : right;
+      r.episode = i;
+      r.step = r.keyframe = 3;
+      r.answer.approve = i % 2 == 0;
+      if (i % 2) r.answer.axes[0] = {+1, Magnitude::kSmall};
+      r.image = jpeg;
+      w.add(r);
+    }
+    w.finish({});
+  }
+  std::map<std::string, std::pair<std::string, std::string>> answers;  // by word input: (right, reverse)
+  for (const std::string input : {"mean", "positions"}) {
+    TrainSupervisorOptions o;
+    o.data = {data};
+    o.out = (work() / ("sup_words_" + input)).string();
+    o.steps = 60;
+    o.batch = 8;
+    o.threads = 1;
+    o.word_input = input;
+    train_supervisor(o);
+    EXPECT_EQ(nlohmann::json::parse(std::ifstream(o.out + "/config.json"))["model"]["word_input"], input);
+    auto sup = load_supervisor(o.out, 1);
+    const auto img = test_image(96, 7);
+    PromptConfig pc;
+    answers[input] = {sup->answer(img.data(), 96, 96, build_prompt(right, GripperEvent::kClose, lang, pc)),
+                      sup->answer(img.data(), 96, 96, build_prompt(reverse, GripperEvent::kClose, lang, pc))};
+  }
+  EXPECT_EQ(answers["mean"].first, answers["mean"].second);  // the same bag of words, the same answer
+  EXPECT_EQ(answers["positions"].first, "Yes.");
+  EXPECT_EQ(answers["positions"].second, "No. Move forward. Small.");
+  // A config naming an unknown word input is refused, naming the file.
+  const std::string bad = (work() / "sup_words_bad").string();
+  fs::copy(work() / "sup_words_positions", bad);
+  auto config = nlohmann::json::parse(std::ifstream(bad + "/config.json"));
+  config["model"]["word_input"] = "bag";
+  std::ofstream(bad + "/config.json") << config.dump();
+  try {
+    load_supervisor(bad, 1);
+    ADD_FAILURE() << "an unknown word_input loaded";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("word_input"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("sup_words_bad"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Learn, TorchScriptPolicyFromPython) {

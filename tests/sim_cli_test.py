@@ -96,6 +96,8 @@ try:
           pstats.get("label") == "pose" and pstats.get("keyframes", 0) + pstats.get("dropped_large", 0) == len(recs) and
           [p["images"] for p in precs] == [q["images"] for q in recs if q["images"] in [p["images"] for p in precs]],
           r.stderr + str(pstats))
+    def stats_ok(st, records):
+        return st.get("keyframes") == len(records) and st.get("answers_yes", 0) + st.get("answers_no", 0) == len(records)
     def pose_ok(rec):
         a, d = rec["messages"][1]["content"], rec["meta"]["delta"]
         off = any(abs(v) > 0.01 for v in d[:3])
@@ -103,6 +105,45 @@ try:
                 all(abs(v) <= 0.1 for v in d[:3]))
     check("rollout failures --label pose: No exactly when x, y or z is off by more than 1 cm, no rotation",
           precs and all(pose_ok(p) for p in precs), [p["messages"][1]["content"] for p in precs])
+    # --large: which keyframes with a Large correction are kept (stack, where the policy closes on
+    # the block to stack on). drop (the default) is a subset of wrong-block, which is a subset of
+    # keep; keep records every keyframe.
+    by_large = {}
+    for large in ("drop", "wrong-block", "keep"):
+        rl = os.path.join(tmp, "rollouts_large_" + large)
+        r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--large", large, "--task", "stack",
+                "--episodes", "2", "--camera", "wrist", "--out", rl, "--quiet")
+        lstats = json.load(open(os.path.join(rl, "stats.json"))) if r.returncode == 0 else {}
+        lrecs = [json.loads(x) for x in open(os.path.join(rl, "fpc_failure.jsonl"))] if r.returncode == 0 else []
+        by_large[large] = (lstats, [(q["images"][0], q["messages"][1]["content"]) for q in lrecs])
+        check("rollout failures --large " + large, lstats.get("large") == large and stats_ok(lstats, lrecs), r.stderr)
+    (drop_stats, drop), (wb_stats, wb), (keep_stats, keep) = by_large["drop"], by_large["wrong-block"], by_large["keep"]
+    check("rollout failures --large: drop within wrong-block within keep",
+          set(drop) <= set(wb) <= set(keep) and keep_stats.get("dropped_large") == 0 and
+          len(keep) == len(drop) + drop_stats.get("dropped_large", -1) and
+          len(wb) == len(drop) + sum("Large" in a for _, a in wb) and
+          0 < wb_stats.get("wrong_block_no_records", -1) <= wb_stats.get("wrong_block_keyframes", -1),
+          str(wb_stats) + str(keep_stats))
+    check("rollout failures --large keep: Large corrections recorded", any("Large" in a for _, a in keep), keep)
+    check("rollout failures --large drop: none", not any("Large" in a for _, a in drop), drop)
+    # --steer: the rollouts go on with a learned supervisor's answers (DAgger's next iteration);
+    # the labels stay the pose rule's.
+    supervisor = os.path.join(os.path.dirname(policy), "supervisor")
+    rs = os.path.join(tmp, "rollouts_steered")
+    r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--steer", supervisor, "--task", "pick_place",
+            "--episodes", "2", "--camera", "wrist", "--out", rs, "--quiet")
+    sstats = json.load(open(os.path.join(rs, "stats.json"))) if r.returncode == 0 else {}
+    srecs = [json.loads(x) for x in open(os.path.join(rs, "fpc_failure.jsonl"))] if r.returncode == 0 else []
+    check("rollout failures --steer: steered by the supervisor, labelled by the pose rule",
+          sstats.get("inputs", [{}])[0].get("steered_by") == supervisor and
+          stats_ok(sstats, srecs) and srecs and all(pose_ok(p) for p in srecs), r.stderr + str(sstats))
+    r = fpc("sim", "failures", "--policy", policy, "--steer", os.path.join(tmp, "no_supervisor"), "--task", "drawer",
+            "--episodes", "1", "--out", rs)
+    check("rollout failures --steer: a missing supervisor", r.returncode != 0 and "no_supervisor" in r.stderr, r.stderr)
+    r = fpc("sim", "failures", "--steer", supervisor, "--task", "drawer", "--out", rs)
+    check("failures --steer without --policy", r.returncode != 0 and "--steer" in r.stderr, r.stderr)
+    r = fpc("sim", "failures", "--task", "drawer", "--label", "pose", "--large", "keep", "--out", outs[0])
+    check("failures --large without --policy", r.returncode != 0 and "--large" in r.stderr, r.stderr)
     r = fpc("sim", "failures", "--label", "outcome", "--task", "drawer", "--out", outs[0])
     check("failures: an unknown --label", r.returncode != 0 and "--label" in r.stderr, r.stderr)
     fp = os.path.join(tmp, "fail_pose")

@@ -71,6 +71,10 @@ void add_learn_commands(CLI::App& app) {
   sup->add_option("--seed", s->seed, "seed")->capture_default_str();
   sup->add_option("--threads", s->threads, "torch threads (0: all cores)")->capture_default_str();
   sup->add_option("--lr", s->lr, "learning rate")->capture_default_str();
+  sup->add_option("--word-input", s->word_input,
+                  "the instruction's words: mean (a bag of words) or positions (slot by slot, so word order counts)")
+      ->check(CLI::IsMember({"mean", "positions"}))
+      ->capture_default_str();
   sup->add_option("--checkpoint-every", s->checkpoint_every, "steps between checkpoints")->capture_default_str();
   sup->add_flag("--resume", s->resume, "continue from the model directory's checkpoint");
   sup->callback([s] {

@@ -101,7 +101,7 @@ void add_sim_command(CLI::App& app) {
 
   struct FailureArgs {
     sim::FailureOptions o;
-    std::string task = "all", perturb = "0.01:0.1", policy, label = "physics";
+    std::string task = "all", perturb = "0.01:0.1", policy, label = "physics", large = "drop", steer;
     bool no_examples = false, quiet = false;
     CLI::Option* seed = nullptr;
   };
@@ -125,6 +125,15 @@ void add_sim_command(CLI::App& app) {
                    "delta_small; with --policy: in x, y and z, Large corrections left out)")
       ->check(CLI::IsMember({"physics", "pose"}))
       ->capture_default_str();
+  failures
+      ->add_option("--large", f->large,
+                   "with --policy and --label pose, the keyframes with a Large correction kept: drop (none), "
+                   "wrong-block (closes over a block other than the named one) or keep (all)")
+      ->check(CLI::IsMember({"drop", "wrong-block", "keep"}))
+      ->capture_default_str();
+  failures->add_option("--steer", f->steer,
+                       "with --policy: the rollouts go on with this supervisor model's answers (its own FPC "
+                       "loop's keyframes, DAgger's next iteration) instead of the labels'");
   failures->add_flag("--variant", f->o.variant, "visual variants");
   failures->add_option("--camera", f->o.camera, "the view recorded: image_0 (third person) or wrist")
       ->capture_default_str();
@@ -138,9 +147,14 @@ void add_sim_command(CLI::App& app) {
     f->o.perturb = sim::parse_perturb(f->perturb);
     f->o.prompt.examples = !f->no_examples;
     f->o.label = f->label == "pose" ? sim::FailureLabel::kPose : sim::FailureLabel::kPhysics;
+    if (f->large != "drop" && (f->policy.empty() || f->o.label != sim::FailureLabel::kPose))
+      throw std::invalid_argument("--large: only with --policy and --label pose");
+    if (!f->steer.empty() && f->policy.empty()) throw std::invalid_argument("--steer: only with --policy");
     if (!f->policy.empty()) {
       runtime::RolloutFailureOptions r;
+      r.steer_supervisor = f->steer;
       r.label = f->o.label;
+      r.large = runtime::parse_large_corrections(f->large);
       r.families = f->o.families;
       r.episodes = f->o.episodes;
       if (f->seed->count() > 0) r.seed = f->o.seed;

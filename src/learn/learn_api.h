@@ -57,6 +57,10 @@ struct TrainSupervisorOptions {
   int steps = 3000, batch = 64, threads = 0;
   std::uint64_t seed = 0;
   double lr = 1e-3;
+  // How the instruction's words reach the trunk: "mean" (a bag of words) or "positions" (each
+  // word slot's embedding, so "put the red block on the green plate" names which colour is the
+  // block's).
+  std::string word_input = "mean";
   bool resume = false;
   int checkpoint_every = 500;
   bool progress = true;

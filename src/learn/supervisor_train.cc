@@ -51,7 +51,7 @@ bool read_prompt(const std::string& text, Prompt& out) {
 
 class SupervisorNetImpl : public torch::nn::Module {
  public:
-  SupervisorNetImpl(int vocab) {
+  SupervisorNetImpl(int vocab, bool word_positions) : word_positions_(word_positions) {
     encoder_ = register_module(
         "encoder",
         torch::nn::Sequential(
@@ -61,6 +61,8 @@ class SupervisorNetImpl : public torch::nn::Module {
             torch::nn::Conv2d(torch::nn::Conv2dOptions(96, 128, 3).stride(2).padding(1)), torch::nn::GELU()));
     spatial_ = register_module("spatial", torch::nn::Linear(128 * 6 * 6, 256));
     words_ = register_module("words", torch::nn::Embedding(std::max(vocab, 3), 64));
+    if (word_positions_)  // registered only then: a "mean" model's parameters stay as they were
+      slots_ = register_module("slots", torch::nn::Linear(kWords * 64, 64));
     event_ = register_module("event", torch::nn::Embedding(2, 16));
     trunk_ = register_module("trunk", torch::nn::Sequential(torch::nn::Linear(256 + 64 + 16, 256), torch::nn::GELU(),
                                                             torch::nn::Linear(256, 256), torch::nn::GELU()));
@@ -72,16 +74,19 @@ class SupervisorNetImpl : public torch::nn::Module {
                                                   const torch::Tensor& events) {
     auto f = encoder_->forward(images).flatten(1);  // 6x6 spatial grid kept: where things are matters
     auto v = torch::gelu(spatial_->forward(f));
-    auto mask = words.ne(0).to(torch::kFloat32).unsqueeze(2);  // mean over the real words
-    auto w = (words_->forward(words) * mask).sum(1) / mask.sum(1).clamp_min(1.0);
+    auto mask = words.ne(0).to(torch::kFloat32).unsqueeze(2);
+    auto embedded = words_->forward(words) * mask;
+    auto w = word_positions_ ? torch::gelu(slots_->forward(embedded.flatten(1)))  // slot by slot
+                             : embedded.sum(1) / mask.sum(1).clamp_min(1.0);      // mean over the real words
     auto h = trunk_->forward(torch::cat({v, w, event_->forward(events)}, 1));
     return {yes_->forward(h), axes_->forward(h).view({-1, 4, kClasses})};
   }
 
  private:
   torch::nn::Sequential encoder_{nullptr}, trunk_{nullptr};
-  torch::nn::Linear spatial_{nullptr}, yes_{nullptr}, axes_{nullptr};
+  torch::nn::Linear spatial_{nullptr}, yes_{nullptr}, axes_{nullptr}, slots_{nullptr};
   torch::nn::Embedding words_{nullptr}, event_{nullptr};
+  bool word_positions_ = false;
 };
 TORCH_MODULE(SupervisorNet);
 
@@ -129,6 +134,15 @@ VqaSet load_vqa(const std::vector<std::string>& dirs, const LanguageConfig& lang
   return set;
 }
 
+// config.json's model.word_input; models from before the option read the mean.
+bool word_positions(const nlohmann::json& config, const std::string& dir) {
+  const std::string w = config.contains("model") ? config["model"].value("word_input", "mean") : "mean";
+  if (w != "mean" && w != "positions")
+    throw DataError("'" + (fs::path(dir) / "config.json").string() + "': model.word_input '" + w +
+                    "': expected mean or positions");
+  return w == "positions";
+}
+
 class EmbeddedSupervisor final : public SupervisorBackend {
  public:
   EmbeddedSupervisor(const std::string& dir, int threads) {
@@ -137,7 +151,7 @@ class EmbeddedSupervisor final : public SupervisorBackend {
     if (config.contains("language"))  // it answers in the words it learned
       lang_ = language_from_json(config["language"], "'" + (fs::path(dir) / "config.json").string() + "'");
     tokenizer_ = Tokenizer::from_json(read_json_file((fs::path(dir) / "tokenizer.json").string()));
-    net_ = SupervisorNet(tokenizer_.size());
+    net_ = SupervisorNet(tokenizer_.size(), word_positions(config, dir));
     torch::load(net_, (fs::path(dir) / "model.pt").string());
     net_->eval();
   }
@@ -178,6 +192,8 @@ class EmbeddedSupervisor final : public SupervisorBackend {
 
 nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("train supervisor: --out is required");
+  if (o.word_input != "mean" && o.word_input != "positions")
+    throw std::invalid_argument("train supervisor: --word-input '" + o.word_input + "': expected mean or positions");
   set_threads(o.threads);
   torch::manual_seed(o.seed);
   auto gen = at::detail::createCPUGenerator(o.seed);
@@ -240,7 +256,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
       families = nullptr;
   }
 
-  SupervisorNet net(tokenizer.size());
+  SupervisorNet net(tokenizer.size(), o.word_input == "positions");
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   const int start = run.restore(net.ptr(), optimizer);
   write_json_atomic((fs::path(o.out) / "config.json").string(),
@@ -251,6 +267,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                      {"model",
                       {{"image_size", kImage},
                        {"max_words", kWords},
+                       {"word_input", o.word_input},
                        {"vocab", tokenizer.size()},
                        {"decoder", "constrained: Yes/No head + per-axis {none, +small, +large, -small, -large}"}}},
                      {"train",

@@ -26,9 +26,10 @@ struct Keyframe {
   int step = 0;
   GripperEvent event = GripperEvent::kClose;
   AxisDelta correction{};
-  Answer answer;         // the label: Yes, or No with the oracle's correction
-  std::string image;     // JPEG
-  bool dropped = false;  // pose labels: a Large correction, not recorded
+  Answer answer;             // the label: Yes, or No with the oracle's correction
+  std::string image;         // JPEG
+  bool dropped = false;      // pose labels: a Large correction, not recorded
+  bool wrong_block = false;  // a close over a block other than the named one
 };
 
 struct RolloutOut {
@@ -38,29 +39,35 @@ struct RolloutOut {
 };
 
 // The labeller in the supervisor's seat: physics decides Yes or No, the oracle the correction; the
-// rollout goes on with that answer. Pose labels record the pose rule in x, y and z instead.
+// rollout goes on with that answer, or with the steering supervisor's. Pose labels record the
+// pose rule in x, y and z instead.
 class LabellingSupervisor final : public Supervisor {
  public:
   LabellingSupervisor(const SimEnv& env, const LanguageConfig& language, sim::FailureLabel label,
-                      std::vector<Keyframe>& out)
-      : env_(env), language_(language), label_(label), out_(out) {}
+                      RolloutFailureOptions::Large large, Supervisor* steer, std::vector<Keyframe>& out)
+      : env_(env), language_(language), label_(label), large_(large), steer_(steer), out_(out) {}
   SupervisorReply ask(const SupervisorQuery& q) override {
     Keyframe k;
     k.step = env_.steps();
     k.event = q.event;
     sim::Scene probe(env_.scene());
     k.correction = sim::oracle_correction(env_.scene(), env_.task(), q.event);
+    k.wrong_block = q.event == GripperEvent::kClose && env_.task().family != sim::TaskFamily::kDrawer &&
+                    sim::nearest_block(env_.scene()) != env_.task().target_block;
     if (!sim::gripper_change_succeeds(probe, env_.task(), q.event == GripperEvent::kClose)) {
       k.answer = classify_delta(k.correction, language_);
       k.answer.approve = false;
     }
     if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
-    SupervisorReply reply{true, render_answer(k.answer, language_), {}};  // steered by physics
+    SupervisorReply reply = steer_ ? steer_->ask(q) : SupervisorReply{true, render_answer(k.answer, language_), {}};
     if (label_ == sim::FailureLabel::kPose) {
       AxisDelta translation = k.correction;
       translation[static_cast<int>(Axis::kRz)] = 0;
       k.answer = classify_delta(translation, language_);
-      for (const AxisClause& c : k.answer.axes) k.dropped = k.dropped || c.magnitude == Magnitude::kLarge;
+      bool large = false;
+      for (const AxisClause& c : k.answer.axes) large = large || c.magnitude == Magnitude::kLarge;
+      k.dropped = large && (large_ == RolloutFailureOptions::Large::kDrop ||
+                            (large_ == RolloutFailureOptions::Large::kWrongBlock && !k.wrong_block));
     }
     out_.push_back(std::move(k));
     return reply;
@@ -70,10 +77,31 @@ class LabellingSupervisor final : public Supervisor {
   const SimEnv& env_;
   LanguageConfig language_;
   sim::FailureLabel label_;
+  RolloutFailureOptions::Large large_;
+  Supervisor* steer_;  // null: steered by the physics label
   std::vector<Keyframe>& out_;
 };
 
 }  // namespace
+
+RolloutFailureOptions::Large parse_large_corrections(const std::string& name) {
+  if (name == "drop") return RolloutFailureOptions::Large::kDrop;
+  if (name == "wrong-block") return RolloutFailureOptions::Large::kWrongBlock;
+  if (name == "keep") return RolloutFailureOptions::Large::kKeep;
+  throw std::invalid_argument("--large '" + name + "': expected drop, wrong-block or keep");
+}
+
+std::string to_string(RolloutFailureOptions::Large large) {
+  switch (large) {
+    case RolloutFailureOptions::Large::kDrop:
+      return "drop";
+    case RolloutFailureOptions::Large::kWrongBlock:
+      return "wrong-block";
+    case RolloutFailureOptions::Large::kKeep:
+      return "keep";
+  }
+  return "?";
+}
 
 nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures --policy: no episodes");
@@ -83,17 +111,19 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   if (o.policy.empty() || o.policy == "expert")
     throw std::invalid_argument("sim failures --policy: a model directory or TorchScript file");
   load_policy(o.policy, 1, {});  // a clear error, once, before the workers start
+  if (!o.steer_supervisor.empty()) make_embedded_supervisor(o.steer_supervisor, 1);
   const std::vector<sim::EpisodeJob> jobs = sim::episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
   struct Worker {
     std::unique_ptr<sim::SimWorker> sim;
     std::unique_ptr<learn::PolicyBackend> policy;
+    std::unique_ptr<Supervisor> steer;
   };
   fs::create_directories(o.out);
   fs::remove(fs::path(o.out) / kFailureJsonl);
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.controller.prompt, o.controller.language, o.corrections);
   Progress progress("sim failures (policy rollouts)", "episodes", n);
-  std::int64_t keyframes = 0, rollouts_succeeded = 0, dropped = 0;
+  std::int64_t keyframes = 0, rollouts_succeeded = 0, dropped = 0, wrong_block = 0, wrong_block_no = 0;
   const std::string camera = o.controller.supervisor_camera == "image_1" ? "wrist" : o.controller.supervisor_camera;
   ordered_parallel(
       n, o.jobs,
@@ -101,6 +131,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         auto w = std::make_unique<Worker>();
         w->sim = sim::make_sim_worker(o.image_size);
         w->policy = load_policy(o.policy, 1, {});
+        if (!o.steer_supervisor.empty()) w->steer = make_embedded_supervisor(o.steer_supervisor, 1);
         return w;
       },
       [&](std::unique_ptr<Worker>& w, int k) {
@@ -108,7 +139,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         SimEnv env(w->sim->scene, w->sim->renderer, job.family, job.seed, o.variant);
         RolloutOut out;
         out.task = env.task();
-        LabellingSupervisor labeller(env, o.controller.language, o.label, out.keyframes);
+        LabellingSupervisor labeller(env, o.controller.language, o.label, o.large, w->steer.get(), out.keyframes);
         ControllerConfig cc = o.controller;
         cc.seed = job.seed;
         const EpisodeLog log = run_episode(env, *w->policy, &labeller, cc);
@@ -119,10 +150,12 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         const std::string file =
             "fpc rollout " + sim::to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
         for (const Keyframe& l : e.keyframes) {
+          if (l.wrong_block) ++wrong_block;
           if (l.dropped) {
             ++dropped;
             continue;
           }
+          if (l.wrong_block && !l.answer.approve) ++wrong_block_no;
           FailureRecord r;
           r.dataset = "fpc_rollout";
           r.split = "train";
@@ -143,8 +176,12 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
       });
   progress.finish();
   nlohmann::ordered_json stats;
-  stats["inputs"] = {
-      {{"kind", "policy rollouts"}, {"policy", o.policy}, {"episodes", n}, {"seed", o.seed}, {"variant", o.variant}}};
+  stats["inputs"] = {{{"kind", "policy rollouts"},
+                      {"policy", o.policy},
+                      {"steered_by", o.steer_supervisor.empty() ? "label" : o.steer_supervisor},
+                      {"episodes", n},
+                      {"seed", o.seed},
+                      {"variant", o.variant}}};
   nlohmann::ordered_json families = nlohmann::ordered_json::array();
   for (sim::TaskFamily f : o.families) families.push_back(sim::to_string(f));
   stats["families"] = families;
@@ -152,7 +189,10 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   stats["examples"] = o.controller.prompt.examples;
   stats["label"] = sim::to_string(o.label);
   stats["keyframes"] = keyframes;
+  if (o.label == sim::FailureLabel::kPose) stats["large"] = to_string(o.large);
   stats["dropped_large"] = dropped;
+  stats["wrong_block_keyframes"] = wrong_block;      // closes over another block, kept or not
+  stats["wrong_block_no_records"] = wrong_block_no;  // of them, recorded with a No
   stats["rollouts_succeeded"] = rollouts_succeeded;
   stats.update(writer.answer_stats());
   writer.finish(stats);

@@ -36,7 +36,20 @@ struct RolloutFailureOptions {
   // learned its direction at chance), and keyframes with a Large correction (a wrong block, a
   // far miss) are left out. Either way the rollout is steered by the physics label.
   sim::FailureLabel label = sim::FailureLabel::kPhysics;
+  // Pose labels: which keyframes with a Large correction are kept. kWrongBlock: only closes over
+  // a block other than the one the instruction names (nearest in the table plane, as the eval's
+  // first-close metric counts it), whose correction points to the named block.
+  enum class Large { kDrop, kWrongBlock, kKeep };
+  Large large = Large::kDrop;
+  // Empty: the rollout is steered by the label (the loop of a perfect supervisor, DAgger's first
+  // iteration). A supervisor model directory: the rollout is steered by that supervisor's
+  // answers, so the keyframes are those its own FPC loop reaches, mistakes included, and the
+  // label stays the physics outcome or the pose rule (DAgger's next iteration).
+  std::string steer_supervisor;
 };
+
+RolloutFailureOptions::Large parse_large_corrections(const std::string& name);  // drop | wrong-block | keep
+std::string to_string(RolloutFailureOptions::Large large);
 
 // Returns stats.json's content.
 nlohmann::json generate_rollout_failures(const RolloutFailureOptions& options);

@@ -235,6 +235,19 @@ bool task_done(const Scene& scene, const TaskInstance& task) {
   return false;
 }
 
+int nearest_block(const Scene& scene) {
+  const World& w = scene.world();
+  const Pose h = scene.hand();
+  int nearest = 0;
+  double best = 1e9;
+  for (int b = 0; b < kBlocks; ++b) {
+    const auto p = scene.body_pos(w.block_body[b]);
+    const double d = std::hypot(p[0] - h.x, p[1] - h.y);
+    if (d < best) best = d, nearest = b;
+  }
+  return nearest;
+}
+
 void update_metrics(const Scene& scene, const TaskInstance& task, int step, TaskMetrics& metrics) {
   const World& w = scene.world();
   if (!metrics.closed && scene.gripper_command() >= 0.5 && metrics.last_command < 0.5) {
@@ -244,13 +257,7 @@ void update_metrics(const Scene& scene, const TaskInstance& task, int step, Task
     metrics.close_offset = {c * dx + s * dy, -s * dx + c * dy, h.z - goal.z,
                             std::remainder(h.yaw - goal.yaw, 2 * M_PI)};
     if (task.family != TaskFamily::kDrawer) {
-      int nearest = 0;
-      double best = 1e9;
-      for (int b = 0; b < kBlocks; ++b) {
-        const auto p = scene.body_pos(w.block_body[b]);
-        const double d = std::hypot(p[0] - h.x, p[1] - h.y);
-        if (d < best) best = d, nearest = b;
-      }
+      const int nearest = nearest_block(scene);
       metrics.close_block = block_color_name(scene, nearest);
       metrics.close_on_target = nearest == task.target_block;
     }

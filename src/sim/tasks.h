@@ -55,6 +55,9 @@ struct TaskMetrics {
   double last_command = 0;
 };
 
+// The block nearest the hand in the table plane (the one a close there grasps).
+int nearest_block(const Scene& scene);
+
 // Updates the metrics from the state after a step.
 void update_metrics(const Scene& scene, const TaskInstance& task, int step, TaskMetrics& metrics);
 bool task_done(const Scene& scene, const TaskInstance& task);  // the success condition right now
