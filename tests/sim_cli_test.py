@@ -140,6 +140,9 @@ try:
     r = fpc("sim", "failures", "--policy", policy, "--steer", os.path.join(tmp, "no_supervisor"), "--task", "drawer",
             "--episodes", "1", "--out", rs)
     check("rollout failures --steer: a missing supervisor", r.returncode != 0 and "no_supervisor" in r.stderr, r.stderr)
+    r = fpc("sim", "failures", "--policy", policy, "--steer", supervisor, "--task", "drawer", "--episodes", "1",
+            "--out", rs)  # the third-person camera, the supervisor's is the wrist's
+    check("rollout failures --steer: the supervisor's camera", r.returncode != 0 and "image_1" in r.stderr, r.stderr)
     r = fpc("sim", "failures", "--steer", supervisor, "--task", "drawer", "--out", rs)
     check("failures --steer without --policy", r.returncode != 0 and "--steer" in r.stderr, r.stderr)
     r = fpc("sim", "failures", "--task", "drawer", "--label", "pose", "--large", "keep", "--out", outs[0])

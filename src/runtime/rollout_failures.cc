@@ -12,6 +12,7 @@
 #include "data/preview.h"
 #include "runtime/policy_loader.h"
 #include "runtime/sim_env.h"
+#include "runtime/supervisor_eval.h"
 #include "sim/episode.h"
 #include "sim/failures.h"
 #include "sim/oracle.h"
@@ -111,7 +112,14 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   if (o.policy.empty() || o.policy == "expert")
     throw std::invalid_argument("sim failures --policy: a model directory or TorchScript file");
   load_policy(o.policy, 1, {});  // a clear error, once, before the workers start
-  if (!o.steer_supervisor.empty()) make_embedded_supervisor(o.steer_supervisor, 1);
+  if (!o.steer_supervisor.empty()) {
+    make_embedded_supervisor(o.steer_supervisor, 1);
+    const std::string trained = supervisor_model_camera(o.steer_supervisor);
+    if (!trained.empty() && trained != o.controller.supervisor_camera)
+      throw std::invalid_argument("sim failures --steer: '" + o.steer_supervisor + "' was trained on " + trained +
+                                  " images, the rollouts show it " + o.controller.supervisor_camera +
+                                  " (--camera); it would steer at chance");
+  }
   const std::vector<sim::EpisodeJob> jobs = sim::episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
   struct Worker {
