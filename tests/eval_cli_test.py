@@ -63,6 +63,35 @@ try:
     rows = open(os.path.join(out, "episodes.csv")).read().splitlines() if r.returncode == 0 else []
     check("csv", len(rows) == 1 + 2 * 2 * 4, len(rows))
 
+    # fpc eval compare: pooled paired differences and the drop ratio across runs, here the same
+    # run twice: each pair and the pool agree with the run's own results.json.
+    cj = os.path.join(tmp, "compare.json")
+    pair = out + ":fpc," + out + ":no-supervisor"
+    r = fpc("eval", "compare", "--pair", pair, "--pair", pair, "--drop", out, "--drop", out, "--json", cj)
+    cmp_ = json.load(open(cj)) if r.returncode == 0 else {}
+    own = res.get("comparisons", {}).get("fpc vs no-supervisor", {})
+    dd = res.get("disturbance_drop", {})
+    check("eval compare: a pair is fpc eval's own comparison, the pool counts both",
+          r.returncode == 0 and len(cmp_["pairs"]) == 2 and cmp_["pairs"][0]["pairs"] == own.get("pairs") == 4 and
+          abs(cmp_["pairs"][0]["difference"] - own["difference"]) < 1e-12 and cmp_["pooled"]["pairs"] == 8 and
+          abs(cmp_["pooled"]["difference"] - own["difference"]) < 1e-12 and "**pooled**" in r.stdout,
+          r.stdout + r.stderr + str(cmp_))
+    d = cmp_.get("disturbance_drop", {})
+    check("eval compare --drop: the run's drops, their ratio and an interval",
+          d.get("trials") == 8 and abs(d.get("fpc", 9) - dd.get("fpc", -9)) < 1e-12 and
+          abs(d.get("no-supervisor", 9) - dd.get("no-supervisor", -9)) < 1e-12 and
+          (d["ratio"] is None if dd.get("no-supervisor") == 0 else
+           abs(d["ratio"] - dd["fpc"] / dd["no-supervisor"]) < 1e-12) and "drop under motion disturbance" in r.stdout,
+          str(d) + str(dd))
+    r = fpc("eval", "compare", "--pair", out + ":fpc," + out + ":mean")
+    check("eval compare: a configuration the run lacks",
+          r.returncode != 0 and "'mean'" in r.stderr and "episodes.jsonl" in r.stderr, r.stderr)
+    r = fpc("eval", "compare", "--pair", out + ":fpc")
+    check("eval compare: a pair needs two sides", r.returncode != 0 and "A_DIR:A_CONFIG,B_DIR:B_CONFIG" in r.stderr,
+          r.stderr)
+    r = fpc("eval", "compare", "--drop", os.path.join(tmp, "nowhere"))
+    check("eval compare: a missing run", r.returncode != 0 and "nowhere" in r.stderr, r.stderr)
+
     na = os.path.join(tmp, "not_applicable")
     r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor", "oracle", "--tasks", "drawer",
             "--trials", "1", "--configs", "fpc,no-examples", "--out", na)

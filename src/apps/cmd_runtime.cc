@@ -11,6 +11,7 @@
 
 #include "apps/commands.h"
 #include "apps/language_options.h"
+#include "core/atomic_file.h"
 #include "core/shard.h"
 #include "core/strings.h"
 #include "learn/learn_api.h"
@@ -292,8 +293,33 @@ void add_runtime_commands(CLI::App& app) {
                 << *merge_out << "\n";
       print_results(results, *merge_out);
     });
+    auto compare_pairs = std::make_shared<std::vector<std::string>>();
+    auto compare_drops = std::make_shared<std::vector<std::string>>();
+    auto compare_json = std::make_shared<std::string>();
+    CLI::App* compare = cmd->add_subcommand(
+        "compare", "paired comparisons pooled across fpc eval runs (policy or supervisor seeds), and the drop ratio");
+    compare
+        ->add_option("--pair", *compare_pairs,
+                     "A_DIR:A_CONFIG,B_DIR:B_CONFIG: A - B over their shared (task, scene seed) trials; repeat to "
+                     "pool")
+        ->take_all();
+    compare->add_option("--drop", *compare_drops,
+                        "a run with fpc, fpc+perturb, no-supervisor and no-supervisor+perturb; repeat to pool");
+    compare->add_option("--json", *compare_json, "also write the figures to this JSON file");
+    compare->callback([compare_pairs, compare_drops, compare_json] {
+      std::vector<std::pair<std::string, std::string>> pairs;
+      for (const std::string& p : *compare_pairs) {
+        const auto comma = p.find(',');
+        if (comma == std::string::npos)
+          throw std::invalid_argument("eval compare --pair '" + p + "': expected A_DIR:A_CONFIG,B_DIR:B_CONFIG");
+        pairs.emplace_back(p.substr(0, comma), p.substr(comma + 1));
+      }
+      const auto c = runtime::compare_evals(pairs, *compare_drops);
+      if (!compare_json->empty()) write_file_atomic(*compare_json, c.dump(2) + "\n");
+      std::cout << runtime::compare_markdown(c);
+    });
     cmd->callback([r, cmd] {
-      if (cmd->got_subcommand("merge")) return;
+      if (cmd->got_subcommand("merge") || cmd->got_subcommand("compare")) return;
       if (r->eval.out.empty()) throw CLI::RequiredError("--out");
       resolve(r.get());
       const auto results = runtime::run_eval(r->eval);
