@@ -307,14 +307,7 @@ void add_runtime_commands(CLI::App& app) {
                         "a run with fpc, fpc+perturb, no-supervisor and no-supervisor+perturb; repeat to pool");
     compare->add_option("--json", *compare_json, "also write the figures to this JSON file");
     compare->callback([compare_pairs, compare_drops, compare_json] {
-      std::vector<std::pair<std::string, std::string>> pairs;
-      for (const std::string& p : *compare_pairs) {
-        const auto comma = p.find(',');
-        if (comma == std::string::npos)
-          throw std::invalid_argument("eval compare --pair '" + p + "': expected A_DIR:A_CONFIG,B_DIR:B_CONFIG");
-        pairs.emplace_back(p.substr(0, comma), p.substr(comma + 1));
-      }
-      const auto c = runtime::compare_evals(pairs, *compare_drops);
+      const auto c = runtime::compare_evals(*compare_pairs, *compare_drops);
       if (!compare_json->empty()) write_file_atomic(*compare_json, c.dump(2) + "\n");
       std::cout << runtime::compare_markdown(c);
     });

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -864,12 +863,15 @@ std::pair<std::string, std::string> split_spec(const std::string& spec) {
 
 }  // namespace
 
-nlohmann::json compare_evals(const std::vector<std::pair<std::string, std::string>>& pairs,
-                             const std::vector<std::string>& drop_runs) {
+nlohmann::json compare_evals(const std::vector<std::string>& pairs, const std::vector<std::string>& drop_runs) {
   if (pairs.empty() && drop_runs.empty()) throw std::invalid_argument("eval compare: no --pair and no --drop");
   nlohmann::json out = {{"pairs", nlohmann::json::array()}};
   std::vector<int> all_a, all_b;
-  for (const auto& [a_spec, b_spec] : pairs) {
+  for (const std::string& pair : pairs) {
+    const auto comma = pair.find(',');
+    if (comma == std::string::npos)
+      throw std::invalid_argument("eval compare --pair '" + pair + "': expected A_DIR:A_CONFIG,B_DIR:B_CONFIG");
+    const std::string a_spec = pair.substr(0, comma), b_spec = pair.substr(comma + 1);
     const auto [a_dir, a_config] = split_spec(a_spec);
     const auto [b_dir, b_config] = split_spec(b_spec);
     const Trials a = read_trials(a_dir, a_config), b = read_trials(b_dir, b_config);
@@ -905,24 +907,22 @@ nlohmann::json compare_evals(const std::vector<std::pair<std::string, std::strin
     }
     if (units.empty())
       throw std::invalid_argument("eval compare: the --drop runs share no trial across their configurations");
-    auto ratio = [](const std::vector<std::pair<int, int>>& u, const std::vector<std::size_t>* pick) {
+    // The mean drops (FPC's, no supervisor's) over the trials `pick` names.
+    auto drops = [&](const std::vector<std::size_t>& pick) {
       double a = 0, b = 0;
-      const std::size_t m = pick ? pick->size() : u.size();
-      for (std::size_t i = 0; i < m; ++i) {
-        const auto& x = u[pick ? (*pick)[i] : i];
-        a += x.first;
-        b += x.second;
-      }
-      return std::pair<double, double>{a / static_cast<double>(m), b / static_cast<double>(m)};
+      for (std::size_t i : pick) a += units[i].first, b += units[i].second;
+      const double m = static_cast<double>(pick.size());
+      return std::pair<double, double>{a / m, b / m};
     };
-    const auto [fpc_drop, nosup_drop] = ratio(units, nullptr);
+    std::vector<std::size_t> pick(units.size());
+    std::iota(pick.begin(), pick.end(), std::size_t{0});
+    const auto [fpc_drop, nosup_drop] = drops(pick);
     std::mt19937_64 rng(0);
     std::uniform_int_distribution<std::size_t> draw(0, units.size() - 1);
     std::vector<double> ratios;
-    std::vector<std::size_t> pick(units.size());
     for (int r = 0; r < 10000; ++r) {
       for (auto& i : pick) i = draw(rng);
-      const auto [a, b] = ratio(units, &pick);
+      const auto [a, b] = drops(pick);
       if (b > 0) ratios.push_back(a / b);
     }
     std::sort(ratios.begin(), ratios.end());
@@ -936,48 +936,6 @@ nlohmann::json compare_evals(const std::vector<std::pair<std::string, std::strin
     out["disturbance_drop"] = drop;
   }
   return out;
-}
-
-std::string compare_markdown(const nlohmann::json& c) {
-  std::ostringstream md;
-  auto pts = [](double x) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%+.1f", 100 * x);
-    return std::string(b);
-  };
-  auto pct = [](double x) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.1f", 100 * x);
-    return std::string(b);
-  };
-  if (!c["pairs"].empty()) {
-    md << "| A | B | A % | B % | A - B, points [95% CI] | won / lost | pairs |\n|---|---|---:|---:|---:|---:|---:|\n";
-    for (const auto& r : c["pairs"])
-      md << "| " << r["a"].get<std::string>() << " | " << r["b"].get<std::string>() << " | " << pct(r["a_rate"])
-         << " | " << pct(r["b_rate"]) << " | " << pts(r["difference"]) << " [" << pts(r["ci95"][0]) << ", "
-         << pts(r["ci95"][1]) << "] | " << r["a_only"] << " / " << r["b_only"] << " | " << r["pairs"] << " |\n";
-    const auto& p = c["pooled"];
-    md << "| **pooled** | | | | **" << pts(p["difference"]) << " [" << pts(p["ci95"][0]) << ", " << pts(p["ci95"][1])
-       << "]** | " << p["a_only"] << " / " << p["b_only"] << " | " << p["pairs"] << " |\n";
-  }
-  if (c.contains("disturbance_drop")) {
-    const auto& d = c["disturbance_drop"];
-    md << (c["pairs"].empty() ? "" : "\n") << "- drop under motion disturbance over " << d["trials"]
-       << " trials: " << pct(d["no-supervisor"]) << " points without the supervisor, " << pct(d["fpc"])
-       << " points with FPC";
-    if (!d["ratio"].is_null()) {
-      char b[96];
-      std::snprintf(b, sizeof b, "; ratio %.2f", d["ratio"].get<double>());
-      md << b;
-      if (d.contains("ratio_ci95")) {
-        std::snprintf(b, sizeof b, " [%.2f, %.2f] (bootstrap over trials)", d["ratio_ci95"][0].get<double>(),
-                      d["ratio_ci95"][1].get<double>());
-        md << b;
-      }
-    }
-    md << "\n";
-  }
-  return md.str();
 }
 
 }  // namespace fpc::runtime

@@ -94,14 +94,13 @@ nlohmann::json run_eval(const EvalOptions& options);
 nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::string& out, int sheets = -1);
 
 // `fpc eval compare`: paired comparisons pooled across runs (policy or supervisor seeds, each an
-// `fpc eval` output). Each pair names A and B as DIR:CONFIG; trials pair by (task, scene seed)
+// `fpc eval` output). Each pair is "A_DIR:A_CONFIG,B_DIR:B_CONFIG"; trials pair by (task, scene seed)
 // within a pair, and the pooled figure is the paired difference over all pairs' trials (normal
 // 95% interval, as fpc eval's own). Each drop run (DIR) holds fpc, fpc+perturb, no-supervisor and
 // no-supervisor+perturb; pooled over the runs: the drops under disturbance, their ratio (FPC's
 // over no supervisor's) and a bootstrap 95% interval of the ratio over trials (10000 resamples,
 // seed 0). Throws std::invalid_argument naming the file, line or configuration at fault.
-nlohmann::json compare_evals(const std::vector<std::pair<std::string, std::string>>& pairs,
-                             const std::vector<std::string>& drop_runs);
+nlohmann::json compare_evals(const std::vector<std::string>& pairs, const std::vector<std::string>& drop_runs);
 std::string compare_markdown(const nlohmann::json& comparison);
 
 // Markdown tables of a results.json (what fpc eval prints).

@@ -215,24 +215,61 @@ std::string bar_chart(const std::string& title, const std::vector<std::string>& 
   return s.str();
 }
 
+void write_markdown(std::ostringstream& s, const Table& t) {
+  s << "### " << t.title << "\n\n|";
+  for (const auto& h : t.header) s << ' ' << h << " |";
+  s << "\n|";
+  for (std::size_t i = 0; i < t.header.size(); ++i) s << (i ? " ---: |" : " --- |");
+  s << '\n';
+  for (const auto& row : t.rows) {
+    s << '|';
+    for (const auto& cell : row) s << ' ' << cell << " |";
+    s << '\n';
+  }
+  s << '\n';
+}
+
+std::string difference_ci(const nlohmann::json& d) {
+  return signed_points(d["difference"]) + " [" + signed_points(d["ci95"][0]) + ", " + signed_points(d["ci95"][1]) + "]";
+}
+
 }  // namespace
 
 std::string results_markdown(const nlohmann::json& r) {
   std::ostringstream s;
-  for (const Table& t : tables(r)) {
-    s << "### " << t.title << "\n\n|";
-    for (const auto& h : t.header) s << ' ' << h << " |";
-    s << "\n|";
-    for (std::size_t i = 0; i < t.header.size(); ++i) s << (i ? " ---: |" : " --- |");
-    s << '\n';
-    for (const auto& row : t.rows) {
-      s << '|';
-      for (const auto& cell : row) s << ' ' << cell << " |";
-      s << '\n';
+  for (const Table& t : tables(r)) write_markdown(s, t);
+  for (const auto& line : findings(r)) s << "- " << line << '\n';
+  return s.str();
+}
+
+std::string compare_markdown(const nlohmann::json& c) {
+  std::ostringstream s;
+  if (!c["pairs"].empty()) {
+    Table t{"Paired comparisons, pooled across runs",
+            {"A", "B", "A %", "B %", "A - B, points [95% CI]", "won / lost", "pairs"},
+            {}};
+    auto counts = [](const nlohmann::json& d) {
+      return std::to_string(d["a_only"].get<int>()) + " / " + std::to_string(d["b_only"].get<int>());
+    };
+    for (const auto& d : c["pairs"])
+      t.rows.push_back({d["a"], d["b"], pct(d["a_rate"]), pct(d["b_rate"]), difference_ci(d), counts(d),
+                        std::to_string(d["pairs"].get<int>())});
+    const auto& p = c["pooled"];
+    t.rows.push_back(
+        {"**pooled**", "", "", "", "**" + difference_ci(p) + "**", counts(p), std::to_string(p["pairs"].get<int>())});
+    write_markdown(s, t);
+  }
+  if (c.contains("disturbance_drop")) {
+    const auto& d = c["disturbance_drop"];
+    s << "- drop under motion disturbance over " << d["trials"] << " trials: " << pct(d["no-supervisor"])
+      << " points without the supervisor, " << pct(d["fpc"]) << " points with FPC";
+    if (!d["ratio"].is_null()) {
+      s << "; ratio " << num(d["ratio"]);
+      if (d.contains("ratio_ci95"))
+        s << " [" << num(d["ratio_ci95"][0]) << ", " << num(d["ratio_ci95"][1]) << "] (bootstrap over trials)";
     }
     s << '\n';
   }
-  for (const auto& line : findings(r)) s << "- " << line << '\n';
   return s.str();
 }
 
