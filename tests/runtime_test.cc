@@ -286,6 +286,122 @@ class ScriptedSupervisor final : public Supervisor {
   std::string text_;
 };
 
+// A policy that holds still and asks to close the gripper at every step.
+class ClosePolicy final : public learn::PolicyBackend {
+ public:
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t) override {
+    std::vector<Action> chunk(4);
+    for (auto& a : chunk) a.gripper() = 1.0;
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+};
+
+// Answers from a list, one per call.
+class SequenceSupervisor final : public Supervisor {
+ public:
+  explicit SequenceSupervisor(std::vector<std::string> texts) : texts_(std::move(texts)) {}
+  SupervisorReply ask(const SupervisorQuery&) override {
+    return {true, texts_.at(std::min(calls_++, texts_.size() - 1)), ""};
+  }
+
+ private:
+  std::vector<std::string> texts_;
+  std::size_t calls_ = 0;
+};
+
+TEST(Controller, StepGrowthGrowsRepeatedSmallStepsAndStartsAgainOnANewDirection) {
+  // Four Nos at one gripper change (hold mode, 3 retries): left, left, left + up, right. Each
+  // further Small step in the same direction is step_growth times the last, up to the Large
+  // step; a new direction (up, then right) starts at the Small step; 1 keeps the fixed step.
+  const LanguageConfig lang;
+  auto no = [&](int axis, int sign) {
+    Answer a;
+    a.approve = false;
+    a.axes[static_cast<std::size_t>(axis)] = {sign, Magnitude::kSmall};
+    return a;
+  };
+  Answer left_up = no(1, +1);
+  left_up.axes[2] = {+1, Magnitude::kSmall};
+  const std::vector<std::string> texts = {render_answer(no(1, +1), lang), render_answer(no(1, +1), lang),
+                                          render_answer(left_up, lang), render_answer(no(1, -1), lang)};
+  for (double growth : {1.0, 2.0, 30.0}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+    ClosePolicy policy;
+    SequenceSupervisor supervisor(texts);
+    ControllerConfig c;
+    c.fusion.method = FusionMethod::kLatest;
+    c.supervisor_camera = "image_0";
+    c.step_growth = growth;
+    Controller controller(policy, &supervisor, c);
+    controller.reset(env.instruction(), 4);
+    Observation obs;
+    StepContext ctx;
+    std::vector<Action> out;
+    for (int t = 0; t < 5; ++t) {
+      env.observe(controller.cameras(), obs);
+      ctx.commanded = env.commanded_position();
+      out.push_back(controller.step(obs, ctx).action);
+      env.step(out.back());
+    }
+    const double s = c.steps.small_step, large = c.steps.large_step;
+    const double y_sign = correction_delta(no(1, +1), c.steps)[1] / s;  // +1 or -1, the language's "left"
+    EXPECT_NEAR(out[0][kDy], y_sign * s, 1e-12) << growth;
+    EXPECT_NEAR(out[1][kDy], y_sign * std::min(large, s * growth), 1e-12) << growth;
+    EXPECT_NEAR(out[2][kDy], y_sign * std::min(large, s * growth * growth), 1e-12) << growth;
+    EXPECT_NEAR(std::abs(out[2][kDz]), s, 1e-12) << "a new axis starts at the Small step";
+    EXPECT_NEAR(out[3][kDy], -y_sign * s, 1e-12) << "a new direction starts again";
+    for (int t = 0; t < 3; ++t) EXPECT_EQ(out[t].gripper(), 0.0) << "held, step " << t;
+    EXPECT_EQ(out[3].gripper(), 1.0) << "the fourth No: the change goes ahead";
+    EXPECT_EQ(controller.log().corrections, 4);
+  }
+  ControllerConfig bad;
+  bad.step_growth = 0.5;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
+// Keeps the image of its first query.
+class ImageKeeper final : public Supervisor {
+ public:
+  SupervisorReply ask(const SupervisorQuery& q) override {
+    if (seen.rgb.empty()) seen = *q.image;
+    return {true, "Yes.", ""};
+  }
+  Frame seen;
+};
+
+TEST(Controller, SupervisorViewsSideBySide) {
+  // supervisor_camera "wrist+image_0": the query image is the wrist view with the third-person
+  // view to its right, pixel for pixel.
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  ClosePolicy policy;
+  ImageKeeper keeper;
+  ControllerConfig c;
+  c.fusion.method = FusionMethod::kLatest;
+  c.supervisor_camera = "wrist+image_0";
+  Controller controller(policy, &keeper, c);
+  ASSERT_EQ(controller.cameras(), (std::vector<std::string>{"image_0", "image_1"}));
+  controller.reset(env.instruction(), 4);
+  Observation obs;
+  StepContext ctx;
+  env.observe(controller.cameras(), obs);
+  ctx.commanded = env.commanded_position();
+  controller.step(obs, ctx);
+  const Frame &third = obs.images[0], &wrist = obs.images[1];
+  ASSERT_EQ(keeper.seen.height, wrist.height);
+  ASSERT_EQ(keeper.seen.width, wrist.width + third.width);
+  const std::size_t W = static_cast<std::size_t>(keeper.seen.width) * 3;
+  for (int y = 0; y < wrist.height; y += 7) {
+    const std::size_t ww = static_cast<std::size_t>(wrist.width) * 3;
+    for (std::size_t x = 0; x < ww; ++x) ASSERT_EQ(keeper.seen.rgb[y * W + x], wrist.rgb[y * ww + x]);
+    for (std::size_t x = 0; x < static_cast<std::size_t>(third.width) * 3; ++x)
+      ASSERT_EQ(keeper.seen.rgb[y * W + ww + x], third.rgb[y * third.width * 3 + x]);
+  }
+  EXPECT_EQ(split_views("wrist+image_0"), (std::vector<std::string>{"image_1", "image_0"}));
+  EXPECT_THROW(split_views("image_1+"), std::invalid_argument);
+}
+
 TEST(Runtime, MalformedAnswersAreCountedFailOpenAndFailSafe) {
   ScriptedSupervisor sloppy("Perhaps nudge it a bit?");
   for (FailurePolicy p : {FailurePolicy::kFailOpen, FailurePolicy::kFailSafe}) {

@@ -129,6 +129,10 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--max-retries", c.max_retries, "hold mode: Nos in a row before the change goes ahead")
       ->capture_default_str();
+  cmd->add_option("--step-growth", c.step_growth,
+                  "hold mode: a further No in the same direction multiplies that axis's Small step by this "
+                  "(capped at --large-step; 1: the fixed step)")
+      ->capture_default_str();
   cmd->add_option("--lookahead", c.lookahead, "query the supervisor up to this many steps early (0: off)")
       ->capture_default_str();
   cmd->add_option("--replan", c.replan, "query the policy every N steps")->capture_default_str();

@@ -6,6 +6,7 @@
 
 #include "apps/commands.h"
 #include "core/atomic_file.h"
+#include "data/failure_dataset.h"
 #include "data/png.h"
 #include "runtime/rollout_failures.h"
 #include "sim/failures.h"
@@ -135,7 +136,9 @@ void add_sim_command(CLI::App& app) {
                        "with --policy: the rollouts go on with this supervisor model's answers (its own FPC "
                        "loop's keyframes, DAgger's next iteration) instead of the labels'");
   failures->add_flag("--variant", f->o.variant, "visual variants");
-  failures->add_option("--camera", f->o.camera, "the view recorded: image_0 (third person) or wrist")
+  failures
+      ->add_option("--camera", f->o.camera,
+                   "the view recorded: image_0 (third person), wrist, or views side by side (wrist+image_0)")
       ->capture_default_str();
   failures->add_flag("--no-examples", f->no_examples, "prompts without example samples");
   failures->add_flag("!--no-correction", f->o.corrections,
@@ -161,7 +164,7 @@ void add_sim_command(CLI::App& app) {
       r.policy = f->policy;
       r.controller.prompt = f->o.prompt;
       r.controller.supervisor_camera =
-          f->o.camera == "wrist" ? "image_1" : f->o.camera;  // what the supervisor is shown
+          fpc::canonical_camera(f->o.camera);  // what the supervisor is shown (wrist: image_1)
       r.out = f->o.out;
       r.jobs = f->o.jobs;
       r.image_size = f->o.image_size;

@@ -46,6 +46,7 @@ const std::map<std::string, Bounds>& bounds() {
       {"--policy-retries", {0, 1000}},
       {"--max-retries", {0, 1000}},
       {"--small-step", {0, 1}},
+      {"--step-growth", {1, 100}},
       {"--large-step", {0, 1}},
       {"--max-translation", {0, 10, true}},
       {"--debounce", {0, 100000}},

@@ -616,7 +616,19 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   return nlohmann::json::parse(stats.dump());
 }
 
-std::string canonical_camera(const std::string& camera) { return camera == "wrist" ? "image_1" : camera; }
+std::string canonical_camera(const std::string& camera) {
+  std::string out;  // each view of "A+B" (views side by side)
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t plus = camera.find('+', start);
+    const std::string view = camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
+    out += view == "wrist" ? "image_1" : view;
+    if (plus == std::string::npos) break;
+    out += '+';
+    start = plus + 1;
+  }
+  return out;
+}
 
 std::string failure_data_camera(const std::string& dir) {
   const fs::path stats = fs::path(dir) / "stats.json";

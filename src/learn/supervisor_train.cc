@@ -51,7 +51,8 @@ bool read_prompt(const std::string& text, Prompt& out) {
 
 class SupervisorNetImpl : public torch::nn::Module {
  public:
-  SupervisorNetImpl(int vocab, bool word_positions) : word_positions_(word_positions) {
+  // views: images of that many camera views side by side (96 x 96 each).
+  SupervisorNetImpl(int vocab, bool word_positions, int views = 1) : word_positions_(word_positions) {
     encoder_ = register_module(
         "encoder",
         torch::nn::Sequential(
@@ -59,7 +60,7 @@ class SupervisorNetImpl : public torch::nn::Module {
             torch::nn::Conv2d(torch::nn::Conv2dOptions(32, 64, 3).stride(2).padding(1)), torch::nn::GELU(),
             torch::nn::Conv2d(torch::nn::Conv2dOptions(64, 96, 3).stride(2).padding(1)), torch::nn::GELU(),
             torch::nn::Conv2d(torch::nn::Conv2dOptions(96, 128, 3).stride(2).padding(1)), torch::nn::GELU()));
-    spatial_ = register_module("spatial", torch::nn::Linear(128 * 6 * 6, 256));
+    spatial_ = register_module("spatial", torch::nn::Linear(128 * 6 * 6 * views, 256));
     words_ = register_module("words", torch::nn::Embedding(std::max(vocab, 3), 64));
     if (word_positions_)  // registered only then: a "mean" model's parameters stay as they were
       slots_ = register_module("slots", torch::nn::Linear(kWords * 64, 64));
@@ -69,7 +70,7 @@ class SupervisorNetImpl : public torch::nn::Module {
     yes_ = register_module("yes", torch::nn::Linear(256, 2));
     axes_ = register_module("axes", torch::nn::Linear(256, 4 * kClasses));
   }
-  // images [B,3,96,96] float, words [B,W] int64 (0 = pad), events [B] int64 -> (yes [B,2], axes [B,4,5])
+  // images [B,3,96,96 x views] float, words [B,W] int64 (0 = pad), events [B] int64 -> (yes [B,2], axes [B,4,5])
   std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& images, const torch::Tensor& words,
                                                   const torch::Tensor& events) {
     auto f = encoder_->forward(images).flatten(1);  // 6x6 spatial grid kept: where things are matters
@@ -91,7 +92,8 @@ class SupervisorNetImpl : public torch::nn::Module {
 TORCH_MODULE(SupervisorNet);
 
 struct VqaSet {
-  torch::Tensor images;  // [N,3,96,96] uint8
+  torch::Tensor images;  // [N,3,96,96 x views] uint8
+  int views = 0;         // camera views side by side in each image (its width over its height)
   std::vector<std::string> instructions, answers;
   std::vector<int> events;  // 1 close, 0 open
   std::vector<Answer> parsed;
@@ -122,7 +124,12 @@ VqaSet load_vqa(const std::vector<std::string>& dirs, const LanguageConfig& lang
       const ParseResult parsed = parse_answer(answer, lang);
       if (!parsed.ok) throw DataError(where + ": answer '" + answer + "': " + parsed.error);
       const RgbImage img = decode_jpeg(read_file((fs::path(dir) / image).string()), (fs::path(dir) / image).string());
-      images.push_back(image_tensor(img.pixels.data(), img.width, img.height, kImage));
+      const int views = std::max(1, static_cast<int>(std::lround(static_cast<double>(img.width) / img.height)));
+      if (set.views != 0 && views != set.views)
+        throw DataError(where + ": image '" + image + "' holds " + std::to_string(views) +
+                        " views side by side, earlier records " + std::to_string(set.views));
+      set.views = views;
+      images.push_back(image_tensor(img.pixels.data(), img.width, img.height, kImage, kImage * views));
       set.instructions.push_back(p.instruction);
       set.events.push_back(p.close ? 1 : 0);
       set.answers.push_back(answer);
@@ -151,14 +158,19 @@ class EmbeddedSupervisor final : public SupervisorBackend {
     if (config.contains("language"))  // it answers in the words it learned
       lang_ = language_from_json(config["language"], "'" + (fs::path(dir) / "config.json").string() + "'");
     tokenizer_ = Tokenizer::from_json(read_json_file((fs::path(dir) / "tokenizer.json").string()));
-    net_ = SupervisorNet(tokenizer_.size(), word_positions(config, dir));
+    views_ = config.contains("model") ? config["model"].value("views", 1) : 1;  // models before views: 1
+    if (views_ < 1 || views_ > 8)
+      throw DataError("'" + (fs::path(dir) / "config.json").string() + "': model.views " + std::to_string(views_) +
+                      ": expected 1 to 8");
+    net_ = SupervisorNet(tokenizer_.size(), word_positions(config, dir), views_);
     torch::load(net_, (fs::path(dir) / "model.pt").string());
     net_->eval();
   }
   std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) override {
     Prompt p;
     if (!read_prompt(prompt, p)) p.instruction = prompt;  // a foreign prompt: use its words
-    return decode(torch::stack({image_tensor(rgb, width, height, kImage)}), {p.instruction}, {p.close ? 1 : 0})[0];
+    return decode(torch::stack({image_tensor(rgb, width, height, kImage, kImage * views_)}), {p.instruction},
+                  {p.close ? 1 : 0})[0];
   }
   std::vector<std::string> decode(const torch::Tensor& images, const std::vector<std::string>& instructions,
                                   const std::vector<int>& events) {
@@ -186,6 +198,7 @@ class EmbeddedSupervisor final : public SupervisorBackend {
   Tokenizer tokenizer_;
   SupervisorNet net_{nullptr};
   LanguageConfig lang_;
+  int views_ = 1;
 };
 
 }  // namespace
@@ -256,7 +269,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
       families = nullptr;
   }
 
-  SupervisorNet net(tokenizer.size(), o.word_input == "positions");
+  SupervisorNet net(tokenizer.size(), o.word_input == "positions", set.views);
   torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(o.lr).weight_decay(1e-4));
   const int start = run.restore(net.ptr(), optimizer);
   write_json_atomic((fs::path(o.out) / "config.json").string(),
@@ -268,6 +281,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                       {{"image_size", kImage},
                        {"max_words", kWords},
                        {"word_input", o.word_input},
+                       {"views", set.views},
                        {"vocab", tokenizer.size()},
                        {"decoder", "constrained: Yes/No head + per-axis {none, +small, +large, -small, -large}"}}},
                      {"train",

@@ -11,13 +11,17 @@
 namespace fpc::learn {
 
 torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int size) {
+  return image_tensor(rgb, width, height, size, size);
+}
+
+torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int out_height, int out_width) {
   auto t = torch::from_blob(const_cast<std::uint8_t*>(rgb), {height, width, 3}, torch::kUInt8)
                .permute({2, 0, 1})
                .to(torch::kFloat32)
                .unsqueeze(0);
-  if (width != size || height != size)
+  if (width != out_width || height != out_height)
     t = torch::nn::functional::interpolate(t, torch::nn::functional::InterpolateFuncOptions()
-                                                  .size(std::vector<int64_t>{size, size})
+                                                  .size(std::vector<int64_t>{out_height, out_width})
                                                   .mode(torch::kBilinear)
                                                   .align_corners(false));
   return t.squeeze(0).round().clamp(0, 255).to(torch::kUInt8).contiguous();
@@ -26,7 +30,7 @@ torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int s
 torch::Tensor prepare_images(const torch::Tensor& images, bool augment, torch::Generator& gen) {
   auto x = images.to(torch::kFloat32) / 255.0;
   if (!augment) return x;
-  const auto B = x.size(0), S = x.size(2);
+  const auto B = x.size(0), H = x.size(2), W = x.size(3);
   auto padded =
       torch::nn::functional::pad(x, torch::nn::functional::PadFuncOptions({4, 4, 4, 4}).mode(torch::kReplicate));
   auto shifts = torch::randint(0, 9, {B, 2}, gen, torch::kInt64);
@@ -34,7 +38,7 @@ torch::Tensor prepare_images(const torch::Tensor& images, bool augment, torch::G
   crops.reserve(B);
   for (int64_t b = 0; b < B; ++b) {
     const auto dy = shifts[b][0].item<int64_t>(), dx = shifts[b][1].item<int64_t>();
-    crops.push_back(padded[b].slice(1, dy, dy + S).slice(2, dx, dx + S));
+    crops.push_back(padded[b].slice(1, dy, dy + H).slice(2, dx, dx + W));
   }
   x = torch::stack(crops);
   auto brightness = 1 + 0.2 * (torch::rand({B, 1, 1, 1}, gen) - 0.5);

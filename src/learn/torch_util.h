@@ -16,7 +16,9 @@ namespace fpc::learn {
 
 // Decodes a JPEG/PNG-free RGB buffer into a [3, S, S] uint8 tensor, resized (bilinear).
 torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int size);
-// uint8 [B, 3, S, S] -> float [0, 1]; with `augment`, random shifts (+-4 px) and brightness /
+// The same into [3, out_height, out_width].
+torch::Tensor image_tensor(const std::uint8_t* rgb, int width, int height, int out_height, int out_width);
+// uint8 [B, 3, H, W] -> float [0, 1]; with `augment`, random shifts (+-4 px) and brightness /
 // contrast jitter (+-10%), drawn from `generator`.
 torch::Tensor prepare_images(const torch::Tensor& images, bool augment, torch::Generator& generator);
 int set_threads(int threads);  // 0: the available cores (libtorch's default is 1 here); returns the count

@@ -51,6 +51,8 @@ void ControllerConfig::validate() const {
   safety.validate();
   if (replan < 1) throw std::invalid_argument("controller: replan must be >= 1");
   if (max_retries < 0) throw std::invalid_argument("controller: max_retries must be >= 0");
+  if (!(std::isfinite(step_growth) && step_growth >= 1))
+    throw std::invalid_argument("controller: step_growth must be >= 1");
   if (lookahead < 0) throw std::invalid_argument("controller: lookahead must be >= 0");
 }
 
@@ -66,6 +68,48 @@ int camera_index(std::vector<std::string>& cameras, const std::string& name) {
   cameras.push_back(name);
   return static_cast<int>(cameras.size()) - 1;
 }
+
+}  // namespace
+
+std::vector<std::string> split_views(const std::string& camera) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t plus = camera.find('+', start);
+    std::string view = camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
+    if (view.empty()) throw std::invalid_argument("supervisor camera '" + camera + "': an empty view");
+    out.push_back(view == "wrist" ? "image_1" : view);
+    if (plus == std::string::npos) break;
+    start = plus + 1;
+  }
+  return out;
+}
+
+void compose_views(const Observation& obs, const std::vector<int>& views, Frame& out) {
+  const Frame& first = obs.images.at(static_cast<std::size_t>(views.front()));
+  out.height = first.height;
+  out.width = 0;
+  for (int v : views) {
+    const Frame& f = obs.images.at(static_cast<std::size_t>(v));
+    if (f.height != first.height)
+      throw std::invalid_argument("supervisor views: images of " + std::to_string(f.height) + " and " +
+                                  std::to_string(first.height) + " rows cannot sit side by side");
+    out.width += f.width;
+  }
+  out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
+  for (int y = 0; y < out.height; ++y) {
+    std::size_t x0 = 0;
+    for (int v : views) {
+      const Frame& f = obs.images[static_cast<std::size_t>(v)];
+      const std::size_t row = static_cast<std::size_t>(f.width) * 3;
+      std::copy_n(f.rgb.data() + static_cast<std::size_t>(y) * row, row,
+                  out.rgb.data() + (static_cast<std::size_t>(y) * out.width) * 3 + x0);
+      x0 += row;
+    }
+  }
+}
+
+namespace {
 
 struct Classified {
   AnswerKind kind = AnswerKind::kFailed;
@@ -101,7 +145,11 @@ Controller::Controller(learn::PolicyBackend& policy, Supervisor* supervisor, con
   config_.validate();
   policy_cameras_ = policy_.cameras();
   cameras_ = policy_cameras_;
-  supervisor_index_ = supervisor_ ? camera_index(cameras_, c.supervisor_camera) : -1;
+  if (supervisor_) {
+    for (const std::string& view : split_views(c.supervisor_camera))
+      supervisor_views_.push_back(camera_index(cameras_, view));
+    supervisor_index_ = supervisor_views_.front();
+  }
   image0_index_ = (c.record || c.keep_frames > 0) ? camera_index(cameras_, "image_0") : -1;
   if (c.record) camera_index(cameras_, "image_1");
   reset("", c.seed);
@@ -110,6 +158,33 @@ Controller::Controller(learn::PolicyBackend& policy, Supervisor* supervisor, con
 Controller::~Controller() { finish_pending(); }
 
 double Controller::gripper() const { return safety_.gripper(); }
+
+const Frame& Controller::supervisor_frame(const Observation& obs) {
+  if (supervisor_views_.size() == 1) return obs.images[static_cast<std::size_t>(supervisor_index_)];
+  compose_views(obs, supervisor_views_, composite_);
+  return composite_;
+}
+
+Action Controller::grown_correction(const Answer& answer) {
+  if (retries_ == 0) streak_ = {}, last_sign_ = {};  // the first No at this gripper change
+  AxisDelta d = correction_delta(answer, config_.steps);
+  for (int i = 0; i < 4; ++i) {
+    const AxisClause& clause = answer.axes[static_cast<std::size_t>(i)];
+    const bool small = clause.present() && clause.magnitude == Magnitude::kSmall;
+    const std::size_t k = static_cast<std::size_t>(i);
+    streak_[k] = small && clause.sign == last_sign_[k] ? streak_[k] + 1 : 0;
+    last_sign_[k] = small ? clause.sign : 0;
+    if (small && streak_[k] > 0 && config_.step_growth > 1)
+      d[k] = clause.sign *
+             std::min(config_.steps.large_step, config_.steps.small_step * std::pow(config_.step_growth, streak_[k]));
+  }
+  Action a;
+  a[kDx] = d[0];
+  a[kDy] = d[1];
+  a[kDz] = d[2];
+  a[kDrz] = d[3];
+  return a;
+}
 
 void Controller::finish_pending() {
   if (pending_) pending_->reply.wait();  // a query in flight is bounded by the backend's timeout
@@ -143,7 +218,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
 
   auto make_query = [&](GripperEvent event) {
     SupervisorQuery q;
-    q.image = &obs.images[static_cast<std::size_t>(supervisor_index_)];
+    q.image = &supervisor_frame(obs);
     q.instruction = instruction_;
     q.event = event;
     q.prompt = build_prompt(instruction_, event, c.language, c.prompt);
@@ -210,7 +285,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
       const double g = chunk_[static_cast<std::size_t>(k)].gripper();
       if (!std::isfinite(g) || binarize(g) == g_exec) continue;
       const GripperEvent event = binarize(g) > g_exec ? GripperEvent::kClose : GripperEvent::kOpen;
-      auto image = std::make_shared<Frame>(obs.images[static_cast<std::size_t>(supervisor_index_)]);
+      auto image = std::make_shared<Frame>(supervisor_frame(obs));
       SupervisorQuery q = make_query(event);
       pending_ = std::make_unique<PendingQuery>();
       pending_->event = event;
@@ -268,7 +343,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
         case AnswerKind::kNoCorrection:
         case AnswerKind::kNoBare:
           if (c.correction && answer.kind == AnswerKind::kNoCorrection) {
-            proposed = apply_correction(proposed, answer.answer, c.steps);
+            proposed = proposed + grown_correction(answer.answer);
             ++log_.corrections;
           }
           if (c.mode == CorrectionMode::kHold && retries_ < c.max_retries) {

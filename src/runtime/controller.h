@@ -39,12 +39,21 @@ FailurePolicy parse_failure_policy(const std::string& name);    // fail-open | f
 std::string to_string(CorrectionMode mode);
 std::string to_string(FailurePolicy policy);
 
+// A supervisor camera's views: "image_1+image_0" -> {image_1, image_0} ("wrist" is image_1).
+std::vector<std::string> split_views(const std::string& camera);
+// The views' images (indices into obs.images) side by side, left to right; they share a height.
+void compose_views(const Observation& obs, const std::vector<int>& views, Frame& out);
+
 struct ControllerConfig {
   FusionConfig fusion;
   int replan = 1;          // query the policy every `replan` steps (1: every step)
   bool correction = true;  // false: the "w/o correction" ablation (answers' clauses dropped)
   CorrectionMode mode = CorrectionMode::kHold;
   int max_retries = 3;  // hold mode: Nos in a row before the change goes ahead anyway
+  // Hold mode: each further No in a row that names an axis's Small step in the same direction
+  // multiplies that axis's step by this factor (capped at the Large step); a new direction
+  // starts again at the Small step. 1: the fixed step of Algorithm 2.
+  double step_growth = 1.0;
   PromptConfig prompt;
   LanguageConfig language;
   CorrectionConfig steps;  // Small / Large step sizes
@@ -146,14 +155,23 @@ class Controller {
  private:
   struct PendingQuery;
   void finish_pending();
+  // The image the supervisor sees: its camera's, or its views side by side.
+  const Frame& supervisor_frame(const Observation& obs);
+  // The answer's correction [dx, dy, dz, 0, 0, drz, 0], its Small steps grown (step_growth).
+  Action grown_correction(const Answer& answer);
 
   learn::PolicyBackend& policy_;
   Supervisor* supervisor_;
   ControllerConfig config_;
   std::vector<std::string> policy_cameras_, cameras_;
   int supervisor_index_ = -1, image0_index_ = -1;
+  // A supervisor camera "A+B" (several views side by side in one image): the views' indices, and
+  // the image composed for the query.
+  std::vector<int> supervisor_views_;
+  Frame composite_;
   std::string instruction_;
   int t_ = 0, retries_ = 0;
+  std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   SafetyLayer safety_;
   std::vector<Action> chunk_;

@@ -374,6 +374,7 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
                             {"correction_mode", to_string(c.mode)},
                             {"max_retries", c.max_retries},
+                            {"step_growth", c.step_growth},
                             {"small_step", c.steps.small_step},
                             {"large_step", c.steps.large_step},
                             {"lookahead", c.lookahead},

@@ -107,8 +107,10 @@ std::string to_string(RolloutFailureOptions::Large large) {
 nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures --policy: no episodes");
   if (o.out.empty()) throw std::invalid_argument("sim failures --policy: --out is required");
-  if (o.controller.supervisor_camera != "image_0" && o.controller.supervisor_camera != "image_1")
-    throw std::invalid_argument("sim failures --policy: --camera must be image_0 or wrist");
+  for (const std::string& view : split_views(o.controller.supervisor_camera))
+    if (view != "image_0" && view != "image_1")
+      throw std::invalid_argument("sim failures --policy: --camera '" + o.controller.supervisor_camera +
+                                  "': expected image_0 or wrist, or views joined by + (wrist+image_0)");
   if (o.policy.empty() || o.policy == "expert")
     throw std::invalid_argument("sim failures --policy: a model directory or TorchScript file");
   load_policy(o.policy, 1, {});  // a clear error, once, before the workers start

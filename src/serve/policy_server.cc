@@ -335,15 +335,18 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
     }
   }
   s.cameras = policy_cameras;
-  if (supervised && std::find(s.cameras.begin(), s.cameras.end(), o.controller.supervisor_camera) == s.cameras.end())
-    s.cameras.push_back(o.controller.supervisor_camera);
+  const std::vector<std::string> views =
+      supervised ? runtime::split_views(o.controller.supervisor_camera) : std::vector<std::string>{};
+  for (const std::string& v : views)  // the supervisor's camera, or each of its views side by side
+    if (std::find(s.cameras.begin(), s.cameras.end(), v) == s.cameras.end()) s.cameras.push_back(v);
   for (const std::string& c : s.cameras) {
     bool found = false;
     for (const auto& i : s.spec.images) found = found || i.camera == c;
+    const bool policy_camera = std::find(policy_cameras.begin(), policy_cameras.end(), c) != policy_cameras.end();
     if (!found)
-      throw std::invalid_argument(
-          "serve: the " + std::string(c == o.controller.supervisor_camera && supervised ? "supervisor" : "policy") +
-          " sees camera " + c + ", which spec '" + s.spec.name + "' maps to no observation key");
+      throw std::invalid_argument("serve: the " + std::string(policy_camera ? "policy" : "supervisor") +
+                                  " sees camera " + c + ", which spec '" + s.spec.name +
+                                  "' maps to no observation key");
   }
   nlohmann::json meta = {
       {"server", "fpc serve"},

@@ -60,16 +60,51 @@ bool gripper_change_succeeds(Scene& probe, const TaskInstance& task, bool close)
   return task_done(probe, task);
 }
 
+namespace {
+
+// The cameras' images side by side, left to right.
+void render_views(Renderer& renderer, const Scene& scene, const std::vector<int>& cameras, Image& out) {
+  if (cameras.size() == 1) return renderer.render(scene, cameras.front(), out);
+  std::vector<Image> views(cameras.size());
+  out.width = 0;
+  for (std::size_t i = 0; i < cameras.size(); ++i) {
+    renderer.render(scene, cameras[i], views[i]);
+    out.width += views[i].width;
+  }
+  out.height = views.front().height;
+  out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
+  for (int y = 0; y < out.height; ++y) {
+    std::size_t x0 = 0;
+    for (const Image& v : views) {
+      const std::size_t row = static_cast<std::size_t>(v.width) * 3;
+      std::copy_n(v.rgb.data() + static_cast<std::size_t>(y) * row, row,
+                  out.rgb.data() + static_cast<std::size_t>(y) * out.width * 3 + x0);
+      x0 += row;
+    }
+  }
+}
+
+}  // namespace
+
 nlohmann::json generate_sim_failures(const FailureOptions& o) {
   if (o.families.empty() || o.episodes < 1) throw std::invalid_argument("sim failures: no episodes");
-  if (o.camera != "image_0" && o.camera != "wrist")
-    throw std::invalid_argument("sim failures: --camera must be image_0 or wrist");
+  // One camera, or views side by side ("wrist+image_0").
+  std::vector<int> cameras;
+  const World& w = world();
+  for (std::size_t start = 0;;) {
+    const std::size_t plus = o.camera.find('+', start);
+    const std::string view = o.camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
+    if (view != "image_0" && view != "wrist" && view != "image_1")
+      throw std::invalid_argument("sim failures: --camera '" + o.camera +
+                                  "': expected image_0 or wrist, or views joined by + (wrist+image_0)");
+    cameras.push_back(view == "image_0" ? w.camera_image0 : w.camera_wrist);
+    if (plus == std::string::npos) break;
+    start = plus + 1;
+  }
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
   const std::vector<EpisodeJob> jobs = episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
-  const World& w = world();
-  const int camera = o.camera == "wrist" ? w.camera_wrist : w.camera_image0;
   const LanguageConfig language{};  // the records' answers, and the pose rule's thresholds
 
   auto run = [&](const EpisodeJob& job, Scene& scene, Renderer& renderer) {
@@ -104,7 +139,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           if (perturb) perturber.draw(offset);
           probe.offset_target(offset[0], offset[1], offset[2]);
           for (int k = 0; k < 2; ++k) probe.step(hold(probe.gripper_command()));
-          renderer.render(probe, camera, image);
+          render_views(renderer, probe, cameras, image);
           const Pose nominal = scene.hand(), at = probe.hand();
           l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
                           std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
