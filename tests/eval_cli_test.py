@@ -127,6 +127,42 @@ try:
             "--cross-model", nf, "--out", os.path.join(tmp, "bad"))
     check("cross model without families", r.returncode != 0 and "names no task families" in r.stderr, r.stderr)
 
+    # Views side by side: records of the wrist and third-person cameras in one image, a supervisor
+    # trained on them (model.views 2), and the closed loop showing it the same composite (auto).
+    vf = os.path.join(tmp, "views_data")
+    r = fpc("sim", "failures", "--label", "pose", "--task", "pick_place", "--episodes", "2", "--camera",
+            "wrist+image_0", "--out", vf, "--quiet")
+    stats = json.load(open(os.path.join(vf, "stats.json"))) if r.returncode == 0 else {}
+    first = json.loads(open(os.path.join(vf, "fpc_failure.jsonl")).readline()) if r.returncode == 0 else {}
+    size = (0, 0)
+    if first:
+        with open(os.path.join(vf, first["images"][0]), "rb") as f:
+            jpeg = f.read()
+        sof = jpeg.find(b"\xff\xc0")
+        size = (int.from_bytes(jpeg[sof + 7:sof + 9], "big"), int.from_bytes(jpeg[sof + 5:sof + 7], "big"))
+    check("sim failures: views side by side", r.returncode == 0 and stats.get("camera") == "image_1+image_0" and
+          size == (256, 128), f"{r.stderr} {stats.get('camera')} {size}")
+    vm = os.path.join(tmp, "views_model")
+    r = fpc("train", "supervisor", "--data", vf, "--out", vm, "--steps", "5", "--batch", "8")
+    config = json.load(open(os.path.join(vm, "config.json"))) if r.returncode == 0 else {}
+    check("supervisor on two views", r.returncode == 0 and config["camera"] == "image_1+image_0" and
+          config["model"]["views"] == 2, r.stderr)
+    vo = os.path.join(tmp, "views_eval")
+    r = fpc("eval", "--policy", "expert", "--fusion", "latest", "--supervisor-model", vm, "--tasks", "pick_place",
+            "--trials", "1", "--configs", "fpc", "--out", vo)
+    res = json.load(open(os.path.join(vo, "results.json"))) if r.returncode == 0 else {}
+    check("eval with a two-view supervisor", r.returncode == 0 and
+          res["options"]["supervisor_camera"] == "image_1+image_0" and
+          res["configs"]["fpc"]["supervisor_calls_per_episode"] >= 1 and res["configs"]["fpc"]["supervisor_failures"] == 0,
+          r.stdout + r.stderr)
+    r = fpc("eval", "--policy", "expert", "--supervisor-model", vm, "--supervisor-camera", "wrist", "--tasks",
+            "pick_place", "--trials", "1", "--configs", "fpc", "--out", os.path.join(tmp, "bad"))
+    check("a two-view supervisor shown one view is refused", r.returncode != 0 and "image_1+image_0" in r.stderr,
+          r.stderr)
+    r = fpc("sim", "failures", "--task", "pick_place", "--episodes", "1", "--camera", "wrist+side", "--out",
+            os.path.join(tmp, "bad"), "--quiet")
+    check("an unknown view is refused", r.returncode != 0 and "wrist+side" in r.stderr, r.stderr)
+
     r = fpc("eval", "--policy", "expert", "--configs", "fpc+sideways", "--out", os.path.join(tmp, "bad"))
     check("bad config", r.returncode != 0 and "sideways" in r.stderr, r.stderr)
     r = fpc("eval", "--policy", os.path.join(tmp, "nowhere"), "--configs", "fpc", "--out", os.path.join(tmp, "bad"))

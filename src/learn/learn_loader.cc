@@ -21,19 +21,21 @@ namespace {
 // fpc that loads it; so it is set here, before dlopen, unless the user chose a policy.
 void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/0); }
 
-// A training step allocates and frees tensors of 0.1-10 MB by the hundred. glibc serves every
-// block above its mmap threshold (128 kB at start, raised only as such blocks are freed) with a
-// fresh mmap and returns it with munmap, and trims the heap's top above 128 kB, so the next step
-// faults the same pages in again: in a VM a page fault costs microseconds, and on the 2-core VM a
-// batch-32 policy training step took 189 ms with glibc's defaults and 145 ms with the heap kept
-// (342 vs 186 ms beside a busy core; bench/train_step.sh). Blocks up to 32 MB (glibc's ceiling for the dynamic
-// threshold) come from the heap, and up to 256 MB of freed heap stays mapped for the next step. A user's own malloc
-// settings (MALLOC_*_ variables or glibc.malloc tunables) win.
+// A training step allocates and frees tensors of 0.1-40 MB by the hundred. glibc serves every
+// block above its mmap threshold (128 kB at start, raised only as such blocks are freed, to at
+// most 32 MB) with a fresh mmap and returns it with munmap, and trims the heap's top above 128 kB,
+// so the next step faults the same pages in again: in a VM a page fault costs microseconds. On the
+// 2-core VM a batch-32 policy training step took 189 ms with glibc's defaults and 145 ms with the
+// heap kept (342 vs 186 ms beside a busy core; bench/train_step.sh), and the two-view supervisor,
+// whose first convolution's activations are 38 MB at batch 64, 0.83 s a step with the threshold at
+// 32 MB against 0.15 s at 256 MB. So blocks up to 256 MB come from the heap, and up to 512 MB of
+// freed heap stays mapped for the next step. A user's own malloc settings (MALLOC_*_ variables or
+// glibc.malloc tunables) win.
 void configure_allocator() {
   if (std::getenv("MALLOC_MMAP_THRESHOLD_") || std::getenv("MALLOC_TRIM_THRESHOLD_")) return;
   if (const char* tunables = std::getenv("GLIBC_TUNABLES"); tunables && std::strstr(tunables, "glibc.malloc.")) return;
-  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
-  ::mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  ::mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, 512 << 20);
 }
 
 }  // namespace
