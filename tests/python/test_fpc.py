@@ -124,6 +124,34 @@ def test_a_python_callable_policy():
     assert obs["state"][2] < z0 - 0.01
 
 
+def test_a_two_view_supervisor(tmp_path):
+    # A supervisor trained on the wrist and third-person views side by side: the controller asks
+    # for both cameras and shows it the composite (an answer that parses at every keyframe).
+    data, model = str(tmp_path / "views"), str(tmp_path / "model")
+    subprocess.run([FPC, "sim", "failures", "--label", "pose", "--task", "drawer", "--episodes", "1", "--camera",
+                    "wrist+image_0", "--out", data, "--quiet"], check=True)
+    subprocess.run([FPC, "train", "supervisor", "--data", data, "--out", model, "--steps", "3", "--batch", "4"],
+                   check=True, capture_output=True)
+    supervisor = fpc.Supervisor.embedded(model)
+    assert supervisor.camera == "image_1+image_0"
+
+    def close(obs):
+        chunk = np.zeros((4, 7))
+        chunk[:, 6] = 1.0  # close at once: a keyframe
+        return chunk
+
+    controller = fpc.Controller(close, supervisor, fusion="latest", policy_cameras=["image_1"])
+    assert sorted(controller.cameras) == ["image_0", "image_1"]
+    env = fpc.sim.make("drawer", seed=1)
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    for _ in range(3):
+        obs, *_ = env.step(controller.step(obs))
+    log = controller.log()
+    assert len(log["calls"]) >= 1 and log["supervisor_failures"] == 0, log["calls"]
+    assert all(c["kind"] != "malformed" for c in log["calls"])
+
+
 def test_openpi_client_drives_fpc_serve_in_closed_loop(tmp_path):
     if not os.path.isdir(OPENPI):
         pytest.skip(f"no openpi client under {OPENPI}")
