@@ -148,6 +148,22 @@ class PosePolicy final : public learn::PolicyBackend {
   std::vector<std::string> cameras() const override { return {"image_0"}; }
 };
 
+// Resets the controller and steps it with the environment, at most n steps or until it stops.
+std::vector<StepResult> run_steps(Controller& controller, SimEnv& env, std::uint64_t seed, int n) {
+  controller.reset(env.instruction(), seed);
+  Observation obs;
+  StepContext ctx;
+  std::vector<StepResult> steps;
+  for (int t = 0; t < n; ++t) {
+    env.observe(controller.cameras(), obs);
+    ctx.commanded = env.commanded_position();
+    steps.push_back(controller.step(obs, ctx));
+    env.step(steps.back().action);
+    if (steps.back().stop) break;
+  }
+  return steps;
+}
+
 TEST(Controller, StepwiseResetStartsAFreshEpisode) {
   // One controller reset between two episodes acts as a fresh one: chunk history, gripper
   // state, step count and log start over.
@@ -188,17 +204,7 @@ TEST(Controller, PolicyFailuresFailSafeHoldsFailOpenUsesTheLastChunk) {
     c.fusion.method = FusionMethod::kLatest;
     c.on_policy_failure = p;
     Controller controller(policy, nullptr, c);
-    controller.reset(env.instruction(), 4);
-    Observation obs;
-    StepContext ctx;
-    std::vector<StepResult> steps;
-    for (int t = 0; t < 12; ++t) {
-      env.observe(controller.cameras(), obs);
-      ctx.commanded = env.commanded_position();
-      steps.push_back(controller.step(obs, ctx));
-      env.step(steps.back().action);
-      if (steps.back().stop) break;
-    }
+    const std::vector<StepResult> steps = run_steps(controller, env, 4, 12);
     EXPECT_NEAR(steps[4].action[0], 0.004, 1e-12);  // call 4, row 0
     if (p == FailurePolicy::kFailSafe) {
       ASSERT_EQ(steps.size(), 6u);
@@ -335,16 +341,8 @@ TEST(Controller, StepGrowthGrowsRepeatedSmallStepsAndStartsAgainOnANewDirection)
     c.supervisor_camera = "image_0";
     c.step_growth = growth;
     Controller controller(policy, &supervisor, c);
-    controller.reset(env.instruction(), 4);
-    Observation obs;
-    StepContext ctx;
     std::vector<Action> out;
-    for (int t = 0; t < 5; ++t) {
-      env.observe(controller.cameras(), obs);
-      ctx.commanded = env.commanded_position();
-      out.push_back(controller.step(obs, ctx).action);
-      env.step(out.back());
-    }
+    for (const StepResult& r : run_steps(controller, env, 4, 5)) out.push_back(r.action);
     const double s = c.steps.small_step, large = c.steps.large_step;
     const double y_sign = correction_delta(no(1, +1), c.steps)[1] / s;  // +1 or -1, the language's "left"
     EXPECT_NEAR(out[0][kDy], y_sign * s, 1e-12) << growth;

@@ -178,12 +178,7 @@ Action Controller::grown_correction(const Answer& answer) {
       d[k] = clause.sign *
              std::min(config_.steps.large_step, config_.steps.small_step * std::pow(config_.step_growth, streak_[k]));
   }
-  Action a;
-  a[kDx] = d[0];
-  a[kDy] = d[1];
-  a[kDz] = d[2];
-  a[kDrz] = d[3];
-  return a;
+  return delta_action(d);
 }
 
 void Controller::finish_pending() {

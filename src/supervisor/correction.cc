@@ -24,7 +24,10 @@ AxisDelta correction_delta(const Answer& answer, const CorrectionConfig& config)
 }
 
 Action correction_action(const Answer& answer, const CorrectionConfig& config) {
-  const AxisDelta d = correction_delta(answer, config);
+  return delta_action(correction_delta(answer, config));
+}
+
+Action delta_action(const AxisDelta& d) {
   Action a;
   a[kDx] = d[0];
   a[kDy] = d[1];

@@ -15,7 +15,9 @@ struct CorrectionConfig {
 
 // [dx, dy, dz, drz] of the answer's clauses (zeros for an approval or a bare "No.").
 AxisDelta correction_delta(const Answer& answer, const CorrectionConfig& config);
-// The 7-D change [dx, dy, dz, 0, 0, drz, 0].
+// The 7-D change [dx, dy, dz, 0, 0, drz, 0] of a delta [dx, dy, dz, drz].
+Action delta_action(const AxisDelta& delta);
+// The 7-D change of the answer's clauses.
 Action correction_action(const Answer& answer, const CorrectionConfig& config);
 // a' = a_hat + correction (Algorithm 2, line 10).
 inline Action apply_correction(const Action& fused, const Answer& answer, const CorrectionConfig& config) {
