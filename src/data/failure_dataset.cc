@@ -18,6 +18,7 @@
 #include "core/error.h"
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
+#include "core/strings.h"
 #include "data/example.h"
 #include "data/hdf5_episodes.h"
 #include "data/jpeg.h"
@@ -617,17 +618,10 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
 }
 
 std::string canonical_camera(const std::string& camera) {
-  std::string out;  // each view of "A+B" (views side by side)
-  std::size_t start = 0;
-  while (true) {
-    const std::size_t plus = camera.find('+', start);
-    const std::string view = camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
-    out += view == "wrist" ? "image_1" : view;
-    if (plus == std::string::npos) break;
-    out += '+';
-    start = plus + 1;
-  }
-  return out;
+  std::vector<std::string> views = split(camera, '+');  // each view of "A+B" (views side by side)
+  for (std::string& v : views)
+    if (v == "wrist") v = "image_1";
+  return join(views, "+");
 }
 
 std::string failure_data_camera(const std::string& dir) {

@@ -8,6 +8,9 @@
 #include <optional>
 #include <stdexcept>
 
+#include "core/side_by_side.h"
+#include "core/strings.h"
+#include "data/failure_dataset.h"
 #include "fusion/fusion_stream.h"
 #include "supervisor/answer.h"
 
@@ -72,41 +75,16 @@ int camera_index(std::vector<std::string>& cameras, const std::string& name) {
 }  // namespace
 
 std::vector<std::string> split_views(const std::string& camera) {
-  std::vector<std::string> out;
-  std::size_t start = 0;
-  while (true) {
-    const std::size_t plus = camera.find('+', start);
-    std::string view = camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
-    if (view.empty()) throw std::invalid_argument("supervisor camera '" + camera + "': an empty view");
-    out.push_back(view == "wrist" ? "image_1" : view);
-    if (plus == std::string::npos) break;
-    start = plus + 1;
-  }
-  return out;
+  std::vector<std::string> views = split(canonical_camera(camera), '+');
+  for (const std::string& v : views)
+    if (v.empty()) throw std::invalid_argument("supervisor camera '" + camera + "': an empty view");
+  return views;
 }
 
 void compose_views(const Observation& obs, const std::vector<int>& views, Frame& out) {
-  const Frame& first = obs.images.at(static_cast<std::size_t>(views.front()));
-  out.height = first.height;
-  out.width = 0;
-  for (int v : views) {
-    const Frame& f = obs.images.at(static_cast<std::size_t>(v));
-    if (f.height != first.height)
-      throw std::invalid_argument("supervisor views: images of " + std::to_string(f.height) + " and " +
-                                  std::to_string(first.height) + " rows cannot sit side by side");
-    out.width += f.width;
-  }
-  out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
-  for (int y = 0; y < out.height; ++y) {
-    std::size_t x0 = 0;
-    for (int v : views) {
-      const Frame& f = obs.images[static_cast<std::size_t>(v)];
-      const std::size_t row = static_cast<std::size_t>(f.width) * 3;
-      std::copy_n(f.rgb.data() + static_cast<std::size_t>(y) * row, row,
-                  out.rgb.data() + (static_cast<std::size_t>(y) * out.width) * 3 + x0);
-      x0 += row;
-    }
-  }
+  std::vector<const Frame*> frames;
+  for (int v : views) frames.push_back(&obs.images.at(static_cast<std::size_t>(v)));
+  side_by_side(frames, out);
 }
 
 namespace {

@@ -6,6 +6,8 @@
 
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
+#include "core/side_by_side.h"
+#include "core/strings.h"
 #include "data/failure_dataset.h"
 #include "data/failure_writer.h"
 #include "data/jpeg.h"
@@ -66,22 +68,12 @@ namespace {
 void render_views(Renderer& renderer, const Scene& scene, const std::vector<int>& cameras, Image& out) {
   if (cameras.size() == 1) return renderer.render(scene, cameras.front(), out);
   std::vector<Image> views(cameras.size());
-  out.width = 0;
+  std::vector<const Image*> pointers;
   for (std::size_t i = 0; i < cameras.size(); ++i) {
     renderer.render(scene, cameras[i], views[i]);
-    out.width += views[i].width;
+    pointers.push_back(&views[i]);
   }
-  out.height = views.front().height;
-  out.rgb.resize(static_cast<std::size_t>(out.width) * out.height * 3);
-  for (int y = 0; y < out.height; ++y) {
-    std::size_t x0 = 0;
-    for (const Image& v : views) {
-      const std::size_t row = static_cast<std::size_t>(v.width) * 3;
-      std::copy_n(v.rgb.data() + static_cast<std::size_t>(y) * row, row,
-                  out.rgb.data() + static_cast<std::size_t>(y) * out.width * 3 + x0);
-      x0 += row;
-    }
-  }
+  side_by_side(pointers, out);
 }
 
 }  // namespace
@@ -91,15 +83,11 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   // One camera, or views side by side ("wrist+image_0").
   std::vector<int> cameras;
   const World& w = world();
-  for (std::size_t start = 0;;) {
-    const std::size_t plus = o.camera.find('+', start);
-    const std::string view = o.camera.substr(start, plus == std::string::npos ? std::string::npos : plus - start);
-    if (view != "image_0" && view != "wrist" && view != "image_1")
+  for (const std::string& view : split(canonical_camera(o.camera), '+')) {
+    if (view != "image_0" && view != "image_1")
       throw std::invalid_argument("sim failures: --camera '" + o.camera +
                                   "': expected image_0 or wrist, or views joined by + (wrist+image_0)");
     cameras.push_back(view == "image_0" ? w.camera_image0 : w.camera_wrist);
-    if (plus == std::string::npos) break;
-    start = plus + 1;
   }
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
