@@ -258,8 +258,8 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
       const double g = chunk_[static_cast<std::size_t>(k)].gripper();
       if (!std::isfinite(g) || binarize(g) == g_exec) continue;
       const GripperEvent event = binarize(g) > g_exec ? GripperEvent::kClose : GripperEvent::kOpen;
-      auto image = std::make_shared<Frame>(supervisor_frame(obs));
       SupervisorQuery q = make_query(event);
+      auto image = std::make_shared<Frame>(*q.image);  // the query outlives this step's observation
       pending_ = std::make_unique<PendingQuery>();
       pending_->event = event;
       pending_->step = t;

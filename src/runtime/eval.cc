@@ -15,6 +15,7 @@
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "core/shard.h"
+#include "core/strings.h"
 #include "data/jpeg.h"
 #include "data/png.h"
 #include "data/rlds_writer.h"
@@ -846,12 +847,9 @@ Trials read_trials(const std::string& dir, const std::string& config) {
       throw std::invalid_argument("eval compare: '" + file.string() + "' line " + std::to_string(n) + ": " + e.what());
     }
   }
-  if (out.empty()) {
-    std::string have;
-    for (const auto& c : configs) have += (have.empty() ? "" : ", ") + c;
+  if (out.empty())
     throw std::invalid_argument("eval compare: '" + file.string() + "' has no episodes of configuration '" + config +
-                                "' (it has: " + have + ")");
-  }
+                                "' (it has: " + join({configs.begin(), configs.end()}) + ")");
   return out;
 }
 
