@@ -9,14 +9,17 @@
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
+#include "data/example.h"
 #include "data/failure_writer.h"
 #include "data/jpeg.h"
+#include "data/tfrecord.h"
 #include "learn/learn_functions.h"
 #include "learn/normalizer.h"
 #include "learn/policy_model.h"
 #include "learn/tokenizer.h"
 #include "sim/failures.h"
 #include "sim/recorder.h"
+#include "sim/tasks.h"
 #include "supervisor/answer.h"
 #include "supervisor/prompt.h"
 
@@ -188,6 +191,77 @@ TEST(Learn, PolicyWithAttentionFilmTrainsSavesAndLoads) {
   obs.pose = {0.5, 0.0, 0.2, 0.0};
   obs.instruction = "put the red block on the white plate";
   EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
+}
+
+// The target head: fpc sim record writes the named target's grasp and place positions per step
+// (privileged, steps/task_geometry), and --target-weight trains a head on Z to find them from
+// the hand. It must learn (its held-out error falls below an untrained head's), leave inference
+// as it was, and refuse a dataset without the field, naming it.
+TEST(Learn, TargetHeadLearnsWhereTheNamedTargetIs) {
+  // The first recorded episode (pick_place, seed 0): step 0's geometry is task_geometry's.
+  ExampleRecord ex;
+  TFRecordReader reader((tiny_dataset() / "fpc_sim-train.tfrecord-00000-of-00001").string());
+  std::string_view rec;
+  ASSERT_TRUE(reader.next(rec));
+  ex.parse(rec, "record 0");
+  const auto geometry = ex.floats("steps/task_geometry");
+  ASSERT_EQ(geometry.size(), ex.floats("steps/observation/state").size() / 7 * 6);
+  sim::Scene scene(sim::world());
+  const sim::TaskInstance task = sim::setup_task(scene, sim::TaskFamily::kPickPlace, 0);
+  const sim::TaskGeometry g = sim::task_geometry(scene, task);
+  const double expected[6] = {g.grasp.x, g.grasp.y, g.grasp.z, g.place.x, g.place.y, g.place.z};
+  for (int d = 0; d < 6; ++d) EXPECT_NEAR(geometry[d], expected[d], 1e-6) << d;
+
+  auto train = [](const std::string& name, int steps) {
+    TrainPolicyOptions o;
+    o.data = {tiny_dataset().string()};
+    o.out = (work() / name).string();
+    o.steps = steps;
+    o.batch = 8;
+    o.checkpoint_every = 1000;
+    o.holdout = 0.25;
+    o.threads = 1;
+    o.target_weight = 1.0;
+    return train_policy(o);
+  };
+  const auto untrained = train("policy_target0", 1), trained = train("policy_target", 80);
+  ASSERT_TRUE(trained.contains("held_out_target_grasp_rmse"));
+  EXPECT_LT(trained["held_out_target_grasp_rmse"].get<double>(),
+            0.7 * untrained["held_out_target_grasp_rmse"].get<double>());
+  EXPECT_LT(trained["held_out_target_place_rmse"].get<double>(),
+            0.7 * untrained["held_out_target_place_rmse"].get<double>());
+  const auto config = nlohmann::json::parse(read_file((work() / "policy_target" / "config.json").string()));
+  EXPECT_EQ(config["model"]["target_weight"], 1.0);
+  PolicyNet net(PolicyConfig::from_json(config["model"]));
+  torch::load(net, (work() / "policy_target" / "model.pt").string());
+  EXPECT_TRUE(net->named_parameters().contains("target_head.weight"));
+  // Inference is the policy's as before: a chunk.
+  auto policy = load_policy((work() / "policy_target").string(), 1);
+  const auto wrist = test_image(64, 6);
+  PolicyObservation obs;
+  obs.images = {wrist.data()};
+  obs.width = obs.height = 64;
+  obs.pose = {0.5, 0.0, 0.2, 0.0};
+  obs.instruction = "put the red block on the white plate";
+  EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
+
+  // A dataset without the field (the Bridge shard) is refused, naming the record and the field.
+  TrainPolicyOptions bridge;
+  bridge.data = {std::string(FPC_SOURCE_DIR) + "/data/rlds/bridge_dataset/1.0.0"};
+  bridge.cameras = {"image_0"};
+  bridge.out = (work() / "policy_target_bridge").string();
+  bridge.steps = 1;
+  bridge.threads = 1;
+  bridge.target_weight = 1.0;
+  try {
+    train_policy(bridge);
+    ADD_FAILURE() << "trained on a dataset without steps/task_geometry";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("steps/task_geometry"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("record 0"), std::string::npos) << e.what();
+  }
+  bridge.target_weight = -1;
+  EXPECT_THROW(train_policy(bridge), std::invalid_argument);
 }
 
 // The batch split over two threads (data parallel): each part draws from its own generator and

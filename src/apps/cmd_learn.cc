@@ -51,6 +51,11 @@ void add_learn_commands(CLI::App& app) {
   policy->add_option("--checkpoint-every", p->checkpoint_every, "steps between checkpoints")->capture_default_str();
   policy->add_option("--aux-weight", p->aux_weight, "auxiliary chunk regression from Z (0: diffusion loss only)")
       ->capture_default_str();
+  policy
+      ->add_option("--target-weight", p->target_weight,
+                   "weight of the target head: Z regresses the named target's grasp and place positions from the "
+                   "hand (needs steps/task_geometry, which fpc sim record writes; 0: no head)")
+      ->capture_default_str();
   policy->add_option("--prediction", p->prediction, "what the DiT predicts: epsilon (the paper) or sample (x0)")
       ->capture_default_str()
       ->check(CLI::IsMember({"epsilon", "sample"}));

@@ -47,6 +47,10 @@ struct TrainPolicyOptions {
   int checkpoint_every = 500;
   double holdout = 0.1;     // fraction of episodes held out for the open-loop error
   double aux_weight = 0.0;  // auxiliary chunk regression from Z (0: diffusion loss only; 1 measured no better)
+  // Weight of the target head: Z regresses where the named target is grasped and where it goes,
+  // relative to the hand (the datasets' privileged steps/task_geometry, which fpc sim record
+  // writes); 0: no head. Only training reads it; inference is unchanged.
+  double target_weight = 0.0;
   std::string prediction = "sample";  // what the DiT predicts: sample (x0, measured better) or epsilon (the paper)
   bool progress = true;
 };

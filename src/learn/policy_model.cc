@@ -18,6 +18,7 @@ nlohmann::json PolicyConfig::to_json() const {
           {"train_timesteps", train_timesteps},
           {"sample_steps", sample_steps},
           {"aux_weight", aux_weight},
+          {"target_weight", target_weight},
           {"prediction", prediction},
           {"cameras", cameras},
           {"state", state},
@@ -50,6 +51,7 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   c.train_timesteps = j.at("train_timesteps");
   c.sample_steps = j.at("sample_steps");
   c.aux_weight = j.value("aux_weight", 0.0);
+  c.target_weight = j.value("target_weight", 0.0);
   c.prediction = j.value("prediction", "epsilon");
   c.cameras = j.value("cameras", std::vector<std::string>{"image_0"});
   c.state = j.value("state", false);
@@ -75,6 +77,8 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
 PolicyConfig policy_config(const TrainPolicyOptions& o) {
   PolicyConfig config;
   config.aux_weight = o.aux_weight;
+  if (o.target_weight < 0) throw std::invalid_argument("train policy: --target-weight must be >= 0");
+  config.target_weight = o.target_weight;
   config.prediction = o.prediction;
   config.cameras = o.cameras;
   config.state = o.state;
@@ -240,6 +244,7 @@ PolicyNetImpl::PolicyNetImpl(const PolicyConfig& c) : config_(c), schedule_(c.tr
   torch::nn::init::zeros_(final_mod_->weight);
   torch::nn::init::zeros_(final_mod_->bias);
   if (c.aux_weight > 0) aux_head_ = register_module("aux_head", torch::nn::Linear(d, c.horizon * 7));
+  if (c.target_weight > 0) target_head_ = register_module("target_head", torch::nn::Linear(d, kTargetDim));
 }
 
 torch::Tensor PolicyNetImpl::film_modulation(const torch::Tensor& words) {
@@ -340,8 +345,15 @@ torch::Tensor PolicyNetImpl::denoise(const torch::Tensor& x, const torch::Tensor
 }
 
 torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
-                                  const torch::Tensor& clean_chunks, torch::Generator& gen) {
+                                  const torch::Tensor& clean_chunks, torch::Generator& gen,
+                                  const torch::Tensor& targets) {
   auto z = cognition(images, words, state);
+  torch::Tensor target_loss;
+  if (config_.target_weight > 0) {
+    if (!targets.defined() || targets.dim() != 2 || targets.size(0) != z.size(0) || targets.size(1) != kTargetDim)
+      throw std::invalid_argument("policy: the target head needs targets [B, " + std::to_string(kTargetDim) + "]");
+    target_loss = torch::mse_loss(target_head_->forward(z), targets);
+  }
   // CogACT's repeated diffusion: several noise draws per cognition token, cheap next to the VLM.
   torch::Tensor chunks = clean_chunks;
   if (config_.repeats > 1) {
@@ -357,7 +369,14 @@ torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tens
   auto loss = torch::mse_loss(denoise(x, t, z), target);
   if (config_.aux_weight > 0)
     loss = loss + config_.aux_weight * torch::mse_loss(aux_head_->forward(z).view_as(chunks), chunks);
+  if (target_loss.defined()) loss = loss + config_.target_weight * target_loss;
   return loss;
+}
+
+torch::Tensor PolicyNetImpl::target(const torch::Tensor& images, const torch::Tensor& words,
+                                    const torch::Tensor& state) {
+  if (!target_head_) throw std::logic_error("policy: target() of a model without the target head");
+  return target_head_->forward(cognition(images, words, state));
 }
 
 torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,

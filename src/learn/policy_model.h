@@ -19,6 +19,9 @@
 //             chunk (DDPM, cosine schedule), sampled with DDIM (paper Eq. 3-4); it predicts the
 //             clean chunk x0 as trained by default (--prediction sample), or the paper's noise
 //             (epsilon; the default here only for configs older than the option)
+//   target:   optionally (training only) a linear head on Z regresses where the named target is
+//             grasped and placed, from the hand (the simulator's privileged task geometry), beyond
+//             the paper: a dense signal that Z must locate the block the instruction names
 // Only translation units that need libtorch include this header.
 #pragma once
 
@@ -34,6 +37,10 @@ namespace fpc::learn {
 
 inline constexpr int kStateDim = 5;     // x, y, z, yaw, last gripper command
 inline constexpr int kFilmQueries = 2;  // film_input "attention": what to take, and where to put it
+// The target head (target_weight > 0): the grasp and place positions [x, y, z] minus the
+// hand's, in units of kTargetScale metres (10 cm).
+inline constexpr int kTargetDim = 6;
+inline constexpr double kTargetScale = 0.1;
 
 struct PolicyConfig {
   int image_size = 96;  // the network's input (images are resized)
@@ -59,6 +66,10 @@ struct PolicyConfig {
   // alone). It gives the encoders a direct gradient, so Z carries the scene before the DiT has
   // learned to read it; inference still samples with DDIM.
   double aux_weight = 0.0;
+  // Weight of the target head's regression from Z of the named target's grasp and place
+  // positions relative to the hand (0: no head). The policy must then carry where the
+  // instruction's block is in Z; inference does not use the head.
+  double target_weight = 0.0;
   // What the DiT predicts: "epsilon" (the noise, paper Eq. 4) or "sample" (the clean chunk x0).
   std::string prediction = "epsilon";
   nlohmann::json to_json() const;
@@ -88,9 +99,13 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::Tensor film_modulation(const torch::Tensor& words);
   // noisy chunk [B, H, 7], timestep [B] int64, Z [B, d] -> the prediction [B, H, 7] (noise or x0)
   torch::Tensor denoise(const torch::Tensor& x, const torch::Tensor& t, const torch::Tensor& z);
-  // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7].
+  // Diffusion training loss (MSE on the noise) for normalised chunks [B, H, 7], plus the target
+  // head's MSE on `targets` [B, kTargetDim] (scaled offsets; needed when config.target_weight > 0).
   torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
-                     const torch::Tensor& chunks, torch::Generator& generator);
+                     const torch::Tensor& chunks, torch::Generator& generator,
+                     const torch::Tensor& targets = torch::Tensor());
+  // The target head's prediction [B, kTargetDim] (a model with target_weight > 0).
+  torch::Tensor target(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state);
   // DDIM sampling (eta = 0) from Gaussian noise drawn with `generator`: normalised chunks.
   torch::Tensor sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
                        torch::Generator& generator);
@@ -115,7 +130,7 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::Tensor action_pos_;
   torch::nn::ModuleList dit_blocks_{nullptr};
   torch::nn::LayerNorm final_norm_{nullptr};
-  torch::nn::Linear final_mod_{nullptr}, action_out_{nullptr}, aux_head_{nullptr};
+  torch::nn::Linear final_mod_{nullptr}, action_out_{nullptr}, aux_head_{nullptr}, target_head_{nullptr};
 };
 TORCH_MODULE(PolicyNet);
 

@@ -1,4 +1,5 @@
 // fpc train policy, and the embedded policy backend.
+#include <cmath>
 #include <condition_variable>
 #include <exception>
 #include <filesystem>
@@ -30,12 +31,43 @@ struct EpisodeData {
   torch::Tensor images;  // [T, V, 3, S, S] uint8
   std::vector<Action> actions;
   std::vector<std::array<float, kStateDim>> states;  // raw: x, y, z, yaw, last gripper command
+  // The target head's labels: the grasp and place positions minus the hand's, in kTargetScale
+  // units (only with --target-weight).
+  std::vector<std::array<float, kTargetDim>> targets;
   std::string instruction;
 };
+
+// The target head's labels of one episode from its privileged steps/task_geometry (grasp and
+// place [x, y, z] per step, base frame) and the hand's positions.
+std::vector<std::array<float, kTargetDim>> target_offsets(ExampleRecord& ex, const Episode& ep) {
+  const std::string key = "steps/task_geometry";
+  if (!ex.has(key))
+    throw DataError(ex.where() + ": no field " + key +
+                    " (--target-weight needs the target's positions, which fpc sim record writes)");
+  const auto v = ex.floats(key);
+  const auto steps = static_cast<std::size_t>(ep.steps());
+  if (v.size() != steps * kTargetDim)
+    throw DataError(ex.where() + " field " + key + ": " + std::to_string(v.size()) + " values for " +
+                    std::to_string(steps) + " steps of " + std::to_string(kTargetDim));
+  std::vector<std::array<float, kTargetDim>> out(steps);
+  for (std::size_t t = 0; t < steps; ++t) {
+    const EePose& p = ep.states[t];
+    const double hand[3] = {p.x, p.y, p.z};
+    for (int d = 0; d < kTargetDim; ++d) {
+      const float g = v[t * kTargetDim + d];
+      if (!std::isfinite(g))
+        throw DataError(ex.where() + " field " + key + " step " + std::to_string(t) + ": not a finite number");
+      out[t][d] = static_cast<float>((g - hand[d % 3]) / kTargetScale);
+    }
+  }
+  return out;
+}
 
 std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
   std::vector<EpisodeData> episodes;
   if (o.cameras.empty()) throw std::invalid_argument("train policy: no cameras");
+  if (o.target_weight > 0 && !o.state)
+    throw std::invalid_argument("train policy: --target-weight measures from the hand, so it needs the state");
   for (const std::string& dir : o.data) {
     const RldsInfo info = read_rlds_info(dir);
     const std::string spec_name = o.spec.empty() ? guess_spec(info.name) : o.spec;
@@ -69,6 +101,7 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
                 e.states.push_back({static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z),
                                     static_cast<float>(p.yaw), g});
               }
+              if (o.target_weight > 0) e.targets = target_offsets(ex, ep);
             }
             std::vector<torch::Tensor> frames;
             for (int t = 0; t < ep.steps(); ++t) {
@@ -340,6 +373,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                         {"patch", o.patch},
                                         {"image_size", o.image_size},
                                         {"repeats", o.repeats},
+                                        {"target_weight", o.target_weight},
                                         {"steps", o.steps},
                                         {"batch", o.batch},
                                         {"seed", o.seed},
@@ -365,18 +399,21 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   // The loss and gradient of samples [begin, end) of the step's batch, scaled by their share of
   // the batch (so the parts' gradients add up to the whole batch's mean).
   auto run_part = [&](const torch::Tensor& idx, int begin, int end, torch::Generator& g) {
-    std::vector<torch::Tensor> imgs, ws, chunks, states;
+    std::vector<torch::Tensor> imgs, ws, chunks, states, targets;
     for (int b = begin; b < end; ++b) {
       const auto [e, t] = samples[idx[b].item<int64_t>()];
       imgs.push_back(episodes[e].images[t]);
       ws.push_back(words[e]);
       chunks.push_back(chunk_for(episodes[e], t, config.horizon, stats));
       if (config.state) states.push_back(state_tensor(episodes[e].states[t], config));
+      if (config.target_weight > 0)
+        targets.push_back(
+            torch::tensor(std::vector<float>(episodes[e].targets[t].begin(), episodes[e].targets[t].end())));
     }
     auto batch_images = torch::stack(imgs);  // [b, V, 3, S, S]
     auto images = prepare_images(batch_images.flatten(0, 1), true, g).view(batch_images.sizes());
     auto loss = net->loss(images, torch::stack(ws), config.state ? torch::stack(states) : torch::Tensor(),
-                          torch::stack(chunks), g);
+                          torch::stack(chunks), g, targets.empty() ? torch::Tensor() : torch::stack(targets));
     const double share = static_cast<double>(end - begin) / o.batch;
     (loss * share).backward();
     return loss.item<double>() * share;
@@ -432,14 +469,21 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
   // gripper accuracy, one DDIM sample per step.
   net->eval();
   torch::NoGradGuard no_grad;
-  double pose_se = 0, count = 0, gripper_ok = 0;
+  double pose_se = 0, count = 0, gripper_ok = 0, grasp_se = 0, place_se = 0;
   for (int i : held_ids) {
     const auto& e = episodes[i];
     for (int t = 0; t < static_cast<int>(e.actions.size()); ++t) {
       auto g2 = at::detail::createCPUGenerator(o.seed + static_cast<std::uint64_t>(t));
-      auto pred =
-          net->sample(prepare_images(e.images[t], false, g2).unsqueeze(0), words[i].unsqueeze(0),
-                      config.state ? state_tensor(e.states[t], config).unsqueeze(0) : torch::Tensor(), g2)[0][0];
+      const auto images = prepare_images(e.images[t], false, g2).unsqueeze(0);
+      const auto state = config.state ? state_tensor(e.states[t], config).unsqueeze(0) : torch::Tensor();
+      auto pred = net->sample(images, words[i].unsqueeze(0), state, g2)[0][0];
+      if (config.target_weight > 0) {  // the target head's error, in metres
+        auto target = net->target(images, words[i].unsqueeze(0), state)[0];
+        for (int d = 0; d < kTargetDim; ++d) {
+          const double err = (target[d].item<float>() - e.targets[t][d]) * kTargetScale;
+          (d < 3 ? grasp_se : place_se) += err * err;
+        }
+      }
       Action n;
       for (int d = 0; d < 7; ++d) n[d] = pred[d].item<float>();
       const Action a = stats.unnormalize(n);
@@ -455,6 +499,10 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                            {"held_out_steps", count},
                            {"held_out_pose_rmse", count ? std::sqrt(pose_se / (count * kPoseDim)) : 0.0},
                            {"held_out_gripper_accuracy", count ? gripper_ok / count : 0.0}};
+  if (config.target_weight > 0 && count) {  // per axis, like the pose RMSE
+    result["held_out_target_grasp_rmse"] = std::sqrt(grasp_se / (count * 3));
+    result["held_out_target_place_rmse"] = std::sqrt(place_se / (count * 3));
+  }
   write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
   return result;
 }

@@ -37,6 +37,9 @@ EpisodeResult run_expert_episode(const EpisodeConfig& c, Scene& scene, Renderer*
       }
     }
     s.state = scene.state();
+    const TaskGeometry geometry = task_geometry(scene, r.task);
+    s.task_geometry = {geometry.grasp.x, geometry.grasp.y, geometry.grasp.z,
+                       geometry.place.x, geometry.place.y, geometry.place.z};
     const Action executed = expert.act(scene);
     s.action = c.label_clean ? expert.clean_action() : executed;
     // Motion disturbance on the step before a gripper change: the change then happens off-pose.

@@ -33,6 +33,10 @@ struct EpisodeConfig {
 struct StepRecord {
   std::string image_0, image_1;  // JPEG
   std::array<double, 7> state{};
+  // Privileged simulator state, never an observation: where the named target is grasped and
+  // where it is placed (task_geometry's grasp and place positions, base frame; the drawer: its
+  // handle and the handle pulled out). Recorded for the policy's target head.
+  std::array<double, 6> task_geometry{};
   Action action;
   float reward = 0;
   bool is_first = false, is_last = false, is_terminal = false;

@@ -30,6 +30,11 @@ nlohmann::json sim_features(int size, bool wrist, const std::string& encoding) {
       {"action", tfds_tensor({7}, "float32",
                              "End-effector delta [dx, dy, dz, drx, dry, drz] in the base frame (m, rad) and "
                              "absolute gripper command g (1 = closed).")},
+      {"task_geometry",
+       tfds_tensor({6}, "float32",
+                   "Privileged simulator state, not an observation: the named target's grasp position [x, y, z] "
+                   "and its place position [x, y, z] in the base frame (drawer: the handle, and the handle pulled "
+                   "out). Read by fpc train policy --target-weight.")},
       {"language_instruction", tfds_text("Language instruction.")},
       {"is_first", tfds_scalar("bool", "True on first step of the episode.")},
       {"is_last", tfds_scalar("bool", "True on last step of the episode.")},
@@ -55,6 +60,7 @@ std::string serialize_episode(const EpisodeResult& e, int index) {
       e.steps.empty() || e.steps[0].image_1.empty() ? nullptr : f["steps/observation/image_1"].mutable_bytes_list();
   auto* state = f["steps/observation/state"].mutable_float_list();
   auto* action = f["steps/action"].mutable_float_list();
+  auto* geometry = f["steps/task_geometry"].mutable_float_list();
   auto* instruction = f["steps/language_instruction"].mutable_bytes_list();
   auto* first = f["steps/is_first"].mutable_int64_list();
   auto* last = f["steps/is_last"].mutable_int64_list();
@@ -66,6 +72,7 @@ std::string serialize_episode(const EpisodeResult& e, int index) {
     if (image1) image1->add_value(s.image_1);
     for (double v : s.state) state->add_value(static_cast<float>(v));
     for (double v : s.action.v) action->add_value(static_cast<float>(v));
+    for (double v : s.task_geometry) geometry->add_value(static_cast<float>(v));
     instruction->add_value(e.task.instruction);
     first->add_value(s.is_first);
     last->add_value(s.is_last);
