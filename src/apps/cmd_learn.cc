@@ -61,6 +61,7 @@ void add_learn_commands(CLI::App& app) {
       ->check(CLI::IsMember({"epsilon", "sample"}));
   policy->add_flag("--resume", p->resume, "continue from the model directory's checkpoint");
   policy->callback([p] {
+    learn::configure_training_allocator();
     const auto r = learn::learn_api().train_policy(*p);
     std::cout << "train policy: " << r["steps"] << " steps in " << r["wall_s"].get<double>() << " s, loss "
               << r["final_loss"] << "; held-out open-loop pose RMSE " << r["held_out_pose_rmse"]

@@ -227,6 +227,7 @@ void train_default_models(const std::string& dir) {
             << (policy ? "; training them (about 35 minutes on 2 cores)\n"
                        : "; training it on the policy's rollouts (about 10 minutes on 2 cores)\n");
   if (policy) {
+    learn::configure_training_allocator();  // before the recording's threads make their own arenas
     sim::RecordOptions rec;
     rec.families = sim::all_task_families();
     rec.episodes = 200;

@@ -122,6 +122,11 @@ struct LearnApi {
 // The API in the module (loads libfpc_learn.so on first call).
 const LearnApi& learn_api();
 
+// For `fpc train policy`, before any thread starts: one malloc arena for all threads (the
+// batch's threads otherwise map and unmap heaps every step; learn_loader.cc). A user's malloc
+// settings win.
+void configure_training_allocator();
+
 }  // namespace fpc::learn
 
 extern "C" __attribute__((visibility("default"))) const fpc::learn::LearnApi* fpc_learn_api();
