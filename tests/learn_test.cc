@@ -83,6 +83,18 @@ std::vector<std::uint8_t> test_image(int size, int seed) {
   return img;
 }
 
+// One chunk from a trained policy directory, on a random 64 px wrist image.
+std::vector<Action> predict_once(const std::string& dir, int image_seed) {
+  auto policy = load_policy(dir, 1);
+  const auto wrist = test_image(64, image_seed);
+  PolicyObservation obs;
+  obs.images = {wrist.data()};
+  obs.width = obs.height = 64;
+  obs.pose = {0.5, 0.0, 0.2, 0.0};
+  obs.instruction = "put the red block on the white plate";
+  return policy->predict(obs, 1);
+}
+
 TEST(Learn, PolicyTrainingReducesTheLoss) {
   const auto l = losses(tiny_policy() / "train_log.jsonl");
   ASSERT_EQ(l.size(), 60u);
@@ -183,14 +195,7 @@ TEST(Learn, PolicyWithAttentionFilmTrainsSavesAndLoads) {
   EXPECT_GT(named["film.weight"].abs().sum().item<double>(), 0.0);
   ASSERT_TRUE(named.contains("film_queries"));
   EXPECT_EQ(named["film_queries"].size(0), kFilmQueries);
-  auto policy = load_policy(o.out, 1);
-  const auto wrist = test_image(64, 5);
-  PolicyObservation obs;
-  obs.images = {wrist.data()};
-  obs.width = obs.height = 64;
-  obs.pose = {0.5, 0.0, 0.2, 0.0};
-  obs.instruction = "put the red block on the white plate";
-  EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
+  EXPECT_EQ(predict_once(o.out, 5).size(), 16u);
 }
 
 // The target head: fpc sim record writes the named target's grasp and place positions per step
@@ -236,14 +241,7 @@ TEST(Learn, TargetHeadLearnsWhereTheNamedTargetIs) {
   torch::load(net, (work() / "policy_target" / "model.pt").string());
   EXPECT_TRUE(net->named_parameters().contains("target_head.weight"));
   // Inference is the policy's as before: a chunk.
-  auto policy = load_policy((work() / "policy_target").string(), 1);
-  const auto wrist = test_image(64, 6);
-  PolicyObservation obs;
-  obs.images = {wrist.data()};
-  obs.width = obs.height = 64;
-  obs.pose = {0.5, 0.0, 0.2, 0.0};
-  obs.instruction = "put the red block on the white plate";
-  EXPECT_EQ(policy->predict(obs, 1).size(), 16u);
+  EXPECT_EQ(predict_once((work() / "policy_target").string(), 6).size(), 16u);
 
   // A dataset without the field (the Bridge shard) is refused, naming the record and the field.
   TrainPolicyOptions bridge;

@@ -21,6 +21,11 @@ namespace {
 // fpc that loads it; so it is set here, before dlopen, unless the user chose a policy.
 void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwrite=*/0); }
 
+bool glibc_malloc_tunables() {
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  return tunables && std::strstr(tunables, "glibc.malloc.");
+}
+
 // A training step allocates and frees tensors of 0.1-40 MB by the hundred. glibc serves every
 // block above its mmap threshold (128 kB at start, raised only as such blocks are freed, to at
 // most 32 MB) with a fresh mmap and returns it with munmap, and trims the heap's top above 128 kB,
@@ -31,19 +36,10 @@ void configure_thread_pools() { ::setenv("OMP_WAIT_POLICY", "PASSIVE", /*overwri
 // 32 MB against 0.15 s at 256 MB. So blocks up to 256 MB come from the heap, and up to 512 MB of
 // freed heap stays mapped for the next step. A user's own malloc settings (MALLOC_*_ variables or
 // glibc.malloc tunables) win.
-bool user_malloc_settings();
-
 void configure_allocator() {
-  if (user_malloc_settings()) return;
+  if (std::getenv("MALLOC_MMAP_THRESHOLD_") || std::getenv("MALLOC_TRIM_THRESHOLD_") || glibc_malloc_tunables()) return;
   ::mallopt(M_MMAP_THRESHOLD, 256 << 20);
   ::mallopt(M_TRIM_THRESHOLD, 512 << 20);
-}
-
-bool user_malloc_settings() {
-  if (std::getenv("MALLOC_MMAP_THRESHOLD_") || std::getenv("MALLOC_TRIM_THRESHOLD_") || std::getenv("MALLOC_ARENA_MAX"))
-    return true;
-  const char* tunables = std::getenv("GLIBC_TUNABLES");
-  return tunables && std::strstr(tunables, "glibc.malloc.");
 }
 
 }  // namespace
@@ -52,13 +48,13 @@ bool user_malloc_settings() {
 // glibc gives each such thread its own arena, made of heaps of at most 64 MB; when a step's
 // blocks no longer fit the thread's heap, glibc maps a new one, and when they are freed it
 // unmaps the emptied heap whatever the trim threshold, so the next step faults the same pages in
-// again. On the 10000-step shipped recipe this came to 30k page faults a second and 0.18 s a
-// step, against 0 faults and 0.107 s with one arena for all threads
+// again. Training the shipped recipe (with --target-weight) this came to 30k page faults a second
+// and 0.18 s a step, against 0 faults and 0.107 s with one arena for all threads
 // (docs/paper-notes.md). The main arena grows with brk and keeps its freed memory up to the
 // trim threshold, so with it as the only arena nothing is unmapped. Set before any thread
-// allocates; a user's own malloc settings win.
+// allocates; a user's MALLOC_ARENA_MAX or glibc.malloc tunables win.
 void configure_training_allocator() {
-  if (user_malloc_settings()) return;
+  if (std::getenv("MALLOC_ARENA_MAX") || glibc_malloc_tunables()) return;
   ::mallopt(M_ARENA_MAX, 1);
 }
 
