@@ -373,16 +373,18 @@ torch::Tensor PolicyNetImpl::loss(const torch::Tensor& images, const torch::Tens
   return loss;
 }
 
-torch::Tensor PolicyNetImpl::target(const torch::Tensor& images, const torch::Tensor& words,
-                                    const torch::Tensor& state) {
+torch::Tensor PolicyNetImpl::target(const torch::Tensor& z) {
   if (!target_head_) throw std::logic_error("policy: target() of a model without the target head");
-  return target_head_->forward(cognition(images, words, state));
+  return target_head_->forward(z);
 }
 
 torch::Tensor PolicyNetImpl::sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
                                     torch::Generator& gen) {
-  const auto B = images.size(0);
-  auto z = cognition(images, words, state);
+  return sample(cognition(images, words, state), gen);
+}
+
+torch::Tensor PolicyNetImpl::sample(const torch::Tensor& z, torch::Generator& gen) {
+  const auto B = z.size(0);
   auto x = torch::randn({B, config_.horizon, 7}, gen);
   const int T = schedule_.timesteps, steps = std::max(1, config_.sample_steps);
   // DDIM (eta = 0) on an evenly spaced subsequence of the training timesteps.

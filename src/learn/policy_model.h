@@ -104,11 +104,13 @@ class PolicyNetImpl : public torch::nn::Module {
   torch::Tensor loss(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
                      const torch::Tensor& chunks, torch::Generator& generator,
                      const torch::Tensor& targets = torch::Tensor());
-  // The target head's prediction [B, kTargetDim] (a model with target_weight > 0).
-  torch::Tensor target(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state);
+  // The target head's prediction from Z [B, d] -> [B, kTargetDim] (a model with target_weight > 0).
+  torch::Tensor target(const torch::Tensor& z);
   // DDIM sampling (eta = 0) from Gaussian noise drawn with `generator`: normalised chunks.
   torch::Tensor sample(const torch::Tensor& images, const torch::Tensor& words, const torch::Tensor& state,
                        torch::Generator& generator);
+  // The same from a cognition token Z [B, d] already computed.
+  torch::Tensor sample(const torch::Tensor& z, torch::Generator& generator);
   const PolicyConfig& config() const { return config_; }
 
  private:

@@ -31,15 +31,15 @@ struct EpisodeData {
   torch::Tensor images;  // [T, V, 3, S, S] uint8
   std::vector<Action> actions;
   std::vector<std::array<float, kStateDim>> states;  // raw: x, y, z, yaw, last gripper command
-  // The target head's labels: the grasp and place positions minus the hand's, in kTargetScale
-  // units (only with --target-weight).
-  std::vector<std::array<float, kTargetDim>> targets;
+  // The target head's labels [T, kTargetDim]: the grasp and place positions minus the hand's, in
+  // kTargetScale units (only with --target-weight).
+  torch::Tensor targets;
   std::string instruction;
 };
 
 // The target head's labels of one episode from its privileged steps/task_geometry (grasp and
 // place [x, y, z] per step, base frame) and the hand's positions.
-std::vector<std::array<float, kTargetDim>> target_offsets(ExampleRecord& ex, const Episode& ep) {
+torch::Tensor target_offsets(ExampleRecord& ex, const Episode& ep) {
   const std::string key = "steps/task_geometry";
   if (!ex.has(key))
     throw DataError(ex.where() + ": no field " + key +
@@ -49,7 +49,8 @@ std::vector<std::array<float, kTargetDim>> target_offsets(ExampleRecord& ex, con
   if (v.size() != steps * kTargetDim)
     throw DataError(ex.where() + " field " + key + ": " + std::to_string(v.size()) + " values for " +
                     std::to_string(steps) + " steps of " + std::to_string(kTargetDim));
-  std::vector<std::array<float, kTargetDim>> out(steps);
+  auto out = torch::empty({static_cast<int64_t>(steps), kTargetDim});
+  auto acc = out.accessor<float, 2>();
   for (std::size_t t = 0; t < steps; ++t) {
     const EePose& p = ep.states[t];
     const double hand[3] = {p.x, p.y, p.z};
@@ -57,7 +58,7 @@ std::vector<std::array<float, kTargetDim>> target_offsets(ExampleRecord& ex, con
       const float g = v[t * kTargetDim + d];
       if (!std::isfinite(g))
         throw DataError(ex.where() + " field " + key + " step " + std::to_string(t) + ": not a finite number");
-      out[t][d] = static_cast<float>((g - hand[d % 3]) / kTargetScale);
+      acc[t][d] = static_cast<float>((g - hand[d % 3]) / kTargetScale);
     }
   }
   return out;
@@ -406,9 +407,7 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       ws.push_back(words[e]);
       chunks.push_back(chunk_for(episodes[e], t, config.horizon, stats));
       if (config.state) states.push_back(state_tensor(episodes[e].states[t], config));
-      if (config.target_weight > 0)
-        targets.push_back(
-            torch::tensor(std::vector<float>(episodes[e].targets[t].begin(), episodes[e].targets[t].end())));
+      if (config.target_weight > 0) targets.push_back(episodes[e].targets[t]);
     }
     auto batch_images = torch::stack(imgs);  // [b, V, 3, S, S]
     auto images = prepare_images(batch_images.flatten(0, 1), true, g).view(batch_images.sizes());
@@ -476,13 +475,12 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
       auto g2 = at::detail::createCPUGenerator(o.seed + static_cast<std::uint64_t>(t));
       const auto images = prepare_images(e.images[t], false, g2).unsqueeze(0);
       const auto state = config.state ? state_tensor(e.states[t], config).unsqueeze(0) : torch::Tensor();
-      auto pred = net->sample(images, words[i].unsqueeze(0), state, g2)[0][0];
+      const auto z = net->cognition(images, words[i].unsqueeze(0), state);
+      auto pred = net->sample(z, g2)[0][0];
       if (config.target_weight > 0) {  // the target head's error, in metres
-        auto target = net->target(images, words[i].unsqueeze(0), state)[0];
-        for (int d = 0; d < kTargetDim; ++d) {
-          const double err = (target[d].item<float>() - e.targets[t][d]) * kTargetScale;
-          (d < 3 ? grasp_se : place_se) += err * err;
-        }
+        const auto err = ((net->target(z)[0] - e.targets[t]) * kTargetScale).pow(2);
+        grasp_se += err.narrow(0, 0, 3).sum().item<double>();
+        place_se += err.narrow(0, 3, 3).sum().item<double>();
       }
       Action n;
       for (int d = 0; d < 7; ++d) n[d] = pred[d].item<float>();
