@@ -328,5 +328,67 @@ TEST(Sim, PoseLabelsSayNoWheneverTheHandIsOffTheExpertsPose) {
   EXPECT_GT(sp["answers_yes"].get<int>(), s["answers_yes"].get<int>());
 }
 
+TEST(Sim, WrongBlockRecordsShowTheHandOverAnotherBlockAndPointBack) {
+  // --wrong-block: at a grasp the hand is moved over another block of the scene, as when the
+  // policy takes the wrong one. Every other record stays as it was; the extra one is a No whose
+  // correction spans the distance between the two blocks.
+  auto read_lines = [](const fs::path& dir) {
+    std::vector<nlohmann::json> rows;
+    std::ifstream in(dir / "fpc_failure.jsonl");
+    for (std::string line; std::getline(in, line);) rows.push_back(nlohmann::json::parse(line));
+    return rows;
+  };
+  FailureOptions o;
+  o.families = {TaskFamily::kStack, TaskFamily::kPutIn};
+  o.episodes = 3;
+  o.image_size = 64;
+  o.label = FailureLabel::kPose;
+  o.out = temp_dir("wrong_block_none").string();
+  generate_sim_failures(o);
+  const auto plain = read_lines(o.out);
+  o.wrong_block_fraction = 1;
+  o.out = temp_dir("wrong_block").string();
+  const auto s = generate_sim_failures(o);
+  const auto rows = read_lines(o.out);
+  std::vector<nlohmann::json> usual, wrong;
+  for (const auto& r : rows) (r["meta"].contains("variant") ? wrong : usual).push_back(r);
+  EXPECT_EQ(usual, plain);
+  EXPECT_EQ(s["wrong_block_records"], wrong.size());
+  EXPECT_GE(wrong.size(), 3u);  // stack always has its base block; put_in has distractors
+  Scene scene(world());
+  for (const auto& r : wrong) {
+    EXPECT_EQ(r["meta"]["variant"], "wrong_block");
+    EXPECT_EQ(r["meta"]["event"], "close");
+    EXPECT_TRUE(fs::exists(fs::path(o.out) / r["images"][0].get<std::string>()));
+    const ParseResult p = parse_answer(r["messages"][1]["content"].get<std::string>(), LanguageConfig{});
+    ASSERT_TRUE(p.ok);
+    EXPECT_FALSE(p.answer.approve) << r.dump();
+    // The scene of the record: the correction's length in xy is the distance from some other
+    // block to the named one (the hand arrives within 1.5 cm of where it was sent).
+    const std::string file = r["meta"]["file"];
+    const TaskFamily family = parse_task_family(file.substr(8, file.find(' ', 8) - 8));
+    const TaskInstance task = setup_task(scene, family, std::stoull(file.substr(file.rfind(' ') + 1)));
+    const auto& d = r["meta"]["delta"];
+    const double moved = std::hypot(d[0].get<double>(), d[1].get<double>());
+    std::vector<int> others = task.distractor_blocks;
+    if (task.goal_block >= 0) others.push_back(task.goal_block);
+    double nearest = 1e9;
+    const auto target = scene.body_pos(world().block_body[task.target_block]);
+    for (int b : others) {
+      const auto at = scene.body_pos(world().block_body[b]);
+      nearest = std::min(nearest, std::abs(std::hypot(at[0] - target[0], at[1] - target[1]) - moved));
+    }
+    EXPECT_LT(nearest, 0.015) << r.dump();
+  }
+  // By physics, none of them lifts the named block.
+  o.label = FailureLabel::kPhysics;
+  o.out = temp_dir("wrong_block_physics").string();
+  const auto sp = generate_sim_failures(o);
+  EXPECT_EQ(sp["wrong_block_records"], s["wrong_block_records"]);
+  EXPECT_EQ(sp["wrong_block_but_succeeded"], 0);
+  o.wrong_block_fraction = 1.5;
+  EXPECT_THROW(generate_sim_failures(o), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace fpc::sim

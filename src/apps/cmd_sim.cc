@@ -135,6 +135,11 @@ void add_sim_command(CLI::App& app) {
   failures->add_option("--steer", f->steer,
                        "with --policy: the rollouts go on with this supervisor model's answers (its own FPC "
                        "loop's keyframes, DAgger's next iteration) instead of the labels'");
+  failures
+      ->add_option("--wrong-block", f->o.wrong_block_fraction,
+                   "expert keyframes: the fraction of grasps that get one more record, the hand over another "
+                   "block than the named one (labelled like the rest; the correction points back)")
+      ->capture_default_str();
   failures->add_flag("--variant", f->o.variant, "visual variants");
   failures
       ->add_option("--camera", f->o.camera,
@@ -153,6 +158,8 @@ void add_sim_command(CLI::App& app) {
     if (f->large != "drop" && (f->policy.empty() || f->o.label != sim::FailureLabel::kPose))
       throw std::invalid_argument("--large: only with --policy and --label pose");
     if (!f->steer.empty() && f->policy.empty()) throw std::invalid_argument("--steer: only with --policy");
+    if (f->o.wrong_block_fraction != 0 && !f->policy.empty())
+      throw std::invalid_argument("--wrong-block: only for the expert's keyframes (without --policy)");
     if (!f->policy.empty()) {
       runtime::RolloutFailureOptions r;
       r.steer_supervisor = f->steer;

@@ -52,16 +52,19 @@ PreparedRecord FailureWriter::prepare(const FailureRecord& record, PromptCache& 
   char name[64];
   std::snprintf(name, sizeof name, "ep%06lld_t%04d_", static_cast<long long>(r.episode), r.step);
   std::string image = "images/";
-  image.append(r.dataset).append("/").append(r.split).append("/").append(name).append(r.camera);
+  image.append(r.dataset).append("/").append(r.split).append("/").append(name);
+  if (!r.variant.empty()) image.append(r.variant).append("_");
+  image.append(r.camera);
   image.append(".").append(image_extension(sniff_image(r.image)));
   write_new_file((fs::path(out_) / image).string(), r.image);  // fpc_failure.jsonl, written last, marks completion
 
   // The record, assembled from pieces; exactly what dumping it as one ordered JSON object gives.
   PreparedRecord out;
   out.answer = render_answer(r.answer, language_);
-  const ojson meta = {{"dataset", r.dataset},        {"split", r.split}, {"file", r.file},
-                      {"episode", r.episode},        {"step", r.step},   {"keyframe", r.keyframe},
-                      {"event", to_string(r.event)}, {"delta", r.delta}};
+  ojson meta = {{"dataset", r.dataset},        {"split", r.split}, {"file", r.file},
+                {"episode", r.episode},        {"step", r.step},   {"keyframe", r.keyframe},
+                {"event", to_string(r.event)}, {"delta", r.delta}};
+  if (!r.variant.empty()) meta["variant"] = r.variant;
   const std::string& prompt = escaped_prompt(r, cache);
   std::string& line = out.line;
   if (format_ == OutputFormat::kShareGpt) {

@@ -32,6 +32,9 @@ struct FailureRecord {
   AxisDelta delta{};       // what meta.delta reports
   Answer answer;           // what the assistant says
   std::string_view image;  // encoded JPEG/PNG bytes, written as they are
+  // Another record of the same keyframe (sim failures' "wrong_block"): named in the image's file
+  // name and in meta.variant, so the two do not collide. Empty for the usual one record per keyframe.
+  std::string_view variant;
 };
 
 // A record ready to append: its image already written, its JSONL line and what the answer

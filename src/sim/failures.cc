@@ -31,9 +31,21 @@ struct Labelled {
   int step;
   GripperEvent event;
   AxisDelta correction;
-  bool success, perturbed;
+  bool success, perturbed, wrong_block = false;
   std::string image;
 };
+
+// Moves the hand of `probe` by (dx, dy) over the table: up by `lift`, across, and down again, so
+// that it passes above the blocks instead of pushing through them.
+void move_across(Scene& probe, double dx, double dy, double lift = 0.06) {
+  const double g = probe.gripper_command();
+  probe.offset_target(0, 0, lift);
+  for (int k = 0; k < 3; ++k) probe.step(hold(g));
+  probe.offset_target(dx, dy, 0);
+  for (int k = 0; k < 4; ++k) probe.step(hold(g));
+  probe.offset_target(0, 0, -lift);
+  for (int k = 0; k < 3; ++k) probe.step(hold(g));
+}
 
 struct EpisodeLabels {
   TaskInstance task;
@@ -91,6 +103,8 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   }
   if (!(o.perturb_fraction >= 0 && o.perturb_fraction <= 1))
     throw std::invalid_argument("sim failures: --perturb-fraction must be in [0, 1]");
+  if (!(o.wrong_block_fraction >= 0 && o.wrong_block_fraction <= 1))
+    throw std::invalid_argument("sim failures: --wrong-block must be in [0, 1]");
   const std::vector<EpisodeJob> jobs = episode_jobs(o.families, o.episodes, o.seed);
   const int n = static_cast<int>(jobs.size());
   const LanguageConfig language{};  // the records' answers, and the pose rule's thresholds
@@ -102,6 +116,8 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     Perturber perturber(o.perturb, job.seed + 1);
     std::mt19937_64 rng(job.seed * 31 + 7);
     std::uniform_real_distribution<double> u(0, 1);
+    // The wrong-block records draw from their own stream, so the other records do not change.
+    std::mt19937_64 wrong_rng(job.seed * 131 + 17);
     Image image;
     TaskMetrics metrics;
     int keyframe = 0;
@@ -136,7 +152,29 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           if (!perturb || !l.success) break;
         }
         l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+        const Labelled nominal_frame = l;
         out.frames.push_back(std::move(l));
+        std::vector<int> others = out.task.distractor_blocks;
+        if (out.task.goal_block >= 0) others.push_back(out.task.goal_block);
+        if (o.wrong_block_fraction > 0 && nominal_frame.event == GripperEvent::kClose && out.task.target_block >= 0 &&
+            !others.empty() && u(wrong_rng) < o.wrong_block_fraction) {
+          const int other = others[std::uniform_int_distribution<std::size_t>(0, others.size() - 1)(wrong_rng)];
+          const auto to = scene.body_pos(w.block_body[other]),
+                     from = scene.body_pos(w.block_body[out.task.target_block]);
+          Scene probe(scene);
+          move_across(probe, to[0] - from[0], to[1] - from[1]);
+          render_views(renderer, probe, cameras, image);
+          Labelled wrong = nominal_frame;
+          wrong.perturbed = true;
+          wrong.wrong_block = true;
+          const Pose nominal = scene.hand(), at = probe.hand();
+          wrong.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
+                              std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
+          wrong.success = o.label == FailureLabel::kPose ? classify_delta(wrong.correction, language).approve
+                                                         : gripper_change_succeeds(probe, out.task, true);
+          wrong.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
+          out.frames.push_back(std::move(wrong));
+        }
       }
       scene.step(a);
       update_metrics(scene, out.task, t, metrics);
@@ -148,7 +186,7 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   std::filesystem::remove(std::filesystem::path(o.out) / kFailureJsonl);
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.prompt, language, o.corrections);
   Progress progress("sim failures", "episodes", n);
-  std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0;
+  std::int64_t keyframes = 0, perturbed = 0, perturbed_yes = 0, nominal_no = 0, wrong_block = 0, wrong_block_yes = 0;
   ordered_parallel(
       n, o.jobs, [&] { return make_sim_worker(o.image_size); },
       [&](std::unique_ptr<SimWorker>& worker, int k) { return run(jobs[k], worker->scene, worker->renderer); },
@@ -172,11 +210,14 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
             r.answer.approve = false;
           }
           r.image = l.image;
+          if (l.wrong_block) r.variant = "wrong_block";
           writer.add(r);
           ++keyframes;
           perturbed += l.perturbed;
           perturbed_yes += l.perturbed && l.success;
           nominal_no += !l.perturbed && !l.success;
+          wrong_block += l.wrong_block;
+          wrong_block_yes += l.wrong_block && l.success;
         }
         progress.update(k + 1);
       });
@@ -194,6 +235,11 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
   stats["perturbed_keyframes"] = perturbed;
   stats["perturbed_but_succeeded"] = perturbed_yes;
   stats["nominal_but_failed"] = nominal_no;
+  if (o.wrong_block_fraction > 0) {
+    stats["wrong_block_fraction"] = o.wrong_block_fraction;
+    stats["wrong_block_records"] = wrong_block;
+    stats["wrong_block_but_succeeded"] = wrong_block_yes;
+  }
   stats.update(writer.answer_stats());
   writer.finish(stats);
   write_failure_preview(o.out);

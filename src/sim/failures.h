@@ -40,6 +40,13 @@ struct FailureOptions {
   bool corrections = true;         // false: the paper's "w/o correction" data (Yes./No. only)
   // Physics: displaced keyframes are redrawn until one fails; pose: one draw per displaced keyframe.
   FailureLabel label = FailureLabel::kPhysics;
+  // Of the block tasks' grasp keyframes, the fraction that get one more record: the hand lifted,
+  // moved over another block in the scene (a distractor, or stack's base block) to the pose it
+  // holds over the named one, and lowered again, as the policy does when it takes the wrong
+  // block. Labelled like any other record (its correction points back to the named block, a
+  // Large one when the blocks are more than delta_large apart). 0: none, and the output is the
+  // same as without the option.
+  double wrong_block_fraction = 0;
 };
 
 nlohmann::json generate_sim_failures(const FailureOptions& options);
