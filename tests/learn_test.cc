@@ -103,6 +103,15 @@ TEST(Learn, PolicyTrainingReducesTheLoss) {
   EXPECT_LT(last, first * 0.8) << "first 15 " << first / 15 << ", last 15 " << last / 15;
   for (const char* f : {"model.pt", "config.json", "dataset_statistics.json", "tokenizer.json", "train_log.jsonl"})
     EXPECT_TRUE(fs::exists(tiny_policy() / f)) << f;
+  // Every row counts the process's minor page faults so far (what bench/train_step.sh reads).
+  std::ifstream log(tiny_policy() / "train_log.jsonl");
+  std::int64_t faults = 0;
+  for (std::string line; std::getline(log, line);) {
+    const std::int64_t now = nlohmann::json::parse(line).at("minor_faults");
+    EXPECT_GE(now, faults);
+    EXPECT_GT(now, 0);
+    faults = now;
+  }
   const auto config = nlohmann::json::parse(read_file((tiny_policy() / "config.json").string()));
   EXPECT_EQ(config["model"]["horizon"], 16);
   EXPECT_EQ(config["train"]["steps"], 60);

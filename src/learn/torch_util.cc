@@ -1,5 +1,6 @@
 #include "learn/torch_util.h"
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -90,7 +91,13 @@ void TrainingRun::checkpoint(const std::shared_ptr<torch::nn::Module>& net, cons
 }
 
 void TrainingRun::log(int step, double loss) {
-  log_ << nlohmann::json{{"step", step}, {"loss", loss}, {"wall_s", wall_seconds()}}.dump() << "\n";
+  // The process's minor page faults so far: a heap that is mapped and unmapped every step shows
+  // here as thousands a step (bench/train_step.sh reads it).
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  log_ << nlohmann::json{{"step", step}, {"loss", loss}, {"wall_s", wall_seconds()}, {"minor_faults", usage.ru_minflt}}
+              .dump()
+       << "\n";
 }
 
 double TrainingRun::wall_seconds() const {
