@@ -354,7 +354,8 @@ TEST(Sim, WrongBlockRecordsShowTheHandOverAnotherBlockAndPointBack) {
   for (const auto& r : rows) (r["meta"].contains("variant") ? wrong : usual).push_back(r);
   EXPECT_EQ(usual, plain);
   EXPECT_EQ(s["wrong_block_records"], wrong.size());
-  EXPECT_GE(wrong.size(), 3u);  // stack always has its base block; put_in has distractors
+  EXPECT_EQ(s["keyframes"], plain.size());  // the extra records are not more keyframes
+  EXPECT_GE(wrong.size(), 3u);              // stack always has its base block; put_in has distractors
   Scene scene(world());
   for (const auto& r : wrong) {
     EXPECT_EQ(r["meta"]["variant"], "wrong_block");

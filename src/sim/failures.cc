@@ -154,10 +154,12 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
         l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
         const Labelled nominal_frame = l;
         out.frames.push_back(std::move(l));
-        std::vector<int> others = out.task.distractor_blocks;
-        if (out.task.goal_block >= 0) others.push_back(out.task.goal_block);
-        if (o.wrong_block_fraction > 0 && nominal_frame.event == GripperEvent::kClose && out.task.target_block >= 0 &&
-            !others.empty() && u(wrong_rng) < o.wrong_block_fraction) {
+        std::vector<int> others;  // the blocks that are not the named one
+        if (o.wrong_block_fraction > 0 && nominal_frame.event == GripperEvent::kClose && out.task.target_block >= 0) {
+          others = out.task.distractor_blocks;
+          if (out.task.goal_block >= 0) others.push_back(out.task.goal_block);
+        }
+        if (!others.empty() && u(wrong_rng) < o.wrong_block_fraction) {
           const int other = others[std::uniform_int_distribution<std::size_t>(0, others.size() - 1)(wrong_rng)];
           const auto to = scene.body_pos(w.block_body[other]),
                      from = scene.body_pos(w.block_body[out.task.target_block]);
@@ -212,12 +214,15 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           r.image = l.image;
           if (l.wrong_block) r.variant = "wrong_block";
           writer.add(r);
+          if (l.wrong_block) {  // a second record of a keyframe already counted
+            ++wrong_block;
+            wrong_block_yes += l.success;
+            continue;
+          }
           ++keyframes;
           perturbed += l.perturbed;
           perturbed_yes += l.perturbed && l.success;
           nominal_no += !l.perturbed && !l.success;
-          wrong_block += l.wrong_block;
-          wrong_block_yes += l.wrong_block && l.success;
         }
         progress.update(k + 1);
       });
