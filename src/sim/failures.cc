@@ -121,6 +121,16 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
     Image image;
     TaskMetrics metrics;
     int keyframe = 0;
+    const bool by_pose = o.label == FailureLabel::kPose;
+    // Labels `l` by the hand in `probe` against the nominal `scene`: its correction is the way back
+    // to the nominal pose; success is the pose rule's verdict on it, or the gripper change's outcome.
+    auto label = [&](Labelled& l, Scene& probe) {
+      const Pose nominal = scene.hand(), at = probe.hand();
+      l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
+                      std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
+      l.success = by_pose ? classify_delta(l.correction, language).approve
+                          : gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+    };
     const double phase = u(rng);
     for (int t = 0; t < out.task.max_steps; ++t) {
       const Action a = expert.act(scene);
@@ -136,7 +146,6 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
         // Physics labels: a displaced keyframe should show a failure, so offsets are redrawn (up to
         // max_tries) until the gripper change fails; if none does, the last one is labelled by its
         // outcome. Pose labels: one offset, labelled by the displacement itself.
-        const bool by_pose = o.label == FailureLabel::kPose;
         for (int attempt = 0; attempt < (perturb && !by_pose ? o.max_tries : 1); ++attempt) {
           Scene probe(scene);
           std::array<double, 3> offset{0, 0, 0};
@@ -144,18 +153,14 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           probe.offset_target(offset[0], offset[1], offset[2]);
           for (int k = 0; k < 2; ++k) probe.step(hold(probe.gripper_command()));
           render_views(renderer, probe, cameras, image);
-          const Pose nominal = scene.hand(), at = probe.hand();
-          l.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
-                          std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
-          l.success = by_pose ? classify_delta(l.correction, language).approve
-                              : gripper_change_succeeds(probe, out.task, l.event == GripperEvent::kClose);
+          label(l, probe);
           if (!perturb || !l.success) break;
         }
         l.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
-        const Labelled nominal_frame = l;
+        const GripperEvent event = l.event;
         out.frames.push_back(std::move(l));
         std::vector<int> others;  // the blocks that are not the named one
-        if (o.wrong_block_fraction > 0 && nominal_frame.event == GripperEvent::kClose && out.task.target_block >= 0) {
+        if (o.wrong_block_fraction > 0 && event == GripperEvent::kClose && out.task.target_block >= 0) {
           others = out.task.distractor_blocks;
           if (out.task.goal_block >= 0) others.push_back(out.task.goal_block);
         }
@@ -166,14 +171,11 @@ nlohmann::json generate_sim_failures(const FailureOptions& o) {
           Scene probe(scene);
           move_across(probe, to[0] - from[0], to[1] - from[1]);
           render_views(renderer, probe, cameras, image);
-          Labelled wrong = nominal_frame;
-          wrong.perturbed = true;
-          wrong.wrong_block = true;
-          const Pose nominal = scene.hand(), at = probe.hand();
-          wrong.correction = {nominal.x - at.x, nominal.y - at.y, nominal.z - at.z,
-                              std::remainder(nominal.yaw - at.yaw, 2 * M_PI)};
-          wrong.success = o.label == FailureLabel::kPose ? classify_delta(wrong.correction, language).approve
-                                                         : gripper_change_succeeds(probe, out.task, true);
+          Labelled wrong;
+          wrong.step = t;
+          wrong.event = event;
+          wrong.perturbed = wrong.wrong_block = true;
+          label(wrong, probe);
           wrong.image = encode_jpeg(image.rgb.data(), image.width, image.height, 90);
           out.frames.push_back(std::move(wrong));
         }
