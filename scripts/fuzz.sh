@@ -2,15 +2,19 @@
 # libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined) for the parsers that read
 # untrusted bytes: the supervisor's answers (fuzz/answer_parse.cc), openpi's msgpack-numpy frames
 # (fuzz/msgpack_numpy.cc), tf.Example records (fuzz/tf_example.cc), TFRecord files
-# (fuzz/tfrecord.cc), chat-completion requests and responses (fuzz/chat_wire.cc), and dataset
-# specs, dataset_info.json and features.json (fuzz/dataset_meta.cc). Seed corpora come from
-# real inputs: the Bridge shard's records, the prompt's example answers, an openpi frame.
-# Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=30] [BUILD_DIR=build]   (the main build provides the
-# generated tf.Example code); a crash leaves its input in build-fuzz/ and exits non-zero.
+# (fuzz/tfrecord.cc), chat-completion requests and responses (fuzz/chat_wire.cc), dataset
+# specs, dataset_info.json and features.json (fuzz/dataset_meta.cc), the prompt parser
+# (fuzz/prompt_parse.cc), REST policy answers (fuzz/rest_answer.cc) and the rows of an eval
+# shard that `fpc eval merge` reads (fuzz/eval_rows.cc). Seed corpora come from real inputs: the
+# Bridge shard's records, the prompt's example answers, an openpi frame, the paper's prompt.
+# Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=30] [BUILD_DIR=build] [TARGET...]  (the main build
+# provides the generated tf.Example code); FUZZ_RUNS=N runs each target N inputs instead of for a
+# time; a crash leaves its input in build-fuzz/ and exits non-zero.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-30}
 build=${2:-build}
+shift $(( $# < 2 ? $# : 2 ))
 out=build-fuzz
 mkdir -p "$out"
 cxx=${CXX_FUZZ:-clang++}
@@ -25,13 +29,19 @@ proto="$build/src/data/proto"
   -lprotobuf -o "$out/tf_example"
 "$cxx" "${flags[@]}" fuzz/tfrecord.cc src/data/tfrecord.cc src/data/crc32c.cc src/core/atomic_file.cc -o "$out/tfrecord"
 "$cxx" "${flags[@]}" fuzz/chat_wire.cc src/runtime/chat_wire.cc -o "$out/chat_wire"
+"$cxx" "${flags[@]}" fuzz/prompt_parse.cc src/supervisor/prompt.cc src/supervisor/answer_render.cc \
+  src/supervisor/answer_parse.cc src/supervisor/language.cc -o "$out/prompt_parse"
+"$cxx" "${flags[@]}" -std=c++17 fuzz/rest_answer.cc src/policy/rest_answer.cc src/policy/msgpack_numpy.cc \
+  src/core/json_limits.cc src/data/base64.cc -lcrypto -o "$out/rest_answer"
+"$cxx" "${flags[@]}" fuzz/eval_rows.cc src/runtime/eval_rows.cc src/core/json_limits.cc -o "$out/eval_rows"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/dataset_meta.cc src/data/dataset_spec.cc src/data/rlds.cc \
   src/data/example.cc "$proto/example.pb.cc" src/supervisor/language.cc src/core/atomic_file.cc -lprotobuf \
   -o "$out/dataset_meta"
 
 # Seed corpora from real inputs.
-targets=(answer_parse msgpack_numpy tf_example tfrecord chat_wire dataset_meta)
-for t in "${targets[@]}"; do mkdir -p "$out/corpus_$t"; done
+all=(answer_parse msgpack_numpy tf_example tfrecord chat_wire dataset_meta prompt_parse rest_answer eval_rows)
+targets=("${@:-${all[@]}}")
+for t in "${all[@]}"; do mkdir -p "$out/corpus_$t"; done
 /usr/bin/python3 - "$out" <<'PY'
 import os, sys
 out = sys.argv[1]
@@ -63,6 +73,13 @@ try:
     frame = {"actions": {b"__ndarray__": True, b"data": bytes(16 * 7 * 8), b"dtype": "<f8", b"shape": [16, 7]},
              "server_timing": {"infer_ms": 1.5}}
     open(os.path.join(out, "corpus_msgpack_numpy", "frame"), "wb").write(msgpack.packb(frame))
+    # Shapes whose product wraps modulo 2^64 (one crashed fpc serve), and a '<U1' array.
+    wrap = {"image": {b"__ndarray__": True, b"data": bytes(1382), b"dtype": "|u1",
+                      b"shape": [6740668386130740806, 3003, 3]},
+            "prompt": "pick up the red block", "fpc/workspace": [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]}
+    open(os.path.join(out, "corpus_msgpack_numpy", "wrap"), "wb").write(msgpack.packb(wrap))
+    text = {"actions": {b"__ndarray__": True, b"data": bytes(4 * 14), b"dtype": "<U1", b"shape": [2, 7]}}
+    open(os.path.join(out, "corpus_msgpack_numpy", "unicode"), "wb").write(msgpack.packb(text))
 except ImportError:
     open(os.path.join(out, "corpus_msgpack_numpy", "frame"), "wb").write(b"\x81\xa1a\x01")
 import base64, glob, json
@@ -89,12 +106,30 @@ responses = [{"id": "chatcmpl-1", "object": "chat.completion", "created": 0, "mo
              {"choices": [{"message": {"content": None, "reasoning_content": "No. Move left. Small."}}]}]
 for i, r in enumerate(requests + responses):
     open(os.path.join(out, "corpus_chat_wire", f"seed{i}"), "w").write(json.dumps(r))
+prompts = ["My task is to pick rxbar chocolate from bottom drawer and place on counter. Should the robot arm close "
+           "its gripper in the next step? If not, please specify the direction and magnitude.",
+           "My task is to " + "x" * 20000 + ". Should the robot arm open its gripper?",
+           "My task is to . Should the robot arm grab its gripper" * 50, "pick up the red block"]
+for i, p in enumerate(prompts):
+    open(os.path.join(out, "corpus_prompt_parse", f"seed{i}"), "w").write(p)
+answers = ["[0.002, -0.001, 0.0005, 0.01, 0.0, -0.02, 1.0]", "[[0.001, 0, -0.001, 0, 0, 0, 1.0]]",
+           json.dumps({"__numpy__": base64.b64encode(bytes(56)).decode(), "dtype": "<f8", "shape": [7]}),
+           json.dumps({"__numpy__": "AAAA", "dtype": "<f8", "shape": [6740668386130740806, 7]}),
+           "[" * 100 + "]" * 100, "\"error\"", "[NaN, null, true]"]
+for i, a in enumerate(answers):
+    open(os.path.join(out, "corpus_rest_answer", f"seed{i}"), "w").write(a)
+rows = [{"job": 0, "config": "fpc", "task": "drawer", "trial": 0, "seed": 200000, "success": True},
+        {"job": 1, "config": "../../../esc/", "task": "drawer", "trial": 1},
+        {"job": 2, "config": "fpc+oracle", "task": "stack", "trial": 23, "calls": [{"step": 3}]}]
+for i, r in enumerate(rows):
+    open(os.path.join(out, "corpus_eval_rows", f"seed{i}"), "w").write(json.dumps(r))
 PY
 status=0
 for t in "${targets[@]}"; do
   log="$out/$t.log"
-  if "$out/$t" -max_total_time="$seconds" -rss_limit_mb=2048 -artifact_prefix="$out/$t-" "$out/corpus_$t" \
-      > "$log" 2>&1; then
+  budget=(-max_total_time="$seconds")
+  [ -z "${FUZZ_RUNS:-}" ] || budget=(-runs="$FUZZ_RUNS")
+  if "$out/$t" "${budget[@]}" -rss_limit_mb=2048 -artifact_prefix="$out/$t-" "$out/corpus_$t" > "$log" 2>&1; then
     echo "$t: $(grep -o 'Done [0-9]* runs in [0-9]* second' "$log" | tail -1)s, no crash"
   else
     status=1

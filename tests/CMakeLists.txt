@@ -68,6 +68,12 @@ set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 add_test(NAME serve_limits_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/serve_limits_test.py $<TARGET_FILE:fpc>)
 set_tests_properties(serve_limits_test PROPERTIES TIMEOUT 600)
 
+# Reliability round 2: an attacker on loopback against fpc serve, serve-supervisor, fpc eval's
+# policy clients and eval merge, with the real peer code (../shared/peers or $FPC_PEERS).
+add_test(NAME attack_test
+         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/attack_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+set_tests_properties(attack_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+
 # `import fpc` from Debian's python (pytest), against CogACT's ensembler and openpi's client.
 add_test(NAME python_module_test COMMAND ${FPC_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
 set_tests_properties(python_module_test PROPERTIES TIMEOUT 600

@@ -4,7 +4,10 @@ openpi's own WebsocketPolicyServer wrapping small Python policies, and REST serv
 OpenVLA's encoding (json_numpy, FastAPI, uvicorn, as vla-scripts/deploy.py) and CogACT's
 (multipart images + json, Flask, as scripts/deploy.py). Usage: peer_servers.py KIND PORT LOG
 where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan, openvla,
-cogact or cogact-chunk. Every request received is appended to LOG as one JSON line."""
+cogact or cogact-chunk, or one of the hostile answers of attack_test.py: openpi-rows (1,000,000 x 7
+float64, 56 MB), openpi-unicode (a '<U1' actions array), openvla-deep and cogact-deep (a 2 MB JSON
+answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON). Every request received is
+appended to LOG as one JSON line."""
 import importlib.util
 import json
 import math
@@ -60,6 +63,10 @@ class Policy:
             raise RuntimeError("boom: the model ran out of memory")
         if KIND == "openpi-shape":
             return {"actions": np.zeros((16, 3), dtype=np.float32)}
+        if KIND == "openpi-rows":
+            return {"actions": np.zeros((1000000, 7), dtype=np.float64)}
+        if KIND == "openpi-unicode":
+            return {"actions": np.array(list("abcdefg" * 16), dtype="<U1").reshape(16, 7)}
         chunk = replay_chunk(call)
         if KIND == "openpi-nan" and call % 2 == 1:
             chunk[0, 0] = np.nan
@@ -84,7 +91,7 @@ def openvla():
     json_numpy.patch()
     import uvicorn
     from fastapi import FastAPI
-    from fastapi.responses import JSONResponse
+    from fastapi.responses import JSONResponse, Response
     app = FastAPI()
     calls = [0]
 
@@ -96,6 +103,10 @@ def openvla():
         action = np.array([0.002, -0.001, 0.0005, 0.01, 0.0, -0.02, 0.0 if calls[0] >= 6 else 1.0], dtype=np.float64)
         log({"call": calls[0], "sent": action.tolist()})
         calls[0] += 1
+        if KIND == "openvla-deep":
+            return Response(content=b"[" * 1000000 + b"]" * 1000000, media_type="application/json")
+        if KIND == "openvla-rows":
+            return Response(content=json.dumps([action.tolist()] * 200000).encode(), media_type="application/json")
         return JSONResponse(action)
 
     app.post("/act")(act)
@@ -103,7 +114,7 @@ def openvla():
 
 
 def cogact():
-    from flask import Flask, jsonify, request
+    from flask import Flask, Response, jsonify, request
     from PIL import Image
     app = Flask(__name__)
     calls = [0]
@@ -120,6 +131,8 @@ def cogact():
             5 if KIND == "cogact-chunk" else 1)
         log({"call": calls[0], "sent": rows})
         calls[0] += 1
+        if KIND == "cogact-deep":
+            return Response(b"{\"a\":" * 1000000 + b"1" + b"}" * 1000000, mimetype="application/json")
         return jsonify(rows if KIND == "cogact-chunk" else rows[0])
 
     app.run(host="127.0.0.1", port=PORT, debug=False)
@@ -127,7 +140,7 @@ def cogact():
 
 if KIND.startswith("openpi"):
     openpi()
-elif KIND == "openvla":
+elif KIND.startswith("openvla"):
     openvla()
 else:
     cogact()

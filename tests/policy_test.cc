@@ -5,10 +5,12 @@
 
 #include <cmath>
 #include <fstream>
+#include <vector>
 
 #include "policy/msgpack_numpy.h"
 #include "policy/policy_spec.h"
 #include "policy/remote_policy.h"
+#include "policy/rest_answer.h"
 
 namespace fpc::policy {
 namespace {
@@ -61,6 +63,101 @@ TEST(MsgpackNumpy, RefusesLengthsTheFrameCannotHold) {
       EXPECT_NE(std::string(e.what()).find("size overflow"), std::string::npos) << e.what();
     }
   }
+}
+
+// An __ndarray__ map as openpi's packer writes it, with any shape and dtype.
+std::string ndarray_frame(const std::string& dtype, const std::vector<std::int64_t>& shape, const std::string& data) {
+  Value v = Value::object();
+  Value a = Value::object();
+  a.set("__ndarray__", Value::boolean(true));
+  Value bytes;
+  bytes.kind = Value::Kind::kBinary;
+  bytes.s = data;
+  a.set("data", bytes);
+  a.set("dtype", Value::string(dtype));
+  Value sh;
+  sh.kind = Value::Kind::kArray;
+  for (auto d : shape) sh.items.push_back(Value::integer(d));
+  a.set("shape", sh);
+  v.set("image", a);
+  return pack(v);
+}
+
+TEST(MsgpackNumpy, AShapeWhoseProductWrapsIsRefused) {
+  // 6740668386130740806 x 3003 x 3 = 1,382 modulo 2^64: once read as a 4.29 GB image.
+  try {
+    unpack(ndarray_frame("|u1", {6740668386130740806, 3003, 3}, std::string(1382, '\0')), "observation");
+    FAIL() << "accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("does not fit in 64 bits"), std::string::npos) << e.what();
+  }
+  NdArray a;
+  a.shape = {1ll << 40, 1ll << 40};
+  EXPECT_THROW(a.size(), std::length_error);
+  a.shape = {1ll << 31, 1ll << 31, 4};  // 2^64 exactly
+  EXPECT_THROW(a.size(), std::length_error);
+  a.shape = {1ll << 31, 1ll << 31, 3};
+  EXPECT_EQ(a.size(), 3ull << 62);
+  // "<U1" is 4 bytes an element, as numpy writes it; unknown kinds are refused.
+  EXPECT_EQ(dtype_width("<U1"), 4u);
+  EXPECT_EQ(dtype_width("|S3"), 3u);
+  EXPECT_EQ(dtype_width("<f8"), 8u);
+  EXPECT_EQ(dtype_width("<q8"), 0u);
+  EXPECT_EQ(dtype_width("f8"), 0u);
+  EXPECT_NO_THROW(unpack(ndarray_frame("<U1", {2, 3}, std::string(24, 'a')), "x"));
+  try {
+    unpack(ndarray_frame("<U1", {2, 3}, std::string(6, 'a')), "x");
+    FAIL() << "accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("4 bytes an element"), std::string::npos) << e.what();
+  }
+}
+
+TEST(RestAnswer, BoundsDepthRowsAndWhatItQuotes) {
+  const std::string what = "policy http://127.0.0.1:1/act";
+  const ActionValues one = rest_actions("[0.1, 0.2, 0.3, 0, 0, 0, null]", 256, what);
+  EXPECT_EQ(one.rows, 1u);
+  EXPECT_EQ(one.cols, 7u);
+  EXPECT_TRUE(std::isnan(one.values[6]));
+  const ActionValues chunk = rest_actions("[[1,2,3,4,5,6,7],[1,2,3,4,5,6,7]]", 256, what);
+  EXPECT_EQ(chunk.rows, 2u);
+  auto error = [&](const std::string& body, std::size_t rows = 256) {
+    try {
+      rest_actions(body, rows, what);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  // 1,000,000 deep crashed nlohmann's dump while the message was built.
+  const std::string deep = error(std::string(1000000, '[') + std::string(1000000, ']'));
+  EXPECT_NE(deep.find("nested deeper than 64"), std::string::npos) << deep.substr(0, 300);
+  EXPECT_LT(deep.size(), 600u);
+  EXPECT_EQ(deep.rfind(what, 0), 0u);
+  EXPECT_NE(error(std::string(64, '[') + "1" + std::string(64, ']')).find("action value"), std::string::npos);
+  std::string rows = "[";
+  for (int i = 0; i < 300; ++i) rows += std::string(i ? "," : "") + "[1,2,3,4,5,6,7]";
+  EXPECT_NE(error(rows + "]").find("300 rows, more than the 256"), std::string::npos);
+  EXPECT_NE(error("[[1,2,3,4,5,6,7]]", 0).find("1 rows"), std::string::npos);
+  // json_numpy: a wrapping or non-numeric shape, a dtype that is not a number.
+  EXPECT_NE(error(R"({"__numpy__": "AAAA", "dtype": "<f8", "shape": ["a"]})").find("shape entry \"a\""),
+            std::string::npos);
+  EXPECT_NE(error(R"({"__numpy__": "AAAA", "dtype": "<f8", "shape": [6740668386130740806, 7]})").find("rows"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"__numpy__": "AAAA", "dtype": "<U1", "shape": [1]})").find("not a number type"),
+            std::string::npos);
+  const std::string big = error("{\"a\": \"" + std::string(100000, 'x') + "\"}");
+  EXPECT_LT(big.size(), 600u) << "an error quotes the answer in brief";
+  EXPECT_NE(error("\"error\"").find("OpenVLA's server answers"), std::string::npos);
+}
+
+TEST(PolicySpec, MaxRowsIsReadAndBounded) {
+  EXPECT_EQ(load_policy_spec("fpc").action.max_rows, 256);
+  nlohmann::json j = nlohmann::json::parse(R"({"name": "x", "images": [{"key": "image", "camera": "image_0"}],
+      "action": {"dim": 7, "max_rows": 16}})");
+  EXPECT_EQ(parse_policy_spec(j, "test").action.max_rows, 16);
+  j["action"]["max_rows"] = 100000;
+  EXPECT_THROW(parse_policy_spec(j, "test"), std::invalid_argument);
 }
 
 TEST(PolicySpec, RotationVectorsAndEulerAngles) {

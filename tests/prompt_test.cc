@@ -2,6 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+#include <regex>
+#include <string>
+#include <vector>
+
 #include "supervisor/answer.h"
 
 namespace fpc {
@@ -77,6 +82,77 @@ TEST(Prompt, InstructionIsTidiedAndRequired) {
   EXPECT_EQ(p.rfind("My task is to put the eggplant in the basket. Should", 0), 0u) << p;
   EXPECT_THROW(build_prompt(" . ", GripperEvent::kClose, LanguageConfig{}), std::invalid_argument);
   EXPECT_THROW(parse_gripper_event("grasp"), std::invalid_argument);
+}
+
+// The regex parse_prompt used to be (it overflowed the stack on long prompts): the reference for
+// short ones.
+bool regex_parse(const std::string& prompt, std::string& instruction, GripperEvent& event) {
+  static const std::regex re(R"(My task is to (.*?)\. Should the robot arm (close|open) its gripper)");
+  std::smatch m;
+  if (!std::regex_search(prompt, m, re)) return false;
+  instruction = m[1];
+  event = m[2] == "close" ? GripperEvent::kClose : GripperEvent::kOpen;
+  return true;
+}
+
+TEST(Prompt, ParsesBackItsInstructionAndEvent) {
+  std::string instruction;
+  GripperEvent event = GripperEvent::kClose;
+  ASSERT_TRUE(parse_prompt(kTable2, instruction, event));
+  EXPECT_EQ(instruction, "pick rxbar chocolate from bottom drawer and place on counter");
+  EXPECT_EQ(event, GripperEvent::kClose);
+  const std::string p = build_prompt("Open the drawer. Then stop.", GripperEvent::kOpen, LanguageConfig{});
+  ASSERT_TRUE(parse_prompt(p, instruction, event));
+  EXPECT_EQ(instruction, "open the drawer. Then stop");
+  EXPECT_EQ(event, GripperEvent::kOpen);
+  EXPECT_FALSE(parse_prompt("Should the robot arm close its gripper?", instruction, event));
+  EXPECT_FALSE(parse_prompt("My task is to a\nb. Should the robot arm close its gripper", instruction, event));
+}
+
+TEST(Prompt, LongAndAdversarialPromptsParseInLinearTime) {
+  std::string instruction;
+  GripperEvent event = GripperEvent::kClose;
+  // 50,000 characters overflowed std::regex's recursion; 5,000,000 now parse.
+  for (std::size_t n : {50000u, 5000000u}) {
+    const std::string task(n, 'x');
+    ASSERT_TRUE(parse_prompt("My task is to " + task + ". Should the robot arm open its gripper?", instruction, event));
+    EXPECT_EQ(instruction.size(), n);
+    EXPECT_EQ(event, GripperEvent::kOpen);
+  }
+  // Many starts and near-miss tails, no match: each start must not rescan the rest.
+  std::string hostile;
+  while (hostile.size() < 2000000) hostile += "My task is to . Should the robot arm grab its gripper";
+  EXPECT_FALSE(parse_prompt(hostile, instruction, event));
+  EXPECT_TRUE(parse_prompt(hostile + ". Should the robot arm close its gripper", instruction, event));
+  EXPECT_EQ(instruction.size(), hostile.size() - 14);
+}
+
+TEST(Prompt, ParseAgreesWithTheRegexItReplaced) {
+  std::mt19937 rng(7);
+  const std::vector<std::string> pieces = {"My task is to ",
+                                           ". Should the robot arm ",
+                                           "close its gripper",
+                                           "open its gripper",
+                                           "x",
+                                           ".",
+                                           " ",
+                                           "\n",
+                                           "\r",
+                                           "My task",
+                                           "close",
+                                           "gripper"};
+  for (int i = 0; i < 20000; ++i) {
+    std::string p;
+    for (int k = static_cast<int>(rng() % 8); k >= 0; --k) p += pieces[rng() % pieces.size()];
+    std::string a, b;
+    GripperEvent ea = GripperEvent::kClose, eb = GripperEvent::kClose;
+    const bool ra = parse_prompt(p, a, ea), rb = regex_parse(p, b, eb);
+    ASSERT_EQ(ra, rb) << p;
+    if (ra) {
+      ASSERT_EQ(a, b) << p;
+      ASSERT_EQ(ea, eb) << p;
+    }
+  }
 }
 
 }  // namespace

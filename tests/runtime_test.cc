@@ -10,12 +10,14 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <thread>
 
 #include "core/atomic_file.h"
 #include "data/failure_dataset.h"
 #include "runtime/controller.h"
 #include "runtime/eval.h"
+#include "runtime/eval_rows.h"
 #include "runtime/safety.h"
 #include "runtime/sim_env.h"
 #include "runtime/supervisor_client.h"
@@ -84,6 +86,186 @@ TEST(Safety, NonFiniteHoldsClampsBoundsAndDebounces) {
   EXPECT_EQ(s.apply(a, 3, {0.5, 0.5, 0.2}, ws).gripper(), 1.0) << "debounced";
   EXPECT_EQ(s.events().debounced, 1);
   EXPECT_EQ(s.apply(a, 5, {0.5, 0.5, 0.2}, ws).gripper(), 0.0);
+}
+
+TEST(Safety, AWorkspaceFarFromTheArmOrAnInvalidContextNeverMovesItBeyondTheLimits) {
+  SafetyLayer s(SafetyConfig{});
+  Workspace far;
+  far.lo = {5, 5, 5};
+  far.hi = {6, 6, 6};
+  Action a;
+  Action out = s.apply(a, 0, {0, 0, 0}, far);  // led back at most 0.1 m an axis, not 5 m at once
+  EXPECT_DOUBLE_EQ(out[0], 0.1);
+  EXPECT_DOUBLE_EQ(out[2], 0.1);
+  Workspace inverted;
+  inverted.lo = {1, 1, 1};
+  inverted.hi = {-1, -1, -1};
+  a[0] = 0.05;
+  EXPECT_EQ(s.apply(a, 1, {0, 0, 0}, inverted), Action{});
+  EXPECT_EQ(s.apply(a, 2, {std::numeric_limits<double>::infinity(), 0, 0}, Workspace{}), Action{});
+  EXPECT_EQ(s.apply(a, 3, {std::nan(""), 0, 0}, Workspace{}), Action{});
+  EXPECT_EQ(s.events().invalid_context, 3);
+  out = s.apply(a, 4, {1e300, 1e300, 1e300}, Workspace{});
+  EXPECT_DOUBLE_EQ(out[0], -0.1);  // far outside the default box: led back one step at a time
+  out = s.apply(a, 5, {std::numeric_limits<double>::max(), 0, 0}, Workspace{});
+  EXPECT_TRUE(std::isfinite(out[0]));
+  EXPECT_LE(std::abs(out[0]), 0.1);
+  SafetyConfig bad;
+  bad.max_translation = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
+// The safety layer's guarantee as a property: 100,000 steps of random and adversarial chunks
+// (NaN, inf, 1e300, DBL_MAX, far, exactly at the limit), supervisor answers (corrections, garbage,
+// failures), observations, commanded positions and workspaces (NaN, inverted, far from the arm,
+// infinite, a single point) through Controller::step, under random limits: every action is
+// finite, every step within the limits, the gripper 0 or 1, and a commanded position inside a
+// valid workspace stays inside it.
+class AdversarialPolicy final : public learn::PolicyBackend {
+ public:
+  explicit AdversarialPolicy(std::mt19937_64& rng) : rng_(rng) {}
+  std::vector<Action> predict(const learn::PolicyObservation& o, std::uint64_t) override {
+    EXPECT_EQ(o.images.size(), 1u);
+    if (rng_() % 50 == 0) throw learn::PolicyUnavailable("policy ws://test: down");
+    std::vector<Action> chunk(8);
+    for (auto& a : chunk)
+      for (int d = 0; d < kActionDim; ++d) a[d] = value();
+    return chunk;
+  }
+  double value() {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    static const double kPool[] = {std::nan(""),
+                                   inf,
+                                   -inf,
+                                   1e300,
+                                   -1e300,
+                                   std::numeric_limits<double>::max(),
+                                   -std::numeric_limits<double>::max(),
+                                   std::numeric_limits<double>::denorm_min(),
+                                   0.0,
+                                   -0.0,
+                                   0.1,
+                                   -0.1,
+                                   0.5,
+                                   1.0,
+                                   5.0};
+    if (rng_() % 3) return std::uniform_real_distribution<double>(-0.3, 0.3)(rng_);
+    return kPool[rng_() % std::size(kPool)];
+  }
+  int horizon() const override { return 8; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+
+ private:
+  std::mt19937_64& rng_;
+};
+
+class AdversarialSupervisor final : public Supervisor {
+ public:
+  explicit AdversarialSupervisor(std::mt19937_64& rng) : rng_(rng) {}
+  SupervisorReply ask(const SupervisorQuery&) override {
+    static const char* kTexts[] = {"Yes.",
+                                   "No.",
+                                   "No. Move left. Large. Move up. Large. Rotate clockwise. Large.",
+                                   "No. Move forward. Large. Move backward. Small.",
+                                   "No. Move down. Small.",
+                                   "Maybe.",
+                                   ""};
+    if (rng_() % 8 == 0) return {false, "", "timed out"};
+    return {true, kTexts[rng_() % std::size(kTexts)], ""};
+  }
+
+ private:
+  std::mt19937_64& rng_;
+};
+
+TEST(Safety, NoInputEverGivesANonFiniteActionOrAStepBeyondTheLimits) {
+  std::mt19937_64 rng(20261217);
+  AdversarialPolicy policy(rng);
+  AdversarialSupervisor supervisor(rng);
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  auto coordinate = [&]() {
+    static const double kPool[] = {std::nan(""), inf, -inf, 1e300, -1e300, std::numeric_limits<double>::max(), 5.0};
+    if (rng() % 4) return std::uniform_real_distribution<double>(-1.0, 1.0)(rng);
+    return kPool[rng() % std::size(kPool)];
+  };
+  auto workspace = [&]() {
+    Workspace w;
+    switch (rng() % 7) {
+      case 0:
+        break;  // the default (+-1e9)
+      case 1:
+        w.lo = {-inf, -inf, -inf}, w.hi = {inf, inf, inf};
+        break;
+      case 2:
+        w.lo = {1, 1, 1}, w.hi = {-1, -1, -1};  // inverted
+        break;
+      case 3:
+        w.lo = {5, 5, 5}, w.hi = {6, 6, 6};  // far from the arm
+        break;
+      case 4:
+        w.lo = {0.2, 0.2, 0.2}, w.hi = {0.2, 0.2, 0.2};  // one point
+        break;
+      case 5:
+        w.lo = {std::nan(""), -1, -1}, w.hi = {1, 1, 1};
+        break;
+      default:
+        for (int d = 0; d < 3; ++d) {
+          const double a = coordinate(), b = coordinate();
+          w.lo[d] = std::min(a, b), w.hi[d] = std::max(a, b);
+        }
+    }
+    return w;
+  };
+  int steps = 0, held = 0, inside_checked = 0;
+  while (steps < 100000) {
+    ControllerConfig c;
+    c.safety.max_translation = std::uniform_real_distribution<double>(0.001, 0.5)(rng);
+    c.safety.max_rotation = std::uniform_real_distribution<double>(0.01, 1.0)(rng);
+    c.safety.debounce_steps = static_cast<int>(rng() % 4);
+    c.mode = rng() % 2 ? CorrectionMode::kHold : CorrectionMode::kPaper;
+    c.replan = 1 + static_cast<int>(rng() % 3);
+    c.fusion.method = static_cast<FusionMethod>(rng() % 3);
+    c.on_failure = rng() % 2 ? FailurePolicy::kFailOpen : FailurePolicy::kFailSafe;
+    c.on_policy_failure = rng() % 2 ? FailurePolicy::kFailOpen : FailurePolicy::kFailSafe;
+    c.supervisor_camera = "image_0";
+    Controller controller(policy, rng() % 4 ? &supervisor : nullptr, c);
+    controller.reset("pick up the red block", rng());
+    for (int t = 0; t < 50 && steps < 100000; ++t, ++steps) {
+      Observation obs;
+      Frame f;
+      f.width = f.height = 4;
+      f.rgb.assign(48, static_cast<std::uint8_t>(rng()));
+      obs.images.push_back(f);
+      for (double& x : obs.state) x = coordinate();
+      obs.pose = {obs.state[0], obs.state[1], obs.state[2], obs.state[5]};
+      StepContext ctx;
+      ctx.commanded = {coordinate(), coordinate(), coordinate()};
+      ctx.workspace = workspace();
+      const StepResult r = controller.step(obs, ctx);
+      const Action& a = r.action;
+      for (int d = 0; d < kActionDim; ++d) ASSERT_TRUE(std::isfinite(a[d])) << "step " << steps << " dim " << d;
+      for (int d = 0; d < 3; ++d) ASSERT_LE(std::abs(a[d]), c.safety.max_translation) << "step " << steps;
+      for (int d = 3; d < 6; ++d) ASSERT_LE(std::abs(a[d]), c.safety.max_rotation) << "step " << steps;
+      ASSERT_TRUE(a.gripper() == 0.0 || a.gripper() == 1.0);
+      held += a == Action{} || (a[0] == 0 && a[1] == 0 && a[2] == 0);
+      bool inside = finite_position(ctx.commanded) && valid_workspace(ctx.workspace);
+      for (int d = 0; d < 3 && inside; ++d)
+        inside = ctx.commanded[d] >= ctx.workspace.lo[d] && ctx.commanded[d] <= ctx.workspace.hi[d];
+      if (inside) {
+        ++inside_checked;
+        for (int d = 0; d < 3; ++d) {
+          const double to = ctx.commanded[d] + a[d], tol = 1e-12 * std::max(1.0, std::abs(ctx.commanded[d]));
+          ASSERT_GE(to, ctx.workspace.lo[d] - tol) << "step " << steps;
+          ASSERT_LE(to, ctx.workspace.hi[d] + tol) << "step " << steps;
+        }
+      }
+      if (r.stop) break;
+    }
+    controller.finish();
+  }
+  EXPECT_EQ(steps, 100000);
+  EXPECT_GT(inside_checked, 10000);
+  EXPECT_LT(held, steps);  // not a property that holds by never moving
 }
 
 // A policy that emits NaN chunks.
@@ -670,6 +852,41 @@ TEST(SupervisorLanguage, AnEmbeddedSupervisorAnswersInTheWordsOfItsRecords) {
   e.data = {g.out};
   e.out = (work() / "ahead_eval.json").string();
   EXPECT_EQ(run_supervisor_eval(e)["supervisor"]["unparsable"], 0);
+}
+
+TEST(EvalRows, NamesFromAShardNeverBecomePathsOutsideItsSheets) {
+  const nlohmann::json header = {{"config_order", {"fpc", "no-supervisor", "fpc+oracle"}},
+                                 {"options", {{"tasks", {"drawer", "pick_place"}}, {"trials", 4}}}};
+  nlohmann::json row = {{"config", "fpc+oracle"}, {"task", "pick_place"}, {"trial", 3}, {"job", 7}};
+  EXPECT_NO_THROW(check_episode_row(row, header, "f line 1"));
+  EXPECT_EQ(sheet_file(row), "sheets/fpc+oracle_pick_place_trial3.png");
+  auto error = [&](const char* field, const nlohmann::json& value) {
+    nlohmann::json r = row;
+    r[field] = value;
+    try {
+      check_episode_row(r, header, "shard/episodes.jsonl line 2");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  for (const auto& [field, value] : std::vector<std::pair<const char*, nlohmann::json>>{{"config", "../../../esc/"},
+                                                                                        {"config", "fpc/../../x"},
+                                                                                        {"config", 5},
+                                                                                        {"task", "../drawer"},
+                                                                                        {"trial", -1},
+                                                                                        {"trial", 4},
+                                                                                        {"trial", 1.5},
+                                                                                        {"job", -3},
+                                                                                        {"job", "0"}}) {
+    const std::string e = error(field, value);
+    EXPECT_EQ(e.rfind("shard/episodes.jsonl line 2: field '" + std::string(field) + "'", 0), 0u) << e;
+  }
+  EXPECT_NE(error("config", nullptr).find("'config'"), std::string::npos);
+  EXPECT_THROW(check_episode_row(nlohmann::json::array(), header, "x"), std::runtime_error);
+  for (const char* name : {"..", ".hidden", "a/b", "a\\b", "", "x\ny"}) EXPECT_FALSE(file_safe_name(name)) << name;
+  row["config"] = "../esc";
+  EXPECT_THROW(sheet_file(row), std::invalid_argument) << "sheet_file itself refuses, whoever calls it";
 }
 
 TEST(Eval, WritesTablesReportAndRlds) {

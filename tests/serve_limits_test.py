@@ -1,8 +1,9 @@
 #!/usr/bin/python3
 """Limits of fpc's servers and deadlines of its clients against hostile and careless peers, over
-real sockets: `fpc serve-supervisor` with a pixel bomb, truncated JPEGs, bodies over the limit
+real sockets: `fpc serve-supervisor` with pixel bombs (JPEG and PNG), truncated JPEGs, bodies over the limit
 (8 at once), wrong JSON types, slow clients trickling a byte a second, a full connection table,
-websocket upgrades and an API key; `fpc serve` with slow and surplus connections; and fpc's
+websocket upgrades and an API key; `fpc serve` with slow and surplus connections (a health probe
+still answered while the table is full); and fpc's
 OpenAI client against a server that trickles its answer or streams an endless body (fail-safe
 within timeout x attempts, never out of memory).
 Usage: serve_limits_test.py PATH_TO_FPC"""
@@ -145,6 +146,15 @@ try:
     check(f"a pixel bomb: 400 invalid_image in {secs:.2f} s, RSS {rss0:.0f} -> {rss_mb(server):.0f} MB",
           status == 400 and json.loads(body)["error"]["code"] == "invalid_image" and "20000" in body and
           rss_mb(server) < rss0 + 100, body)
+    # A PNG whose IHDR claims 100000 x 100000 pixels: refused naming the pixel limit (stb_image gave
+    # up on it with only "unknown image type").
+    png = io.BytesIO()
+    Image.new("RGB", (16, 16)).save(png, "PNG")
+    png = bytearray(png.getvalue())
+    png[16:24] = (100000).to_bytes(4, "big") * 2
+    status, body, _ = post(port, chat("data:image/png;base64," + base64.b64encode(bytes(png)).decode()))
+    check("a PNG bomb: 400 invalid_image naming the pixel limit", status == 400 and
+          json.loads(body)["error"]["code"] == "invalid_image" and "over the limit" in body, body)
     status, body, _ = post(port, chat(data_url(jpeg[:len(jpeg) // 2])))
     check("a truncated JPEG: 400 invalid_image (never an answer about half an image)",
           status == 400 and json.loads(body)["error"]["code"] == "invalid_image", body)
@@ -242,8 +252,17 @@ try:
                          r"http://127\.0\.0\.1:(\d+)/v1", env=env)
     idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
     time.sleep(0.3)
-    status, text, secs = get(port)
+    status, text, secs = get(port, "/v1/models")
     check(f"a 5th connection with 4 open: 503 in {secs * 1000:.0f} ms", status == 503 and secs < 1.0, text[:300])
+    status, text, secs = get(port)
+    check(f"a 5th connection with 4 open: /health still answers 200 ({secs * 1000:.0f} ms)", status == 200,
+          text[:300])
+    probes = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
+    time.sleep(0.3)
+    status, text, _ = get(port)
+    check("with the 4 probe slots held too: 503 at once", status == 503, text[:300])
+    for s in probes:
+        s.close()
     time.sleep(2.5)
     status, _, _ = get(port)
     check("after the idle ones' deadline: 200", status == 200, status)
@@ -270,8 +289,13 @@ try:
                          r"ws://127\.0\.0\.1:(\d+)")
     held = [socket.create_connection(("127.0.0.1", sport)) for _ in range(2)]
     time.sleep(0.3)
-    status, text, secs = get(sport, "/healthz")
+    status, text, secs = get(sport, "/")
     check(f"fpc serve: a 3rd connection with 2 open: 503 in {secs * 1000:.0f} ms", status == 503, text[:200])
+    status, text, secs = get(sport, "/healthz")
+    check(f"fpc serve: a 3rd connection with 2 open: /healthz still answers 200", status == 200, text[:200])
+    status, text, _ = raw_request(sport, b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                                         b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    check("fpc serve: a websocket upgrade on a probe's slot: 503", status == 503, text[:200])
     t0 = time.time()
     held[0].settimeout(10)
     gone = held[0].recv(100) == b""

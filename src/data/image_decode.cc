@@ -7,6 +7,9 @@
 #define STBI_NO_STDIO
 #include <stb/stb_image.h>
 
+#include <algorithm>
+#include <cstdint>
+#include <limits>
 #include <memory>
 
 #include "core/error.h"
@@ -17,6 +20,23 @@ namespace fpc {
 RgbImage decode_image(std::string_view bytes, const std::string& what, std::int64_t max_pixels) {
   if (bytes.size() >= 3 && static_cast<unsigned char>(bytes[0]) == 0xFF && static_cast<unsigned char>(bytes[1]) == 0xD8)
     return decode_jpeg(bytes, what, max_pixels);
+  // A PNG's size is in its IHDR chunk, right after the signature: read it first, since stb_image
+  // gives up on a header over its own limits with only "unknown image type" (a PNG bomb).
+  static constexpr unsigned char kPng[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (max_pixels > 0 && bytes.size() >= 24 &&
+      std::equal(kPng, kPng + 8, reinterpret_cast<const unsigned char*>(bytes.data()))) {
+    auto be32 = [&](std::size_t at) {
+      std::uint32_t v = 0;
+      for (std::size_t i = 0; i < 4; ++i) v = v << 8 | static_cast<unsigned char>(bytes[at + i]);
+      return static_cast<std::int64_t>(v);
+    };
+    const std::int64_t pw = be32(16), ph = be32(20);
+    if (pw * ph > max_pixels)
+      throw DataError(what + ": a " + std::to_string(pw) + "x" + std::to_string(ph) + " PNG is over the limit of " +
+                      std::to_string(max_pixels) + " pixels");
+  }
+  if (bytes.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw DataError(what + ": " + std::to_string(bytes.size()) + " bytes is too large an image");
   const auto* data = reinterpret_cast<const stbi_uc*>(bytes.data());
   const int n = static_cast<int>(bytes.size());
   int w = 0, h = 0, c = 0;

@@ -19,14 +19,35 @@ void append(std::vector<double>& out, const std::string& data) {
   }
 }
 
-std::size_t dtype_bytes(const std::string& dtype) {
-  if (dtype.size() < 3) return 0;
-  try {
-    return static_cast<std::size_t>(std::stoul(dtype.substr(2)));
-  } catch (const std::exception&) {
-    return 0;
+}  // namespace
+
+// An order character (<, >, |, =), a kind and a count; the count is bytes for b, i, u, f, c, S
+// and V, and characters of 4 bytes for U ("<U1" holds 4 bytes an element).
+
+std::size_t dtype_width(const std::string& dtype) {
+  if (dtype.size() < 3 || dtype.size() > 12 || std::string("<>|=").find(dtype[0]) == std::string::npos) return 0;
+  std::size_t n = 0;
+  for (std::size_t i = 2; i < dtype.size(); ++i) {
+    if (dtype[i] < '0' || dtype[i] > '9') return 0;
+    n = n * 10 + static_cast<std::size_t>(dtype[i] - '0');
+  }
+  switch (dtype[1]) {
+    case 'b':
+    case 'i':
+    case 'u':
+    case 'f':
+    case 'c':
+    case 'S':
+    case 'V':
+      return n;
+    case 'U':
+      return 4 * n;  // n < 10^10: no overflow
+    default:
+      return 0;
   }
 }
+
+namespace {
 
 Value from_object(const msgpack::object& o, int depth);
 
@@ -63,11 +84,13 @@ Value map_from_object(const msgpack::object& o, int depth) {
       a.shape.push_back(d.i);
     }
     a.data = data->s;
-    const std::size_t width = dtype_bytes(a.dtype);
+    const std::size_t width = dtype_width(a.dtype);
     if (width == 0) throw std::runtime_error("an __ndarray__ with dtype '" + a.dtype + "'");
-    if (a.data.size() != a.size() * width)
-      throw std::runtime_error("an __ndarray__ of dtype " + a.dtype + " and " + std::to_string(a.size()) +
-                               " elements holds " + std::to_string(a.data.size()) + " bytes");
+    std::size_t bytes = 0;
+    if (__builtin_mul_overflow(a.size(), width, &bytes) || a.data.size() != bytes)
+      throw std::runtime_error("an __ndarray__ of dtype " + a.dtype + " (" + std::to_string(width) +
+                               " bytes an element) and shape " + shape_text(a.shape) + " holds " +
+                               std::to_string(a.data.size()) + " bytes");
     return Value::ndarray(std::move(a));
   }
   const Value* generic = v.find("__npgeneric__");
@@ -175,8 +198,17 @@ void pack_value(msgpack::packer<msgpack::sbuffer>& pk, const Value& v) {
 
 std::size_t NdArray::size() const {
   std::size_t n = 1;
-  for (std::int64_t d : shape) n *= static_cast<std::size_t>(d);
+  for (std::int64_t d : shape) {
+    if (d < 0 || __builtin_mul_overflow(n, static_cast<std::size_t>(d), &n))
+      throw std::length_error("an array of shape " + shape_text(shape) + ": its size does not fit in 64 bits");
+  }
   return n;
+}
+
+std::string shape_text(const std::vector<std::int64_t>& shape) {
+  std::string out;
+  for (std::int64_t d : shape) out += (out.empty() ? "" : ", ") + std::to_string(d);
+  return "[" + out + "]";
 }
 
 std::vector<double> NdArray::to_doubles(const std::string& what) const {

@@ -17,7 +17,7 @@ struct NdArray {
   std::vector<std::int64_t> shape;
   std::string data;
 
-  std::size_t size() const;  // elements (the product of the shape)
+  std::size_t size() const;  // elements (the product of the shape); std::length_error when it overflows
   // Element i as a double; throws naming `what` for dtypes other than b1, u1/2/4/8, i1/2/4/8, f4/8.
   std::vector<double> to_doubles(const std::string& what) const;
   static NdArray from_doubles(const std::vector<double>& v, std::vector<std::int64_t> shape, const std::string& dtype);
@@ -48,6 +48,11 @@ struct Value {
   double as_double() const;  // int, float or bool
   std::string kind_name() const;
 };
+
+// The bytes of one element of a numpy dtype string ("<f4": 4, "<U1": 4, "|S3": 3); 0 when numpy
+// would not write it.
+std::size_t dtype_width(const std::string& dtype);
+std::string shape_text(const std::vector<std::int64_t>& shape);  // "[16, 7]"
 
 std::string pack(const Value& v);
 // Throws std::runtime_error naming `what` when the bytes are not one msgpack object.

@@ -286,6 +286,7 @@ PolicySpec parse_policy_spec(const nlohmann::json& j, const std::string& where) 
   s.key = a.value("key", s.key);
   s.dim = int_field(a, "dim", s.dim, -1000000, 1000000, where, "action.dim");
   if (s.dim < 1 || s.dim > 64) fail(where, "action.dim", "must be in [1, 64]");
+  s.max_rows = int_field(a, "max_rows", s.max_rows, 1, kMaxChunkRows, where, "action.max_rows");
   auto indices = [&](const char* name, std::array<int, 3>& out) {
     if (!a.contains(name)) return;
     if (a[name].is_null()) {

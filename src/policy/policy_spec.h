@@ -45,9 +45,15 @@ struct StateSpec {
   std::string dtype = "<f4";
 };
 
+// The most rows a chunk may have in any spec: the fusion's chunk history holds H chunks of H rows.
+inline constexpr int kMaxChunkRows = 4096;
+
 struct ActionSpec {
   std::string key = "actions";  // openpi: the response key of the [H, D] array
   int dim = 7;                  // D
+  // JSON "max_rows": an answer with more rows is a protocol error, refused before its values are
+  // read (pi0 answers 50 rows, pi0-FAST 10, CogACT 16, ACT 100).
+  int max_rows = 256;
   std::array<int, 3> translation{0, 1, 2};
   std::array<int, 3> rotation{3, 4, 5};  // JSON "rotation_indices"; -1: the model has no rotation (zero)
   int gripper = 6;

@@ -12,6 +12,7 @@
 #include "data/base64.h"
 #include "data/png.h"
 #include "policy/http_deadline.h"
+#include "policy/rest_answer.h"
 #include "policy/websocket.h"
 
 namespace fpc::policy {
@@ -111,6 +112,11 @@ class OpenpiPolicy final : public learn::PolicyBackend {
       throw std::runtime_error(what + ": '" + spec_.action.key + "' has " + std::to_string(arr.shape.size()) +
                                " dimensions, expected [H, D]");
     }
+    if (rows > static_cast<std::size_t>(spec_.action.max_rows) || cols > kMaxActionColumns)
+      throw std::runtime_error(what + ": '" + spec_.action.key + "' of shape " + shape_text(arr.shape) +
+                               ", more than the " + std::to_string(spec_.action.max_rows) + " rows (or " +
+                               std::to_string(kMaxActionColumns) +
+                               " columns) the policy spec allows (its action.max_rows)");
     chunk_ = decode_actions(spec_, arr.to_doubles(what + " '" + spec_.action.key + "'"), rows, cols, po.state,
                             what + " '" + spec_.action.key + "'");
     return chunk_;
@@ -153,56 +159,11 @@ std::pair<int, std::string> post(const UrlParts& u, httplib::Request req, Clock:
   req.method = "POST";
   req.path = u.path;
   const HttpResult r = send_with_deadline(client, std::move(req), deadline, max_bytes);
-  if (r.too_big) throw std::runtime_error(r.error);
+  if (r.too_big) throw std::runtime_error("policy " + u.host + u.path + ": " + r.error);
   if (!r.ok) throw learn::PolicyUnavailable(r.error);
   if (r.status >= 500 || r.status == 429)
     throw learn::PolicyUnavailable("HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
   return {r.status, r.body};
-}
-
-// A JSON action answer: a list of D numbers, a list of H lists, or a json_numpy array.
-std::vector<double> json_actions(const nlohmann::json& j, std::size_t& rows, std::size_t& cols,
-                                 const std::string& what) {
-  std::vector<double> out;
-  if (j.is_object() && j.contains("__numpy__")) {
-    NdArray a;
-    a.dtype = j.value("dtype", "");
-    for (const auto& d : j.value("shape", nlohmann::json::array())) a.shape.push_back(d.get<std::int64_t>());
-    a.data = base64_decode(j["__numpy__"].get<std::string>(), what + " __numpy__");
-    out = a.to_doubles(what);
-    if (out.size() != a.size()) throw std::runtime_error(what + ": the array's bytes do not match its shape");
-    rows = a.shape.size() == 2 ? static_cast<std::size_t>(a.shape[0]) : 1;
-    cols = a.shape.empty() ? 1 : static_cast<std::size_t>(a.shape.back());
-    return out;
-  }
-  if (!j.is_array() || j.empty())
-    throw std::runtime_error(what + ": expected a list of action values, got " + truncate(j.dump(), 200));
-  auto number = [&](const nlohmann::json& x) {
-    if (x.is_number() || x.is_boolean()) return x.is_boolean() ? (x.get<bool>() ? 1.0 : 0.0) : x.get<double>();
-    if (x.is_null()) return std::nan("");  // Python's json writes NaN as NaN; nlohmann reads null
-    throw std::runtime_error(what + ": an action value is " + x.dump());
-  };
-  if (j[0].is_array()) {
-    rows = j.size();
-    cols = j[0].size();
-    for (const auto& r : j) {
-      if (!r.is_array() || r.size() != cols) throw std::runtime_error(what + ": action rows of different lengths");
-      for (const auto& x : r) out.push_back(number(x));
-    }
-  } else {
-    rows = 1;
-    cols = j.size();
-    for (const auto& x : j) out.push_back(number(x));
-  }
-  return out;
-}
-
-nlohmann::json parse_json_answer(const std::string& body, const std::string& what) {
-  try {
-    return nlohmann::json::parse(body);
-  } catch (const std::exception&) {
-    throw std::runtime_error(what + ": the answer is not JSON: " + truncate(body, 200));
-  }
 }
 
 class RestPolicy final : public learn::PolicyBackend {
@@ -249,14 +210,8 @@ class RestPolicy final : public learn::PolicyBackend {
     auto [status, body] = with_retries(
         options_, url_, [&](Clock::time_point d) { return post(split_, req, d, options_.max_response_bytes); });
     if (status != 200) throw std::runtime_error(what + ": HTTP " + std::to_string(status) + " " + truncate(body, 500));
-    const nlohmann::json j = parse_json_answer(body, what);
-    if (j.is_string())
-      throw std::runtime_error(what + ": the server answered \"" + truncate(j.get<std::string>(), 200) +
-                               "\" (OpenVLA's server answers \"error\" when the request does not fit the model; its "
-                               "log has the traceback)");
-    std::size_t rows = 0, cols = 0;
-    const std::vector<double> values = json_actions(j, rows, cols, what);
-    chunk_ = decode_actions(spec_, values, rows, cols, po.state, what);
+    const ActionValues a = rest_actions(body, static_cast<std::size_t>(spec_.action.max_rows), what);
+    chunk_ = decode_actions(spec_, a.values, a.rows, a.cols, po.state, what);
     return chunk_;
   }
   int horizon() const override { return static_cast<int>(chunk_.size()); }

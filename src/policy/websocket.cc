@@ -175,6 +175,8 @@ std::pair<bool, std::string> WsClient::request(const std::string& bytes, Clock::
 }
 
 // ---------------------------------------------------------------------------------------------
+const char* const kFullBody = R"({"error":{"message":"connection limit reached","type":"server_error","code":503}})";
+
 struct WsServer::Impl {
   using Server = websocketpp::server<websocketpp::config::asio>;
   WsServerOptions options;
@@ -187,6 +189,10 @@ struct WsServer::Impl {
   // Every open TCP connection (a connection object lives until its last I/O handler is done, so
   // counting the live ones cannot drift the way a counter decremented on every exit path can).
   std::vector<websocketpp::connection_hdl> connections;
+  // Past the limit, a few more connections are let in for health probes only (GET /healthz or
+  // /health): a load balancer's probe still answers while the table is full of real clients.
+  static constexpr int kProbeSlots = 4;
+  std::vector<websocketpp::connection_hdl> probes;
 
   std::shared_ptr<WsSession> session(websocketpp::connection_hdl h) {
     std::lock_guard<std::mutex> lock(m);
@@ -194,14 +200,30 @@ struct WsServer::Impl {
     return it == sessions.end() ? nullptr : it->second;
   }
 
-  // Counts `h` in; false when the server is full.
-  bool admit(websocketpp::connection_hdl h) {
+  // Counts `h` in: kAdmitted, kProbe (the table is full: a health probe's slot), or kFull.
+  enum class Admission { kAdmitted, kProbe, kFull };
+  Admission admit(websocketpp::connection_hdl h) {
     std::lock_guard<std::mutex> lock(m);
-    connections.erase(std::remove_if(connections.begin(), connections.end(), [](const auto& c) { return c.expired(); }),
-                      connections.end());
-    if (static_cast<int>(connections.size()) >= options.max_connections) return false;
-    connections.push_back(h);
-    return true;
+    for (auto* list : {&connections, &probes})
+      list->erase(std::remove_if(list->begin(), list->end(), [](const auto& c) { return c.expired(); }), list->end());
+    if (static_cast<int>(connections.size()) < options.max_connections) {
+      connections.push_back(h);
+      return Admission::kAdmitted;
+    }
+    if (static_cast<int>(probes.size()) < kProbeSlots) {
+      probes.push_back(h);
+      return Admission::kProbe;
+    }
+    return Admission::kFull;
+  }
+  bool probe_only(websocketpp::connection_hdl h) {
+    std::lock_guard<std::mutex> lock(m);
+    for (const auto& p : probes)
+      if (!p.owner_before(h) && !h.owner_before(p)) return true;
+    return false;
+  }
+  static bool health_probe(const HttpRequest& req) {
+    return req.method == "GET" && (req.target == "/healthz" || req.target == "/health");
   }
 
   HttpResponse answer(const HttpRequest& req) {
@@ -254,9 +276,9 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
     asio::ip::tcp::socket& sock = con->get_raw_socket();
     asio::error_code ec;
     sock.set_option(asio::ip::tcp::no_delay(true), ec);  // no Nagle stall on small replies
-    if (d.admit(h)) return;
-    // Full: a 503 before anything is read, and the connection closes.
-    const std::string body = R"({"error":{"message":"connection limit reached","type":"server_error","code":503}})";
+    if (d.admit(h) != Impl::Admission::kFull) return;
+    // Full, probe slots too: a 503 before anything is read, and the connection closes.
+    const std::string body = kFullBody;
     const std::string reply =
         "HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\nRetry-After: 1\r\n"
         "Connection: close\r\nContent-Length: " +
@@ -271,7 +293,9 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
     req.target = con->get_resource();
     req.body = con->get_request_body();
     for (const auto& [k, v] : con->get_request().get_headers()) req.headers.emplace_back(k, v);
-    const HttpResponse res = d.answer(req);
+    const HttpResponse res = d.probe_only(h) && !Impl::health_probe(req)
+                                 ? HttpResponse{503, "application/json", kFullBody, {{"Retry-After", "1"}}}
+                                 : d.answer(req);
     con->set_status(static_cast<websocketpp::http::status_code::value>(res.status));
     con->append_header("Content-Type", res.content_type);
     for (const auto& [k, v] : res.headers) con->append_header(k, v);
@@ -282,6 +306,11 @@ WsServer::WsServer(const WsServerOptions& o, std::function<std::unique_ptr<WsSes
     auto con = d.server.get_con_from_hdl(h);
     if (!d.options.websocket) {
       con->set_status(websocketpp::http::status_code::bad_request, "this server speaks plain HTTP, not websockets");
+      return false;
+    }
+    if (d.probe_only(h)) {  // a health probe's slot: the table is full
+      con->set_status(websocketpp::http::status_code::service_unavailable, "connection limit reached");
+      con->append_header("Retry-After", "1");
       return false;
     }
     if (!d.options.api_key.empty() && con->get_request_header("Authorization") != "Api-Key " + d.options.api_key) {

@@ -68,10 +68,12 @@ struct HttpResponse {
 // holds a connection slot until its deadline, never a thread.
 struct WsServerOptions {
   std::string host = "127.0.0.1";
-  int port = 8000;           // 0: any free port
-  std::string api_key;       // non-empty: the upgrade needs "Authorization: Api-Key KEY"
-  int threads = 2;           // connections served at once
-  int max_connections = 64;  // open TCP connections; one more is answered 503 and closed
+  int port = 8000;      // 0: any free port
+  std::string api_key;  // non-empty: the upgrade needs "Authorization: Api-Key KEY"
+  int threads = 2;      // connections served at once
+  // Open TCP connections; past them 4 more may ask GET /healthz or /health (a probe still answers
+  // while the table is full), anything else on those is answered 503, and beyond them 503 at once.
+  int max_connections = 64;
   std::size_t max_message_bytes = 64u << 20;
   bool websocket = true;                   // false: a plain HTTP server (upgrades are refused)
   double request_timeout_s = 10;           // a request's headers and body must arrive within this

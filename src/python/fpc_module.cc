@@ -17,6 +17,7 @@
 #include "core/strings.h"
 #include "data/failure_dataset.h"
 #include "fusion/fusion_stream.h"
+#include "policy/policy_spec.h"
 #include "runtime/controller.h"
 #include "runtime/eval.h"
 #include "runtime/policy_loader.h"
@@ -58,11 +59,12 @@ Action action_of(const py::handle& h, const char* name) {
 
 std::vector<Action> chunk_of(const py::handle& h, const char* name) {
   Array a = as_array(h, name);
-  if (!a || a.ndim() != 2 || a.shape(1) != kActionDim || a.shape(0) < 1) {
+  if (!a || a.ndim() != 2 || a.shape(1) != kActionDim || a.shape(0) < 1 || a.shape(0) > policy::kMaxChunkRows) {
     std::string shape;
     if (a)
       for (py::ssize_t d = 0; d < a.ndim(); ++d) shape += (d ? ", " : "") + std::to_string(a.shape(d));
-    throw py::value_error(std::string(name) + ": expected an [H, 7] chunk, got shape [" + shape + "]");
+    throw py::value_error(std::string(name) + ": expected an [H, 7] chunk (H at most " +
+                          std::to_string(policy::kMaxChunkRows) + "), got shape [" + shape + "]");
   }
   std::vector<Action> chunk(static_cast<std::size_t>(a.shape(0)));
   const double* p = a.data();
@@ -233,12 +235,16 @@ class PyController {
       Array c = as_array(obs["commanded_position"], "observation['commanded_position']");
       if (!c || c.size() != 3) throw py::value_error("observation['commanded_position']: expected 3 numbers");
       ctx.commanded = {c.data()[0], c.data()[1], c.data()[2]};
+      if (!runtime::finite_position(ctx.commanded))
+        throw py::value_error("observation['commanded_position']: not finite");
     }
     if (obs.contains("workspace")) {
       Array w = as_array(obs["workspace"], "observation['workspace']");
       if (!w || w.size() != 6) throw py::value_error("observation['workspace']: expected [[lo x3], [hi x3]]");
       ctx.workspace.lo = {w.data()[0], w.data()[1], w.data()[2]};
       ctx.workspace.hi = {w.data()[3], w.data()[4], w.data()[5]};
+      if (!runtime::valid_workspace(ctx.workspace))
+        throw py::value_error("observation['workspace']: not a box (NaN, or a lower bound above its upper bound)");
     }
     if (callable_) callable_->set_observation(&obs);
     runtime::StepResult r;

@@ -12,6 +12,7 @@
 #include "core/strings.h"
 #include "data/failure_dataset.h"
 #include "fusion/fusion_stream.h"
+#include "policy/policy_spec.h"
 #include "supervisor/answer.h"
 
 namespace fpc::runtime {
@@ -219,6 +220,11 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
     try {
       std::vector<Action> next = policy_.predict(po, c.seed * 1000003ull + static_cast<std::uint64_t>(t));
       if (next.empty()) throw std::runtime_error("policy returned an empty chunk");
+      // Every backend's answer is bounded before the fusion's chunk history (H chunks of H rows)
+      // takes it: a remote one by its spec's action.max_rows, any other one here.
+      if (next.size() > static_cast<std::size_t>(policy::kMaxChunkRows))
+        throw std::runtime_error("policy returned a chunk of " + std::to_string(next.size()) + " rows (at most " +
+                                 std::to_string(policy::kMaxChunkRows) + ")");
       chunk_ = std::move(next);
     } catch (const learn::PolicyUnavailable& e) {
       ++log_.policy_failures;

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "core/atomic_file.h"
+#include "core/json_limits.h"
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
 #include "core/shard.h"
@@ -19,6 +20,7 @@
 #include "data/jpeg.h"
 #include "data/png.h"
 #include "data/rlds_writer.h"
+#include "runtime/eval_rows.h"
 #include "runtime/policy_loader.h"
 #include "runtime/sim_env.h"
 #include "runtime/supervisor_eval.h"
@@ -235,13 +237,6 @@ nlohmann::json rounded(const std::vector<double>& ms) {
   nlohmann::json a = nlohmann::json::array();
   for (double v : ms) a.push_back(std::round(v * 1000) / 1000);
   return a;
-}
-
-std::string sheet_file(const nlohmann::json& row) {
-  char file[160];
-  std::snprintf(file, sizeof file, "sheets/%s_%s_trial%d.png", row["config"].get<std::string>().c_str(),
-                row["task"].get<std::string>().c_str(), row["trial"].get<int>());
-  return file;
 }
 
 bool corrected_success(const nlohmann::json& row) {
@@ -751,13 +746,19 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
   for (const std::string& in : inputs) {
     const fs::path dir(in);
     const fs::path results_file = dir / "results.json", episodes_file = dir / "episodes.jsonl";
-    if (!fs::is_regular_file(results_file))
-      throw std::invalid_argument("eval merge: '" + in + "' has no results.json (not a finished fpc eval output)");
+    for (const fs::path& f : {results_file, episodes_file}) {
+      std::error_code ec;
+      const bool regular = fs::is_regular_file(f, ec);
+      if (ec) throw std::invalid_argument("eval merge: '" + f.string() + "' cannot be read (" + ec.message() + ")");
+      if (!regular)
+        throw std::invalid_argument("eval merge: '" + in + "' has no " + f.filename().string() +
+                                    " (not a finished fpc eval output)");
+    }
     nlohmann::json r;
     try {
-      r = nlohmann::json::parse(read_file(results_file.string()));
-    } catch (const nlohmann::json::exception& e) {
-      throw std::invalid_argument("eval merge: '" + results_file.string() + "': " + e.what());
+      r = parse_json_bounded(read_file(results_file.string()), "eval merge: '" + results_file.string() + "'");
+    } catch (const std::runtime_error& e) {
+      throw std::invalid_argument(e.what());
     }
     nlohmann::json h;
     try {
@@ -769,7 +770,13 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
                                   " (not written by this fpc eval)");
     }
     shards.push_back(h["options"]["shard"]);
-    if (header.is_null()) header = h;
+    if (header.is_null()) {
+      header = h;
+      for (const auto& name : header["config_order"])
+        if (!name.is_string() || !file_safe_name(name.get<std::string>()))
+          throw std::invalid_argument("eval merge: '" + results_file.string() + "': configuration " + json_brief(name) +
+                                      " is not a name fpc eval writes (letters, digits, _ + - .)");
+    }
     if (!same_run(r, header, /*any_shard=*/true))
       throw std::invalid_argument("eval merge: '" + in + "' was run with other options or configurations than '" +
                                   inputs.front() + "' (results.json \"header\" differs)");
@@ -780,14 +787,19 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
     while (std::getline(f, line)) {
       ++n;
       nlohmann::json row;
+      const std::string where = "eval merge: '" + episodes_file.string() + "' line " + std::to_string(n);
       try {
-        row = nlohmann::json::parse(line);
-        (void)row.at("job").get<int>();
+        row = parse_json_bounded(line, where);
+        check_episode_row(row, header, where);
       } catch (const nlohmann::json::exception& e) {
-        throw std::invalid_argument("eval merge: '" + episodes_file.string() + "' line " + std::to_string(n) + ": " +
-                                    e.what());
+        throw std::invalid_argument(where + ": " + e.what());
+      } catch (const std::runtime_error& e) {
+        throw std::invalid_argument(e.what());
       }
-      if (fs::is_regular_file(dir / sheet_file(row))) sheet_source[sheet_file(row)] = dir;
+      std::error_code ec;
+      // A sheet is taken only as a regular file of the shard's own sheets/ (no symlink followed).
+      if (fs::symlink_status(dir / sheet_file(row), ec).type() == fs::file_type::regular)
+        sheet_source[sheet_file(row)] = dir;
       rows.push_back(std::move(row));
       ++count;
     }

@@ -107,18 +107,31 @@ struct Request {
   bool reset = false;
 };
 
-std::vector<double> numbers(const Value& v, const std::string& what) {
-  if (v.kind == Value::Kind::kNdArray) return v.array.to_doubles(what);
-  if (v.kind == Value::Kind::kArray) {
-    std::vector<double> out;
-    for (const Value& x : v.items) {
-      if (!x.is_number()) throw std::invalid_argument(what + ": expected numbers, found " + x.kind_name());
-      out.push_back(x.as_double());
-    }
-    return out;
+// Numbers from a numpy array, a number, or a list of them nested to any shape (a plain Python
+// [[lo x3], [hi x3]] as much as np.array of it), flattened in row-major order.
+void append_numbers(const Value& v, const std::string& what, std::vector<double>& out, int depth) {
+  if (v.kind == Value::Kind::kNdArray) {
+    const std::vector<double> a = v.array.to_doubles(what);
+    out.insert(out.end(), a.begin(), a.end());
+  } else if (v.kind == Value::Kind::kArray && depth < 4) {
+    for (const Value& x : v.items) append_numbers(x, what, out, depth + 1);
+  } else if (v.is_number()) {
+    out.push_back(v.as_double());
+  } else {
+    throw std::invalid_argument(what + ": expected numbers, found " + v.kind_name());
   }
-  if (v.is_number()) return {v.as_double()};
-  throw std::invalid_argument(what + ": expected an array of numbers, got " + v.kind_name());
+}
+
+std::vector<double> numbers(const Value& v, const std::string& what) {
+  std::vector<double> out;
+  append_numbers(v, what, out, 0);
+  return out;
+}
+
+std::string brief_numbers(const std::vector<double>& v) {
+  std::string out;
+  for (double d : v) out += (out.empty() ? "" : ", ") + std::to_string(d);
+  return "[" + out + "]";
 }
 
 Request decode_request(const Shared& s, const Value& v) {
@@ -138,11 +151,16 @@ Request decode_request(const Shared& s, const Value& v) {
       throw std::invalid_argument("observation '" + im->key + "': " + x->kind_name() +
                                   ", expected a uint8 [H, W, 3] array");
     const NdArray& a = x->array;
-    if (a.dtype != "|u1" || a.shape.size() != 3 || a.shape[2] != 3 || a.shape[0] < 1 || a.shape[1] < 1) {
+    // The decoder checked that the shape's product fits and matches the bytes (msgpack_numpy.cc);
+    // a side must also fit the int a Frame holds.
+    constexpr std::int64_t kMaxSide = 1 << 15;
+    if (a.dtype != "|u1" || a.shape.size() != 3 || a.shape[2] != 3 || a.shape[0] < 1 || a.shape[1] < 1 ||
+        a.shape[0] > kMaxSide || a.shape[1] > kMaxSide) {
       std::string shape;
       for (auto d : a.shape) shape += (shape.empty() ? "" : ", ") + std::to_string(d);
       throw std::invalid_argument("observation '" + im->key + "': dtype " + a.dtype + " shape [" + shape +
-                                  "], expected uint8 [H, W, 3] (openpi_client.image_tools.convert_to_uint8)");
+                                  "], expected uint8 [H, W, 3], H and W in [1, " + std::to_string(kMaxSide) +
+                                  "] (openpi_client.image_tools.convert_to_uint8)");
     }
     runtime::Frame f;
     f.height = static_cast<int>(a.shape[0]);
@@ -176,17 +194,30 @@ Request decode_request(const Shared& s, const Value& v) {
   if (!p || p->kind != Value::Kind::kString)
     throw std::invalid_argument("observation: no text '" + spec.prompt_key + "' (the instruction)");
   r.prompt = p->s;
-  auto integer = [](const Value& x) {
-    return x.kind == Value::Kind::kInt ? static_cast<std::uint64_t>(x.i) : static_cast<std::uint64_t>(x.as_double());
+  auto number = [](const Value& x, const std::string& key) {
+    if (!x.is_number() && x.kind != Value::Kind::kBool)
+      throw std::invalid_argument("observation '" + key + "': expected a number, got " + x.kind_name());
+    const double d = x.as_double();
+    if (!std::isfinite(d)) throw std::invalid_argument("observation '" + key + "': not finite");
+    return d;
   };
-  if (const Value* x = v.find("fpc/seed")) r.seed = integer(*x);
-  if (const Value* x = v.find("fpc/noise_seed")) r.noise_seed = integer(*x);
-  if (const Value* x = v.find("fpc/gripper_command")) r.gripper_command = x->as_double();
-  if (const Value* x = v.find("fpc/reset")) r.reset = x->kind == Value::Kind::kBool ? x->b : x->as_double() != 0;
+  auto integer = [&](const Value& x, const std::string& key) {
+    if (x.kind == Value::Kind::kInt && x.i >= 0) return static_cast<std::uint64_t>(x.i);
+    const double d = number(x, key);
+    if (d < 0 || d >= 18446744073709551616.0 || d != std::floor(d))
+      throw std::invalid_argument("observation '" + key + "': expected a whole number >= 0");
+    return static_cast<std::uint64_t>(d);
+  };
+  if (const Value* x = v.find("fpc/seed")) r.seed = integer(*x, "fpc/seed");
+  if (const Value* x = v.find("fpc/noise_seed")) r.noise_seed = integer(*x, "fpc/noise_seed");
+  if (const Value* x = v.find("fpc/gripper_command")) r.gripper_command = number(*x, "fpc/gripper_command");
+  if (const Value* x = v.find("fpc/reset")) r.reset = number(*x, "fpc/reset") != 0;
   if (const Value* x = v.find("fpc/commanded_position")) {
     const auto c = numbers(*x, "observation 'fpc/commanded_position'");
     if (c.size() != 3) throw std::invalid_argument("observation 'fpc/commanded_position': expected 3 values");
     r.commanded = std::array<double, 3>{c[0], c[1], c[2]};
+    if (!runtime::finite_position(*r.commanded))
+      throw std::invalid_argument("observation 'fpc/commanded_position': not finite (" + brief_numbers(c) + ")");
   }
   if (const Value* x = v.find("fpc/workspace")) {
     const auto w = numbers(*x, "observation 'fpc/workspace'");
@@ -194,6 +225,9 @@ Request decode_request(const Shared& s, const Value& v) {
     runtime::Workspace ws;
     ws.lo = {w[0], w[1], w[2]};
     ws.hi = {w[3], w[4], w[5]};
+    if (!runtime::valid_workspace(ws))
+      throw std::invalid_argument("observation 'fpc/workspace': " + brief_numbers(w) +
+                                  " is not a box (NaN, or a lower bound above its upper bound)");
     r.workspace = ws;
   }
   return r;

@@ -1,8 +1,9 @@
 #include "supervisor/prompt.h"
 
+#include <algorithm>
 #include <cctype>
-#include <regex>
 #include <stdexcept>
+#include <string_view>
 #include <vector>
 
 #include "supervisor/answer.h"
@@ -85,13 +86,33 @@ std::string build_prompt(std::string_view instruction, GripperEvent event, const
   return p;
 }
 
+// The first match of /My task is to (.*?)\. Should the robot arm (close|open) its gripper/ (the
+// leftmost start, the shortest task; '.' stops at \n and \r, as in ECMAScript), found without a
+// backtracking regex: std::regex recursed once per character and overflowed the stack on a
+// 50,000-character instruction. Linear in the prompt: a start whose scan reached a newline or the
+// end without a match rules out every later start before that point too.
 bool parse_prompt(const std::string& prompt, std::string& instruction, GripperEvent& event) {
-  static const std::regex re(R"(My task is to (.*?)\. Should the robot arm (close|open) its gripper)");
-  std::smatch m;
-  if (!std::regex_search(prompt, m, re)) return false;
-  instruction = m[1];
-  event = m[2] == "close" ? GripperEvent::kClose : GripperEvent::kOpen;
-  return true;
+  static constexpr std::string_view kHead = "My task is to ", kTail = ". Should the robot arm ";
+  const std::string_view p(prompt);
+  std::size_t start = p.find(kHead);
+  while (start != std::string_view::npos) {
+    const std::size_t task = start + kHead.size();
+    const std::size_t line_end = std::min(p.find_first_of("\n\r", task), p.size());
+    for (std::size_t at = p.find(kTail, task); at != std::string_view::npos && at < line_end;
+         at = p.find(kTail, at + 1)) {
+      const std::string_view rest = p.substr(at + kTail.size());
+      for (const GripperEvent e : {GripperEvent::kClose, GripperEvent::kOpen}) {
+        const std::string word = std::string(to_string(e)) + " its gripper";
+        if (rest.substr(0, word.size()) == word) {
+          instruction.assign(p.substr(task, at - task));
+          event = e;
+          return true;
+        }
+      }
+    }
+    start = p.find(kHead, std::max(start + 1, line_end));
+  }
+  return false;
 }
 
 }  // namespace fpc

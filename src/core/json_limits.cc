@@ -1,0 +1,71 @@
+#include "core/json_limits.h"
+
+#include <stdexcept>
+
+#include "core/strings.h"
+
+namespace fpc {
+
+int json_depth(std::string_view text, int limit) {
+  int depth = 0, deepest = 0;
+  bool in_string = false, escaped = false;
+  for (const char c : text) {
+    if (in_string) {
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > deepest && (deepest = depth) > limit) return deepest;
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+  }
+  return deepest;
+}
+
+namespace {
+
+// The first `n` characters of `text`, marked with its whole length when cut.
+std::string excerpt(std::string_view text, std::size_t n) {
+  if (text.size() <= n) return std::string(text);
+  return std::string(text.substr(0, n)) + "... (" + std::to_string(text.size()) + " bytes)";
+}
+
+}  // namespace
+
+nlohmann::json parse_json_bounded(std::string_view text, const std::string& what, int max_depth) {
+  if (json_depth(text, max_depth) > max_depth)
+    throw std::runtime_error(what + ": JSON nested deeper than " + std::to_string(max_depth) +
+                             " levels: " + excerpt(text, 80));
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(what + ": not JSON (" + e.what() + "): " + excerpt(text, 200));
+  }
+}
+
+std::string json_brief(const nlohmann::json& j, std::size_t max_chars) {
+  if (j.is_array()) return "a list of " + std::to_string(j.size()) + " values";
+  if (j.is_object()) {
+    std::string keys;
+    for (const auto& [k, v] : j.items()) {
+      if (keys.size() > max_chars) {
+        keys += ", ...";
+        break;
+      }
+      keys += (keys.empty() ? "" : ", ") + k;
+    }
+    return "an object with keys " + truncate(keys, max_chars);
+  }
+  return truncate(j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), max_chars);
+}
+
+}  // namespace fpc
