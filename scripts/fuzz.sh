@@ -28,7 +28,7 @@ proto="$build/src/data/proto"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/tf_example.cc src/data/example.cc "$proto/example.pb.cc" \
   -lprotobuf -o "$out/tf_example"
 "$cxx" "${flags[@]}" fuzz/tfrecord.cc src/data/tfrecord.cc src/data/crc32c.cc src/core/atomic_file.cc -o "$out/tfrecord"
-"$cxx" "${flags[@]}" fuzz/chat_wire.cc src/runtime/chat_wire.cc -o "$out/chat_wire"
+"$cxx" "${flags[@]}" fuzz/chat_wire.cc src/runtime/chat_wire.cc src/core/json_limits.cc -o "$out/chat_wire"
 "$cxx" "${flags[@]}" fuzz/prompt_parse.cc src/supervisor/prompt.cc src/supervisor/answer_render.cc \
   src/supervisor/answer_parse.cc src/supervisor/language.cc -o "$out/prompt_parse"
 "$cxx" "${flags[@]}" -std=c++17 fuzz/rest_answer.cc src/policy/rest_answer.cc src/policy/msgpack_numpy.cc \

@@ -9,7 +9,8 @@ that crashed or misled the Release build before it was fixed:
      inverted workspace, a workspace far from the arm);
   3. a REST policy answer nested 1,000,000 deep crashed fpc eval (OpenVLA's and CogACT's protocols);
   4. fpc eval merge wrote outside --out (a configuration, task or trial from a shard's
-     episodes.jsonl became a path), and a symlink loop in a shard gave a raw filesystem error;
+     episodes.jsonl became a path), and a symlink loop in a shard (eval merge, gen-data merge)
+     gave a raw filesystem error;
   5. an image shape whose product wraps crashed fpc serve;
   6. a chunk of 1,000,000 rows (openpi) or 200,000 rows (OpenVLA's JSON) kept fpc eval busy for
      minutes, each call under --policy-timeout;
@@ -320,6 +321,14 @@ def eval_merge_paths():
     rc, err, _ = run_fpc("eval", "merge", loop, shards[1], "--out", os.path.join(tmp, "merge", "loop_out"))
     check(f"eval merge: a symlink loop in a shard is a clear error ({err.strip()[-160:]!r})",
           rc not in (0, "timeout") and "results.json" in err and "symbolic links" in err and
+          "filesystem error" not in err, err[-600:])
+    # gen-data merge likewise.
+    gloop = os.path.join(tmp, "merge", "gen_loop")
+    os.makedirs(gloop)
+    os.symlink("fpc_failure.jsonl", os.path.join(gloop, "fpc_failure.jsonl"))
+    rc, err, _ = run_fpc("gen-data", "merge", gloop, "--out", os.path.join(tmp, "merge", "gen_loop_out"))
+    check(f"gen-data merge: a symlink loop in a shard is a clear error ({err.strip()[-160:]!r})",
+          rc not in (0, "timeout") and "fpc_failure.jsonl" in err and "symbolic links" in err and
           "filesystem error" not in err, err[-600:])
 
 

@@ -541,7 +541,10 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   std::vector<std::string> shards;
   for (const std::string& in : inputs) {
     const std::string jsonl = (fs::path(in) / kFailureJsonl).string();
-    if (!fs::exists(jsonl))
+    std::error_code exists_ec;
+    const bool exists = fs::exists(jsonl, exists_ec);
+    if (exists_ec) throw DataError("gen-data merge: '" + jsonl + "' cannot be read (" + exists_ec.message() + ")");
+    if (!exists)
       throw DataError("gen-data merge: '" + in + "' has no " + std::string(kFailureJsonl) +
                       " (not a finished gen-data output)");
     std::ifstream f(jsonl);
@@ -568,14 +571,19 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
                           rel.get<std::string>() + "' leaves the output directory");
         const fs::path src = fs::path(in) / rel.get<std::string>();
         const fs::path dst = fs::path(out) / rel.get<std::string>();
-        if (fs::equivalent(fs::path(in), fs::path(out))) continue;
-        fs::create_directories(dst.parent_path());
-        const std::string tmp = dst.string() + ".tmp." + std::to_string(::getpid());
-        std::error_code ec;
-        fs::remove(tmp, ec);
-        fs::create_hard_link(src, tmp, ec);
-        if (ec) fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
-        fs::rename(tmp, dst);
+        try {
+          if (fs::exists(out) && fs::equivalent(fs::path(in), fs::path(out))) continue;
+          fs::create_directories(dst.parent_path());
+          const std::string tmp = dst.string() + ".tmp." + std::to_string(::getpid());
+          std::error_code ec;
+          fs::remove(tmp, ec);
+          fs::create_hard_link(src, tmp, ec);
+          if (ec) fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
+          fs::rename(tmp, dst);
+        } catch (const fs::filesystem_error& e) {  // a missing image, a symlink loop, a full disk
+          throw DataError("gen-data merge: '" + jsonl + "' line " + std::to_string(n) + ": image '" +
+                          src.string() + "': " + e.code().message());
+        }
       }
     }
     ojson s = ojson::parse(read_file((fs::path(in) / "stats.json").string()));

@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 
+#include "core/json_limits.h"
+
 namespace fpc::runtime {
 
 namespace {
@@ -87,9 +89,9 @@ ApiError bad_request(const std::string& message, const std::string& param, const
 ChatRequest parse_chat_request(const std::string& body, const std::string& served) {
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(body);
+    j = parse_json_bounded(body, "the body");
   } catch (const std::exception& e) {
-    throw bad_request(std::string("the body is not JSON: ") + e.what(), "", "invalid_json");
+    throw bad_request(e.what(), "", "invalid_json");
   }
   try {
     return parse_request(j, served);
@@ -99,12 +101,7 @@ ChatRequest parse_chat_request(const std::string& body, const std::string& serve
 }
 
 std::string chat_response_text(const std::string& body) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(body);
-  } catch (const std::exception& e) {
-    throw std::runtime_error(std::string("chat completion response: not JSON (") + e.what() + ")");
-  }
+  const nlohmann::json j = parse_json_bounded(body, "chat completion response");
   if (!j.is_object() || !j.contains("choices") || !j["choices"].is_array() || j["choices"].empty() ||
       !j["choices"][0].is_object())
     throw std::runtime_error("chat completion response: no 'choices'");

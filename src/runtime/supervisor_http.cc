@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "core/json_limits.h"
 #include "core/strings.h"
 #include "data/base64.h"
 #include "data/jpeg.h"
@@ -86,7 +87,7 @@ std::vector<std::string> models_of(ClientPool& pool, const OpenAiOptions& o, con
     throw std::runtime_error("GET " + url + ": HTTP " + std::to_string(r.status) + " " + truncate(r.body, 200));
   std::vector<std::string> ids;
   try {
-    const nlohmann::json list = nlohmann::json::parse(r.body);
+    const nlohmann::json list = parse_json_bounded(r.body, "the answer");
     for (const auto& m : list.at("data")) ids.push_back(m.at("id").get<std::string>());
   } catch (const std::exception& e) {
     throw std::runtime_error("GET " + url + ": not an OpenAI model list (" + e.what() + ")");
