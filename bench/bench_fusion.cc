@@ -1,5 +1,6 @@
 // Fusion per control step with N = H = 16 (goal <= 1 microsecond): push the new chunk into the
-// history, gather a_t^(k), fuse. Random chunks, one stream per method.
+// history, gather a_t^(k), fuse. Random chunks, one stream per method; and at the chunk-length
+// bounds of remote policies (H = 256, 4096).
 #include <benchmark/benchmark.h>
 
 #include <random>
@@ -28,7 +29,7 @@ void BM_FusionStep(benchmark::State& state) {
   const int horizon = static_cast<int>(state.range(1));
   const auto chunks = random_chunks(64, horizon);
   fpc::FusionStream stream(config, horizon);
-  for (int i = 0; i < horizon; ++i) stream.step(chunks[i]);  // full history
+  for (int i = 0; i < horizon; ++i) stream.step(chunks[i & 63]);  // full history
   std::size_t t = 0;
   for (auto _ : state) {
     fpc::Action a = stream.step(chunks[t++ & 63]);
@@ -44,6 +45,9 @@ void MethodsAtH16(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(BM_FusionStep)->Apply(MethodsAtH16)->ArgNames({"method", "H"});
 BENCHMARK(BM_FusionStep)->Args({0, 1})->Args({0, 4})->Args({0, 64})->ArgNames({"method", "H"});
+// A remote policy's chunk may have up to its spec's max_rows (256 by default) and never more than
+// kMaxChunkRows (4096) rows: what one step of fusion costs at those bounds (N = H).
+BENCHMARK(BM_FusionStep)->Args({0, 256})->Args({0, 4096})->ArgNames({"method", "H"});
 
 }  // namespace
 

@@ -14,7 +14,8 @@ that crashed or misled the Release build before it was fixed:
   5. an image shape whose product wraps crashed fpc serve;
   6. a chunk of 1,000,000 rows (openpi) or 200,000 rows (OpenVLA's JSON) kept fpc eval busy for
      minutes, each call under --policy-timeout;
-and the smaller ones: fpc/workspace as a nested list, a '<U1' actions array (and in
+and the smaller ones: fpc/workspace as a nested list, a '<U1' actions array, a 70 MB answer's
+message naming the server (and in
 serve_limits_test.py: /healthz while the connection table is full).
 Usage: attack_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the peers."""
 import base64
@@ -267,6 +268,7 @@ def hostile_policy_servers():
     for kind, url, expect in [("openvla-deep", "http://127.0.0.1:{}/act", "deeper"),
                               ("cogact-deep", "http://127.0.0.1:{}/api/inference", "deeper"),
                               ("openvla-rows", "http://127.0.0.1:{}/act", "rows"),
+                              ("openvla-big", "http://127.0.0.1:{}/act", "larger than"),
                               ("openpi-rows", "ws://127.0.0.1:{}", "rows"),
                               ("openpi-unicode", "ws://127.0.0.1:{}", "not a number type")]:
         p, port = peer(kind, os.path.join(tmp, kind + ".jsonl"))

@@ -6,7 +6,7 @@ OpenVLA's encoding (json_numpy, FastAPI, uvicorn, as vla-scripts/deploy.py) and 
 where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan, openvla,
 cogact or cogact-chunk, or one of the hostile answers of attack_test.py: openpi-rows (1,000,000 x 7
 float64, 56 MB), openpi-unicode (a '<U1' actions array), openvla-deep and cogact-deep (a 2 MB JSON
-answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON). Every request received is
+answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON), openvla-big (a 70 MB answer). Every request received is
 appended to LOG as one JSON line."""
 import importlib.util
 import json
@@ -105,6 +105,8 @@ def openvla():
         calls[0] += 1
         if KIND == "openvla-deep":
             return Response(content=b"[" * 1000000 + b"]" * 1000000, media_type="application/json")
+        if KIND == "openvla-big":  # past fpc's 64 MB answer cap
+            return Response(content=b"[" + b"0.0, " * (14 << 20) + b"0.0]", media_type="application/json")
         if KIND == "openvla-rows":
             return Response(content=json.dumps([action.tolist()] * 200000).encode(), media_type="application/json")
         return JSONResponse(action)
