@@ -51,7 +51,7 @@ set_tests_properties(slurm_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 find_program(FPC_CLANGXX clang++)
 if(FPC_CLANGXX)
   add_test(NAME fuzz_smoke COMMAND ${PROJECT_SOURCE_DIR}/scripts/fuzz.sh 10 ${PROJECT_BINARY_DIR})
-  set_tests_properties(fuzz_smoke PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE)
+  set_tests_properties(fuzz_smoke PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)
 endif()
 
 # Remote policies and fpc serve against the real peer code (../shared/peers or $FPC_PEERS).

@@ -22,9 +22,7 @@ import base64
 import io
 import json
 import os
-import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -32,13 +30,11 @@ import tempfile
 import time
 
 FPC, SRC = sys.argv[1], sys.argv[2]
-PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
-if not os.path.isfile(os.path.join(PEERS, "openpi", "packages", "openpi-client", "src", "openpi_client",
-                                   "msgpack_numpy.py")):
-    print(f"SKIP: no openpi client under {PEERS} (set FPC_PEERS to a checkout of ../shared/peers)")
-    sys.exit(77)
-os.environ["FPC_PEERS"] = os.path.abspath(PEERS)
-sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from peer_harness import free_port, stop, use_peers  # noqa: E402
+import peer_harness  # noqa: E402
+
+use_peers(SRC, "msgpack_numpy.py")
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 from openpi_client import msgpack_numpy  # noqa: E402
@@ -46,7 +42,6 @@ from PIL import Image  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
 failures, procs = [], []
-HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def check(name, cond, detail=""):
@@ -55,53 +50,12 @@ def check(name, cond, detail=""):
         failures.append(f"{name}: {str(detail)[:3000]}")
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port, proc, timeout=60):
-    end = time.time() + timeout
-    while time.time() < end:
-        if proc.poll() is not None:
-            return False
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=1).close()
-            return True
-        except OSError:
-            time.sleep(0.1)
-    return False
-
-
 def start(args, pattern):
-    p = subprocess.Popen([FPC] + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    procs.append(p)
-    line = p.stdout.readline()
-    m = re.search(pattern, line)
-    if not m:
-        raise RuntimeError(f"fpc {args[0]} did not start: {line} {p.stderr.read()}")
-    return p, int(m.group(1))
+    return peer_harness.start_fpc(FPC, args, pattern, procs)
 
 
 def peer(kind, log):
-    port = free_port()
-    p = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "peer_servers.py"), kind, str(port), log],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    procs.append(p)
-    if not wait_port(port, p):
-        raise RuntimeError(f"peer server {kind} did not start: " + (p.stderr.read() if p.poll() is not None else ""))
-    return p, port
-
-
-def stop(p):
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    return peer_harness.peer(kind, log, procs)
 
 
 def alive(proc, port, path="/healthz"):

@@ -10,22 +10,17 @@ import io
 import json
 import os
 import re
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 
 FPC, SRC = sys.argv[1], sys.argv[2]
-PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
-if not os.path.isfile(os.path.join(PEERS, "openpi", "packages", "openpi-client", "src", "openpi_client",
-                                   "websocket_client_policy.py")):
-    print(f"SKIP: no openpi client under {PEERS} (set FPC_PEERS to a checkout of ../shared/peers)")
-    sys.exit(77)
-os.environ["FPC_PEERS"] = os.path.abspath(PEERS)
-sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), os.path.join(PEERS, "openpi", "packages", "openpi-client", "src"),
-                os.path.dirname(__file__)]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from peer_harness import free_port, stop, use_peers, wait_port  # noqa: E402
+import peer_harness  # noqa: E402
+
+use_peers(SRC, "websocket_client_policy.py")
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 from openpi_client import websocket_client_policy  # noqa: E402
@@ -45,12 +40,6 @@ def check(name, cond, detail=""):
 def fpc(*args, timeout=600, env=None):
     return subprocess.run([FPC] + [str(a) for a in args], capture_output=True, text=True, timeout=timeout,
                           env=env)
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_client(port, timeout=120, exclude=()):
@@ -73,19 +62,6 @@ def wait_client(port, timeout=120, exclude=()):
     return None
 
 
-def wait_port(port, proc, timeout=60):
-    end = time.time() + timeout
-    while time.time() < end:
-        if proc.poll() is not None:
-            return False
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-            return True
-        except OSError:
-            time.sleep(0.1)
-    return False
-
-
 def serve(*args):
     """Starts `fpc serve ... --port 0` and returns (process, port)."""
     p = subprocess.Popen([FPC, "serve", "--port", "0"] + [str(a) for a in args], stdout=subprocess.PIPE,
@@ -99,23 +75,7 @@ def serve(*args):
 
 
 def peer(kind, log):
-    port = free_port()
-    p = subprocess.Popen(["/usr/bin/python3", os.path.join(os.path.dirname(__file__), "peer_servers.py"), kind,
-                          str(port), log], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    procs.append(p)
-    if not wait_port(port, p):
-        raise RuntimeError(f"peer server {kind} did not start: " + (p.stderr.read() if p.poll() is not None else ""))
-    return p, port
-
-
-def stop(p):
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    return peer_harness.peer(kind, log, procs)
 
 
 def log_lines(path):

@@ -23,6 +23,9 @@ import time
 
 from PIL import Image
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peer_harness  # noqa: E402
+
 FPC = sys.argv[1]
 failures, procs = [], []
 
@@ -34,13 +37,7 @@ def check(name, cond, detail=""):
 
 
 def start(args, pattern, env=None):
-    p = subprocess.Popen([FPC] + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    procs.append(p)
-    line = p.stdout.readline()
-    m = re.search(pattern, line)
-    if not m:
-        raise RuntimeError(f"fpc {args[0]} did not start: {line} {p.stderr.read()}")
-    return p, int(m.group(1))
+    return peer_harness.start_fpc(FPC, args, pattern, procs, env)
 
 
 def rss_mb(p, field="VmRSS"):

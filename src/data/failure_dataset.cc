@@ -542,9 +542,10 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
   for (const std::string& in : inputs) {
     const std::string jsonl = (fs::path(in) / kFailureJsonl).string();
     std::error_code exists_ec;
-    const bool exists = fs::exists(jsonl, exists_ec);
-    if (exists_ec) throw DataError("gen-data merge: '" + jsonl + "' cannot be read (" + exists_ec.message() + ")");
-    if (!exists)
+    const fs::file_status st = fs::status(jsonl, exists_ec);  // ENOENT is "not found", not an error here
+    if (exists_ec && st.type() != fs::file_type::not_found)
+      throw DataError("gen-data merge: '" + jsonl + "' cannot be read (" + exists_ec.message() + ")");
+    if (!fs::exists(st))
       throw DataError("gen-data merge: '" + in + "' has no " + std::string(kFailureJsonl) +
                       " (not a finished gen-data output)");
     std::ifstream f(jsonl);

@@ -748,9 +748,10 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
     const fs::path results_file = dir / "results.json", episodes_file = dir / "episodes.jsonl";
     for (const fs::path& f : {results_file, episodes_file}) {
       std::error_code ec;
-      const bool regular = fs::is_regular_file(f, ec);
-      if (ec) throw std::invalid_argument("eval merge: '" + f.string() + "' cannot be read (" + ec.message() + ")");
-      if (!regular)
+      const fs::file_status st = fs::status(f, ec);  // ENOENT is "not found", not an error here
+      if (ec && st.type() != fs::file_type::not_found)
+        throw std::invalid_argument("eval merge: '" + f.string() + "' cannot be read (" + ec.message() + ")");
+      if (st.type() != fs::file_type::regular)
         throw std::invalid_argument("eval merge: '" + in + "' has no " + f.filename().string() +
                                     " (not a finished fpc eval output)");
     }
