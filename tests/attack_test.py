@@ -15,8 +15,8 @@ that crashed or misled the Release build before it was fixed:
   6. a chunk of 1,000,000 rows (openpi) or 200,000 rows (OpenVLA's JSON) kept fpc eval busy for
      minutes, each call under --policy-timeout;
 and the smaller ones: fpc/workspace as a nested list, a '<U1' actions array, a 70 MB answer's
-message naming the server (and in
-serve_limits_test.py: /healthz while the connection table is full).
+message naming the server (and in serve_limits_test.py: /healthz while the connection table is
+full, a PNG bomb).
 Usage: attack_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the peers."""
 import base64
 import io
@@ -31,7 +31,7 @@ import time
 
 FPC, SRC = sys.argv[1], sys.argv[2]
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from peer_harness import free_port, stop, use_peers  # noqa: E402
+from peer_harness import stop, use_peers  # noqa: E402
 import peer_harness  # noqa: E402
 
 use_peers(SRC, "msgpack_numpy.py")

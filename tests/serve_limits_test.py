@@ -1,11 +1,11 @@
 #!/usr/bin/python3
 """Limits of fpc's servers and deadlines of its clients against hostile and careless peers, over
-real sockets: `fpc serve-supervisor` with pixel bombs (JPEG and PNG), truncated JPEGs, bodies over the limit
-(8 at once), wrong JSON types, slow clients trickling a byte a second, a full connection table,
-websocket upgrades and an API key; `fpc serve` with slow and surplus connections (a health probe
-still answered while the table is full); and fpc's
-OpenAI client against a server that trickles its answer or streams an endless body (fail-safe
-within timeout x attempts, never out of memory).
+real sockets: `fpc serve-supervisor` with pixel bombs (JPEG and PNG), truncated JPEGs, bodies over
+the limit (8 at once), wrong JSON types, slow clients trickling a byte a second, a full connection
+table, websocket upgrades and an API key; `fpc serve` with slow and surplus connections (a health
+probe still answered while the table is full); and fpc's OpenAI client against a server that
+trickles its answer or streams an endless body (fail-safe within timeout x attempts, never out of
+memory).
 Usage: serve_limits_test.py PATH_TO_FPC"""
 import base64
 import http.server

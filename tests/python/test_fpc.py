@@ -214,6 +214,20 @@ def test_bad_arguments_raise_value_error():
         bad.step({"image_1": np.zeros((8, 8, 3), np.uint8), "state": np.zeros(7)})
     with pytest.raises(ValueError, match="task"):
         fpc.sim.make("juggle")
+    # What the safety layer cannot bound with is refused, and a chunk has at most 4096 rows.
+    ok = fpc.Controller(lambda obs: np.zeros((4, 7)), None, policy_cameras=["image_1"])
+    ok.reset("open the drawer")
+    obs = {"image_1": np.zeros((8, 8, 3), np.uint8), "state": np.zeros(7)}
+    with pytest.raises(ValueError, match="commanded_position"):
+        ok.step(dict(obs, commanded_position=[np.inf, 0, 0]))
+    with pytest.raises(ValueError, match="workspace"):
+        ok.step(dict(obs, workspace=[[1, 1, 1], [-1, -1, -1]]))
+    far = ok.step(dict(obs, workspace=[[5, 5, 5], [6, 6, 6]]))
+    assert np.all(np.abs(far[:3]) <= 0.1 + 1e-12), far
+    huge = fpc.Controller(lambda obs: np.zeros((5000, 7)), None, policy_cameras=["image_1"])
+    huge.reset("open the drawer")
+    with pytest.raises(ValueError, match="4096"):
+        huge.step(obs)
 
 
 def test_language_pieces():
