@@ -125,6 +125,12 @@ TEST(Prompt, LongAndAdversarialPromptsParseInLinearTime) {
   EXPECT_FALSE(parse_prompt(hostile, instruction, event));
   EXPECT_TRUE(parse_prompt(hostile + ". Should the robot arm close its gripper", instruction, event));
   EXPECT_EQ(instruction.size(), hostile.size() - 14);
+  // Many lines, each a start without a tail: no start may search past its own line.
+  std::string lines;
+  while (lines.size() < 2000000) lines += "My task is to x\n";
+  EXPECT_FALSE(parse_prompt(lines, instruction, event));
+  EXPECT_TRUE(parse_prompt(lines + "My task is to y. Should the robot arm close its gripper", instruction, event));
+  EXPECT_EQ(instruction, "y");
 }
 
 TEST(Prompt, ParseAgreesWithTheRegexItReplaced) {

@@ -89,8 +89,8 @@ std::string build_prompt(std::string_view instruction, GripperEvent event, const
 // The first match of /My task is to (.*?)\. Should the robot arm (close|open) its gripper/ (the
 // leftmost start, the shortest task; '.' stops at \n and \r, as in ECMAScript), found without a
 // backtracking regex: std::regex recursed once per character and overflowed the stack on a
-// 50,000-character instruction. Linear in the prompt: a start whose scan reached a newline or the
-// end without a match rules out every later start before that point too.
+// 50,000-character instruction. Linear in the prompt: each start's tail is searched up to the end
+// of its line only, and a start whose line holds no match rules out every later start on it.
 bool parse_prompt(const std::string& prompt, std::string& instruction, GripperEvent& event) {
   static constexpr std::string_view kHead = "My task is to ", kTail = ". Should the robot arm ";
   const std::string_view p(prompt);
@@ -98,8 +98,8 @@ bool parse_prompt(const std::string& prompt, std::string& instruction, GripperEv
   while (start != std::string_view::npos) {
     const std::size_t task = start + kHead.size();
     const std::size_t line_end = std::min(p.find_first_of("\n\r", task), p.size());
-    for (std::size_t at = p.find(kTail, task); at != std::string_view::npos && at < line_end;
-         at = p.find(kTail, at + 1)) {
+    const std::string_view line = p.substr(0, line_end);  // the tail is searched within the line only
+    for (std::size_t at = line.find(kTail, task); at != std::string_view::npos; at = line.find(kTail, at + 1)) {
       const std::string_view rest = p.substr(at + kTail.size());
       for (const GripperEvent e : {GripperEvent::kClose, GripperEvent::kOpen}) {
         const std::string word = std::string(to_string(e)) + " its gripper";
