@@ -244,10 +244,12 @@ try:
 
     # A full connection table: the next connection gets 503 at once; slots free at the deadline.
     env = dict(os.environ, FPC_TEST_KEY="s3cret")
+    # (A deadline of 5 s: the checks below must finish before the idle connections' own, under ASan too.)
     server, port = start(["serve-supervisor", "--port", "0", "--threads", "1", "--max-connections", "4",
-                          "--request-timeout", "2", "--api-key-env", "FPC_TEST_KEY"],
+                          "--request-timeout", "5", "--api-key-env", "FPC_TEST_KEY"],
                          r"http://127\.0\.0\.1:(\d+)/v1", env=env)
     idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
+    t_idle = time.time()
     time.sleep(0.3)
     status, text, secs = get(port, "/v1/models")
     check(f"a 5th connection with 4 open: 503 in {secs * 1000:.0f} ms", status == 503 and secs < 1.0, text[:300])
@@ -260,7 +262,7 @@ try:
     check("with the 4 probe slots held too: 503 at once", status == 503, text[:300])
     for s in probes:
         s.close()
-    time.sleep(2.5)
+    time.sleep(max(0.0, t_idle + 5.5 - time.time()))
     status, _, _ = get(port)
     check("after the idle ones' deadline: 200", status == 200, status)
     for s in idle:
