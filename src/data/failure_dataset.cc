@@ -582,8 +582,8 @@ nlohmann::json merge_failure_datasets(const std::vector<std::string>& inputs, co
           if (ec) fs::copy_file(src, tmp, fs::copy_options::overwrite_existing);
           fs::rename(tmp, dst);
         } catch (const fs::filesystem_error& e) {  // a missing image, a symlink loop, a full disk
-          throw DataError("gen-data merge: '" + jsonl + "' line " + std::to_string(n) + ": image '" +
-                          src.string() + "': " + e.code().message());
+          throw DataError("gen-data merge: '" + jsonl + "' line " + std::to_string(n) + ": image '" + src.string() +
+                          "': " + e.code().message());
         }
       }
     }
