@@ -31,24 +31,14 @@ int json_depth(std::string_view text, int limit) {
   return deepest;
 }
 
-namespace {
-
-// The first `n` characters of `text`, marked with its whole length when cut.
-std::string excerpt(std::string_view text, std::size_t n) {
-  if (text.size() <= n) return std::string(text);
-  return std::string(text.substr(0, n)) + "... (" + std::to_string(text.size()) + " bytes)";
-}
-
-}  // namespace
-
 nlohmann::json parse_json_bounded(std::string_view text, const std::string& what, int max_depth) {
   if (json_depth(text, max_depth) > max_depth)
     throw std::runtime_error(what + ": JSON nested deeper than " + std::to_string(max_depth) +
-                             " levels: " + excerpt(text, 80));
+                             " levels: " + truncate(text, 80));
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(what + ": not JSON (" + e.what() + "): " + excerpt(text, 200));
+    throw std::runtime_error(what + ": not JSON (" + e.what() + "): " + truncate(text, 200));
   }
 }
 

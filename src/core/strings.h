@@ -27,8 +27,8 @@ inline std::vector<std::string> split(const std::string& s, char separator) {
 }
 
 // The first `n` bytes of `s`, marked as cut when it was longer (for error messages).
-inline std::string truncate(const std::string& s, std::size_t n) {
-  return s.size() <= n ? s : s.substr(0, n) + "... (" + std::to_string(s.size()) + " bytes)";
+inline std::string truncate(std::string_view s, std::size_t n) {
+  return s.size() <= n ? std::string(s) : std::string(s.substr(0, n)) + "... (" + std::to_string(s.size()) + " bytes)";
 }
 
 }  // namespace fpc

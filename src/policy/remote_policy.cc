@@ -112,11 +112,8 @@ class OpenpiPolicy final : public learn::PolicyBackend {
       throw std::runtime_error(what + ": '" + spec_.action.key + "' has " + std::to_string(arr.shape.size()) +
                                " dimensions, expected [H, D]");
     }
-    if (rows > static_cast<std::size_t>(spec_.action.max_rows) || cols > kMaxActionColumns)
-      throw std::runtime_error(what + ": '" + spec_.action.key + "' of shape " + shape_text(arr.shape) +
-                               ", more than the " + std::to_string(spec_.action.max_rows) + " rows (or " +
-                               std::to_string(kMaxActionColumns) +
-                               " columns) the policy spec allows (its action.max_rows)");
+    check_chunk_shape(rows, cols, static_cast<std::size_t>(spec_.action.max_rows),
+                      what + " '" + spec_.action.key + "'");
     chunk_ = decode_actions(spec_, arr.to_doubles(what + " '" + spec_.action.key + "'"), rows, cols, po.state,
                             what + " '" + spec_.action.key + "'");
     return chunk_;

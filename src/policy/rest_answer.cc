@@ -13,15 +13,6 @@ namespace fpc::policy {
 
 namespace {
 
-void check_shape(std::size_t rows, std::size_t cols, std::size_t max_rows, const std::string& what) {
-  if (rows > max_rows)
-    throw std::runtime_error(what + ": a chunk of " + std::to_string(rows) + " rows, more than the " +
-                             std::to_string(max_rows) + " rows the policy spec allows (its action.max_rows)");
-  if (cols > kMaxActionColumns)
-    throw std::runtime_error(what + ": actions of " + std::to_string(cols) + " values a row, more than " +
-                             std::to_string(kMaxActionColumns));
-}
-
 ActionValues json_numpy_actions(const nlohmann::json& j, std::size_t max_rows, const std::string& what) {
   NdArray a;
   const nlohmann::json& dtype = j.contains("dtype") ? j["dtype"] : nlohmann::json();
@@ -40,7 +31,7 @@ ActionValues json_numpy_actions(const nlohmann::json& j, std::size_t max_rows, c
   ActionValues out;
   out.rows = a.shape.size() == 2 ? static_cast<std::size_t>(a.shape[0]) : 1;
   out.cols = a.shape.empty() ? 1 : static_cast<std::size_t>(a.shape.back());
-  check_shape(out.rows, out.cols, max_rows, what);
+  check_chunk_shape(out.rows, out.cols, max_rows, what);
   a.data = base64_decode(data.get<std::string>(), what + " __numpy__");
   out.values = a.to_doubles(what);
   if (out.values.size() != out.rows * out.cols || a.data.size() != out.values.size() * dtype_width(a.dtype))
@@ -58,6 +49,15 @@ double number(const nlohmann::json& x, const std::string& what) {
 
 }  // namespace
 
+void check_chunk_shape(std::size_t rows, std::size_t cols, std::size_t max_rows, const std::string& what) {
+  if (rows > max_rows)
+    throw std::runtime_error(what + ": a chunk of " + std::to_string(rows) + " rows, more than the " +
+                             std::to_string(max_rows) + " rows the policy spec allows (its action.max_rows)");
+  if (cols > kMaxActionColumns)
+    throw std::runtime_error(what + ": actions of " + std::to_string(cols) + " values a row, more than " +
+                             std::to_string(kMaxActionColumns));
+}
+
 ActionValues rest_actions(const std::string& body, std::size_t max_rows, const std::string& what) {
   const nlohmann::json j = parse_json_bounded(body, what + ": the answer");
   if (j.is_string())
@@ -71,7 +71,7 @@ ActionValues rest_actions(const std::string& body, std::size_t max_rows, const s
   if (j[0].is_array()) {
     out.rows = j.size();
     out.cols = j[0].size();
-    check_shape(out.rows, out.cols, max_rows, what);
+    check_chunk_shape(out.rows, out.cols, max_rows, what);
     for (const auto& r : j) {
       if (!r.is_array() || r.size() != out.cols) throw std::runtime_error(what + ": action rows of different lengths");
       for (const auto& x : r) out.values.push_back(number(x, what));
@@ -79,7 +79,7 @@ ActionValues rest_actions(const std::string& body, std::size_t max_rows, const s
   } else {
     out.rows = 1;
     out.cols = j.size();
-    check_shape(out.rows, out.cols, max_rows, what);
+    check_chunk_shape(out.rows, out.cols, max_rows, what);
     for (const auto& x : j) out.values.push_back(number(x, what));
   }
   return out;

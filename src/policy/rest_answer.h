@@ -19,6 +19,10 @@ struct ActionValues {
   std::size_t rows = 0, cols = 0;
 };
 
+// A chunk of `rows` x `cols` values against the bounds, checked before its values are read (by
+// the openpi client too); std::runtime_error naming `what`.
+void check_chunk_shape(std::size_t rows, std::size_t cols, std::size_t max_rows, const std::string& what);
+
 // Throws std::runtime_error naming `what` (the server) for anything but an action answer.
 ActionValues rest_actions(const std::string& body, std::size_t max_rows, const std::string& what);
 

@@ -799,8 +799,8 @@ nlohmann::json merge_eval(const std::vector<std::string>& inputs, const std::str
       }
       std::error_code ec;
       // A sheet is taken only as a regular file of the shard's own sheets/ (no symlink followed).
-      if (fs::symlink_status(dir / sheet_file(row), ec).type() == fs::file_type::regular)
-        sheet_source[sheet_file(row)] = dir;
+      const std::string sheet = sheet_file(row);
+      if (fs::symlink_status(dir / sheet, ec).type() == fs::file_type::regular) sheet_source[sheet] = dir;
       rows.push_back(std::move(row));
       ++count;
     }

@@ -156,11 +156,9 @@ Request decode_request(const Shared& s, const Value& v) {
     constexpr std::int64_t kMaxSide = 1 << 15;
     if (a.dtype != "|u1" || a.shape.size() != 3 || a.shape[2] != 3 || a.shape[0] < 1 || a.shape[1] < 1 ||
         a.shape[0] > kMaxSide || a.shape[1] > kMaxSide) {
-      std::string shape;
-      for (auto d : a.shape) shape += (shape.empty() ? "" : ", ") + std::to_string(d);
-      throw std::invalid_argument("observation '" + im->key + "': dtype " + a.dtype + " shape [" + shape +
-                                  "], expected uint8 [H, W, 3], H and W in [1, " + std::to_string(kMaxSide) +
-                                  "] (openpi_client.image_tools.convert_to_uint8)");
+      throw std::invalid_argument("observation '" + im->key + "': dtype " + a.dtype + " shape " +
+                                  policy::shape_text(a.shape) + ", expected uint8 [H, W, 3], H and W in [1, " +
+                                  std::to_string(kMaxSide) + "] (openpi_client.image_tools.convert_to_uint8)");
     }
     runtime::Frame f;
     f.height = static_cast<int>(a.shape[0]);
