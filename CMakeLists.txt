@@ -16,7 +16,7 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
 endif()
 
-# Every dependency of DESIGN.md is probed here, so a missing Debian package fails at
+# Every dependency of docs/design.md is probed here, so a missing Debian package fails at
 # configure time with its name instead of deep inside a build.
 include(cmake/probes.cmake)
 

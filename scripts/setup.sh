@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # fpc setup: installs every Debian package the project needs (only those missing), then
 # configures and builds. The package list below is the project's one dependency list;
-# DESIGN.md mirrors it. Usage: scripts/setup.sh [--no-build] [--build-dir DIR] [--type TYPE]
+# docs/design.md names it. Usage: scripts/setup.sh [--no-build] [--build-dir DIR] [--type TYPE]
 set -euo pipefail
 
 PACKAGES=(

@@ -1,4 +1,4 @@
-// The action convention of the whole project (DESIGN.md): a 7-D end-effector delta in the
+// The action convention of the whole project (docs/design.md): a 7-D end-effector delta in the
 // robot base frame, [dx, dy, dz, drx, dry, drz, g], metres and radians, g in [0, 1] with
 // 1 = closed. Datasets with other conventions are converted at the edges.
 #pragma once

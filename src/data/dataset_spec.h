@@ -1,5 +1,5 @@
 // A DatasetSpec says where a dataset family keeps what fpc needs and how its conventions map
-// onto the project's (DESIGN.md): which features make the 7-D action, what the gripper value
+// onto the project's (docs/design.md): which features make the 7-D action, what the gripper value
 // means, where the end-effector pose is, which camera, which instruction, which directions.
 // Specs are data (JSON); bridge, fractal and libero are built in.
 #pragma once

@@ -1,7 +1,7 @@
 // A PolicySpec is to a policy server what a DatasetSpec is to a dataset (openpi calls these a
 // policy's input and output transforms): which observation keys the model reads, at which image
 // size, how its state vector is laid out, and what its actions mean (layout, scale, delta or
-// absolute, rotation form, gripper convention), mapped onto fpc's conventions (DESIGN.md). Both
+// absolute, rotation form, gripper convention), mapped onto fpc's conventions (docs/design.md). Both
 // directions: fpc as a client encodes observations and decodes actions with it; `fpc serve`
 // decodes a harness's observations and encodes fpc's actions in that harness's convention.
 // Specs are JSON; presets: fpc, openpi-libero, openpi-droid, openvla-bridge, cogact-bridge,
