@@ -257,8 +257,14 @@ try:
     check(f"a 5th connection with 4 open: /health still answers 200 ({secs * 1000:.0f} ms)", status == 200,
           text[:300])
     probes = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
-    time.sleep(0.3)
-    status, text, _ = get(port)
+    # The server takes the probes' connections in its own time (under ASan beside another test, more
+    # than 0.3 s once): ask until all four are in, for at most 2 s, well before the idle ones' deadline.
+    end = time.time() + 2.0
+    while True:
+        time.sleep(0.2)
+        status, text, _ = get(port)
+        if status == 503 or time.time() > end:
+            break
     check("with the 4 probe slots held too: 503 at once", status == 503, text[:300])
     for s in probes:
         s.close()
