@@ -1,10 +1,10 @@
-#!/usr/bin/python3
+#!/usr/bin/env python3
 """A load test of fpc's servers on loopback, bounded in requests and time: throughput and p50/p99
 latency at 1 and 8 clients, then 8 clients with hostile ones mixed in (4 slow clients trickling a
 byte a second, a client sending 52 MB bodies, one sending pixel-bomb JPEGs; for `fpc serve`,
 oversized frames and never-finished upgrades), with the server's RSS before, after and its peak.
   serve-supervisor: POST /v1/chat/completions with a 128x128 JPEG (the shipped supervisor).
-  serve:            openpi's own websocket client (../shared/peers) calling `fpc serve --chunk`.
+  serve:            openpi's own websocket client (requirements.txt; run on .venv/bin/python) calling `fpc serve --chunk`.
 Usage: bench/load_servers.py build/fpc [--requests N] [--busy]"""
 import base64
 import http.client
@@ -25,8 +25,7 @@ FPC = sys.argv[1]
 N = int(sys.argv[sys.argv.index("--requests") + 1]) if "--requests" in sys.argv else 200
 BUSY = "--busy" in sys.argv
 SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
-sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")]
+os.environ.setdefault("FPC_PEERS", os.path.join(SRC, "..", "shared", "peers"))  # openpi's server module
 from openpi_client import websocket_client_policy  # noqa: E402
 
 procs = []

@@ -1,6 +1,6 @@
-#!/usr/bin/python3
-"""Latency of fpc's policy protocols on this machine, with openpi's real client and server
-(../shared/peers or $FPC_PEERS). Usage: bench/policy_latency.py build/fpc [--busy]
+#!/usr/bin/env python3
+"""Latency of fpc's policy protocols on this machine, with openpi's real client (requirements.txt)
+and server (../shared/peers or $FPC_PEERS). Usage: .venv/bin/python bench/policy_latency.py build/fpc [--busy]
   client: per-step policy latency of `fpc eval --policy ws://` against openpi's own
           WebsocketPolicyServer (a replay policy, so the model costs nothing), vs openpi's own
           Python client calling the same server with the same observation.
@@ -21,8 +21,7 @@ import json
 FPC = sys.argv[1]
 BUSY = "--busy" in sys.argv
 SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
-sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")]
+os.environ.setdefault("FPC_PEERS", os.path.join(SRC, "..", "shared", "peers"))  # openpi's server module
 import numpy as np  # noqa: E402
 from openpi_client import websocket_client_policy  # noqa: E402
 
@@ -44,7 +43,7 @@ tmp = tempfile.mkdtemp(prefix="fpc_latency_")
 try:
     port = free_port()
     log = os.path.join(tmp, "log.jsonl")
-    srv = subprocess.Popen(["/usr/bin/python3", os.path.join(SRC, "tests", "peer_servers.py"), "openpi-replay", str(port), log],
+    srv = subprocess.Popen([sys.executable, os.path.join(SRC, "tests", "peer_servers.py"), "openpi-replay", str(port), log],
                            stderr=subprocess.DEVNULL)
     procs.append(srv)
     for _ in range(100):

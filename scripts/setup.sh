@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# fpc setup: installs every Debian package the project needs (only those missing), then
-# configures and builds. The package list below is the project's one dependency list;
-# docs/design.md names it. Usage: scripts/setup.sh [--no-build] [--build-dir DIR] [--type TYPE]
+# fpc setup: installs every Debian package the project needs (only those missing), makes the
+# Python virtual environment .venv from requirements.txt (the published peers the tests run
+# against, pinned; remade only when that file changes), then configures and builds. The package
+# list below and requirements.txt are the project's dependency lists; docs/design.md names them.
+# Usage: scripts/setup.sh [--no-build] [--build-dir DIR] [--type TYPE]
 set -euo pipefail
 
 PACKAGES=(
@@ -22,11 +24,9 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev chromium
   # Debian's python for cross-checks and TorchScript export tests
   python3 python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c
-  # the real peers' Python code in tests (../shared/peers: openpi's client and server, json_numpy,
-  # OpenVLA's and CogACT's REST protocols): msgpack, PIL, and the web stacks their servers use
-  python3-msgpack python3-pil python3-flask python3-fastapi python3-uvicorn python3-requests
-  # the official OpenAI Python SDK (../shared/peers/openai-python) against fpc serve-supervisor
-  python3-httpx python3-pydantic python3-anyio python3-distro python3-sniffio python3-tqdm
+  # images and msgpack for the tests on Debian's python; venv for .venv (requirements.txt: the
+  # published peers, openpi-client, websockets, json-numpy, FastAPI, Flask, the OpenAI SDK)
+  python3-msgpack python3-pil python3-venv
   # the Python module (import fpc) and its tests
   pybind11-dev python3-dev python3-pytest
   # libFuzzer targets (scripts/fuzz.sh): clang with its sanitizer and fuzzer runtimes
@@ -63,8 +63,18 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-[ "$do_build" -eq 1 ] || exit 0
 cd "$(dirname "$0")/.."
+# .venv: Debian's python without its site packages, and requirements.txt (pinned), as users install
+# the peers; remade from scratch when requirements.txt changes (its hash is kept in .venv).
+want="$(sha256sum requirements.txt | cut -d' ' -f1)"
+if [ ! -x .venv/bin/python ] || [ "$(cat .venv/requirements.sha256 2>/dev/null)" != "$want" ]; then
+  echo "setup: making .venv from requirements.txt"
+  /usr/bin/python3 -m venv --clear .venv
+  .venv/bin/python -m pip install --disable-pip-version-check --no-input -q -r requirements.txt
+  echo "$want" > .venv/requirements.sha256
+fi
+
+[ "$do_build" -eq 1 ] || exit 0
 if [ ! -f "$build_dir/build.ninja" ]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type"
 fi

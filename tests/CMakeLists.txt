@@ -54,14 +54,22 @@ if(FPC_CLANGXX)
   set_tests_properties(fuzz_smoke PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)
 endif()
 
-# Remote policies and fpc serve against the real peer code (../shared/peers or $FPC_PEERS).
-add_test(NAME policy_protocol_test
-         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/policy_protocol_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+# The tests against the real peer code run on the published peers' python: .venv, which
+# scripts/setup.sh makes from requirements.txt (tests/peer_python.sh skips them without it, and fails
+# them under CI=true). Peer code on no registry comes from $FPC_PEERS or ../shared/peers.
+set(FPC_PEER_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python CACHE FILEPATH
+    "python with requirements.txt installed (scripts/setup.sh makes it)")
+function(fpc_peer_test name)
+  add_test(NAME ${name} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/peer_python.sh ${FPC_PEER_PYTHON} ${ARGN})
+endfunction()
+
+# Remote policies and fpc serve against openpi's client and server, OpenVLA's and CogACT's protocols.
+fpc_peer_test(policy_protocol_test ${CMAKE_CURRENT_SOURCE_DIR}/policy_protocol_test.py $<TARGET_FILE:fpc>
+              ${PROJECT_SOURCE_DIR})
 set_tests_properties(policy_protocol_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
-# The supervisor path for real VLMs against the official OpenAI Python SDK (../shared/peers).
-add_test(NAME openai_sdk_test
-         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/openai_sdk_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+# The supervisor path for real VLMs against the official OpenAI Python SDK.
+fpc_peer_test(openai_sdk_test ${CMAKE_CURRENT_SOURCE_DIR}/openai_sdk_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 
 # The servers' limits and the clients' deadlines against hostile peers over real sockets.
@@ -69,12 +77,15 @@ add_test(NAME serve_limits_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR
 set_tests_properties(serve_limits_test PROPERTIES TIMEOUT 600)
 
 # Reliability round 2: an attacker on loopback against fpc serve, serve-supervisor, fpc eval's
-# policy clients and eval merge, with the real peer code (../shared/peers or $FPC_PEERS).
-add_test(NAME attack_test
-         COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/attack_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+# policy clients and eval merge, with the real peer code.
+fpc_peer_test(attack_test ${CMAKE_CURRENT_SOURCE_DIR}/attack_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(attack_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
-# `import fpc` from Debian's python (pytest), against CogACT's ensembler and openpi's client.
-add_test(NAME python_module_test COMMAND ${FPC_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
-set_tests_properties(python_module_test PROPERTIES TIMEOUT 600
+# `import fpc` (pytest on .venv's python), against CogACT's ensembler and openpi's client.
+fpc_peer_test(python_module_test -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+set_tests_properties(python_module_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77
                      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;FPC=$<TARGET_FILE:fpc>;FPC_BUILD=${PROJECT_BINARY_DIR}")
+
+# Every relative link and image in README.md and docs/ resolves inside the repository (files and
+# #anchors); nothing points outside it (../shared).
+add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})

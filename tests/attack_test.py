@@ -1,7 +1,7 @@
-#!/usr/bin/python3
+#!/usr/bin/env python3
 """Reliability, round 2: fpc's servers, clients and safety layer against an attacker on loopback,
-over real sockets with the real peer code of ../shared/peers (websockets, openpi's msgpack-numpy,
-openpi's WebsocketPolicyServer, FastAPI and Flask for the REST protocols). Each check is a finding
+over real sockets with the real peer code (websockets, openpi's msgpack-numpy, FastAPI and Flask
+for the REST protocols from requirements.txt; openpi's WebsocketPolicyServer from ../shared/peers). Each check is a finding
 that crashed or misled the Release build before it was fixed:
   1. a 50,000-character instruction (serve-supervisor, and fpc serve's embedded supervisor at a
      keyframe) overflowed the stack in the prompt parser;
@@ -17,7 +17,8 @@ that crashed or misled the Release build before it was fixed:
 and the smaller ones: fpc/workspace as a nested list, a '<U1' actions array, a 70 MB answer's
 message naming the server (and in serve_limits_test.py: /healthz while the connection table is
 full, a PNG bomb).
-Usage: attack_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the peers."""
+Usage: attack_test.py PATH_TO_FPC SOURCE_DIR, on .venv's python. Exit 77 (skipped) when peers are
+missing, 1 under CI (peer_harness)."""
 import base64
 import io
 import json
@@ -34,7 +35,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from peer_harness import stop, use_peers  # noqa: E402
 import peer_harness  # noqa: E402
 
-use_peers(SRC, "msgpack_numpy.py")
+use_peers()
 import msgpack  # noqa: E402
 import numpy as np  # noqa: E402
 from openpi_client import msgpack_numpy  # noqa: E402
@@ -292,6 +293,8 @@ def run(section):
     """One section; a crash of the server under test (or anything else) fails it, not the others."""
     try:
         section()
+    except peer_harness.MissingPeer as e:
+        peer_harness.skip(section.__name__, str(e))
     except Exception as e:  # noqa: BLE001
         check(f"{section.__name__}: ran to its end", False, repr(e))
     finally:
@@ -317,5 +320,6 @@ finally:
 
 if failures:
     print("\n".join(failures))
-    sys.exit(1)
-print("attack tests passed")
+elif not peer_harness.skipped:
+    print("attack tests passed")
+sys.exit(peer_harness.exit_code(failures))

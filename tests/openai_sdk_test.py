@@ -1,10 +1,12 @@
-#!/usr/bin/python3
-"""The supervisor path for real VLMs, against the official OpenAI Python SDK (../shared/peers or
-$FPC_PEERS): the SDK against `fpc serve-supervisor` (models, vision, streaming, strict response
-types, errors), `fpc eval-supervisor --backend openai` against it giving the embedded backend's
-scores, the model-name discovery, the camera refusal, and backoff on 429 from a test server.
-Usage: openai_sdk_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the peers."""
+#!/usr/bin/env python3
+"""The supervisor path for real VLMs, against the official OpenAI Python SDK (PyPI's openai 3.x from
+requirements.txt, on .venv's python): the SDK against `fpc serve-supervisor` (models, vision,
+streaming, strict response types, errors), `fpc eval-supervisor --backend openai` against it giving
+the embedded backend's scores, the model-name discovery, the camera refusal, and backoff on 429 from
+a test server. Usage: openai_sdk_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the SDK,
+1 under CI (peer_harness)."""
 import base64
+import http.client
 import http.server
 import io
 import json
@@ -16,19 +18,43 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.parse
 
 FPC, SRC = sys.argv[1], sys.argv[2]
-PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
-if not os.path.isdir(os.path.join(PEERS, "openai-python", "src", "openai")):
-    print(f"SKIP: no OpenAI SDK under {PEERS} (set FPC_PEERS to a checkout of ../shared/peers)")
-    sys.exit(77)
-sys.path[:0] = [os.path.join(PEERS, "typing_extensions", "src"), os.path.join(PEERS, "openai-python", "src")]
-import httpx  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peer_harness  # noqa: E402
+
+peer_harness.use_peers(("openai", "pydantic", "PIL"))
 import openai  # noqa: E402
-import pydantic  # noqa: E402
 from openai.types import Model  # noqa: E402
 from openai.types.chat import ChatCompletion, ChatCompletionChunk  # noqa: E402
 from PIL import Image  # noqa: E402
+
+
+class Raw:
+    """A plain HTTP answer (status_code, headers with lower-case names, text, json())."""
+
+    def __init__(self, status, headers, body):
+        self.status_code, self.headers, self.content = status, headers, body
+        self.text = body.decode("utf-8", "replace")
+
+    def json(self):
+        return json.loads(self.text)
+
+
+def raw_http(method, url, json_body=None, content=None, timeout=60):
+    """One request on a fresh connection, outside the SDK (the standard library's http.client)."""
+    u = urllib.parse.urlsplit(url)
+    body = json.dumps(json_body).encode() if json_body is not None else content
+    headers = {"Content-Type": "application/json"} if json_body is not None else {}
+    conn = http.client.HTTPConnection(u.hostname, u.port, timeout=timeout)
+    try:
+        conn.request(method, u.path, body=body, headers=headers)
+        r = conn.getresponse()
+        return Raw(r.status, {k.lower(): v for k, v in r.getheaders()}, r.read())
+    finally:
+        conn.close()
+
 
 failures, procs = [], []
 
@@ -69,7 +95,7 @@ try:
 
     models = client.models.list()
     check("models.list", [x.id for x in models.data] == ["fpc-supervisor"], models)
-    raw_models = httpx.get(base + "/models").json()
+    raw_models = raw_http("GET", base + "/models").json()
     strict(Model, raw_models["data"][0])
     check("a model validates strictly (created, owned_by)", isinstance(raw_models["data"][0]["created"], int))
 
@@ -81,7 +107,7 @@ try:
     c1 = ask(vision, temperature=0, max_tokens=64)
     answer = c1.choices[0].message.content
     check(f"a vision request: '{answer}'", answer.startswith("Yes.") or answer.startswith("No."), c1)
-    raw = httpx.post(base + "/chat/completions", json={"model": "fpc-supervisor", "messages": [
+    raw = raw_http("POST", base + "/chat/completions", json_body={"model": "fpc-supervisor", "messages": [
         {"role": "user", "content": vision}]}).json()
     strict(ChatCompletion, raw)
     c2 = ask(vision)
@@ -93,7 +119,7 @@ try:
     check("streaming: the chunks join to the answer, usage last", text == answer and chunks[-1].usage is not None and
           chunks[-2].choices[0].finish_reason == "stop", [ch.model_dump() if hasattr(ch, "model_dump") else ch.dict()
                                                           for ch in chunks])
-    sse = httpx.post(base + "/chat/completions", json={"model": "fpc-supervisor", "stream": True, "messages": [
+    sse = raw_http("POST", base + "/chat/completions", json_body={"model": "fpc-supervisor", "stream": True, "messages": [
         {"role": "user", "content": vision}]})
     events = [line[6:] for line in sse.text.splitlines() if line.startswith("data: ")]
     for e in events[:-1]:
@@ -144,18 +170,18 @@ try:
     e = error_of(lambda: ask(vision, temperature=5))
     check("temperature out of range: BadRequestError param temperature", isinstance(e, openai.BadRequestError) and
           e.param == "temperature", e)
-    nf = httpx.post(base.replace("/v1", "") + "/v2/nothing", json={})
+    nf = raw_http("POST", base.replace("/v1", "") + "/v2/nothing", json_body={})
     check("an unknown route: 404 with a JSON error", nf.status_code == 404 and nf.json()["error"]["code"] == "not_found",
           nf.text)
-    opt = httpx.request("OPTIONS", base + "/chat/completions")
+    opt = raw_http("OPTIONS", base + "/chat/completions")
     check("OPTIONS: 204 with Allow", opt.status_code == 204 and "POST" in opt.headers.get("allow", ""), opt.headers)
     try:  # refused from its Content-Length; a client still writing may see the close before the 413
-        big = httpx.post(base + "/chat/completions", content=b"x" * (17 << 20)).status_code
-    except httpx.TransportError as e:
+        big = raw_http("POST", base + "/chat/completions", content=b"x" * (17 << 20)).status_code
+    except (OSError, http.client.HTTPException) as e:
         big = type(e).__name__
     check(f"a body over --max-body (16 MB) is refused ({big}), and the server goes on",
-          big in (413, "WriteError", "ReadError", "RemoteProtocolError") and
-          httpx.get(base.replace("/v1", "") + "/health").status_code == 200, big)
+          big in (413, "BrokenPipeError", "ConnectionResetError", "RemoteDisconnected") and
+          raw_http("GET", base.replace("/v1", "") + "/health").status_code == 200, big)
 
     # fpc eval-supervisor: openai against the server = embedded, record for record.
     emb = fpc("eval-supervisor", "--data", data, "--out", os.path.join(tmp, "embedded.json"))

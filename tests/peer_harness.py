@@ -1,7 +1,13 @@
-"""What the tests that run fpc's servers and the real peer code of ../shared/peers (or $FPC_PEERS)
-share: finding the peers (exit 77, skipped, without them), ports, starting fpc's servers, and
-starting and stopping the peer servers of peer_servers.py. Every process started is appended to `procs` for the caller's
-cleanup."""
+"""What the tests that run fpc's servers against real peer code share: finding the peers, ports,
+starting fpc's servers, and starting and stopping the peer servers of peer_servers.py. Every process
+started is appended to `procs` for the caller's cleanup.
+
+Two kinds of peers. The published ones (openpi-client, websockets, json-numpy, FastAPI, Flask, the
+OpenAI SDK) come from PyPI through requirements.txt, installed by scripts/setup.sh into .venv, whose
+python runs these tests. The code that is on no registry (openpi's server module, CogACT's
+ensembler) is looked up in $FPC_PEERS, else ../shared/peers beside the repository. A peer that is
+missing skips what needs it (exit 77 at the end), with a message naming what to install; under CI
+(CI=true) it is a failure instead, so that CI never passes by skipping."""
 import os
 import re
 import socket
@@ -10,19 +16,60 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+SRC = os.path.dirname(HERE)
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+INSTALL = "run scripts/setup.sh: it installs requirements.txt into .venv, whose python runs this test"
+OPENPI_SERVER = os.path.join("openpi", "src", "openpi", "serving", "websocket_policy_server.py")
+skipped = []
 
 
-def use_peers(src, needs):
-    """The peers' directory, put on sys.path (websockets, openpi's client); exits 77 when the file
-    `needs` (relative to openpi_client/) is not there."""
-    peers = os.environ.get("FPC_PEERS") or os.path.join(src, "..", "shared", "peers")
-    if not os.path.isfile(os.path.join(peers, "openpi", "packages", "openpi-client", "src", "openpi_client", needs)):
-        print(f"SKIP: no openpi client under {peers} (set FPC_PEERS to a checkout of ../shared/peers)")
-        sys.exit(77)
-    os.environ["FPC_PEERS"] = os.path.abspath(peers)
-    sys.path[:0] = [os.path.join(peers, "websockets", "src"),
-                    os.path.join(peers, "openpi", "packages", "openpi-client", "src"), HERE]
-    return peers
+class MissingPeer(Exception):
+    """Peer code a part of a test needs is not there."""
+
+
+def missing_exit(message):
+    """Ends the whole test because a peer is missing: exit 77 (skipped), or 1 under CI."""
+    print(("FAIL (CI=true, peers are required): " if CI else "SKIP: ") + message, flush=True)
+    sys.exit(1 if CI else 77)
+
+
+def use_peers(modules=("openpi_client.websocket_client_policy", "openpi_client.msgpack_numpy",
+                       "websockets.sync.client")):
+    """Imports the published peers the test needs; ends the test (missing_exit) if one is not there."""
+    import importlib
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except ImportError as e:
+            missing_exit(f"{sys.executable} cannot import {m} ({e}); {INSTALL}")
+    os.environ["FPC_PEERS"] = peers_dir()
+
+
+def peers_dir():
+    return os.path.abspath(os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers"))
+
+
+def shared_peer(rel):
+    """The path of peer code that is on no registry, under $FPC_PEERS or ../shared/peers; raises
+    MissingPeer naming it when it is not there."""
+    path = os.path.join(peers_dir(), rel)
+    if not os.path.isfile(path):
+        raise MissingPeer(f"{rel} is not under {peers_dir()} (it is on no registry: set FPC_PEERS to a folder "
+                          "holding it, as ../shared/peers does)")
+    return path
+
+
+def skip(what, why):
+    """Records a part of the test left out for a missing peer (a failure under CI: see exit_code)."""
+    skipped.append(f"{what}: {why}")
+    print(("FAIL " if CI else "SKIP ") + f"{what}: {why}", flush=True)
+
+
+def exit_code(failures):
+    """1 on failures (or, under CI, on skipped parts), 77 when parts were skipped, else 0."""
+    if failures or (skipped and CI):
+        return 1
+    return 77 if skipped else 0
 
 
 def start_fpc(fpc, args, pattern, procs, env=None):
@@ -57,9 +104,12 @@ def wait_port(port, proc, timeout=60):
 
 
 def peer(kind, log, procs):
-    """Starts peer_servers.py KIND on a free port; returns (process, port)."""
+    """Starts peer_servers.py KIND on a free port with this python; returns (process, port). Raises
+    MissingPeer for the openpi kinds without openpi's server module."""
+    if kind.startswith("openpi"):
+        shared_peer(OPENPI_SERVER)
     port = free_port()
-    p = subprocess.Popen(["/usr/bin/python3", os.path.join(HERE, "peer_servers.py"), kind, str(port), log],
+    p = subprocess.Popen([sys.executable, os.path.join(HERE, "peer_servers.py"), kind, str(port), log],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     procs.append(p)
     if not wait_port(port, p):

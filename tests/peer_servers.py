@@ -1,6 +1,7 @@
-#!/usr/bin/python3
-"""Policy servers built on the real peer code of ../shared/peers, for policy_protocol_test.py:
-openpi's own WebsocketPolicyServer wrapping small Python policies, and REST servers with
+#!/usr/bin/env python3
+"""Policy servers built on the real peer code, for policy_protocol_test.py and attack_test.py, run
+on .venv's python (requirements.txt): openpi's own WebsocketPolicyServer (its server module is on
+no registry: $FPC_PEERS or ../shared/peers) wrapping small Python policies, and REST servers with
 OpenVLA's encoding (json_numpy, FastAPI, uvicorn, as vla-scripts/deploy.py) and CogACT's
 (multipart images + json, Flask, as scripts/deploy.py). Usage: peer_servers.py KIND PORT LOG
 where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan, openvla,
@@ -75,8 +76,6 @@ class Policy:
 
 
 def openpi():
-    sys.path[:0] = [os.path.join(PEERS, "websockets", "src"),
-                    os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")]
     path = os.path.join(PEERS, "openpi", "src", "openpi", "serving", "websocket_policy_server.py")
     spec = importlib.util.spec_from_file_location("websocket_policy_server", path)
     server_module = importlib.util.module_from_spec(spec)
@@ -86,7 +85,6 @@ def openpi():
 
 
 def openvla():
-    sys.path.insert(0, os.path.join(PEERS, "json_numpy"))
     import json_numpy
     json_numpy.patch()
     import uvicorn

@@ -1,10 +1,11 @@
-#!/usr/bin/python3
-"""fpc between real models and real harnesses, against the real peer code in ../shared/peers
-(or $FPC_PEERS): openpi's own websocket client driving `fpc serve` through recorded episodes,
+#!/usr/bin/env python3
+"""fpc between real models and real harnesses, against the real peer code (requirements.txt's
+published peers, on .venv's python; openpi's server module from $FPC_PEERS or ../shared/peers): openpi's own websocket client driving `fpc serve` through recorded episodes,
 the closed loop through the socket (fpc eval -> fpc serve), fpc eval against openpi's own
 WebsocketPolicyServer, the OpenVLA (json_numpy) and CogACT (multipart) REST protocols, and the
 faults (server down, killed mid-episode, too slow, error frame, wrong shapes, NaN actions).
-Usage: policy_protocol_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) without the peers."""
+Usage: policy_protocol_test.py PATH_TO_FPC SOURCE_DIR. Exit 77 (skipped) when peers are missing,
+1 under CI (peer_harness)."""
 import glob
 import io
 import json
@@ -20,7 +21,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from peer_harness import free_port, stop, use_peers, wait_port  # noqa: E402
 import peer_harness  # noqa: E402
 
-use_peers(SRC, "websocket_client_policy.py")
+use_peers()
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 from openpi_client import websocket_client_policy  # noqa: E402
@@ -261,82 +262,90 @@ try:
     check(f"server down at start: clear error in {time.time() - t0:.1f} s",
           r.returncode != 0 and f"ws://127.0.0.1:{dead}" in r.stderr and "refused" in r.stderr.lower(), r.stderr)
 
-    # 3. fpc eval against openpi's own WebsocketPolicyServer: what it sent is what ran.
-    log = os.path.join(tmp, "openpi.jsonl")
-    srv, port = peer("openpi-replay", log)
-    out = os.path.join(tmp, "openpi")
-    r = fpc("eval", "--policy", f"ws://127.0.0.1:{port}", "--policy-spec", "fpc", "--fusion", "latest", "--tasks",
-            "pick_place", "--trials", "1", "--configs", "no-supervisor", "--record", "--out", out)
-    check("eval against openpi's WebsocketPolicyServer", r.returncode == 0, r.stdout + r.stderr)
-    if r.returncode == 0:
-        lines = log_lines(log)
-        sent = [np.array(x["sent"]) for x in lines if "sent" in x]
-        obs = [x["obs"] for x in lines if "obs" in x]
-        executed = rlds_episodes(os.path.join(out, "rlds", "no-supervisor"))[0]["action"]
-        n = len(executed)
-        rows = np.array([s[0] for s in sent[:n]])
-        check(f"executed actions are the rows the server sent ({n} steps)",
-              len(sent) == n and np.allclose(executed, rows, atol=1e-7), (executed[:3], rows[:3]))
-        o0 = obs[0]
-        check("the observation openpi's server received", o0["observation/wrist_image"]["dtype"] == "|u1" and
-              o0["observation/wrist_image"]["shape"] == [128, 128, 3] and o0["observation/state"]["shape"] == [7] and
-              isinstance(o0["prompt"], str) and o0["fpc/noise_seed"] == 200000 * 1000003, o0)  # --split test
-    stop(srv)
-
-    # Faults through openpi's server: too slow, an error frame, wrong shapes, NaN actions.
-    for kind, args, want in [
-        ("openpi-slow", ["--policy-timeout", "0.5", "--policy-retries", "0"], "stopped"),
-        ("openpi-raise", [], "boom: the model ran out of memory"),
-        ("openpi-shape", [], "shape [16, 3]"),
-        ("openpi-nan", ["--fusion", "latest"], "non_finite"),
-    ]:
-        log = os.path.join(tmp, kind + ".jsonl")
-        srv, port = peer(kind, log)
-        out = os.path.join(tmp, kind)
-        t0 = time.time()
-        r = fpc("eval", "--policy", f"ws://127.0.0.1:{port}", "--policy-spec", "fpc", "--tasks", "drawer", "--trials",
-                "1", "--configs", "no-supervisor", "--out", out, *args, timeout=120)
-        took = time.time() - t0
-        if want == "stopped":
-            rows = episodes(out) if r.returncode == 0 else []
-            check(f"{kind}: fail-safe stops the episode in {took:.1f} s", r.returncode == 0 and rows and
-                  rows[0]["stopped"] and rows[0]["steps"] == 1 and "deadline" in rows[0]["policy_error"], r.stderr)
-        elif want == "non_finite":
-            rows = episodes(out) if r.returncode == 0 else []
-            check(f"{kind}: NaN actions are held by the safety layer", r.returncode == 0 and rows and
-                  rows[0]["safety"]["non_finite"] > 0 and rows[0]["steps"] > 1, r.stderr)
-        else:
-            check(f"{kind}: a clear error ({took:.1f} s)", r.returncode != 0 and want in r.stderr and
-                  f"ws://127.0.0.1:{port}" in r.stderr, r.stderr)
+    # 3.-3b. need openpi's server module, which is on no registry.
+    try:
+        peer_harness.shared_peer(peer_harness.OPENPI_SERVER)
+        have_openpi_server = True
+    except peer_harness.MissingPeer as e:
+        peer_harness.skip("fpc eval and fpc serve against openpi's WebsocketPolicyServer", str(e))
+        have_openpi_server = False
+    if have_openpi_server:
+        # 3. fpc eval against openpi's own WebsocketPolicyServer: what it sent is what ran.
+        log = os.path.join(tmp, "openpi.jsonl")
+        srv, port = peer("openpi-replay", log)
+        out = os.path.join(tmp, "openpi")
+        r = fpc("eval", "--policy", f"ws://127.0.0.1:{port}", "--policy-spec", "fpc", "--fusion", "latest", "--tasks",
+                "pick_place", "--trials", "1", "--configs", "no-supervisor", "--record", "--out", out)
+        check("eval against openpi's WebsocketPolicyServer", r.returncode == 0, r.stdout + r.stderr)
+        if r.returncode == 0:
+            lines = log_lines(log)
+            sent = [np.array(x["sent"]) for x in lines if "sent" in x]
+            obs = [x["obs"] for x in lines if "obs" in x]
+            executed = rlds_episodes(os.path.join(out, "rlds", "no-supervisor"))[0]["action"]
+            n = len(executed)
+            rows = np.array([s[0] for s in sent[:n]])
+            check(f"executed actions are the rows the server sent ({n} steps)",
+                  len(sent) == n and np.allclose(executed, rows, atol=1e-7), (executed[:3], rows[:3]))
+            o0 = obs[0]
+            check("the observation openpi's server received", o0["observation/wrist_image"]["dtype"] == "|u1" and
+                  o0["observation/wrist_image"]["shape"] == [128, 128, 3] and o0["observation/state"]["shape"] == [7] and
+                  isinstance(o0["prompt"], str) and o0["fpc/noise_seed"] == 200000 * 1000003, o0)  # --split test
         stop(srv)
 
-    # fpc serve between a LIBERO-style harness (openpi's client, LIBERO's keys and units) and a
-    # remote policy (openpi's server): conventions converted on both sides.
-    log = os.path.join(tmp, "chain.jsonl")
-    srv, uport = peer("openpi-replay", log)
-    server, port = serve("--policy", f"ws://127.0.0.1:{uport}", "--policy-spec", "fpc", "--spec", "openpi-libero",
-                         "--supervisor", "none", "--fusion", "latest")
-    client = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", port)
-    got = []
-    for t in range(8):
-        img = np.full((224, 224, 3), 40 + t, np.uint8)
-        state = np.array([0.1 * t, -0.2, 0.9, 3.1, 0.05, -0.02, 0.04, -0.04])  # eef pos, rotation vector, fingers
-        got.append(client.infer({"observation/image": img, "observation/wrist_image": img, "observation/state": state,
-                                 "prompt": "put the bowl on the plate"})["actions"])
-    sent = [np.array(x["sent"]) for x in log_lines(log) if "sent" in x]
-    upstream = [x["obs"] for x in log_lines(log) if "obs" in x]
-    a = np.array([g[0] for g in got])
-    want_x = np.array([s[0][0] for s in sent]) / 0.05  # LIBERO's OSC: 0.05 m per unit
-    want_g = np.array([1.0 if s[0][6] > 0.5 else -1.0 for s in sent])  # LIBERO: -1 open, +1 closed
-    check("serve between LIBERO conventions and an openpi policy: actions converted",
-          a.shape == (8, 7) and np.allclose(a[:, 0], want_x, atol=1e-5) and np.array_equal(a[:, 6], want_g),
-          (a[:, [0, 6]], want_x, want_g))
-    st = upstream[1]["observation/state"]["values"] if len(upstream) > 1 else None
-    check("serve between LIBERO conventions and an openpi policy: state converted (x, closure)",
-          st is not None and abs(st[0] - 0.1) < 1e-9 and abs(st[6]) < 1e-9 and
-          upstream[1]["observation/wrist_image"]["shape"] == [224, 224, 3], upstream[1] if upstream else None)
-    stop(server)
-    stop(srv)
+        # Faults through openpi's server: too slow, an error frame, wrong shapes, NaN actions.
+        for kind, args, want in [
+            ("openpi-slow", ["--policy-timeout", "0.5", "--policy-retries", "0"], "stopped"),
+            ("openpi-raise", [], "boom: the model ran out of memory"),
+            ("openpi-shape", [], "shape [16, 3]"),
+            ("openpi-nan", ["--fusion", "latest"], "non_finite"),
+        ]:
+            log = os.path.join(tmp, kind + ".jsonl")
+            srv, port = peer(kind, log)
+            out = os.path.join(tmp, kind)
+            t0 = time.time()
+            r = fpc("eval", "--policy", f"ws://127.0.0.1:{port}", "--policy-spec", "fpc", "--tasks", "drawer", "--trials",
+                    "1", "--configs", "no-supervisor", "--out", out, *args, timeout=120)
+            took = time.time() - t0
+            if want == "stopped":
+                rows = episodes(out) if r.returncode == 0 else []
+                check(f"{kind}: fail-safe stops the episode in {took:.1f} s", r.returncode == 0 and rows and
+                      rows[0]["stopped"] and rows[0]["steps"] == 1 and "deadline" in rows[0]["policy_error"], r.stderr)
+            elif want == "non_finite":
+                rows = episodes(out) if r.returncode == 0 else []
+                check(f"{kind}: NaN actions are held by the safety layer", r.returncode == 0 and rows and
+                      rows[0]["safety"]["non_finite"] > 0 and rows[0]["steps"] > 1, r.stderr)
+            else:
+                check(f"{kind}: a clear error ({took:.1f} s)", r.returncode != 0 and want in r.stderr and
+                      f"ws://127.0.0.1:{port}" in r.stderr, r.stderr)
+            stop(srv)
+
+        # fpc serve between a LIBERO-style harness (openpi's client, LIBERO's keys and units) and a
+        # remote policy (openpi's server): conventions converted on both sides.
+        log = os.path.join(tmp, "chain.jsonl")
+        srv, uport = peer("openpi-replay", log)
+        server, port = serve("--policy", f"ws://127.0.0.1:{uport}", "--policy-spec", "fpc", "--spec", "openpi-libero",
+                             "--supervisor", "none", "--fusion", "latest")
+        client = websocket_client_policy.WebsocketClientPolicy("127.0.0.1", port)
+        got = []
+        for t in range(8):
+            img = np.full((224, 224, 3), 40 + t, np.uint8)
+            state = np.array([0.1 * t, -0.2, 0.9, 3.1, 0.05, -0.02, 0.04, -0.04])  # eef pos, rotation vector, fingers
+            got.append(client.infer({"observation/image": img, "observation/wrist_image": img, "observation/state": state,
+                                     "prompt": "put the bowl on the plate"})["actions"])
+        sent = [np.array(x["sent"]) for x in log_lines(log) if "sent" in x]
+        upstream = [x["obs"] for x in log_lines(log) if "obs" in x]
+        a = np.array([g[0] for g in got])
+        want_x = np.array([s[0][0] for s in sent]) / 0.05  # LIBERO's OSC: 0.05 m per unit
+        want_g = np.array([1.0 if s[0][6] > 0.5 else -1.0 for s in sent])  # LIBERO: -1 open, +1 closed
+        check("serve between LIBERO conventions and an openpi policy: actions converted",
+              a.shape == (8, 7) and np.allclose(a[:, 0], want_x, atol=1e-5) and np.array_equal(a[:, 6], want_g),
+              (a[:, [0, 6]], want_x, want_g))
+        st = upstream[1]["observation/state"]["values"] if len(upstream) > 1 else None
+        check("serve between LIBERO conventions and an openpi policy: state converted (x, closure)",
+              st is not None and abs(st[0] - 0.1) < 1e-9 and abs(st[6]) < 1e-9 and
+              upstream[1]["observation/wrist_image"]["shape"] == [224, 224, 3], upstream[1] if upstream else None)
+        stop(server)
+        stop(srv)
 
     # 4. REST: OpenVLA (json_numpy) and CogACT (multipart; one action or a chunk).
     for kind, path, spec, rows_per_call in [("openvla", "/act", "openvla-bridge", 1),
@@ -373,5 +382,6 @@ finally:
 
 if failures:
     print("\n".join(failures))
-    sys.exit(1)
-print("policy protocol tests passed")
+elif not peer_harness.skipped:
+    print("policy protocol tests passed")
+sys.exit(peer_harness.exit_code(failures))

@@ -1,7 +1,9 @@
-"""`import fpc` from Debian's python (pytest): CogACT's AdaptiveEnsembler and `fpc fuse` against
+"""`import fpc` (pytest, on .venv's python; or wherever `pip install .` put it): CogACT's AdaptiveEnsembler and `fpc fuse` against
 the module's ensemblers, a whole episode from Python against `fpc eval`, a Python-callable
 policy, openpi's client driving `fpc serve` while fpc.sim steps the environment, and bad
-arguments. Run with PYTHONPATH=build/python and FPC=build/fpc (ctest does)."""
+arguments. Run with PYTHONPATH=build/python and FPC=build/fpc (ctest does). openpi's client is
+requirements.txt's openpi-client; CogACT's ensembler is on no registry ($FPC_PEERS or
+../shared/peers). A missing peer skips its test, and fails it under CI (CI=true)."""
 import importlib.util
 import json
 import os
@@ -18,12 +20,20 @@ FPC = os.environ["FPC"]
 SRC = os.path.join(os.path.dirname(__file__), "..", "..")
 PEERS = os.environ.get("FPC_PEERS") or os.path.join(SRC, "..", "shared", "peers")
 COGACT = os.path.join(PEERS, "cogact", "sim_cogact", "adaptive_ensemble.py")
-OPENPI = os.path.join(PEERS, "openpi", "packages", "openpi-client", "src")
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def missing_peer(message):
+    """A peer is not there: skip, naming what to install; under CI a failure."""
+    if CI:
+        pytest.fail(f"{message} (CI=true: peers are required)")
+    pytest.skip(message)
 
 
 def cogact_ensembler():
     if not os.path.isfile(COGACT):
-        pytest.skip(f"no CogACT peer at {COGACT} (set FPC_PEERS)")
+        missing_peer(f"no CogACT peer at {COGACT} (it is on no registry: set FPC_PEERS to a folder holding "
+                     "cogact/sim_cogact/adaptive_ensemble.py, as ../shared/peers does)")
     spec = importlib.util.spec_from_file_location("adaptive_ensemble", COGACT)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -153,10 +163,11 @@ def test_a_two_view_supervisor(tmp_path):
 
 
 def test_openpi_client_drives_fpc_serve_in_closed_loop(tmp_path):
-    if not os.path.isdir(OPENPI):
-        pytest.skip(f"no openpi client under {OPENPI}")
-    sys.path[:0] = [os.path.join(PEERS, "websockets", "src"), OPENPI]
-    from openpi_client import websocket_client_policy
+    try:
+        from openpi_client import websocket_client_policy
+    except ImportError as e:
+        missing_peer(f"{sys.executable} cannot import openpi_client ({e}): run scripts/setup.sh, which installs "
+                     "requirements.txt into .venv")
     server = subprocess.Popen([FPC, "serve", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         port = int(re.search(r" on ws://127\.0\.0\.1:(\d+)", server.stdout.readline()).group(1))
