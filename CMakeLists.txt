@@ -34,7 +34,18 @@ if(FPC_SANITIZE)
   add_link_options(-fsanitize=${FPC_SANITIZE})
 endif()
 
-enable_testing()
+# pip install . (pyproject.toml, scikit-build-core sets SKBUILD) builds the libraries, the CLI and
+# the Python module for the python running pip, and installs them as one package; no tests or
+# benchmarks there.
+if(SKBUILD)
+  set(FPC_BUILD_TESTS OFF)
+else()
+  option(FPC_BUILD_TESTS "build the tests and benchmarks" ON)
+endif()
+
 add_subdirectory(src)
-add_subdirectory(tests)
-add_subdirectory(bench)
+if(FPC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+  add_subdirectory(bench)
+endif()

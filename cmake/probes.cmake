@@ -135,12 +135,15 @@ if(NOT OPENBLAS_OPENMP)
   fpc_missing(libopenblas0-openmp "libopenblas in openblas-openmp/ not found (libtorch would use a slow BLAS)")
 endif()
 
-# Debian's python for cross-checks (tests) and TorchScript exports.
+# Debian's python for cross-checks (tests) and TorchScript exports; not needed to build a wheel
+# (pip install .: the python running pip builds the module, and tests are left out).
 set(FPC_PYTHON /usr/bin/python3 CACHE FILEPATH "Debian python3 with numpy/torch/h5py")
-execute_process(COMMAND ${FPC_PYTHON} -c "import numpy, torch, h5py, google.protobuf, crc32c"
-  RESULT_VARIABLE py_rc OUTPUT_QUIET ERROR_QUIET)
-if(NOT py_rc EQUAL 0)
-  fpc_missing("python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c"
-              "${FPC_PYTHON} cannot import them")
+if(NOT SKBUILD)
+  execute_process(COMMAND ${FPC_PYTHON} -c "import numpy, torch, h5py, google.protobuf, crc32c"
+    RESULT_VARIABLE py_rc OUTPUT_QUIET ERROR_QUIET)
+  if(NOT py_rc EQUAL 0)
+    fpc_missing("python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c"
+                "${FPC_PYTHON} cannot import them")
+  endif()
 endif()
 message(STATUS "fpc probes: all dependencies present")

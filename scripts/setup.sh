@@ -48,6 +48,9 @@ while [ $# -gt 0 ]; do
   shift
 done
 
+# Node.js and npm for the OpenAI Node SDK test (tests/node): Debian's, unless a node is there already.
+command -v npm >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
+
 missing=()
 for p in "${PACKAGES[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
@@ -73,8 +76,18 @@ if [ ! -x .venv/bin/python ] || [ "$(cat .venv/requirements.sha256 2>/dev/null)"
   .venv/bin/python -m pip install --disable-pip-version-check --no-input -q -r requirements.txt
   echo "$want" > .venv/requirements.sha256
 fi
+# tests/node: npm's openai package, at the version tests/node/package-lock.json pins.
+want="$(sha256sum tests/node/package-lock.json | cut -d' ' -f1)"
+if [ "$(cat tests/node/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; then
+  echo "setup: npm ci in tests/node"
+  npm ci --prefix tests/node --no-audit --no-fund --loglevel=error
+  echo "$want" > tests/node/node_modules/.lock.sha256
+fi
 
 [ "$do_build" -eq 1 ] || exit 0
+# Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip install .'s
+# build-pip/ (all at build/'s depth) reuse the compiler cache.
+export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
 if [ ! -f "$build_dir/build.ninja" ]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type"
 fi

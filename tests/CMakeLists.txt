@@ -72,6 +72,13 @@ set_tests_properties(policy_protocol_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT
 fpc_peer_test(openai_sdk_test ${CMAKE_CURRENT_SOURCE_DIR}/openai_sdk_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# The same server from JavaScript: OpenAI's Node SDK (npm, tests/node/package.json).
+find_program(FPC_NODE node)
+if(FPC_NODE)
+  add_test(NAME openai_node_test COMMAND ${FPC_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/node/openai_node_test.mjs $<TARGET_FILE:fpc>)
+  set_tests_properties(openai_node_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
+
 # The servers' limits and the clients' deadlines against hostile peers over real sockets.
 add_test(NAME serve_limits_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/serve_limits_test.py $<TARGET_FILE:fpc>)
 set_tests_properties(serve_limits_test PROPERTIES TIMEOUT 600)
@@ -89,3 +96,8 @@ set_tests_properties(python_module_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and
 # #anchors); nothing points outside it (../shared).
 add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})
+
+# pip install . into a fresh venv (scikit-build-core), then import fpc, the installed fpc command and
+# tests/python there. It builds the project again in build-pip/ (the compiler cache serves it).
+add_test(NAME pip_install_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/pip_install_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(pip_install_test PROPERTIES TIMEOUT 2400)

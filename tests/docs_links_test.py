@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Checks every relative link and image in README.md and docs/**/*.md.
+"""Checks every relative link and image in README.md, docs/**/*.md and the project's other Markdown files.
 
 Usage: python3 tests/docs_links_test.py [REPO_ROOT]
 
@@ -237,13 +237,15 @@ class Checker:
         return f"unsupported scheme {scheme}:"
 
 
+SKIP_DIRS = {".git", ".venv", "node_modules", "results", "out", "__pycache__"}
+
+
 def markdown_files(root):
+    """README.md, docs/ and every other Markdown file of the project (models/, data/, ...), not
+    build folders, the virtual environment or installed packages."""
     files = []
-    readme = os.path.join(root, "README.md")
-    if os.path.isfile(readme):
-        files.append(readme)
-    for dirpath, dirnames, filenames in os.walk(os.path.join(root, "docs")):
-        dirnames.sort()
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if d not in SKIP_DIRS and not d.startswith("build"))
         files += [os.path.join(dirpath, f) for f in sorted(filenames) if f.endswith(".md")]
     return files
 

@@ -1,7 +1,10 @@
 # `import fpc`: the pybind11 extension fpc._fpc and the pure-Python package around it, assembled
-# in build/python/fpc (PYTHONPATH=build/python) for Debian's python (FPC_PYTHON). No libtorch:
-# the embedded models come through libfpc_learn.so, as in the CLI.
-set(Python_EXECUTABLE ${FPC_PYTHON})
+# in build/python/fpc (PYTHONPATH=build/python) for Debian's python (FPC_PYTHON), or, under pip
+# install . (SKBUILD), for the python running pip. No libtorch: the embedded models come through
+# libfpc_learn.so, as in the CLI.
+if(NOT SKBUILD)
+  set(Python_EXECUTABLE ${FPC_PYTHON})
+endif()
 find_package(Python 3 REQUIRED COMPONENTS Interpreter Development.Module)
 set(PYBIND11_FINDPYTHON ON)
 find_package(pybind11 CONFIG REQUIRED)
@@ -17,10 +20,22 @@ foreach(f ${FPC_PY_SOURCES})
   configure_file(${f} ${FPC_PYTHON_DIR}/${name} COPYONLY)
 endforeach()
 # cmake --install build [--prefix /usr/local]: the package, with the shared objects it loads
-# (found through $ORIGIN), into Debian python's site directory for that prefix.
-set(FPC_PY_SITE "lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/dist-packages" CACHE STRING
-    "where cmake --install puts the fpc package, relative to the prefix")
+# (found through $ORIGIN) and the shipped models, into Debian python's site directory for that
+# prefix. pip install . (SKBUILD): the same package at the wheel's root, with the CLI in fpc/bin
+# (the `fpc` command is fpc._cli, which runs it; it finds its modules and models in fpc/).
+if(SKBUILD)
+  set(FPC_PY_SITE ".")
+else()
+  set(FPC_PY_SITE "lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/dist-packages" CACHE STRING
+      "where cmake --install puts the fpc package, relative to the prefix")
+endif()
 set(FPC_PY_TARGETS fpc_python fpc_data_proto fpc_learn_module fpc_hdf5 fpc_video)
 set_target_properties(${FPC_PY_TARGETS} PROPERTIES INSTALL_RPATH "$ORIGIN")
 install(TARGETS ${FPC_PY_TARGETS} LIBRARY DESTINATION ${FPC_PY_SITE}/fpc)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/python/fpc/ DESTINATION ${FPC_PY_SITE}/fpc)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/policy ${PROJECT_SOURCE_DIR}/models/supervisor
+        DESTINATION ${FPC_PY_SITE}/fpc/models)
+if(SKBUILD)
+  set_target_properties(fpc PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS fpc RUNTIME DESTINATION ${FPC_PY_SITE}/fpc/bin)
+endif()

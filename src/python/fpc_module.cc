@@ -8,6 +8,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <dlfcn.h>
+
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -167,9 +169,16 @@ Answer parse_or_throw(const std::string& text, const LanguageConfig& lang) {
   return r.answer;
 }
 
+// The shipped models: ./models, else the ones installed beside this extension (pip install ., cmake
+// --install), else the source tree's.
 std::string models_dir() {
-  for (const char* d : {"models", FPC_SOURCE_DIR "/models"})
-    if (std::filesystem::exists(std::string(d) + "/policy/config.json")) return d;
+  std::vector<std::string> dirs = {"models"};
+  Dl_info self{};
+  if (::dladdr(reinterpret_cast<void*>(&models_dir), &self) && self.dli_fname)
+    dirs.push_back((std::filesystem::path(self.dli_fname).parent_path() / "models").string());
+  dirs.push_back(FPC_SOURCE_DIR "/models");
+  for (const std::string& d : dirs)
+    if (std::filesystem::exists(d + "/policy/config.json")) return d;
   return "models";
 }
 
