@@ -98,6 +98,6 @@ set_tests_properties(python_module_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 
 add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})
 
 # pip install . into a fresh venv (scikit-build-core), then import fpc, the installed fpc command and
-# tests/python there. It builds the project again in build-pip/ (the compiler cache serves it).
+# tests/python there. It builds the project again in build-pip-TAG/ (the compiler cache serves it).
 add_test(NAME pip_install_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/pip_install_test.py ${PROJECT_SOURCE_DIR})
 set_tests_properties(pip_install_test PROPERTIES TIMEOUT 2400)

@@ -4,7 +4,7 @@ site packages), pip install of the checkout (pyproject.toml: scikit-build-core b
 build isolation, so pip fetches the pinned build requirements), then, from a folder outside the
 checkout, `import fpc`, the installed `fpc` command with the shipped models it carries, and the
 Python module's tests (tests/python) on that environment with requirements.txt's peers.
-Usage: pip_install_test.py SOURCE_DIR [PYTHON]. The build folder is SOURCE_DIR/build-pip, at the
+Usage: pip_install_test.py SOURCE_DIR [PYTHON]. The build folder is SOURCE_DIR/build-pip-TAG, at the
 depth of build/, so that the compiler cache (CCACHE_BASEDIR) serves what build/ compiled."""
 import os
 import shutil
@@ -34,9 +34,13 @@ try:
     check(f"a fresh venv from {PYTHON}", r.returncode == 0, r.stderr)
     py, pip = os.path.join(venv, "bin", "python"), [os.path.join(venv, "bin", "python"), "-m", "pip",
                                                      "--disable-pip-version-check", "--no-input"]
+    # The compiler CMake picks for build/ (scikit-build-core would take python's sysconfig CXX, g++,
+    # the same GCC under another name, which the compiler cache keeps apart).
     env = dict(os.environ, CCACHE_BASEDIR=SRC, CCACHE_NOHASHDIR="1")
+    env.setdefault("CC", "cc")
+    env.setdefault("CXX", "c++")
     env.pop("PYTHONPATH", None)
-    r = run(pip + ["install", SRC, "--config-settings=build-dir=" + os.path.join(SRC, "build-pip")], env=env,
+    r = run(pip + ["install", SRC, "--config-settings=build-dir=" + os.path.join(SRC, "build-pip-{wheel_tag}")], env=env,
             timeout=3000)
     check("pip install . (scikit-build-core)", r.returncode == 0, r.stdout[-3000:] + r.stderr)
 
