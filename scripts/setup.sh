@@ -85,8 +85,8 @@ if [ "$(cat tests/node/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; the
 fi
 
 [ "$do_build" -eq 1 ] || exit 0
-# Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip install .'s
-# build-pip/ (all at build/'s depth) reuse the compiler cache.
+# Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip_install_test's
+# build-pip-TAG/ (all at build/'s depth) reuse the compiler cache.
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
 if [ ! -f "$build_dir/build.ninja" ]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type"

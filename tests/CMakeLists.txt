@@ -89,7 +89,7 @@ fpc_peer_test(attack_test ${CMAKE_CURRENT_SOURCE_DIR}/attack_test.py $<TARGET_FI
 set_tests_properties(attack_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
 # `import fpc` (pytest on .venv's python), against CogACT's ensembler and openpi's client.
-fpc_peer_test(python_module_test -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+fpc_peer_test(python_module_test -m pytest -q -rs -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
 set_tests_properties(python_module_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77
                      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;FPC=$<TARGET_FILE:fpc>;FPC_BUILD=${PROJECT_BINARY_DIR}")
 

@@ -226,7 +226,11 @@ def hostile_policy_servers():
                               ("openvla-big", "http://127.0.0.1:{}/act", "larger than"),
                               ("openpi-rows", "ws://127.0.0.1:{}", "rows"),
                               ("openpi-unicode", "ws://127.0.0.1:{}", "not a number type")]:
-        p, port = peer(kind, os.path.join(tmp, kind + ".jsonl"))
+        try:
+            p, port = peer(kind, os.path.join(tmp, kind + ".jsonl"))
+        except peer_harness.MissingPeer as e:
+            peer_harness.skip(f"fpc eval against {kind}", str(e))
+            continue
         spec = ["--policy-spec", "fpc"] if kind.startswith("openpi") else []
         rc, err, secs = run_fpc("eval", "--policy", url.format(port), *spec, *episode, "--out",
                                 os.path.join(tmp, kind), timeout=120)

@@ -64,7 +64,7 @@ try:
 
     r = run(pip + ["install", "-r", os.path.join(SRC, "requirements.txt")], env=env, timeout=900)
     check("requirements.txt into the venv (the tests' peers)", r.returncode == 0, r.stderr)
-    r = run([py, "-m", "pytest", "-q", "-p", "no:cacheprovider", os.path.join(SRC, "tests", "python")], cwd=away,
+    r = run([py, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", os.path.join(SRC, "tests", "python")], cwd=away,
             env=dict(env, FPC=fpc), timeout=900)
     print(r.stdout[-1500:], flush=True)
     check("the Python module's tests on the installed package", r.returncode == 0, r.stdout + r.stderr)
