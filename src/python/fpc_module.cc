@@ -3,12 +3,11 @@
 // Controller, fpc's MuJoCo suite, and the gen-data / eval commands. No libtorch here: the
 // embedded models load libfpc_learn.so on first use, as the CLI does. The GIL is released
 // during fpc's own work; C++ exceptions arrive as ValueError (bad arguments) or RuntimeError.
+#include <dlfcn.h>
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
-
-#include <dlfcn.h>
 
 #include <filesystem>
 #include <memory>

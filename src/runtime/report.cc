@@ -1,5 +1,6 @@
 // The tables and the HTML report of a results.json (runtime/eval.h). The same table model renders
 // to Markdown (printed, results.md) and to HTML (report.html, with inline SVG charts).
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -179,15 +180,18 @@ std::string bar_chart(const std::string& title, const std::vector<std::string>& 
                       const std::vector<double>& values, const std::vector<std::pair<double, double>>& ci,
                       double max_value, const std::string& unit, bool percent) {
   const int bar = 46, gap = 22, left = 50, top = 30, height = 220;
-  const int width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
+  // As wide as the bars, or as the title (13 px bold sans-serif: at most ~7.6 px a character), so
+  // that no title is cut at the chart's edge.
+  const int bars_width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
+  const int width = std::max(bars_width, 8 + static_cast<int>(title.size() * 7.6) + 8);
   std::ostringstream s;
   s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
     << "' font-family='sans-serif' font-size='11'>";
-  s << "<text x='" << left << "' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  s << "<text x='8' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
   auto y = [&](double v) { return top + height - v / max_value * height; };
   for (int i = 0; i <= 4; ++i) {
     const double v = max_value * i / 4;
-    s << "<line x1='" << left << "' x2='" << width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
+    s << "<line x1='" << left << "' x2='" << bars_width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
       << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>"
       << (percent ? pct(v) : num(v, "%.3g")) << "</text>";
   }
