@@ -13,6 +13,8 @@ PACKAGES=(
   libtorch-dev libopenblas0-openmp
   # physics and headless rendering
   libmujoco-dev libqhull-dev libosmesa6-dev
+  # LIBERO (robosuite in .venv) renders headless through Mesa: EGL, or OSMesa
+  libegl1 libegl-mesa0 libgl1-mesa-dri
   # data: tf.Example protobuf, images, HDF5, video
   libprotobuf-dev protobuf-compiler libjpeg62-turbo-dev libpng-dev libstb-dev libhdf5-dev
   libavformat-dev libavcodec-dev libswscale-dev libavutil-dev
