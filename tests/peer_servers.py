@@ -7,7 +7,8 @@ OpenVLA's encoding (json_numpy, FastAPI, uvicorn, as vla-scripts/deploy.py) and 
 where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan, openvla,
 cogact or cogact-chunk, or one of the hostile answers of attack_test.py: openpi-rows (1,000,000 x 7
 float64, 56 MB), openpi-unicode (a '<U1' actions array), openvla-deep and cogact-deep (a 2 MB JSON
-answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON), openvla-big (a 70 MB answer). Every request received is
+answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON), openvla-big (a 70 MB answer); and
+openpi-libero-replay (LiberoReplay: the LIBERO expert's recorded actions). Every request received is
 appended to LOG as one JSON line."""
 import importlib.util
 import json
@@ -75,12 +76,39 @@ class Policy:
         return {"actions": chunk}
 
 
+class LiberoReplay:
+    """openpi-libero-replay: the scripted expert's recorded LIBERO actions ($FPC_LIBERO_REPLAY: a
+    JSON list of episodes, each a list of 7-d actions, in the order the harness runs them), as a
+    policy would answer them: at the k-th call of an episode, the chunk of recorded actions k to
+    k + 9 (the last repeated past the end). A new episode is seen when the end effector jumps more
+    than 10 cm between calls (env.reset() between episodes; one control step moves it 5 cm at most)."""
+
+    def __init__(self):
+        self.episodes = json.load(open(os.environ["FPC_LIBERO_REPLAY"]))
+        self.episode, self.k, self.last = -1, 0, None
+
+    def reset(self):
+        pass
+
+    def infer(self, obs):
+        pos = np.asarray(obs["observation/state"], dtype=np.float64)[:3]
+        if self.last is None or np.linalg.norm(pos - self.last) > 0.10:
+            self.episode, self.k = self.episode + 1, 0
+        self.last = pos
+        actions = self.episodes[min(self.episode, len(self.episodes) - 1)]
+        rows = [actions[min(self.k + i, len(actions) - 1)] for i in range(10)]
+        log({"episode": self.episode, "k": self.k, "state": pos.tolist(), "sent": rows[0]})
+        self.k += 1
+        return {"actions": np.array(rows, dtype=np.float64)}
+
+
 def openpi():
     path = os.path.join(PEERS, "openpi", "src", "openpi", "serving", "websocket_policy_server.py")
     spec = importlib.util.spec_from_file_location("websocket_policy_server", path)
     server_module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(server_module)
-    server = server_module.WebsocketPolicyServer(Policy(), host="127.0.0.1", port=PORT, metadata={"model": KIND})
+    policy = LiberoReplay() if KIND == "openpi-libero-replay" else Policy()
+    server = server_module.WebsocketPolicyServer(policy, host="127.0.0.1", port=PORT, metadata={"model": KIND})
     server.serve_forever()
 
 

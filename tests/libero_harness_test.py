@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""fpc serve inside real LIBERO, driven by openpi's own LIBERO harness (examples/libero/main.py from
+../shared/peers, unchanged; tests/libero_harness.py only cuts its suite to one task), on LIBERO
+from PyPI (requirements.txt), rendering headless through Mesa EGL:
+
+  openpi's harness --(openpi protocol, LIBERO conventions)--> fpc serve --spec openpi-libero
+      --(openpi protocol)--> openpi's WebsocketPolicyServer replaying the scripted expert's actions
+
+1. The scripted expert (`python -m fpc.libero expert`, physics only) finishes libero_spatial task 0
+   from init states 0 and 1; its actions are recorded.
+2. Those actions, served by openpi's server through `fpc serve --supervisor none --fusion latest`,
+   succeed in the harness's own loop (its env at 256x256, 10 warm-up steps, image flips,
+   axis-angle state, 220-step limit, its success rule), every step asked of the policy once.
+3. The same replay through dual-stream and mean fusion: what fusion does to a replayed expert is
+   measured and printed (not required to succeed: fusion blends the chunks of earlier steps).
+Usage: libero_harness_test.py PATH_TO_FPC SOURCE_DIR (PYTHONPATH: the build's python/ folder).
+Exit 77 (skipped) without LIBERO or the peers, 1 under CI (peer_harness)."""
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+FPC, SRC = sys.argv[1], sys.argv[2]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peer_harness  # noqa: E402
+
+peer_harness.use_peers(("libero.libero.benchmark", "robosuite", "tyro", "imageio", "openpi_client.image_tools",
+                        "openpi_client.websocket_client_policy"))
+try:
+    HARNESS = peer_harness.shared_peer(os.path.join("openpi", "examples", "libero", "main.py"))
+    peer_harness.shared_peer(peer_harness.OPENPI_SERVER)
+except peer_harness.MissingPeer as e:
+    peer_harness.missing_exit(str(e))
+
+SUITE, TASK, EPISODES = "libero_spatial", 0, 2
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+failures, procs = [], []
+
+
+def check(name, cond, detail=""):
+    print(("ok   " if cond else "FAIL ") + name, flush=True)
+    if not cond:
+        failures.append(f"{name}: {str(detail)[-3000:]}")
+
+
+def serve(*args):
+    p = subprocess.Popen([FPC, "serve", "--port", "0"] + [str(a) for a in args], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    procs.append(p)
+    line = p.stdout.readline()
+    m = re.search(r" on ws://127\.0\.0\.1:(\d+)", line)
+    if not m:
+        raise RuntimeError("fpc serve did not start: " + line + p.stderr.read())
+    return p, int(m.group(1))
+
+
+tmp = tempfile.mkdtemp(prefix="fpc_libero_harness_")
+try:
+    t0 = time.time()
+    expert_out = os.path.join(tmp, "expert")
+    r = subprocess.run([sys.executable, "-m", "fpc.libero", "expert", "--suite", SUITE, "--tasks", str(TASK),
+                        "--inits", f"0-{EPISODES - 1}", "--out", expert_out], capture_output=True, text=True,
+                       timeout=900)
+    episodes = []
+    if r.returncode == 0:
+        episodes = json.load(open(os.path.join(expert_out, "expert.json")))["tasks"][0]["episodes"]
+    check(f"the scripted expert finishes {SUITE} task {TASK} from init states 0-{EPISODES - 1} "
+          f"({[e['steps'] for e in episodes]} steps, {time.time() - t0:.0f} s)",
+          r.returncode == 0 and len(episodes) == EPISODES and all(e["success"] for e in episodes), r.stdout + r.stderr)
+    replay = os.path.join(tmp, "replay.json")
+    json.dump([e["actions"] for e in episodes], open(replay, "w"))
+    os.environ["FPC_LIBERO_REPLAY"] = replay
+
+    measured = {}
+    for fusion in (["latest", "dual-stream", "mean"] if episodes else []):
+        log = os.path.join(tmp, f"replay_{fusion}.jsonl")
+        upstream, uport = peer_harness.peer("openpi-libero-replay", log, procs)
+        server, port = serve("--policy", f"ws://127.0.0.1:{uport}", "--policy-spec", "openpi-libero", "--spec",
+                             "openpi-libero", "--supervisor", "none", "--fusion", fusion)
+        t0 = time.time()
+        h = subprocess.run([sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "libero_harness.py"),
+                            HARNESS, SUITE, str(TASK), "--args.host", "127.0.0.1", "--args.port", str(port),
+                            "--args.replan-steps", "1", "--args.num-trials-per-task", str(EPISODES),
+                            "--args.video-out-path", os.path.join(tmp, f"videos_{fusion}")],
+                           capture_output=True, text=True, timeout=1800, cwd=tmp)
+        took = time.time() - t0
+        out = h.stdout + h.stderr
+        results = re.findall(r"Success: (True|False)", out)
+        calls = [json.loads(x) for x in open(log)] if os.path.exists(log) else []
+        seen = sorted({c["episode"] for c in calls if "episode" in c})
+        measured[fusion] = (results.count("True"), len(results), took)
+        print(f"     {fusion}: {results.count('True')}/{len(results)} episodes succeeded in the harness, "
+              f"{len(calls)} policy calls, {took:.0f} s", flush=True)
+        check(f"{fusion}: the harness ran {EPISODES} episodes to its end", h.returncode == 0 and
+              len(results) == EPISODES and seen == list(range(EPISODES)), out[-3000:])
+        if fusion == "latest":
+            check("latest: the replayed expert succeeds in openpi's harness through fpc serve, every episode",
+                  results == ["True"] * EPISODES, out[-3000:])
+            per_episode = [sum(1 for c in calls if c.get("episode") == e) for e in range(EPISODES)]
+            check(f"latest: one policy call per harness step, as many as the expert's steps ({per_episode} vs "
+                  f"{[e['steps'] for e in episodes]})", per_episode == [e["steps"] for e in episodes], per_episode)
+        peer_harness.stop(server)
+        peer_harness.stop(upstream)
+    if measured:
+        print("fusion on the replayed expert (" + SUITE + f" task {TASK}, init states 0-{EPISODES - 1}): " +
+              ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in measured.items()), flush=True)
+finally:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+if failures:
+    print("\n".join(failures))
+elif not peer_harness.skipped:
+    print("libero harness test passed")
+sys.exit(peer_harness.exit_code(failures))
