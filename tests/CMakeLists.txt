@@ -97,7 +97,7 @@ set_tests_properties(python_module_test PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 
 # scripted expert's actions replayed by openpi's server: success through each fusion method.
 fpc_peer_test(libero_harness_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_harness_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(libero_harness_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 2400
-                     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
+                     ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
 
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and
 # #anchors); nothing points outside it (../shared).

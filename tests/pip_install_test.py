@@ -3,7 +3,7 @@
 site packages), pip install of the checkout (pyproject.toml: scikit-build-core builds the C++ core;
 build isolation, so pip fetches the pinned build requirements), then, from a folder outside the
 checkout, `import fpc`, the installed `fpc` command with the shipped models it carries, and the
-Python module's tests (tests/python) on that environment with requirements.txt's peers.
+Python module's tests (tests/python) on that environment with their peers at requirements.txt's pins.
 Usage: pip_install_test.py SOURCE_DIR [PYTHON]. The build folder is SOURCE_DIR/build-pip-TAG, at the
 depth of build/, so that the compiler cache (CCACHE_BASEDIR) serves what build/ compiled."""
 import os
@@ -62,8 +62,10 @@ try:
     check("the installed fpc command: eval with the shipped policy and supervisor", r.returncode == 0 and
           os.path.isfile(os.path.join(out, "episodes.jsonl")), r.stdout + r.stderr)
 
-    r = run(pip + ["install", "-r", os.path.join(SRC, "requirements.txt")], env=env, timeout=900)
-    check("requirements.txt into the venv (the tests' peers)", r.returncode == 0, r.stderr)
+    # What tests/python needs, at requirements.txt's pins (not all of it: LIBERO alone is 2 GB).
+    r = run(pip + ["install", "-c", os.path.join(SRC, "requirements.txt"), "pytest", "openpi-client", "websockets"],
+            env=env, timeout=900)
+    check("pytest and openpi-client into the venv, at requirements.txt's pins", r.returncode == 0, r.stderr)
     r = run([py, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", os.path.join(SRC, "tests", "python")], cwd=away,
             env=dict(env, FPC=fpc), timeout=900)
     print(r.stdout[-1500:], flush=True)

@@ -62,10 +62,14 @@ struct Summary {
     for (const auto& [n, k] : sorted) ins.push_back({{"text", k}, {"episodes", -n}});
     j["instructions"] = ins;
     if (spec) {
-      j["gripper"] = {{"spec", spec->name},    {"convention", to_string(spec->gripper)},
-                      {"raw_min", raw_min},    {"raw_max", raw_max},
-                      {"g_min", g_min},        {"g_max", g_max},
-                      {"keyframes", keyframes}};
+      j["gripper"] = {{"spec", spec->name}, {"convention", to_string(spec->gripper)}};
+      if (raw_min <= raw_max) {  // HDF5 episodes arrive converted: no raw values to show
+        j["gripper"]["raw_min"] = raw_min;
+        j["gripper"]["raw_max"] = raw_max;
+      }
+      j["gripper"]["g_min"] = g_min;
+      j["gripper"]["g_max"] = g_max;
+      j["gripper"]["keyframes"] = keyframes;
     }
     return j;
   }
@@ -208,13 +212,15 @@ std::string format_inspection(const ojson& r) {
     }
     if (d.contains("gripper")) {
       const auto& g = d["gripper"];
-      char line[256];
+      char raw[96] = "";
+      if (g.contains("raw_min"))
+        std::snprintf(raw, sizeof raw, "raw [%.3g, %.3g] -> ", g["raw_min"].get<double>(), g["raw_max"].get<double>());
+      char line[320];
       std::snprintf(line, sizeof line,
-                    "  gripper (spec %s, %s): raw [%.3g, %.3g] -> g [%.3g, %.3g] (1 = closed); %lld keyframes "
-                    "(|dg| > 0.5)\n",
-                    g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(),
-                    g["raw_min"].get<double>(), g["raw_max"].get<double>(), g["g_min"].get<double>(),
-                    g["g_max"].get<double>(), static_cast<long long>(g["keyframes"].get<std::int64_t>()));
+                    "  gripper (spec %s, %s): %sg [%.3g, %.3g] (1 = closed); %lld keyframes (|dg| > 0.5)\n",
+                    g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(), raw,
+                    g["g_min"].get<double>(), g["g_max"].get<double>(),
+                    static_cast<long long>(g["keyframes"].get<std::int64_t>()));
       o << line;
     }
   }
