@@ -63,8 +63,8 @@ try:
           os.path.isfile(os.path.join(out, "episodes.jsonl")), r.stdout + r.stderr)
 
     # What tests/python needs, at requirements.txt's pins (not all of it: LIBERO alone is 2 GB).
-    r = run(pip + ["install", "-c", os.path.join(SRC, "requirements.txt"), "pytest", "openpi-client", "websockets"],
-            env=env, timeout=900)
+    r = run(pip + ["install", "-c", os.path.join(SRC, "requirements.txt"), "pytest", "openpi-client", "websockets",
+                   "typing_extensions"], env=env, timeout=900)
     check("pytest and openpi-client into the venv, at requirements.txt's pins", r.returncode == 0, r.stderr)
     r = run([py, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", os.path.join(SRC, "tests", "python")], cwd=away,
             env=dict(env, FPC=fpc), timeout=900)
