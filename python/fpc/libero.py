@@ -158,8 +158,25 @@ def run_episode(env, init_state, max_steps, grasp_offset=None, observe=None):
         obs, _, done, _ = env.step(a.tolist())
         if done:
             return {"success": True, "steps": t + 1, "actions": actions, "reason": ""}
-    return {"success": False, "steps": max_steps, "actions": actions,
-            "reason": f"not done within {max_steps} steps (expert phase {expert.phase} of {len(expert.waypoints)})"}
+    why = ("every waypoint reached, LIBERO's goal not met" if expert.phase >= len(expert.waypoints)
+           else f"stopped in phase {expert.phase} of {len(expert.waypoints)}")
+    return {"success": False, "steps": max_steps, "actions": actions, "reason": f"not done in {max_steps} steps ({why})"}
+
+
+class Progress:
+    """episodes/s and ETA on a terminal (stderr), nothing otherwise."""
+
+    def __init__(self, what, total):
+        self.what, self.total, self.done, self.t0, self.tty = what, total, 0, time.time(), sys.stderr.isatty()
+
+    def step(self):
+        self.done += 1
+        if self.tty:
+            rate = self.done / max(time.time() - self.t0, 1e-9)
+            print(f"\rfpc.libero {self.what}: {self.done}/{self.total} episodes, {rate:.2f}/s, "
+                  f"ETA {(self.total - self.done) / rate:.0f} s ", end="", file=sys.stderr, flush=True)
+            if self.done == self.total:
+                print(file=sys.stderr)
 
 
 def parse_range(text, limit, what):
@@ -187,6 +204,34 @@ def wilson(k, n, z=1.96):
     return (c - h, c + h)
 
 
+def write_table(result, out, inits):
+    """expert.md: success per task with Wilson 95% intervals, and why each failure failed."""
+    max_steps = result["max_steps"]
+    lines = [f"Scripted expert on {result['suite']} (max {max_steps} steps, LIBERO's fixed init states {inits})", "",
+             "| task | instruction | success | % [95% CI] | mean steps (successes) | failures |",
+             "| ---: | --- | ---: | --- | ---: | --- |"]
+    k_all = n_all = 0
+    for t in result["tasks"]:
+        eps = t["episodes"]
+        k = sum(e["success"] for e in eps)
+        k_all, n_all = k_all + k, n_all + len(eps)
+        lo, hi = wilson(k, len(eps))
+        steps = [e["steps"] for e in eps if e["success"]]
+        reasons = {}
+        for e in eps:
+            if not e["success"]:
+                reasons.setdefault(e["reason"], []).append(str(e["init"]))
+        fails = "; ".join(f"init {','.join(v)}: {r}" for r, v in reasons.items())
+        lines.append(f"| {t['task']} | {t['language']} | {k}/{len(eps)} | {100 * k / len(eps):.0f} "
+                     f"[{max(0.0, 100 * lo):.0f}, {min(100.0, 100 * hi):.0f}] | "
+                     f"{f'{np.mean(steps):.0f}' if steps else '-'} | {fails} |")
+    lo, hi = wilson(k_all, n_all)
+    lines.append(f"| all | | {k_all}/{n_all} | {100 * k_all / max(n_all, 1):.1f} [{max(0.0, 100 * lo):.1f}, "
+                 f"{min(100.0, 100 * hi):.1f}] | | |")
+    (out / "expert.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 def expert_command(args):
     from libero.libero import benchmark
     suites = benchmark.get_benchmark_dict()
@@ -199,8 +244,8 @@ def expert_command(args):
     out.mkdir(parents=True, exist_ok=True)
     result = {"suite": args.suite, "max_steps": max_steps, "render": args.render, "grasp_offset": args.grasp_offset,
               "tasks": []}
-    total = sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits")) for t in tasks)
-    done_n, t0, tty = 0, time.time(), sys.stderr.isatty()
+    progress = Progress("expert", sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"))
+                                      for t in tasks))
     for task_id in tasks:
         env, language = make_env(suite, task_id, args.render)
         states = suite.get_task_init_states(task_id)
@@ -209,35 +254,13 @@ def expert_command(args):
             ep = run_episode(env, states[init], max_steps, args.grasp_offset)
             ep["init"] = init
             episodes.append(ep)
-            done_n += 1
-            if tty:
-                rate = done_n / (time.time() - t0)
-                print(f"\rfpc.libero expert: {done_n}/{total} episodes, {rate:.2f}/s, ETA {(total - done_n) / rate:.0f} s ",
-                      end="", file=sys.stderr, flush=True)
+            progress.step()
         env.close()
         result["tasks"].append({"task": task_id, "language": language, "episodes": episodes})
-    if tty:
-        print(file=sys.stderr)
     tmp = out / "expert.json.tmp"
     tmp.write_text(json.dumps(result))
     os.replace(tmp, out / "expert.json")
-    lines = [f"Scripted expert on {args.suite} (max {max_steps} steps, LIBERO's fixed init states {args.inits})", "",
-             "| task | instruction | success | % [95% CI] | mean steps (successes) | failures |",
-             "| ---: | --- | ---: | --- | ---: | --- |"]
-    k_all = n_all = 0
-    for t in result["tasks"]:
-        eps = t["episodes"]
-        k = sum(e["success"] for e in eps)
-        k_all, n_all = k_all + k, n_all + len(eps)
-        lo, hi = wilson(k, len(eps))
-        steps = [e["steps"] for e in eps if e["success"]]
-        fails = "; ".join(f"init {e['init']}: {e['reason']}" for e in eps if not e["success"])
-        lines.append(f"| {t['task']} | {t['language']} | {k}/{len(eps)} | {100 * k / len(eps):.0f} [{100 * lo:.0f}, "
-                     f"{100 * hi:.0f}] | {np.mean(steps) if steps else float('nan'):.0f} | {fails} |")
-    lo, hi = wilson(k_all, n_all)
-    lines.append(f"| all | | {k_all}/{n_all} | {100 * k_all / max(n_all, 1):.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | | |")
-    (out / "expert.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_table(result, out, args.inits)
     return 0
 
 
@@ -265,6 +288,8 @@ def record_command(args):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = []
+    progress = Progress("record", sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"))
+                                      for t in tasks))
     for task_id in tasks:
         task = suite.get_task(task_id)
         bddl = pathlib.Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
@@ -285,6 +310,7 @@ def record_command(args):
                                   "state": env.get_sim_state(), "action": np.array(action, dtype=np.float64)})
 
                 ep = run_episode(env, states[init], max_steps, args.grasp_offset, observe)
+                progress.step()
                 if not ep["success"]:
                     failed += 1
                     continue
@@ -363,7 +389,16 @@ def main(argv=None):
                    help="openvla: drop no-op actions and turn the images upright, as OpenVLA's and the paper's "
                         "regenerated LIBERO data (use --render 256 for their size)")
     r.add_argument("--out", required=True, help="folder: one TASK_demo.hdf5 per task")
+    t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
+    t.add_argument("dir")
     args = p.parse_args(argv)
+    if args.command == "table":
+        d = pathlib.Path(args.dir)
+        result = json.loads((d / "expert.json").read_text())
+        inits = sorted({e["init"] for t in result["tasks"] for e in t["episodes"]})
+        write_table(result, d, f"{inits[0]}-{inits[-1]}" if inits == list(range(inits[0], inits[-1] + 1)) else
+                    ",".join(map(str, inits)))
+        return 0
     return expert_command(args) if args.command == "expert" else record_command(args)
 
 
