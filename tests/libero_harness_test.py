@@ -135,6 +135,7 @@ try:
                       demo["actions"].shape == (n, 7) and demo["obs/agentview_rgb"].shape == (n, 128, 128, 3) and
                       demo["obs/eye_in_hand_rgb"].dtype == np.uint8 and demo["obs/ee_states"].shape == (n, 6) and
                       demo["obs/gripper_states"].shape == (n, 2) and demo["obs/joint_states"].shape == (n, 7) and
+                      demo["robot_states"].shape == (n, 9) and demo["states"].shape[0] == n and
                       "env_args" in d.attrs and "(:goal" in d.attrs["bddl_file_content"] and
                       info["language_instruction"].startswith("pick up the black bowl"),
                       {k: v.shape for k, v in demo.items() if hasattr(v, "shape")})

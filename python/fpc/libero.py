@@ -306,6 +306,7 @@ def record_command(args):
                 def observe(obs, action):
                     steps.append({"agentview_rgb": obs["agentview_image"], "eye_in_hand_rgb": obs["robot0_eye_in_hand_image"],
                                   "ee_pos": obs["robot0_eef_pos"], "ee_ori": quat2axisangle(obs["robot0_eef_quat"]),
+                                  "ee_quat": obs["robot0_eef_quat"],
                                   "gripper_states": obs["robot0_gripper_qpos"], "joint_states": obs["robot0_joint_pos"],
                                   "state": env.get_sim_state(), "action": np.array(action, dtype=np.float64)})
 
@@ -343,8 +344,9 @@ def record_command(args):
                 for key in ("ee_pos", "ee_ori", "gripper_states", "joint_states"):
                     obs.create_dataset(key, data=np.stack([st[key] for st in steps]))
                 obs.create_dataset("ee_states", data=np.concatenate([obs["ee_pos"][()], obs["ee_ori"][()]], axis=1))
+                # LIBERO's env.get_robot_state_vector: gripper qpos, eef position, eef quaternion
                 demo.create_dataset("robot_states", data=np.concatenate(
-                    [obs["gripper_states"][()], obs["ee_pos"][()], np.stack([st["ee_ori"] for st in steps])], axis=1))
+                    [obs["gripper_states"][()], obs["ee_pos"][()], np.stack([st["ee_quat"] for st in steps])], axis=1))
             data.attrs["problem_info"] = json.dumps({"problem_name": task.problem, "domain_name": "robosuite",
                                                      "language_instruction": language})
             data.attrs["env_args"] = json.dumps({"type": 1, "env_name": task.problem, "problem_name": task.problem,
