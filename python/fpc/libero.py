@@ -17,7 +17,7 @@ read as LIBERO's released data.
 
 The expert: with the gripper open, above the object's grasp point (its top; for an object wider than
 the open gripper, offset sideways so that one finger goes inside its rim), down, close, up, above the target
-(the goal's second argument: a plate, a basket's contain region), down, open, up. Positions are
+(the goal's second argument: a plate, a basket's contain region, a fixture's region site), down, open, up. Positions are
 tracked with LIBERO's OSC_POSE controller's delta actions (0.05 m per unit), orientation held.
 A phase that cannot reach its waypoint (an object in the way) moves on after 60 steps.
 """
@@ -48,10 +48,23 @@ def _subtree(model, body):
     return out
 
 
+def _site_id(model, name):
+    for i in range(model.nsite):
+        if model.site_id2name(i) == name:
+            return i
+    return None
+
+
 def extent(env, name):
-    """The world-frame bounding box (lo, hi) of an object's colliding geoms."""
+    """The world-frame bounding box (lo, hi) of an object's colliding geoms, or of a region's site
+    (a fixture's region in a goal: the stove's cook region, the cabinet's top side)."""
     e = env.env
     model, data = e.sim.model, e.sim.data
+    if name not in e.obj_body_id:
+        site = _site_id(model, name)
+        if site is None:
+            raise ValueError(f"LIBERO has no object or region {name!r}")
+        return data.site_xpos[site] - model.site_size[site], data.site_xpos[site] + model.site_size[site]
     bodies = set(_subtree(model, e.obj_body_id[name]))
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for g in range(model.ngeom):
@@ -74,7 +87,9 @@ def pick_place_goal(env):
     for suffix in ("_contain_region",):
         if target.endswith(suffix):
             target = target[: -len(suffix)]
-    if obj not in env.env.obj_body_id or target not in env.env.obj_body_id:
+    if obj not in env.env.obj_body_id:
+        return None
+    if target not in env.env.obj_body_id and _site_id(env.env.sim.model, target) is None:
         return None
     return obj, target
 
