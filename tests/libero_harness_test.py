@@ -50,14 +50,8 @@ def check(name, cond, detail=""):
 
 
 def serve(*args):
-    p = subprocess.Popen([FPC, "serve", "--port", "0"] + [str(a) for a in args], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    procs.append(p)
-    line = p.stdout.readline()
-    m = re.search(r" on ws://127\.0\.0\.1:(\d+)", line)
-    if not m:
-        raise RuntimeError("fpc serve did not start: " + line + p.stderr.read())
-    return p, int(m.group(1))
+    return peer_harness.start_fpc(FPC, ["serve", "--port", "0"] + [str(a) for a in args],
+                                  r" on ws://127\.0\.0\.1:(\d+)", procs)
 
 
 tmp = tempfile.mkdtemp(prefix="fpc_libero_harness_")
