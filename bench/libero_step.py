@@ -86,10 +86,7 @@ def run_harness(port):
 
 
 def serve(*args):
-    p = subprocess.Popen([FPC, "serve", "--port", "0"] + list(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
-    procs.append(p)
-    return p, int(re.search(r" on ws://127\.0\.0\.1:(\d+)", p.stdout.readline()).group(1))
+    return peer_harness.start_fpc(FPC, ["serve", "--port", "0"] + list(args), r" on ws://127\.0\.0\.1:(\d+)", procs)
 
 
 try:
@@ -120,7 +117,4 @@ try:
     print(f"(the expert's {steps} steps; harness time includes its env creation, resets and 10 warm-up steps "
           "an episode)")
 finally:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    peer_harness.kill_all(procs)

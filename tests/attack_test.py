@@ -302,11 +302,7 @@ def run(section):
     except Exception as e:  # noqa: BLE001
         check(f"{section.__name__}: ran to its end", False, repr(e))
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        procs.clear()
+        peer_harness.kill_all(procs)
 
 
 try:
@@ -316,14 +312,7 @@ try:
         if not only or section.__name__ in only:
             run(section)
 finally:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    peer_harness.kill_all(procs)
     shutil.rmtree(tmp, ignore_errors=True)
 
-if failures:
-    print("\n".join(failures))
-elif not peer_harness.skipped:
-    print("attack tests passed")
-sys.exit(peer_harness.exit_code(failures))
+peer_harness.finish(failures, "attack tests passed")

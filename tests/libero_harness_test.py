@@ -20,6 +20,7 @@ Exit 77 (skipped) without LIBERO or the peers, 1 under CI (peer_harness)."""
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -169,13 +170,7 @@ try:
         print("fusion on the replayed expert (" + SUITE + f" task {TASK}, init states 0-{EPISODES - 1}): " +
               ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in measured.items()), flush=True)
 finally:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    peer_harness.kill_all(procs)
+    shutil.rmtree(tmp, ignore_errors=True)
 
-if failures:
-    print("\n".join(failures))
-elif not peer_harness.skipped:
-    print("libero harness test passed")
-sys.exit(peer_harness.exit_code(failures))
+peer_harness.finish(failures, "libero harness test passed")

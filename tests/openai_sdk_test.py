@@ -315,12 +315,6 @@ try:
           rows[0]["supervisor_failures"] > 0 and "\ufffd" in rows[0]["calls"][0]["text"], r.stderr)
     broken.shutdown()
 finally:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    peer_harness.kill_all(procs)
 
-if failures:
-    print("\n".join(failures))
-    sys.exit(1)
-print("openai sdk tests passed")
+peer_harness.finish(failures, "openai sdk tests passed")

@@ -72,6 +72,24 @@ def exit_code(failures):
     return 77 if skipped else 0
 
 
+def kill_all(procs):
+    """Kills what is still running of `procs` and empties it."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    procs.clear()
+
+
+def finish(failures, passed):
+    """Prints the failures (or `passed` when nothing failed or was skipped) and exits (exit_code)."""
+    if failures:
+        print("\n".join(failures))
+    elif not skipped:
+        print(passed)
+    sys.exit(exit_code(failures))
+
+
 def start_fpc(fpc, args, pattern, procs, env=None):
     """Starts `fpc ARGS` (a server) and returns (process, port): the port is group 1 of `pattern`
     in the first line it prints."""

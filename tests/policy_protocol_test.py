@@ -375,13 +375,6 @@ try:
                       "task_description" in obs[0]["query"], obs[0])
         stop(srv)
 finally:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
+    peer_harness.kill_all(procs)
 
-if failures:
-    print("\n".join(failures))
-elif not peer_harness.skipped:
-    print("policy protocol tests passed")
-sys.exit(peer_harness.exit_code(failures))
+peer_harness.finish(failures, "policy protocol tests passed")
