@@ -135,6 +135,21 @@ if(NOT OPENBLAS_OPENMP)
   fpc_missing(libopenblas0-openmp "libopenblas in openblas-openmp/ not found (libtorch would use a slow BLAS)")
 endif()
 
+# DuckDB's C library (parquet for LeRobot datasets): not a Debian package; scripts/setup.sh puts
+# npm's libduckdb.so and the duckdb.h of the same release into deps/duckdb.
+set(FPC_DUCKDB_DIR ${PROJECT_SOURCE_DIR}/deps/duckdb CACHE PATH "where scripts/setup.sh put DuckDB")
+find_path(DUCKDB_INCLUDE_DIR duckdb.h PATHS ${FPC_DUCKDB_DIR}/include NO_DEFAULT_PATH)
+find_library(DUCKDB_LIBRARY duckdb PATHS ${FPC_DUCKDB_DIR}/node_modules/@duckdb/node-bindings-linux-x64
+             NO_DEFAULT_PATH)
+if(DUCKDB_INCLUDE_DIR AND DUCKDB_LIBRARY)
+  set(FPC_HAVE_DUCKDB ON)
+  message(STATUS "fpc probe: DuckDB ${DUCKDB_LIBRARY}")
+elseif(SKBUILD)
+  message(WARNING "fpc: DuckDB not found in ${FPC_DUCKDB_DIR}: this build reads no LeRobot datasets")
+else()
+  message(FATAL_ERROR "fpc: DuckDB not found in ${FPC_DUCKDB_DIR} (duckdb.h, libduckdb.so). Run scripts/setup.sh")
+endif()
+
 # Debian's python for cross-checks (tests) and TorchScript exports; not needed to build a wheel
 # (pip install .: the python running pip builds the module, and tests are left out).
 set(FPC_PYTHON /usr/bin/python3 CACHE FILEPATH "Debian python3 with numpy/torch/h5py")

@@ -86,6 +86,33 @@ if [ "$(cat tests/node/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; the
   echo "$want" > tests/node/node_modules/.lock.sha256
 fi
 
+# deps/duckdb: DuckDB's C library, which the LeRobot module reads parquet with: libduckdb.so from
+# npm's @duckdb/node-bindings-linux-x64 (deps/duckdb/package-lock.json pins it), and duckdb.h of
+# the same release from npm's duckdb package, checked against the integrity pinned here.
+want="$(sha256sum deps/duckdb/package-lock.json | cut -d' ' -f1)"
+if [ "$(cat deps/duckdb/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; then
+  echo "setup: npm ci in deps/duckdb"
+  npm ci --prefix deps/duckdb --no-audit --no-fund --loglevel=error
+  echo "$want" > deps/duckdb/node_modules/.lock.sha256
+fi
+duckdb_h=duckdb@1.4.4
+duckdb_h_integrity="sha512-hEJJ5hyVF0VLj3dmOLpsWrQR0b3d4Ykqtygm6iUXjHJDDnSqg/USKxcb5qvNrOhFYPgktayU6dXCtgPqcmmpog=="
+if [ "$(cat deps/duckdb/include/.integrity 2>/dev/null)" != "$duckdb_h_integrity" ]; then
+  echo "setup: duckdb.h from npm's $duckdb_h"
+  tmp="$(mktemp -d)"
+  (cd "$tmp" && npm pack "$duckdb_h" --silent >/dev/null)
+  got="sha512-$(openssl dgst -sha512 -binary "$tmp"/duckdb-*.tgz | base64 -w0)"
+  if [ "$got" != "$duckdb_h_integrity" ]; then
+    echo "setup: npm's $duckdb_h has integrity $got, expected $duckdb_h_integrity" >&2
+    exit 1
+  fi
+  mkdir -p deps/duckdb/include
+  tar xzf "$tmp"/duckdb-*.tgz -O package/src/duckdb/src/include/duckdb.h > deps/duckdb/include/duckdb.h.tmp
+  mv deps/duckdb/include/duckdb.h.tmp deps/duckdb/include/duckdb.h
+  echo "$duckdb_h_integrity" > deps/duckdb/include/.integrity
+  rm -rf "$tmp"
+fi
+
 [ "$do_build" -eq 1 ] || exit 0
 # Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip_install_test's
 # build-pip-TAG/ (all at build/'s depth) reuse the compiler cache.

@@ -72,6 +72,10 @@ set_tests_properties(policy_protocol_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT
 fpc_peer_test(openai_sdk_test ${CMAKE_CURRENT_SOURCE_DIR}/openai_sdk_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# LeRobot datasets: the real G1 dataset ($FPC_DATA or ../shared/data), PyAV and pyarrow as references.
+fpc_peer_test(lerobot_test ${CMAKE_CURRENT_SOURCE_DIR}/lerobot_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
+set_tests_properties(lerobot_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+
 # The same server from JavaScript: OpenAI's Node SDK (npm, tests/node/package.json).
 find_program(FPC_NODE node)
 if(FPC_NODE)

@@ -59,6 +59,18 @@ def shared_peer(rel):
     return path
 
 
+def shared_data(rel):
+    """The path of real data too large to commit (the LeRobot G1 dataset), under $FPC_DATA, else the
+    data folder beside $FPC_PEERS, else ../shared/data; raises MissingPeer naming it when absent."""
+    places = [os.environ.get("FPC_DATA"), os.path.join(os.path.dirname(peers_dir()), "data"),
+              os.path.join(SRC, "..", "shared", "data")]
+    for base in places:
+        if base and os.path.exists(os.path.join(base, rel)):
+            return os.path.abspath(os.path.join(base, rel))
+    raise MissingPeer(f"{rel} is not under $FPC_DATA, {os.path.join(os.path.dirname(peers_dir()), 'data')} or "
+                      "../shared/data (set FPC_DATA to the folder holding it)")
+
+
 def skip(what, why):
     """Records a part of the test left out for a missing peer (a failure under CI: see exit_code)."""
     skipped.append(f"{what}: {why}")

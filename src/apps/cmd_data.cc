@@ -17,15 +17,22 @@ void add_inspect_command(CLI::App& app) {
   struct Options {
     std::string path, split, spec;
     bool json = false;
+    InspectOptions inspect;
   };
   auto o = std::make_shared<Options>();
-  CLI::App* cmd = app.add_subcommand("inspect", "describe an RLDS dataset directory or an HDF5 file");
-  cmd->add_option("path", o->path, "RLDS dataset (version) directory or HDF5 file")->required();
+  CLI::App* cmd = app.add_subcommand("inspect", "describe an RLDS dataset, a LeRobot dataset or an HDF5 file");
+  cmd->add_option("path", o->path, "RLDS dataset (version) directory, LeRobot dataset directory or HDF5 file")
+      ->required();
   cmd->add_option("--split", o->split, "split to read through (default: the first)");
   cmd->add_option("--spec", o->spec, "dataset spec for the gripper (default: guessed from the name)");
   cmd->add_flag("--json", o->json, "print JSON instead of text");
+  cmd->add_flag("--decode", o->inspect.decode,
+                "LeRobot: decode every video of the present episodes at each row's timestamp, as gen-data does");
+  cmd->add_option("--frames-out", o->inspect.frames_out,
+                  "LeRobot: write the decoded frames as PNG under DIR/<feature>/episode_N/ (implies --decode)");
+  cmd->add_option("--episodes", o->inspect.episodes, "LeRobot: only these episode indices (e.g. 0-9,12)");
   cmd->callback([o] {
-    const auto report = inspect_dataset(o->path, o->split, o->spec);
+    const auto report = inspect_dataset(o->path, o->split, o->spec, o->inspect);
     std::cout << (o->json ? report.dump(2) + "\n" : format_inspection(report));
   });
 }
@@ -54,7 +61,9 @@ void add_gen_data_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("gen-data", "generate the failure prediction and correction dataset");
   cmd->add_option("--rlds", o->gen.rlds_dir, "RLDS dataset version directory");
   cmd->add_option("--hdf5", o->gen.hdf5_files, "HDF5 files (robomimic / LIBERO layout)")->expected(1, -1);
-  cmd->add_option("--spec", o->gen.spec, "dataset spec: bridge, fractal, libero, or a JSON file")
+  cmd->add_option("--lerobot", o->gen.lerobot_dir, "LeRobot dataset directory (v2.0, v2.1, v3.0)");
+  cmd->add_option("--episodes", o->gen.episodes, "LeRobot: only these episode indices (e.g. 0-9,12)");
+  cmd->add_option("--spec", o->gen.spec, "dataset spec: bridge, fractal, libero, fpc_sim, lerobot, or a JSON file")
       ->capture_default_str();
   cmd->add_option("--split", o->gen.split, "split to read")->capture_default_str();
   cmd->add_option("--out", o->gen.out, "output directory");

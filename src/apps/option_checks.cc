@@ -101,6 +101,8 @@ void walk(CLI::App& app) {
   for (CLI::Option* opt : app.get_options()) {
     if (opt->get_lnames().empty() || opt->get_type_size() == 0) continue;  // positionals and flags
     const std::string name = "--" + opt->get_lnames().front();
+    // A text option that shares a numeric option's name (inspect's --episodes 0-9,12) is its own.
+    if (opt->get_type_name() == "TEXT") continue;
     const auto it = bounds().find(name);
     double v = 0;
     const std::string def = opt->get_default_str();

@@ -20,7 +20,9 @@ const char* kBridge = R"({
   "gripper": "open_is_one",
   "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
   "camera": "image_0",
-  "instruction": "steps/language_instruction"
+  "instruction": "steps/language_instruction",
+  "lerobot": {"action": "action", "state": "observation.state", "pose": "euler",
+              "camera": "observation.images.image_0"}
 })";
 
 const char* kFractal = R"({
@@ -42,7 +44,8 @@ const char* kLibero = R"({
   "camera": "image",
   "instruction": "steps/language_instruction",
   "hdf5": {"actions": "actions", "state": "obs/ee_states", "pose": "axis_angle", "camera": "agentview_rgb",
-           "rotate180": true}
+           "rotate180": true},
+  "lerobot": {"action": "actions", "state": "state", "pose": "axis_angle", "camera": "image"}
 })";
 
 // Datasets written by `fpc sim record`: the project's own conventions.
@@ -52,7 +55,22 @@ const char* kFpcSim = R"({
   "gripper": "closed_is_one",
   "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
   "camera": "image_0",
-  "instruction": "steps/language_instruction"
+  "instruction": "steps/language_instruction",
+  "lerobot": {"action": "action", "state": "observation.state", "pose": "euler",
+              "camera": "observation.images.image_0"}
+})";
+
+// LeRobot's own naming (observation.images.*, observation.state, action) with the project's
+// conventions: gripper 1 = closed, state x y z roll pitch yaw.
+const char* kLeRobot = R"({
+  "name": "lerobot",
+  "action": [{"key": "steps/action", "size": 7}],
+  "gripper": "closed_is_one",
+  "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
+  "camera": "image_0",
+  "instruction": "steps/language_instruction",
+  "lerobot": {"action": "action", "state": "observation.state", "pose": "euler",
+              "camera": "observation.images.image_0"}
 })";
 
 GripperConvention parse_gripper(const std::string& s, const std::string& where) {
@@ -127,6 +145,17 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
       spec.hdf5_camera = h.value("camera", spec.hdf5_camera);
       spec.hdf5_rotate180 = h.value("rotate180", false);
     }
+    if (j.contains("lerobot")) {
+      // LeRobot datasets: feature names in meta/info.json.
+      const auto& l = j["lerobot"];
+      spec.lerobot_action = l.value("action", spec.lerobot_action);
+      spec.lerobot_state = l.value("state", spec.lerobot_state);
+      spec.lerobot_state_offset =
+          l.contains("offset") ? int_field(l["offset"], where, "lerobot.offset", 0, 1000000) : 0;
+      spec.lerobot_state_pose = parse_pose(l.value("pose", "euler"), where);
+      spec.lerobot_camera = l.value("camera", spec.lerobot_camera);
+      spec.lerobot_rotate180 = l.value("rotate180", false);
+    }
     if (j.contains("directions")) {
       // {"+x": "forward", "-y": "right", ...}: overrides of the Table 1 words.
       std::array<std::string, kDirections> words;
@@ -150,16 +179,17 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
   return spec;
 }
 
-std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero", "fpc_sim"}; }
+std::vector<std::string> builtin_spec_names() { return {"bridge", "fractal", "libero", "fpc_sim", "lerobot"}; }
 
 DatasetSpec load_dataset_spec(const std::string& name_or_path) {
   if (name_or_path == "bridge") return parse_dataset_spec(kBridge, "built-in spec 'bridge'");
   if (name_or_path == "fractal") return parse_dataset_spec(kFractal, "built-in spec 'fractal'");
   if (name_or_path == "libero") return parse_dataset_spec(kLibero, "built-in spec 'libero'");
   if (name_or_path == "fpc_sim") return parse_dataset_spec(kFpcSim, "built-in spec 'fpc_sim'");
+  if (name_or_path == "lerobot") return parse_dataset_spec(kLeRobot, "built-in spec 'lerobot'");
   if (!std::filesystem::exists(name_or_path))
     throw DataError("dataset spec '" + name_or_path +
-                    "': neither a built-in (bridge, fractal, libero, fpc_sim) nor a file");
+                    "': neither a built-in (bridge, fractal, libero, fpc_sim, lerobot) nor a file");
   return parse_dataset_spec(read_file(name_or_path), "spec file '" + name_or_path + "'");
 }
 

@@ -51,6 +51,14 @@ struct DatasetSpec {
   std::string hdf5_camera = "agentview_rgb";
   bool hdf5_rotate180 = false;  // LIBERO's HDF5 renders are upside down
 
+  // LeRobot feature names (meta/info.json "features"); the defaults are LeRobot's own naming.
+  std::string lerobot_action = "action";            // 7 values a frame
+  std::string lerobot_state = "observation.state";  // the end-effector pose, if the dataset has one
+  int lerobot_state_offset = 0;                     // index of x within a frame's state
+  PoseFormat lerobot_state_pose = PoseFormat::kEuler;
+  std::string lerobot_camera = "observation.images.image_0";  // a video or image feature
+  bool lerobot_rotate180 = false;
+
   // Gripper g in [0, 1], 1 = closed, for each step of one episode's raw gripper values.
   std::vector<double> convert_gripper(const std::vector<double>& raw) const;
 };

@@ -22,6 +22,7 @@
 #include "data/example.h"
 #include "data/hdf5_episodes.h"
 #include "data/jpeg.h"
+#include "data/lerobot.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
 #include "supervisor/language_json.h"
@@ -382,6 +383,59 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
   progress.finish();
 }
 
+void generate_lerobot(const GenDataOptions& o, const DatasetSpec& spec, const std::string& camera,
+                      FailureWriter& writer, Stats& stats, ojson& inputs) {
+  const LeRobotInfo info = read_lerobot_info(o.lerobot_dir);
+  if (const std::string why = lerobot_action_problem(info, spec); !why.empty())
+    throw DataError("gen-data: '" + info.dir + "/meta/info.json': " + why + " (fpc inspect still describes it)");
+  const std::string feature = lerobot_camera_feature(info, camera);
+  std::vector<std::int64_t> chosen;
+  if (!o.episodes.empty()) chosen = parse_episode_list(o.episodes);
+  auto want = [&](std::int64_t e) {
+    return (chosen.empty() || std::binary_search(chosen.begin(), chosen.end(), e)) && wanted(o, e);
+  };
+  std::int64_t total = 0;
+  for (const auto& ep : info.episodes) total += want(ep.index) ? 1 : 0;
+  for (std::int64_t e : chosen)
+    if (!std::any_of(info.episodes.begin(), info.episodes.end(),
+                     [e](const LeRobotEpisodeMeta& m) { return m.index == e; }))
+      throw std::invalid_argument("gen-data: --episodes names episode " + std::to_string(e) + ", which '" + info.dir +
+                                  "/meta' does not have (" + std::to_string(info.episodes.size()) + " episodes)");
+  Progress progress("gen-data lerobot", "episodes", total);
+  std::int64_t seen = 0;
+  ojson absent = ojson::array();
+  std::string first_absent;
+  FailureWriter::PromptCache cache;
+  const bool need_state = o.labels.delta == DeltaMode::kState;
+  for_each_lerobot_episode(
+      info, spec, feature, need_state, want,
+      [&](Episode& ep) {
+        use_episode(ep, o, writer, cache, stats, [&](PreparedRecord&& r) { writer.append(std::move(r)); });
+        progress.update(++seen);
+      },
+      [&](std::int64_t episode, const std::string& why) {
+        if (!o.skip_corrupt) throw DataError(why);
+        skip(stats, fs::relative(info.data_file(info.episodes.front()), info.dir).string(), episode, episode, why);
+        progress.update(++seen);
+      },
+      [&](std::int64_t episode, const std::vector<std::string>& files) {
+        absent.push_back(episode);
+        if (first_absent.empty() && !files.empty()) first_absent = files.front();
+        progress.update(++seen);
+      });
+  progress.finish();
+  if (!absent.empty())
+    std::fprintf(
+        stderr,
+        "gen-data: %zu of %lld episodes are absent from '%s' (their files are missing, first: %s); read the others\n",
+        absent.size(), static_cast<long long>(total), info.dir.c_str(), first_absent.c_str());
+  inputs.push_back({{"kind", "lerobot"},
+                    {"path", info.dir},
+                    {"codebase_version", info.version},
+                    {"feature", feature},
+                    {"absent_episodes", absent}});
+}
+
 // What an output was made from and with (stats.json "options"; the shard is its own field).
 // Paths are absolute, so a resubmitted job from another directory still matches.
 ojson options_json(const GenDataOptions& o) {
@@ -390,6 +444,8 @@ ojson options_json(const GenDataOptions& o) {
   for (const auto& f : o.hdf5_files) hdf5.push_back(absolute(f));
   return {{"rlds", absolute(o.rlds_dir)},
           {"hdf5", hdf5},
+          {"lerobot", absolute(o.lerobot_dir)},
+          {"episodes", o.episodes},
           {"spec", o.spec},
           {"split", o.split},
           {"camera", o.camera},
@@ -418,6 +474,7 @@ void check_output_apart(const GenDataOptions& o) {
   };
   std::vector<std::pair<std::string, bool>> inputs;  // path, is a directory
   if (!o.rlds_dir.empty()) inputs.emplace_back(o.rlds_dir, true);
+  if (!o.lerobot_dir.empty()) inputs.emplace_back(o.lerobot_dir, true);
   for (const auto& f : o.hdf5_files) inputs.emplace_back(f, false);
   for (const auto& [path, directory] : inputs) {
     std::error_code ec;
@@ -453,8 +510,10 @@ nlohmann::json complete_failure_dataset(const GenDataOptions& o) {
 
 nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("gen-data: --out is required");
-  if (o.rlds_dir.empty() == o.hdf5_files.empty())
-    throw std::invalid_argument("gen-data: give either --rlds DIR or --hdf5 FILE...");
+  if (!o.rlds_dir.empty() + !o.hdf5_files.empty() + !o.lerobot_dir.empty() != 1)
+    throw std::invalid_argument("gen-data: give one of --rlds DIR, --lerobot DIR or --hdf5 FILE...");
+  if (!o.episodes.empty() && o.lerobot_dir.empty())
+    throw std::invalid_argument("gen-data: --episodes is for --lerobot (RLDS and HDF5: --max-episodes, --shard)");
   if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
     throw std::invalid_argument("gen-data: bad shard");
   std::string spec_name = o.spec;
@@ -464,6 +523,9 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
       spec_name = guess_spec(dataset);
       if (spec_name.empty())
         throw DataError("gen-data: no built-in spec fits dataset '" + dataset + "'; pass --spec NAME|FILE.json");
+    } else if (!o.lerobot_dir.empty()) {
+      spec_name = guess_spec(fs::path(o.lerobot_dir).lexically_normal().filename().string());
+      if (spec_name.empty()) spec_name = "lerobot";
     } else {
       spec_name = "libero";
     }
@@ -471,7 +533,16 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   check_output_apart(o);
   const DatasetSpec spec = load_dataset_spec(spec_name);
   LanguageConfig lang = spec.language;
-  const std::string camera = o.camera.empty() ? (o.rlds_dir.empty() ? spec.hdf5_camera : spec.camera) : o.camera;
+  const std::string camera = !o.camera.empty()        ? o.camera
+                             : !o.rlds_dir.empty()    ? spec.camera
+                             : !o.lerobot_dir.empty() ? spec.lerobot_camera
+                                                      : spec.hdf5_camera;
+  if (!o.lerobot_dir.empty()) {  // refused before anything is written
+    const LeRobotInfo info = read_lerobot_info(o.lerobot_dir);
+    if (const std::string why = lerobot_action_problem(info, spec); !why.empty())
+      throw DataError("gen-data: '" + info.dir + "/meta/info.json': " + why + " (fpc inspect still describes it)");
+    lerobot_camera_feature(info, camera);
+  }
   fs::create_directories(o.out);
   fs::remove(fs::path(o.out) / kFailureJsonl);  // a stale complete-looking output must not survive a failed rerun
 
@@ -480,13 +551,15 @@ nlohmann::json generate_failure_dataset(const GenDataOptions& o) {
   ojson inputs = ojson::array();
   if (!o.rlds_dir.empty())
     generate_rlds(o, spec, camera, writer, stats, inputs);
+  else if (!o.lerobot_dir.empty())
+    generate_lerobot(o, spec, camera, writer, stats, inputs);
   else
     generate_hdf5(o, spec, camera, writer, stats, inputs);
 
   ojson j;
   j["inputs"] = inputs;
   j["spec"] = spec.name;
-  j["camera"] = camera;
+  j["camera"] = o.lerobot_dir.empty() ? camera : lerobot_camera_name(camera);
   j["delta"] = to_string(o.labels.delta);
   j["format"] = to_string(o.format);
   j["examples"] = o.prompt.examples;

@@ -25,8 +25,11 @@ namespace fpc {
 
 struct GenDataOptions {
   std::string rlds_dir;                 // an RLDS version directory, or
-  std::vector<std::string> hdf5_files;  // robomimic / LIBERO HDF5 files
-  std::string spec;  // built-in name or spec file; empty: guessed from the dataset name (HDF5: libero)
+  std::vector<std::string> hdf5_files;  // robomimic / LIBERO HDF5 files, or
+  std::string lerobot_dir;              // a LeRobot dataset (v2.0, v2.1, v3.0)
+  std::string episodes;                 // LeRobot: only these episode indices ("0-9,12"); empty: all
+  std::string spec;  // built-in name or spec file; empty: guessed from the dataset name (HDF5: libero;
+                     // LeRobot: from the directory's name, else lerobot)
   std::string split = "train";
   std::string out;
   std::string camera;  // empty: the spec's default

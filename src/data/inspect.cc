@@ -6,10 +6,15 @@
 #include <map>
 #include <sstream>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/progress.h"
 #include "data/dataset_spec.h"
 #include "data/example.h"
 #include "data/hdf5_episodes.h"
+#include "data/lerobot.h"
+#include "data/lerobot_module.h"
+#include "data/png.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
 
@@ -28,7 +33,9 @@ std::string resolve_rlds_dir(const std::string& path) {
     for (const auto& e : fs::directory_iterator(path))
       if (e.is_directory() && fs::exists(e.path() / "dataset_info.json")) versions.push_back(e.path().string());
   if (versions.empty())
-    throw DataError("'" + path + "' is neither an RLDS dataset directory (no dataset_info.json) nor an HDF5 file");
+    throw DataError("'" + path +
+                    "' is neither an RLDS dataset directory (no dataset_info.json), a LeRobot dataset (no "
+                    "meta/info.json) nor an HDF5 file");
   std::sort(versions.begin(), versions.end());
   return versions.back();
 }
@@ -153,19 +160,191 @@ ojson inspect_hdf5(const std::string& path, const std::string& spec_name) {
   return j;
 }
 
+// A LeRobot dataset: its meta, which episodes are present, each video's codec and frame count
+// against meta/, and (when its actions are 7-D) what the spec reads from every present episode.
+ojson inspect_lerobot(const std::string& path, const std::string& spec_name, const InspectOptions& options) {
+  const LeRobotInfo info = read_lerobot_info(path);
+  std::vector<std::int64_t> chosen;
+  if (!options.episodes.empty()) chosen = parse_episode_list(options.episodes);
+  auto wanted = [&](std::int64_t e) { return chosen.empty() || std::binary_search(chosen.begin(), chosen.end(), e); };
+  ojson j;
+  j["kind"] = "lerobot";
+  j["path"] = info.dir;
+  j["name"] = fs::path(info.dir).filename().string();
+  j["version"] = info.version;
+  j["robot_type"] = info.robot_type;
+  j["fps"] = info.fps;
+  j["total_episodes"] = info.total_episodes;
+  j["total_frames"] = info.total_frames;
+  j["tasks"] = info.tasks.size();
+  ojson features = ojson::array();
+  for (const auto& f : info.features)
+    features.push_back({{"name", f.name}, {"dtype", f.dtype}, {"shape", f.shape}, {"codec", f.codec}});
+  j["features"] = features;
+  ojson present = ojson::array(), absent = ojson::array();
+  std::int64_t present_frames = 0;
+  ojson video_problems = ojson::array();
+  ojson videos = ojson::object();
+  for (const auto& ep : info.episodes) {
+    if (!wanted(ep.index)) continue;
+    const auto missing = info.absent_files(ep);
+    if (!missing.empty()) {
+      absent.push_back({{"episode", ep.index}, {"files", missing}});
+      continue;
+    }
+    present.push_back(ep.index);
+    present_frames += ep.length;
+    for (const auto& f : info.features) {
+      if (f.dtype != "video") continue;
+      const std::string file = info.video_file(ep, f.name);
+      try {
+        const VideoInfo v = lerobot_probe_video(file);
+        ojson& summary = videos[f.name];
+        summary["codec"] = v.codec;
+        summary["width"] = v.width;
+        summary["height"] = v.height;
+        summary["files"] = summary.value("files", 0) + 1;
+        if (!f.codec.empty() && lerobot_codec_family(f.codec) != lerobot_codec_family(v.codec))
+          video_problems.push_back(fs::relative(file, info.dir).string() + ": meta/info.json says video.codec '" +
+                                   f.codec + "', the file is " + v.codec);
+        if (!info.v3() && v.frames > 0 && v.frames < ep.length)
+          video_problems.push_back(fs::relative(file, info.dir).string() + ": " + std::to_string(v.frames) +
+                                   " frames for episode " + std::to_string(ep.index) + "'s " +
+                                   std::to_string(ep.length));
+      } catch (const DataError& e) {
+        video_problems.push_back(e.what());
+      }
+    }
+  }
+  j["episodes"] = {{"in_meta", info.episodes.size()},
+                   {"present", present.size()},
+                   {"present_frames", present_frames},
+                   {"present_indices", present},
+                   {"absent", absent.size()}};
+  if (!absent.empty()) {
+    ojson first = ojson::array();
+    for (std::size_t i = 0; i < absent.size() && i < 5; ++i) first.push_back(absent[i]);
+    j["episodes"]["absent_first"] = first;
+  }
+  if (options.decode || !options.frames_out.empty()) {
+    ojson decoded = ojson::object();
+    Progress progress("inspect decode", "episodes", static_cast<std::int64_t>(present.size()));
+    std::int64_t done = 0;
+    for (const auto& ep : info.episodes) {
+      if (!wanted(ep.index) || !info.absent_files(ep).empty()) continue;
+      std::vector<double> times;
+      try {
+        times = lerobot_timestamps(info, ep);
+      } catch (const DataError& e) {
+        video_problems.push_back(e.what());
+        continue;
+      }
+      for (const auto& f : info.features) {
+        if (f.dtype != "video") continue;
+        ojson& d = decoded[f.name];
+        if (d.is_null()) d = {{"episodes", 0}, {"frames", 0}};
+        try {
+          char dir[64];
+          std::snprintf(dir, sizeof dir, "episode_%06lld", static_cast<long long>(ep.index));
+          decode_lerobot_video(info, ep, f.name, times, [&](std::size_t r, const std::uint8_t* rgb, int w, int h) {
+            d["frames"] = d.value("frames", 0) + 1;
+            if (options.frames_out.empty()) return;
+            char name[64];
+            std::snprintf(name, sizeof name, "frame_%06zu.png", r);
+            write_file_atomic((fs::path(options.frames_out) / f.name / dir / name).string(), encode_png(rgb, w, h, 1));
+          });
+          d["episodes"] = d.value("episodes", 0) + 1;
+        } catch (const DataError& e) {
+          video_problems.push_back(e.what());
+        }
+      }
+      progress.update(++done);
+    }
+    progress.finish();
+    j["decoded"] = decoded;
+  }
+  j["videos"] = videos;
+  j["video_problems"] = video_problems;
+  const DatasetSpec spec = load_dataset_spec(spec_name.empty() ? "lerobot" : spec_name);
+  const std::string problem = lerobot_action_problem(info, spec);
+  if (!problem.empty()) {
+    j["gen_data"] = "refused: " + problem;
+    return j;
+  }
+  Summary summary;
+  for_each_lerobot_episode(
+      info, spec, "", false, wanted, [&](Episode& ep) { summary.add(ep, {}); },
+      [](std::int64_t, const std::string& why) { throw DataError(why); },
+      [](std::int64_t, const std::vector<std::string>&) {});
+  j["read"] = summary.to_json(&spec);
+  return j;
+}
+
 }  // namespace
 
-ojson inspect_dataset(const std::string& path, const std::string& split, const std::string& spec) {
+ojson inspect_dataset(const std::string& path, const std::string& split, const std::string& spec,
+                      const InspectOptions& options) {
   if (!fs::exists(path)) throw DataError("'" + path + "' does not exist");
   if (fs::is_regular_file(path)) {
     if (is_hdf5_file(path)) return inspect_hdf5(path, spec);
     throw DataError("'" + path + "' is a file but not HDF5; give the RLDS dataset directory instead");
   }
+  if (is_lerobot_dir(path)) return inspect_lerobot(path, spec, options);
+  if (options.decode || !options.frames_out.empty() || !options.episodes.empty())
+    throw std::invalid_argument("inspect: --decode, --frames-out and --episodes are for LeRobot datasets");
   return inspect_rlds(path, split, spec);
 }
 
+namespace {
+
+std::string format_read(const ojson& d);
+
+std::string format_lerobot(const ojson& r) {
+  std::ostringstream o;
+  o << "LeRobot dataset " << r["name"].get<std::string>() << " " << r["version"].get<std::string>();
+  if (!r["robot_type"].get<std::string>().empty()) o << " (" << r["robot_type"].get<std::string>() << ")";
+  o << "\n  path: " << r["path"].get<std::string>() << "\n";
+  const auto& e = r["episodes"];
+  o << "  " << r["total_episodes"] << " episodes, " << r["total_frames"] << " frames at " << r["fps"] << " fps, "
+    << r["tasks"] << " task(s); present here: " << e["present"] << " episodes (" << e["present_frames"] << " frames)";
+  if (e["absent"].get<std::int64_t>() > 0) {
+    o << ", absent: " << e["absent"];
+    std::string first;
+    for (const auto& a : e["absent_first"])
+      first += (first.empty() ? "" : ", ") + std::to_string(a["episode"].get<std::int64_t>());
+    o << " (first: " << first << (e["absent"].get<std::int64_t>() > 5 ? ", ..." : "") << ")";
+  }
+  o << "\n  features:\n";
+  for (const auto& f : r["features"]) {
+    std::string shape;
+    for (const auto& d : f["shape"]) shape += (shape.empty() ? "" : "x") + std::to_string(d.get<std::int64_t>());
+    std::string extra;
+    if (r["videos"].contains(f["name"].get<std::string>())) {
+      const auto& v = r["videos"][f["name"].get<std::string>()];
+      extra = " " + v["codec"].get<std::string>() + " " + std::to_string(v["width"].get<int>()) + "x" +
+              std::to_string(v["height"].get<int>()) + ", " + std::to_string(v["files"].get<int>()) + " file(s) read";
+    }
+    char line[320];
+    std::snprintf(line, sizeof line, "    %-42s %-8s %s%s\n", f["name"].get<std::string>().c_str(),
+                  f["dtype"].get<std::string>().c_str(), shape.empty() ? "scalar" : ("[" + shape + "]").c_str(),
+                  extra.c_str());
+    o << line;
+  }
+  if (r.contains("decoded"))
+    for (const auto& [name, d] : r["decoded"].items())
+      o << "  decoded " << name << ": " << d.value("frames", 0) << " frames of " << d.value("episodes", 0)
+        << " episode(s), each at its row's timestamp\n";
+  for (const auto& p : r["video_problems"]) o << "  VIDEO PROBLEM: " << p.get<std::string>() << "\n";
+  if (r.contains("gen_data")) o << "  gen-data: " << r["gen_data"].get<std::string>() << "\n";
+  if (r.contains("read")) o << format_read(r["read"]);
+  return o.str();
+}
+
+}  // namespace
+
 std::string format_inspection(const ojson& r) {
   std::ostringstream o;
+  if (r["kind"] == "lerobot") return format_lerobot(r);
   o << (r["kind"] == "rlds" ? "RLDS dataset " : "HDF5 file ") << r["name"].get<std::string>();
   if (r.contains("version")) o << " " << r["version"].get<std::string>();
   o << "\n  path: " << r["path"].get<std::string>() << "\n";
@@ -191,40 +370,46 @@ std::string format_inspection(const ojson& r) {
   } else {
     o << "  demos: " << r["demos"] << "\n";
   }
-  if (r.contains("read")) {
-    const auto& d = r["read"];
-    o << "  read" << (d.contains("split") ? " (split " + d["split"].get<std::string>() + ")" : "") << ": "
-      << d["episodes"] << " episodes";
-    if (d.contains("steps")) {
-      char line[160];
-      std::snprintf(line, sizeof line, ", %lld steps (per episode min %lld, mean %.1f, max %lld)",
-                    static_cast<long long>(d["steps"].get<std::int64_t>()),
-                    static_cast<long long>(d["steps_per_episode"]["min"].get<std::int64_t>()),
-                    d["steps_per_episode"]["mean"].get<double>(),
-                    static_cast<long long>(d["steps_per_episode"]["max"].get<std::int64_t>()));
-      o << line;
-    }
-    o << "\n";
-    if (d.contains("instructions")) {
-      o << "  instructions (" << d["instructions"].size() << " distinct):\n";
-      for (const auto& i : d["instructions"])
-        o << "    " << i["episodes"] << "x  " << i["text"].get<std::string>() << "\n";
-    }
-    if (d.contains("gripper")) {
-      const auto& g = d["gripper"];
-      char raw[96] = "";
-      if (g.contains("raw_min"))
-        std::snprintf(raw, sizeof raw, "raw [%.3g, %.3g] -> ", g["raw_min"].get<double>(), g["raw_max"].get<double>());
-      char line[320];
-      std::snprintf(line, sizeof line,
-                    "  gripper (spec %s, %s): %sg [%.3g, %.3g] (1 = closed); %lld keyframes (|dg| > 0.5)\n",
-                    g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(), raw,
-                    g["g_min"].get<double>(), g["g_max"].get<double>(),
-                    static_cast<long long>(g["keyframes"].get<std::int64_t>()));
-      o << line;
-    }
+  if (r.contains("read")) o << format_read(r["read"]);
+  return o.str();
+}
+
+namespace {
+
+std::string format_read(const ojson& d) {
+  std::ostringstream o;
+  o << "  read" << (d.contains("split") ? " (split " + d["split"].get<std::string>() + ")" : "") << ": "
+    << d["episodes"] << " episodes";
+  if (d.contains("steps")) {
+    char line[160];
+    std::snprintf(line, sizeof line, ", %lld steps (per episode min %lld, mean %.1f, max %lld)",
+                  static_cast<long long>(d["steps"].get<std::int64_t>()),
+                  static_cast<long long>(d["steps_per_episode"]["min"].get<std::int64_t>()),
+                  d["steps_per_episode"]["mean"].get<double>(),
+                  static_cast<long long>(d["steps_per_episode"]["max"].get<std::int64_t>()));
+    o << line;
+  }
+  o << "\n";
+  if (d.contains("instructions")) {
+    o << "  instructions (" << d["instructions"].size() << " distinct):\n";
+    for (const auto& i : d["instructions"])
+      o << "    " << i["episodes"] << "x  " << i["text"].get<std::string>() << "\n";
+  }
+  if (d.contains("gripper")) {
+    const auto& g = d["gripper"];
+    char raw[96] = "";
+    if (g.contains("raw_min"))
+      std::snprintf(raw, sizeof raw, "raw [%.3g, %.3g] -> ", g["raw_min"].get<double>(), g["raw_max"].get<double>());
+    char line[320];
+    std::snprintf(
+        line, sizeof line, "  gripper (spec %s, %s): %sg [%.3g, %.3g] (1 = closed); %lld keyframes (|dg| > 0.5)\n",
+        g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(), raw, g["g_min"].get<double>(),
+        g["g_max"].get<double>(), static_cast<long long>(g["keyframes"].get<std::int64_t>()));
+    o << line;
   }
   return o.str();
 }
+
+}  // namespace
 
 }  // namespace fpc

@@ -6,6 +6,6 @@
 
 namespace fpc {
 
-std::string encode_png(const std::uint8_t* rgb, int width, int height);
+std::string encode_png(const std::uint8_t* rgb, int width, int height, int level = 6);  // zlib level 0-9
 
 }  // namespace fpc

@@ -1,0 +1,674 @@
+#include "data/lerobot.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/geometry.h"
+#include "core/module.h"
+#include "data/jpeg.h"
+#include "data/lerobot_module.h"
+
+namespace fpc {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+// LeRobot's own default for matching a row's timestamp to a video frame (LeRobotDataset's
+// tolerance_s).
+constexpr double kTimestampTolerance = 1e-4;
+constexpr std::int64_t kMaxEpisodeFrames = 1000000;
+constexpr std::int64_t kMaxEpisodeBytes = std::int64_t{4} << 30;
+
+const LeRobotApi& api() {
+  static const LeRobotApi* loaded = [] {
+    try {
+      return reinterpret_cast<const LeRobotApi* (*)()>(load_module_entry("lerobot", "fpc_lerobot_api"))();
+    } catch (const std::runtime_error& e) {
+      throw DataError(std::string("LeRobot support (parquet through DuckDB, video through libav): ") + e.what() +
+                      "; scripts/setup.sh fetches DuckDB and builds the module");
+    }
+  }();
+  return *loaded;
+}
+
+std::string sql_literal(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("''") : std::string(1, c);
+  return out + "'";
+}
+
+std::string sql_ident(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
+void run_query(const std::string& sql, QueryTable& out, const std::string& where) {
+  try {
+    api().query(sql, out);
+  } catch (const DataError&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::string why = e.what();  // DuckDB's message, without the SQL it quotes after it
+    if (const std::size_t cut = why.find("\n"); cut != std::string::npos) why.resize(cut);
+    if (why.find("No magic bytes") != std::string::npos) why += " (truncated, or not parquet)";
+    throw DataError(where + ": " + why);
+  }
+}
+
+// The parquet file's columns and their DuckDB types.
+std::map<std::string, std::string> parquet_columns(const std::string& file, const std::string& where) {
+  QueryTable t;
+  run_query("DESCRIBE SELECT * FROM read_parquet(" + sql_literal(file) + ")", t, where);
+  const QueryColumn* name = t.find("column_name");
+  const QueryColumn* type = t.find("column_type");
+  if (!name || !type) throw DataError(where + ": DuckDB's DESCRIBE returned no column_name/column_type");
+  std::map<std::string, std::string> columns;
+  for (std::int64_t r = 0; r < t.rows; ++r) columns[name->texts[r]] = type->texts[r];
+  return columns;
+}
+
+bool is_list_type(const std::string& type) { return !type.empty() && type.back() == ']'; }
+
+// An expression giving a scalar feature as DOUBLE, whether it is stored as a number or as a
+// one-element list (shape [1]).
+std::string scalar_expr(const std::string& column, const std::string& type) {
+  return is_list_type(type) ? "CAST(" + sql_ident(column) + " AS DOUBLE[])[1]"
+                            : "CAST(" + sql_ident(column) + " AS DOUBLE)";
+}
+
+// Python's str.format for the templates LeRobot writes: {name} and {name:03d}.
+std::string format_template(const std::string& tpl, const std::map<std::string, std::string>& text,
+                            const std::map<std::string, std::int64_t>& numbers, const std::string& where) {
+  std::string out;
+  for (std::size_t i = 0; i < tpl.size(); ++i) {
+    if (tpl[i] != '{') {
+      out += tpl[i];
+      continue;
+    }
+    const std::size_t close = tpl.find('}', i);
+    if (close == std::string::npos) throw DataError(where + ": unclosed '{' in path template '" + tpl + "'");
+    std::string field = tpl.substr(i + 1, close - i - 1), fmt;
+    if (const std::size_t colon = field.find(':'); colon != std::string::npos) {
+      fmt = field.substr(colon + 1);
+      field = field.substr(0, colon);
+    }
+    if (auto it = text.find(field); it != text.end()) {
+      out += it->second;
+    } else if (auto nt = numbers.find(field); nt != numbers.end()) {
+      int width = 0;
+      if (!fmt.empty()) {
+        if (fmt.back() != 'd' || fmt.size() < 2 || fmt[0] != '0')
+          throw DataError(where + ": path template '" + tpl + "': format '" + fmt + "' (expected like 03d)");
+        width = std::stoi(fmt.substr(1, fmt.size() - 2));
+      }
+      std::string digits = std::to_string(nt->second);
+      if (static_cast<int>(digits.size()) < width) digits.insert(0, width - digits.size(), '0');
+      out += digits;
+    } else {
+      throw DataError(where + ": path template '" + tpl + "' names '{" + field + "}', which fpc does not know");
+    }
+    i = close;
+  }
+  return out;
+}
+
+template <class J>
+std::int64_t int_of(const J& j, const char* field, const std::string& where) {
+  if (!j.contains(field) || !j[field].is_number_integer())
+    throw DataError(where + ": field '" + field + "' is missing or not an integer");
+  return j[field].template get<std::int64_t>();
+}
+
+}  // namespace
+
+std::string lerobot_codec_family(std::string c) {
+  std::transform(c.begin(), c.end(), c.begin(), [](unsigned char x) { return std::tolower(x); });
+  if (c.find("av1") != std::string::npos) return "av1";  // av1, libsvtav1, libaom-av1
+  if (c == "h264" || c == "libx264" || c == "avc" || c == "avc1") return "h264";
+  if (c == "hevc" || c == "h265" || c == "libx265") return "hevc";
+  return c;
+}
+
+VideoInfo lerobot_probe_video(const std::string& file) {
+  try {
+    return api().probe_video(file);
+  } catch (const DataError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw DataError("'" + file + "': " + e.what());
+  }
+}
+
+namespace {
+
+void read_tasks(LeRobotInfo& info) {
+  const fs::path dir(info.dir);
+  if (fs::exists(dir / "meta/tasks.jsonl")) {
+    const std::string file = (dir / "meta/tasks.jsonl").string();
+    std::istringstream in(read_file(file));
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      const std::string where = "'" + file + "' line " + std::to_string(n);
+      json j;
+      try {
+        j = json::parse(line);
+      } catch (const json::exception& e) {
+        throw DataError(where + ": not JSON (" + e.what() + ")");
+      }
+      if (!j.contains("task") || !j["task"].is_string())
+        throw DataError(where + ": field 'task' is missing or not text");
+      info.tasks[int_of(j, "task_index", where)] = j["task"].get<std::string>();
+    }
+  } else if (fs::exists(dir / "meta/tasks.parquet")) {
+    const std::string file = (dir / "meta/tasks.parquet").string();
+    const std::string where = "'" + file + "'";
+    const auto columns = parquet_columns(file, where);
+    std::string text;  // pandas writes the task text as the index column
+    for (const char* c : {"task", "__index_level_0__"})
+      if (columns.count(c)) {
+        text = c;
+        break;
+      }
+    if (text.empty() || !columns.count("task_index"))
+      throw DataError(where + ": expected columns task_index and task (or pandas' __index_level_0__)");
+    QueryTable t;
+    run_query("SELECT CAST(task_index AS BIGINT) AS i, CAST(" + sql_ident(text) +
+                  " AS VARCHAR) AS t FROM read_parquet(" + sql_literal(file) + ")",
+              t, where);
+    for (std::int64_t r = 0; r < t.rows; ++r) {
+      if (!t.columns[0].valid[r] || !t.columns[1].valid[r])
+        throw DataError(where + " row " + std::to_string(r) + ": task_index or task is NULL");
+      info.tasks[static_cast<std::int64_t>(t.columns[0].numbers[r])] = t.columns[1].texts[r];
+    }
+  } else {
+    throw DataError("'" + info.dir + "': neither meta/tasks.jsonl nor meta/tasks.parquet");
+  }
+}
+
+void read_episodes_v2(LeRobotInfo& info) {
+  const std::string file = (fs::path(info.dir) / "meta/episodes.jsonl").string();
+  std::istringstream in(read_file(file));
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::string where = "'" + file + "' line " + std::to_string(n);
+    json j;
+    try {
+      j = json::parse(line);
+    } catch (const json::exception& e) {
+      throw DataError(where + ": not JSON (" + e.what() + ")");
+    }
+    LeRobotEpisodeMeta ep;
+    ep.index = int_of(j, "episode_index", where);
+    ep.length = int_of(j, "length", where);
+    if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
+      throw DataError(where + ": episode_index " + std::to_string(ep.index) + " / length " + std::to_string(ep.length) +
+                      " out of range");
+    if (j.contains("tasks") && j["tasks"].is_array())
+      for (const auto& t : j["tasks"])
+        if (t.is_string()) ep.tasks.push_back(t.get<std::string>());
+    ep.chunk = ep.index / std::max<std::int64_t>(1, info.chunks_size);
+    for (const auto& f : info.features)
+      if (f.dtype == "video") ep.videos[f.name] = {ep.chunk, ep.index, 0.0};
+    info.episodes.push_back(std::move(ep));
+  }
+}
+
+void read_episodes_v3(LeRobotInfo& info) {
+  const fs::path dir = fs::path(info.dir) / "meta/episodes";
+  std::vector<std::string> files;
+  if (fs::is_directory(dir))
+    for (const auto& e : fs::recursive_directory_iterator(dir))
+      if (e.is_regular_file() && e.path().extension() == ".parquet") files.push_back(e.path().string());
+  if (files.empty())
+    throw DataError("'" + dir.string() + "': no episode parquet files (meta/episodes/chunk-*/file-*.parquet)");
+  std::sort(files.begin(), files.end());
+  for (const std::string& file : files) {
+    const std::string where = "'" + file + "'";
+    const auto columns = parquet_columns(file, where);
+    for (const char* c :
+         {"episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index"})
+      if (!columns.count(c)) throw DataError(where + ": no column '" + std::string(c) + "'");
+    std::string sql = "SELECT CAST(episode_index AS BIGINT), CAST(length AS BIGINT), " +
+                      std::string(columns.count("tasks") ? "CAST(to_json(tasks) AS VARCHAR)" : "''") +
+                      ", CAST(\"data/chunk_index\" AS BIGINT), CAST(\"data/file_index\" AS BIGINT), "
+                      "CAST(dataset_from_index AS BIGINT), CAST(dataset_to_index AS BIGINT)";
+    std::vector<std::string> videos;
+    for (const auto& f : info.features)
+      if (f.dtype == "video") {
+        const std::string p = "videos/" + f.name + "/";
+        for (const char* c : {"chunk_index", "file_index", "from_timestamp"})
+          if (!columns.count(p + c)) throw DataError(where + ": no column '" + p + c + "' for video feature " + f.name);
+        sql += ", CAST(" + sql_ident(p + "chunk_index") + " AS BIGINT), CAST(" + sql_ident(p + "file_index") +
+               " AS BIGINT), CAST(" + sql_ident(p + "from_timestamp") + " AS DOUBLE)";
+        videos.push_back(f.name);
+      }
+    QueryTable t;
+    run_query(sql + " FROM read_parquet(" + sql_literal(file) + ")", t, where);
+    for (std::int64_t r = 0; r < t.rows; ++r) {
+      const std::string row = where + " row " + std::to_string(r);
+      for (std::size_t c = 0; c < t.columns.size(); ++c)
+        if (!t.columns[c].valid[r]) throw DataError(row + ": column " + std::to_string(c) + " is NULL");
+      LeRobotEpisodeMeta ep;
+      auto num = [&](std::size_t c) { return static_cast<std::int64_t>(t.columns[c].numbers[r]); };
+      ep.index = num(0);
+      ep.length = num(1);
+      if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
+        throw DataError(row + ": episode_index / length out of range");
+      if (!t.columns[2].texts[r].empty()) {
+        try {
+          for (const auto& s : json::parse(t.columns[2].texts[r]))
+            if (s.is_string()) ep.tasks.push_back(s.get<std::string>());
+        } catch (const json::exception&) {
+        }
+      }
+      ep.chunk = num(3);
+      ep.file = num(4);
+      ep.from_index = num(5);
+      ep.to_index = num(6);
+      for (std::size_t v = 0; v < videos.size(); ++v)
+        ep.videos[videos[v]] = {num(7 + 3 * v), num(8 + 3 * v), t.columns[9 + 3 * v].numbers[r]};
+      info.episodes.push_back(std::move(ep));
+    }
+  }
+}
+
+}  // namespace
+
+const LeRobotFeature* LeRobotInfo::feature(const std::string& name) const {
+  for (const auto& f : features)
+    if (f.name == name) return &f;
+  return nullptr;
+}
+
+std::string LeRobotInfo::data_file(const LeRobotEpisodeMeta& ep) const {
+  const std::string where = "'" + dir + "/meta/info.json' data_path";
+  const std::map<std::string, std::int64_t> n = {{"episode_chunk", ep.chunk},
+                                                 {"episode_index", ep.index},
+                                                 {"chunk_index", ep.chunk},
+                                                 {"file_index", ep.file},
+                                                 {"total_episodes", total_episodes}};
+  return (fs::path(dir) / format_template(data_path, {}, n, where)).string();
+}
+
+std::string LeRobotInfo::video_file(const LeRobotEpisodeMeta& ep, const std::string& key) const {
+  const std::string where = "'" + dir + "/meta/info.json' video_path";
+  if (video_path.empty()) throw DataError(where + ": the dataset has video features but no video_path");
+  const auto it = ep.videos.find(key);
+  const LeRobotVideoPlace place = it == ep.videos.end() ? LeRobotVideoPlace{ep.chunk, ep.index, 0.0} : it->second;
+  const std::map<std::string, std::int64_t> n = {{"episode_chunk", v3() ? place.chunk : ep.chunk},
+                                                 {"episode_index", ep.index},
+                                                 {"chunk_index", place.chunk},
+                                                 {"file_index", place.file},
+                                                 {"total_episodes", total_episodes}};
+  return (fs::path(dir) / format_template(video_path, {{"video_key", key}}, n, where)).string();
+}
+
+std::vector<std::string> LeRobotInfo::absent_files(const LeRobotEpisodeMeta& ep, const std::string& camera) const {
+  std::vector<std::string> absent;
+  auto check = [&](const std::string& f) {
+    std::error_code ec;
+    if (!fs::is_regular_file(f, ec)) absent.push_back(fs::relative(f, dir, ec).string());
+  };
+  check(data_file(ep));
+  for (const auto& f : features)
+    if (f.dtype == "video" && (camera.empty() || camera == f.name)) check(video_file(ep, f.name));
+  return absent;
+}
+
+bool is_lerobot_dir(const std::string& path) {
+  std::error_code ec;
+  return fs::is_regular_file(fs::path(path) / "meta" / "info.json", ec);
+}
+
+LeRobotInfo read_lerobot_info(const std::string& dir) {
+  LeRobotInfo info;
+  info.dir = fs::path(dir).lexically_normal().string();
+  if (info.dir.size() > 1 && info.dir.back() == '/') info.dir.pop_back();
+  const std::string file = (fs::path(dir) / "meta/info.json").string();
+  nlohmann::ordered_json j;
+  try {
+    j = nlohmann::ordered_json::parse(read_file(file));
+  } catch (const json::exception& e) {
+    throw DataError("'" + file + "': not JSON (" + e.what() + ")");
+  }
+  const std::string where = "'" + file + "'";
+  if (!j.is_object()) throw DataError(where + ": not a JSON object");
+  if (!j.contains("codebase_version") || !j["codebase_version"].is_string())
+    throw DataError(where + ": field 'codebase_version' is missing or not text");
+  info.version = j["codebase_version"].get<std::string>();
+  if (info.version != "v2.0" && info.version != "v2.1" && info.version != "v3.0")
+    throw DataError(where + ": codebase_version '" + info.version + "' (fpc reads v2.0, v2.1 and v3.0)");
+  if (!j.contains("fps") || !j["fps"].is_number() || !(j["fps"].get<double>() > 0))
+    throw DataError(where + ": field 'fps' is missing or not a positive number");
+  info.fps = j["fps"].get<double>();
+  info.robot_type = j.contains("robot_type") && j["robot_type"].is_string() ? j["robot_type"].get<std::string>() : "";
+  for (const auto& [field, out] : {std::pair<const char*, std::int64_t*>{"total_episodes", &info.total_episodes},
+                                   {"total_frames", &info.total_frames},
+                                   {"total_tasks", &info.total_tasks},
+                                   {"chunks_size", &info.chunks_size}})
+    if (j.contains(field)) *out = int_of(j, field, where);
+  if (info.chunks_size < 1) throw DataError(where + ": field 'chunks_size' must be at least 1");
+  if (!j.contains("data_path") || !j["data_path"].is_string())
+    throw DataError(where + ": field 'data_path' is missing or not text");
+  info.data_path = j["data_path"].get<std::string>();
+  if (j.contains("video_path") && j["video_path"].is_string()) info.video_path = j["video_path"].get<std::string>();
+  if (!j.contains("features") || !j["features"].is_object())
+    throw DataError(where + ": field 'features' is missing or not an object");
+  for (const auto& [name, f] : j["features"].items()) {
+    const std::string fw = where + " features." + name;
+    if (!f.is_object() || !f.contains("dtype") || !f["dtype"].is_string()) throw DataError(fw + ": no 'dtype'");
+    LeRobotFeature feat;
+    feat.name = name;
+    feat.dtype = f["dtype"].get<std::string>();
+    if (f.contains("shape") && f["shape"].is_array())
+      for (const auto& d : f["shape"]) {
+        if (!d.is_number_integer()) throw DataError(fw + ": 'shape' holds " + d.dump() + ", not an integer");
+        feat.shape.push_back(d.get<std::int64_t>());
+      }
+    if (f.contains("names")) feat.names = json::parse(f["names"].dump());
+    for (const char* k : {"info", "video_info"})
+      if (f.contains(k) && f[k].is_object() && f[k].contains("video.codec") && f[k]["video.codec"].is_string())
+        feat.codec = f[k]["video.codec"].get<std::string>();
+    info.features.push_back(std::move(feat));
+  }
+  read_tasks(info);
+  if (info.v3())
+    read_episodes_v3(info);
+  else
+    read_episodes_v2(info);
+  std::sort(info.episodes.begin(), info.episodes.end(),
+            [](const LeRobotEpisodeMeta& a, const LeRobotEpisodeMeta& b) { return a.index < b.index; });
+  for (std::size_t i = 1; i < info.episodes.size(); ++i)
+    if (info.episodes[i].index == info.episodes[i - 1].index)
+      throw DataError("'" + info.dir + "/meta': episode_index " + std::to_string(info.episodes[i].index) +
+                      " appears twice");
+  return info;
+}
+
+std::string lerobot_camera_feature(const LeRobotInfo& info, const std::string& camera) {
+  for (const std::string& name : {camera, "observation.images." + camera})
+    if (const LeRobotFeature* f = info.feature(name); f && (f->dtype == "video" || f->dtype == "image")) return name;
+  std::string have;
+  for (const auto& f : info.features)
+    if (f.dtype == "video" || f.dtype == "image") have += (have.empty() ? "" : ", ") + f.name;
+  throw DataError("'" + info.dir + "': no video or image feature '" + camera +
+                  "' (it has: " + (have.empty() ? "none" : have) + "); pass --camera");
+}
+
+std::string lerobot_camera_name(const std::string& feature) {
+  const std::string prefix = "observation.images.";
+  return feature.rfind(prefix, 0) == 0 ? feature.substr(prefix.size()) : feature;
+}
+
+std::string lerobot_action_problem(const LeRobotInfo& info, const DatasetSpec& spec) {
+  const LeRobotFeature* a = info.feature(spec.lerobot_action);
+  if (!a) {
+    std::string have;
+    for (const auto& f : info.features)
+      if (f.dtype != "video" && f.dtype != "image") have += (have.empty() ? "" : ", ") + f.name;
+    return "no action feature '" + spec.lerobot_action + "' (spec " + spec.name + "; features: " + have + ")";
+  }
+  if (a->shape.size() == 1 && a->shape[0] == 7) return "";
+  std::string shape, names;
+  for (auto d : a->shape) shape += (shape.empty() ? "" : ", ") + std::to_string(d);
+  json flat = a->names;
+  if (flat.is_object() && !flat.empty()) flat = flat.begin().value();
+  while (flat.is_array() && !flat.empty() && flat[0].is_array()) flat = flat[0];
+  if (flat.is_array())
+    for (std::size_t i = 0; i < flat.size() && i < 4; ++i)
+      if (flat[i].is_string()) names += (names.empty() ? "" : ", ") + flat[i].get<std::string>();
+  if (flat.is_array() && flat.size() > 4) names += ", ...";
+  return "feature '" + a->name + "' has shape [" + shape + "]" + (names.empty() ? "" : " (" + names + ")") +
+         ", not the 7 values (x y z roll pitch yaw gripper: an end-effector delta and the gripper) that fpc's "
+         "failure generator perturbs; actions that are joint positions have no Cartesian delta to perturb";
+}
+
+void decode_lerobot_video(const LeRobotInfo& info, const LeRobotEpisodeMeta& meta, const std::string& feature,
+                          const std::vector<double>& timestamps,
+                          const std::function<void(std::size_t, const std::uint8_t*, int, int)>& frame) {
+  const LeRobotFeature* f = info.feature(feature);
+  const std::string video = info.video_file(meta, feature);
+  const std::string vwhere = "'" + video + "' (episode " + std::to_string(meta.index) + ", " + feature + ")";
+  const VideoInfo vi = lerobot_probe_video(video);
+  if (f && !f->codec.empty() && lerobot_codec_family(f->codec) != lerobot_codec_family(vi.codec))
+    throw DataError(vwhere + ": meta/info.json says video.codec '" + f->codec + "', but the file is " + vi.codec);
+  const auto rows = static_cast<std::int64_t>(timestamps.size());
+  if (static_cast<std::int64_t>(vi.width) * vi.height * 3 * rows > kMaxEpisodeBytes)
+    throw DataError(vwhere + ": " + std::to_string(vi.width) + "x" + std::to_string(vi.height) + " x " +
+                    std::to_string(rows) + " frames is more than " + std::to_string(kMaxEpisodeBytes >> 20) +
+                    " MB of pixels an episode");
+  if (timestamps.empty()) return;
+  const double from = meta.videos.count(feature) ? meta.videos.at(feature).from_timestamp : 0.0;
+  std::vector<double> times(timestamps.size());
+  for (std::size_t r = 0; r < times.size(); ++r) times[r] = from + timestamps[r];
+  try {
+    api().decode_video(video, from, times, kTimestampTolerance, frame);
+  } catch (const DataError&) {
+    throw;
+  } catch (const std::exception& e) {
+    const double last = timestamps.back();
+    const double expected_end = static_cast<double>(meta.length - 1) / info.fps;
+    std::string hint;
+    if (vi.frames > 0 && vi.frames < meta.length && !info.v3())
+      hint =
+          " (the file has " + std::to_string(vi.frames) + " frames, the episode " + std::to_string(meta.length) + ")";
+    else if (last > expected_end + 0.5 / info.fps)
+      hint = " (the last row's timestamp " + std::to_string(last) + " s lies past the episode's " +
+             std::to_string(meta.length) + " frames at " + std::to_string(info.fps) + " fps)";
+    throw DataError(vwhere + ": " + e.what() + hint);
+  }
+}
+
+std::vector<double> lerobot_timestamps(const LeRobotInfo& info, const LeRobotEpisodeMeta& meta) {
+  const std::string file = info.data_file(meta);
+  const std::string where = "'" + file + "' episode " + std::to_string(meta.index);
+  const auto columns = parquet_columns(file, where);
+  if (!columns.count("timestamp")) throw DataError(where + ": no column 'timestamp'");
+  std::string sql =
+      "SELECT " + scalar_expr("timestamp", columns.at("timestamp")) + " FROM read_parquet(" + sql_literal(file) + ")";
+  if (info.v3())
+    sql +=
+        " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " + std::to_string(meta.to_index);
+  if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
+  QueryTable t;
+  run_query(sql, t, where);
+  if (t.rows != meta.length)
+    throw DataError(where + ": " + std::to_string(t.rows) + " rows, but the episode's length in meta/ is " +
+                    std::to_string(meta.length));
+  for (std::int64_t r = 0; r < t.rows; ++r)
+    if (!t.columns[0].valid[r] || !std::isfinite(t.columns[0].numbers[r]) ||
+        (r > 0 && t.columns[0].numbers[r] < t.columns[0].numbers[r - 1]))
+      throw DataError(where + " row " + std::to_string(r) +
+                      ": timestamp is NULL, not finite or before the row's before");
+  return t.columns[0].numbers;
+}
+
+void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, const std::string& camera,
+                              bool need_state, const std::function<bool(std::int64_t)>& want,
+                              const std::function<void(Episode&)>& use,
+                              const std::function<void(std::int64_t, const std::string&)>& bad,
+                              const std::function<void(std::int64_t, const std::vector<std::string>&)>& absent) {
+  if (const std::string why = lerobot_action_problem(info, spec); !why.empty())
+    throw DataError("'" + info.dir + "/meta/info.json': " + why);
+  const LeRobotFeature* cam = camera.empty() ? nullptr : info.feature(camera);
+  if (!camera.empty() && (!cam || (cam->dtype != "video" && cam->dtype != "image")))
+    throw DataError("'" + info.dir + "': camera '" + camera + "' is not a video or image feature");
+  const LeRobotFeature* state = info.feature(spec.lerobot_state);
+  const int pose_values = spec.lerobot_state_pose == PoseFormat::kQuaternion ? 7 : 6;
+  if (need_state && !state)
+    throw DataError("'" + info.dir + "/meta/info.json': no state feature '" + spec.lerobot_state +
+                    "' (the end-effector pose that --delta state needs)");
+  const std::string dataset = fs::path(info.dir).filename().string();
+  for (const LeRobotEpisodeMeta& meta : info.episodes) {
+    if (!want(meta.index)) continue;
+    const std::vector<std::string> missing = info.absent_files(meta, cam && cam->dtype == "video" ? cam->name : "-");
+    if (!missing.empty()) {
+      absent(meta.index, missing);
+      continue;
+    }
+    const std::string file = info.data_file(meta);
+    const std::string where = "'" + file + "' episode " + std::to_string(meta.index);
+    Episode ep;
+    try {
+      const auto columns = parquet_columns(file, where);
+      auto need = [&](const std::string& c) {
+        if (!columns.count(c)) throw DataError(where + ": no column '" + c + "'");
+        return columns.at(c);
+      };
+      const std::string action_type = need(spec.lerobot_action);
+      if (!is_list_type(action_type))
+        throw DataError(where + ": column '" + spec.lerobot_action + "' is " + action_type + ", not a list");
+      std::string sql = "SELECT CAST(" + sql_ident(spec.lerobot_action) + " AS DOUBLE[]) AS a, " +
+                        scalar_expr("timestamp", need("timestamp")) + " AS ts, " +
+                        scalar_expr("episode_index", need("episode_index")) + " AS ei, " +
+                        scalar_expr("task_index", need("task_index")) + " AS ti";
+      const bool with_state =
+          state && columns.count(spec.lerobot_state) && is_list_type(columns.at(spec.lerobot_state));
+      if (need_state && !with_state)
+        throw DataError(where + ": no list column '" + spec.lerobot_state + "' (the pose that --delta state needs)");
+      if (with_state) sql += ", CAST(" + sql_ident(spec.lerobot_state) + " AS DOUBLE[]) AS s";
+      if (cam && cam->dtype == "image") {
+        const std::string t = need(cam->name);
+        sql += t.rfind("STRUCT", 0) == 0 ? ", " + sql_ident(cam->name) + ".bytes AS img"
+                                         : ", CAST(" + sql_ident(cam->name) + " AS BLOB) AS img";
+      }
+      sql += " FROM read_parquet(" + sql_literal(file) + ")";
+      if (info.v3()) {
+        if (!columns.count("index")) throw DataError(where + ": no column 'index' (v3.0 locates episodes by it)");
+        sql += " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " +
+               std::to_string(meta.to_index);
+      }
+      if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
+      QueryTable t;
+      run_query(sql, t, where);
+      if (t.rows != meta.length)
+        throw DataError(where + ": " + std::to_string(t.rows) + " rows, but the episode's length in meta/ is " +
+                        std::to_string(meta.length));
+      if (t.rows == 0) throw DataError(where + ": no rows");
+      const QueryColumn& a = *t.find("a");
+      const QueryColumn& ts = *t.find("ts");
+      const QueryColumn& ei = *t.find("ei");
+      const QueryColumn& ti = *t.find("ti");
+      ep.actions.resize(t.rows);
+      std::vector<double> raw(t.rows);
+      for (std::int64_t r = 0; r < t.rows; ++r) {
+        const std::string row = where + " row " + std::to_string(r);
+        if (!ei.valid[r] || static_cast<std::int64_t>(ei.numbers[r]) != meta.index)
+          throw DataError(row + ": episode_index " + std::to_string(ei.numbers[r]) + ", expected " +
+                          std::to_string(meta.index));
+        if (!a.valid[r] || a.offsets[r + 1] - a.offsets[r] != 7)
+          throw DataError(row + ": '" + spec.lerobot_action + "' has " +
+                          std::to_string(a.offsets[r + 1] - a.offsets[r]) + " values (or a NULL), expected 7");
+        for (int i = 0; i < 7; ++i) {
+          const double v = a.numbers[a.offsets[r] + i];
+          if (!std::isfinite(v))
+            throw DataError(row + ": '" + spec.lerobot_action + "'[" + std::to_string(i) + "] is " + std::to_string(v));
+          ep.actions[r][i] = v;
+        }
+        raw[r] = ep.actions[r][kGripper];
+        if (!ts.valid[r] || !std::isfinite(ts.numbers[r]) || (r > 0 && ts.numbers[r] < ts.numbers[r - 1]))
+          throw DataError(row + ": timestamp " + std::to_string(ts.numbers[r]) +
+                          " is NULL, not finite or before the row's before");
+      }
+      const std::vector<double> g = spec.convert_gripper(raw);
+      for (std::int64_t r = 0; r < t.rows; ++r) ep.actions[r][kGripper] = g[r];
+      if (with_state) {
+        const QueryColumn& s = *t.find("s");
+        ep.states.resize(t.rows);
+        for (std::int64_t r = 0; r < t.rows; ++r) {
+          const std::int64_t n = s.valid[r] ? s.offsets[r + 1] - s.offsets[r] : 0;
+          if (n < spec.lerobot_state_offset + pose_values)
+            throw DataError(where + " row " + std::to_string(r) + ": '" + spec.lerobot_state + "' has " +
+                            std::to_string(n) + " values, the spec's pose needs " +
+                            std::to_string(spec.lerobot_state_offset + pose_values));
+          const double* v = s.numbers.data() + s.offsets[r] + spec.lerobot_state_offset;
+          for (int i = 0; i < pose_values; ++i)
+            if (!std::isfinite(v[i]))
+              throw DataError(where + " row " + std::to_string(r) + ": '" + spec.lerobot_state + "' is not finite");
+          EePose& p = ep.states[r];
+          p.x = v[0];
+          p.y = v[1];
+          p.z = v[2];
+          p.yaw = spec.lerobot_state_pose == PoseFormat::kEuler        ? v[5]
+                  : spec.lerobot_state_pose == PoseFormat::kQuaternion ? yaw_from_quaternion(v[3], v[4], v[5], v[6])
+                                                                       : yaw_from_axis_angle(v[3], v[4], v[5]);
+        }
+      }
+      const std::int64_t task = static_cast<std::int64_t>(ti.numbers[0]);
+      const auto it = ti.valid[0] ? info.tasks.find(task) : info.tasks.end();
+      if (it == info.tasks.end())
+        throw DataError(where + ": task_index " + std::to_string(task) + " has no task in meta/tasks." +
+                        (info.v3() ? "parquet" : "jsonl"));
+      ep.instruction = it->second;
+      if (cam && cam->dtype == "image") {
+        const QueryColumn& img = *t.find("img");
+        ep.images.resize(t.rows);
+        for (std::int64_t r = 0; r < t.rows; ++r) {
+          if (!img.valid[r] || sniff_image(img.texts[r]) == ImageFormat::kUnknown)
+            throw DataError(where + " row " + std::to_string(r) + ": '" + cam->name + "' holds no PNG or JPEG bytes");
+          ep.images[r] = img.texts[r];
+        }
+        ep.camera = lerobot_camera_name(cam->name);
+      } else if (cam) {
+        std::vector<double> times(t.rows);
+        for (std::int64_t r = 0; r < t.rows; ++r) times[r] = ts.numbers[r];
+        ep.images.resize(t.rows);
+        decode_lerobot_video(info, meta, cam->name, times, [&](std::size_t r, const std::uint8_t* rgb, int w, int h) {
+          ep.images[r] = encode_jpeg(rgb, w, h, 95, spec.lerobot_rotate180);
+        });
+        ep.camera = lerobot_camera_name(cam->name);
+      }
+    } catch (const DataError& e) {
+      bad(meta.index, e.what());
+      continue;
+    } catch (const std::exception& e) {  // out of memory, an image the encoder refuses
+      bad(meta.index, where + ": " + e.what());
+      continue;
+    }
+    ep.dataset = dataset;
+    ep.split = "train";
+    ep.file = fs::relative(file, info.dir).string();
+    ep.record = meta.index;
+    ep.index = meta.index;
+    use(ep);
+  }
+}
+
+std::vector<std::int64_t> parse_episode_list(const std::string& text) {
+  std::vector<std::int64_t> out;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, ',')) {
+    if (part.empty()) continue;
+    try {
+      std::size_t used = 0;
+      const std::size_t dash = part.find('-', 1);
+      const long long lo = std::stoll(part.substr(0, dash), &used);
+      if (used != (dash == std::string::npos ? part.size() : dash)) throw std::invalid_argument("");
+      long long hi = lo;
+      if (dash != std::string::npos) {
+        hi = std::stoll(part.substr(dash + 1), &used);
+        if (used != part.size() - dash - 1) throw std::invalid_argument("");
+      }
+      if (lo < 0 || hi < lo || hi - lo > 100000000) throw std::invalid_argument("");
+      for (long long i = lo; i <= hi; ++i) out.push_back(i);
+    } catch (const std::exception&) {
+      throw std::invalid_argument("--episodes: '" + part + "' is not an episode index or a range like 0-9");
+    }
+  }
+  if (out.empty()) throw std::invalid_argument("--episodes: no episodes in '" + text + "'");
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+}  // namespace fpc
