@@ -12,7 +12,10 @@ the references.
    and the right hand's closure as the gripper; the video, timestamps, tasks and meta stay the
    lerobot library's): records from every episode, images equal to PyAV's frames within JPEG's
    tolerance, --episodes subsets.
-4. Bad inputs, each a clear error naming the file and episode, and no fpc_failure.jsonl: a codec
+4. LeRobot v3.0 written by the lerobot library itself from the bundled Bridge shard (the committed
+   tests/fixtures/lerobot, made by make_fixtures.py): gen-data gives the RLDS shard's records, and
+   its images are PyAV's frames at each row's time (video) or the shard's pixels (image feature).
+5. Bad inputs, each a clear error naming the file and episode, and no fpc_failure.jsonl: a codec
    info.json does not match, fewer video frames than the episode's length, a timestamp past the
    video's end (episode 2's video where episode 1's belongs), a truncated parquet, a task index with no task; a missing mp4 or parquet makes an
    episode absent, named, and the others are read.
@@ -194,10 +197,83 @@ try:
     r = gen(seven, out2, "--episodes", "2,4")
     s2 = json.load(open(os.path.join(out2, "stats.json"))) if r.returncode == 0 else {}
     check("gen-data --episodes 2,4: 2 episodes", s2.get("episodes_read") == 2, r.stdout + r.stderr)
+    # The same through the Python module (build/python beside the fpc under test), in its own process:
+    # a sanitized build's module cannot load into an uninstrumented python (scripts/sanitize.sh).
+    code = ("import json, sys, fpc; print(json.dumps(fpc.gen_data(sys.argv[1], lerobot=sys.argv[2], spec='lerobot', "
+            "camera='cam_high', episodes='4')))")
+    env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(FPC), "python"))
+    r = subprocess.run([sys.executable, "-c", code, os.path.join(tmp, "gen_py"), seven], capture_output=True,
+                       text=True, env=env, timeout=300)
+    if "AddressSanitizer" in r.stderr:
+        print("note: the Python module of a sanitized build is not loaded here (scripts/sanitize.sh)")
+    else:
+        s4 = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {}
+        check("fpc.gen_data(lerobot=..., episodes='4'): 1 episode", s4.get("episodes_read") == 1, r.stderr)
     r = gen(seven, os.path.join(tmp, "gen_none"), "--episodes", "100")
     check("gen-data --episodes 100: not in meta", r.returncode != 0 and "episode 100" in r.stderr, r.stderr)
 
-    # 4. bad inputs, each on its own copy
+    # 4. LeRobot v3.0 as the lerobot library (0.4.2) wrote it from the bundled Bridge shard
+    # (tests/fixtures/lerobot/make_fixtures.py): 25 episodes in one parquet and one AV1 file.
+    fixtures = os.path.join(SRC, "tests", "fixtures", "lerobot")
+    v30 = os.path.join(fixtures, "bridge_v30_video")
+    r = fpc("inspect", v30, "--spec", "bridge", "--json")
+    j = json.loads(r.stdout) if r.returncode == 0 else {}
+    check("inspect v3.0: 25 episodes, 250 frames, 4 tasks, 19 keyframes under the bridge spec",
+          j.get("version") == "v3.0" and j.get("episodes", {}).get("present") == 25 and j.get("tasks") == 4
+          and j.get("read", {}).get("gripper", {}).get("keyframes") == 19, r.stdout[-2000:] + r.stderr)
+    out_rlds, out_v30 = os.path.join(tmp, "bridge_rlds"), os.path.join(tmp, "bridge_v30")
+    ra = fpc("gen-data", "--rlds", os.path.join(SRC, "data", "rlds", "bridge_dataset", "1.0.0"), "--spec", "bridge",
+             "--out", out_rlds, "--no-preview")
+    rb = fpc("gen-data", "--lerobot", v30, "--spec", "bridge", "--out", out_v30, "--no-preview")
+    check("gen-data on the RLDS shard and on its LeRobot v3.0 copy", ra.returncode == 0 and rb.returncode == 0,
+          ra.stderr + rb.stderr)
+    a = records(out_rlds) if ra.returncode == 0 else []
+    b = records(out_v30) if rb.returncode == 0 else []
+
+    def same_part(x):
+        return x["messages"], {k: v for k, v in x["meta"].items() if k not in ("dataset", "file")}
+    check(f"the same records from both ({len(a)} records: prompts, answers, episodes, steps, keyframes, deltas)",
+          len(a) == len(b) > 0 and all(same_part(x) == same_part(y) for x, y in zip(a, b)))
+    # Each image: fpc's frame against the frame PyAV decodes at the row's time (the episode's
+    # from_timestamp in the shared file plus its timestamp), and against the shard's JPEG (AV1's loss).
+    eps = pq.read_table(os.path.join(v30, "meta", "episodes", "chunk-000", "file-000.parquet")).to_pylist()
+    start = {e["episode_index"]: e["videos/observation.images.image_0/from_timestamp"] for e in eps}
+    with av.open(os.path.join(v30, "videos", "observation.images.image_0", "chunk-000", "file-000.mp4")) as c:
+        by_time = [(float(f.time), f.to_ndarray(format="rgb24")) for f in c.decode(video=0)]
+    worst_ref, worst_src = 0.0, 0.0
+    for x, y in zip(a, b):
+        want = start[y["meta"]["episode"]] + y["meta"]["step"] / 5.0
+        ref = min(by_time, key=lambda tf: abs(tf[0] - want))[1].astype(float)
+        got = np.asarray(Image.open(os.path.join(out_v30, y["images"][0])).convert("RGB")).astype(float)
+        src = np.asarray(Image.open(os.path.join(out_rlds, x["images"][0])).convert("RGB")).astype(float)
+        worst_ref = max(worst_ref, float(np.abs(got - ref).mean()))
+        worst_src = max(worst_src, float(np.abs(got - src).mean()))
+    check(f"v3.0 images: PyAV's frame at each row's time within JPEG's tolerance (worst mean |d| {worst_ref:.2f} "
+          f"on 64x64); the shard's JPEG within AV1's (worst {worst_src:.2f})", b and worst_ref < 4.0 and worst_src < 12.0)
+    # Exactly, without JPEG: every frame of every episode as PNG, against PyAV's at the same time.
+    frames_dir = os.path.join(tmp, "v30_frames")
+    r = fpc("inspect", v30, "--spec", "bridge", "--frames-out", frames_dir)
+    mismatched = 0
+    for e in range(25):
+        for t in range(10):
+            ref = min(by_time, key=lambda tf: abs(tf[0] - (start[e] + t / 5.0)))[1]
+            got = np.asarray(Image.open(os.path.join(frames_dir, "observation.images.image_0", f"episode_{e:06d}",
+                                                     f"frame_{t:06d}.png")))
+            mismatched += int(not np.array_equal(got, ref))
+    check(f"v3.0 frames at from_timestamp + timestamp in the shared file: all 250 equal PyAV's ({mismatched} differ)",
+          r.returncode == 0 and mismatched == 0, r.stderr)
+    v30i = os.path.join(fixtures, "bridge_v30_image")
+    out_img = os.path.join(tmp, "bridge_v30_image")
+    r = fpc("gen-data", "--lerobot", v30i, "--spec", "bridge", "--out", out_img, "--no-preview")
+    c = records(out_img) if r.returncode == 0 else []
+    check("gen-data on the v3.0 image-feature copy (5 episodes): the RLDS records of those episodes",
+          c and [same_part(x) for x in c] == [same_part(x) for x in a if x["meta"]["episode"] < 5], r.stderr)
+    lossless = all(np.array_equal(np.asarray(Image.open(os.path.join(out_img, y["images"][0])).convert("RGB")),
+                                  np.asarray(Image.open(os.path.join(out_rlds, x["images"][0])).convert("RGB")))
+                   for x, y in zip([x for x in a if x["meta"]["episode"] < 5], c))
+    check("v3.0 image features: the PNG bytes lerobot stored are the shard's pixels", c and lossless)
+
+    # 5. bad inputs, each on its own copy
     def bad_copy(name):
         return seven_d_copy(os.path.join(tmp, name))
 

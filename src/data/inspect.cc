@@ -203,7 +203,10 @@ ojson inspect_lerobot(const std::string& path, const std::string& spec_name, con
         summary["codec"] = v.codec;
         summary["width"] = v.width;
         summary["height"] = v.height;
-        summary["files"] = summary.value("files", 0) + 1;
+        if (!summary.contains("paths")) summary["paths"] = ojson::array();
+        if (std::find(summary["paths"].begin(), summary["paths"].end(), file) == summary["paths"].end())
+          summary["paths"].push_back(file);
+        summary["files"] = summary["paths"].size();
         if (!f.codec.empty() && lerobot_codec_family(f.codec) != lerobot_codec_family(v.codec))
           video_problems.push_back(fs::relative(file, info.dir).string() + ": meta/info.json says video.codec '" +
                                    f.codec + "', the file is " + v.codec);
@@ -263,6 +266,7 @@ ojson inspect_lerobot(const std::string& path, const std::string& spec_name, con
     progress.finish();
     j["decoded"] = decoded;
   }
+  for (auto& [name, v] : videos.items()) v.erase("paths");
   j["videos"] = videos;
   j["video_problems"] = video_problems;
   const DatasetSpec spec = load_dataset_spec(spec_name.empty() ? "lerobot" : spec_name);

@@ -556,11 +556,14 @@ PYBIND11_MODULE(_fpc, m) {
   m.def(
       "gen_data",
       [](const std::string& out, const std::string& rlds, std::vector<std::string> hdf5, const std::string& spec,
-         const std::string& split, const std::string& camera, std::int64_t max_episodes) {
+         const std::string& split, const std::string& camera, std::int64_t max_episodes, const std::string& lerobot,
+         const std::string& episodes) {
         GenDataOptions o;
         o.out = out;
         o.rlds_dir = rlds;
         o.hdf5_files = std::move(hdf5);
+        o.lerobot_dir = lerobot;
+        o.episodes = episodes;
         o.spec = spec;
         o.split = split;
         o.camera = camera;
@@ -573,7 +576,9 @@ PYBIND11_MODULE(_fpc, m) {
         return json_to_py(r);
       },
       "out"_a, "rlds"_a = "", "hdf5"_a = std::vector<std::string>{}, "spec"_a = "", "split"_a = "train",
-      "camera"_a = "", "max_episodes"_a = -1, "fpc gen-data: the failure dataset; returns stats.json as a dict.");
+      "camera"_a = "", "max_episodes"_a = -1, "lerobot"_a = "", "episodes"_a = "",
+      "fpc gen-data: the failure dataset from an RLDS directory, HDF5 files or a LeRobot dataset (lerobot=DIR, "
+      "episodes=\"0-9,12\"); returns stats.json as a dict.");
   m.def(
       "eval",
       [](const std::string& out, const std::string& tasks, int trials, std::vector<std::string> configs,
