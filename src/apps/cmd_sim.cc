@@ -47,7 +47,7 @@ void add_sim_command(CLI::App& app) {
   record->add_option("--task", r->task, "pick_place, stack, put_in, drawer or all")->capture_default_str();
   record->add_option("--episodes", r->o.episodes, "episodes per task family")->capture_default_str();
   record->add_option("--seed", r->o.seed, "first seed (episode i uses seed + i)")->capture_default_str();
-  record->add_option("--out", r->o.out, "output RLDS dataset directory")->required();
+  record->add_option("--out", r->o.out, "output dataset directory")->required();
   record->add_flag("--variant", r->o.variant, "visual variants: lighting, table colour, camera jitter, distractors");
   record->add_option("--noise", r->o.noise, "expert action noise (std, metres)")->capture_default_str();
   record->add_option("--label", r->label, "with --noise, the recorded action: clean (DART) or executed")
@@ -59,6 +59,10 @@ void add_sim_command(CLI::App& app) {
   record->add_flag("--video", r->o.video, "also an MP4 per episode (videos/) and contact_sheet.png");
   record->add_option("--jobs", r->o.jobs, "parallel episodes")->capture_default_str();
   record->add_option("--size", r->o.image_size, "camera image size (square)")->capture_default_str();
+  record
+      ->add_option("--format", r->o.format,
+                   "rlds (the Bridge shard's layout) or lerobot (LeRobot v3.0, AV1 video, as lerobot writes it)")
+      ->capture_default_str();
   record->add_flag("--quiet", r->quiet, "print nothing on success");
   record->callback([r] {
     r->o.families = families_of(r->task);

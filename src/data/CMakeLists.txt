@@ -10,7 +10,7 @@ target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)
 
 add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_writer.cc failure_dataset.cc
-                     hdf5_loader.cc lerobot.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc base64.cc image_decode.cc)
+                     hdf5_loader.cc lerobot.cc lerobot_writer.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc base64.cc image_decode.cc)
 target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
                       PRIVATE JPEG::JPEG PNG::PNG PkgConfig::FPC_LIBCRYPTO)
 

@@ -54,6 +54,11 @@ struct LeRobotApi {
   // (and the nearest frame's) when none does, or when the video ends first.
   void (*decode_video)(const std::string& path, double from, const std::vector<double>& times, double tolerance,
                        const std::function<void(std::size_t, const std::uint8_t*, int, int)>& frame);
+  // Encodes `frames` RGB frames of width x height (frame(i) returns frame i's pixels, valid until
+  // the next call) as LeRobot encodes video: AV1 through libsvtav1, yuv420p, g=2, crf=30, preset
+  // 12, one frame every 1/fps s. Writes path atomically. Throws std::runtime_error.
+  void (*encode_video)(const std::string& path, int width, int height, int fps, std::size_t frames,
+                       const std::function<const std::uint8_t*(std::size_t)>& frame);
 };
 
 }  // namespace fpc

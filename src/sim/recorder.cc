@@ -6,10 +6,12 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <memory>
 
 #include "core/atomic_file.h"
 #include "core/ordered_parallel.h"
 #include "core/progress.h"
+#include "data/lerobot_writer.h"
 #include "data/proto/example.pb.h"
 #include "data/rlds_writer.h"
 #include "sim/video.h"
@@ -113,8 +115,29 @@ nlohmann::json record_dataset(const RecordOptions& o) {
     bool success, grasped;
     int steps;
     std::vector<Image> frames;
+    // format lerobot: the episode's rows and images
+    std::string task;
+    std::vector<std::vector<float>> states, actions;
+    std::vector<std::vector<std::string>> images;
   };
-  RldsWriter writer(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
+  const bool lerobot = o.format == "lerobot";
+  if (!lerobot && o.format != "rlds")
+    throw std::invalid_argument("sim record: --format '" + o.format + "' (expected rlds or lerobot)");
+  std::unique_ptr<RldsWriter> rlds;
+  std::unique_ptr<LeRobotWriter> lerobot_writer;
+  if (lerobot) {
+    LeRobotWriteOptions lo;
+    lo.dir = o.out;
+    lo.fps = 10;
+    lo.robot_type = "fpc_sim";
+    lo.state_names = {"x", "y", "z", "roll", "pitch", "yaw", "gripper"};
+    lo.action_names = {"dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"};
+    lo.cameras.push_back({"observation.images.image_0", o.image_size, o.image_size});
+    if (o.wrist_camera) lo.cameras.push_back({"observation.images.image_1", o.image_size, o.image_size});
+    lerobot_writer = std::make_unique<LeRobotWriter>(lo);
+  } else {
+    rlds = std::make_unique<RldsWriter>(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
+  }
   Progress progress("sim record", "episodes", n);
   std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
   std::vector<Image> sheet_frames;
@@ -132,11 +155,33 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         c.wrist_camera = o.wrist_camera;
         c.keep_frames = o.video;
         EpisodeResult r = run_expert_episode(c, worker->scene, &worker->renderer);
-        return Done{serialize_episode(r, k),          r.task.family,      r.metrics.success, r.metrics.grasped,
-                    static_cast<int>(r.steps.size()), std::move(r.frames)};
+        Done d{lerobot ? std::string() : serialize_episode(r, k),
+               r.task.family,
+               r.metrics.success,
+               r.metrics.grasped,
+               static_cast<int>(r.steps.size()),
+               std::move(r.frames),
+               {},
+               {},
+               {},
+               {}};
+        if (lerobot) {
+          d.task = r.task.instruction;
+          d.images.resize(o.wrist_camera ? 2 : 1);
+          for (const StepRecord& s : r.steps) {
+            d.states.emplace_back(s.state.begin(), s.state.end());
+            d.actions.emplace_back(s.action.v.begin(), s.action.v.end());
+            d.images[0].push_back(s.image_0);
+            if (o.wrist_camera) d.images[1].push_back(s.image_1);
+          }
+        }
+        return d;
       },
       [&](int k, Done&& d) {
-        writer.write(d.example);
+        if (lerobot)
+          lerobot_writer->add_episode(d.task, d.states, d.actions, d.images);
+        else
+          rlds->write(d.example);
         auto& pf = per_family[d.family];
         pf[0]++;
         pf[1] += d.success;
@@ -151,8 +196,11 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         progress.update(k + 1);
       });
   progress.finish();
-  writer.finish(sim_features(o.image_size, o.wrist_camera),
-                "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
+  if (lerobot)
+    lerobot_writer->finish();
+  else
+    rlds->finish(sim_features(o.image_size, o.wrist_camera),
+                 "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
 
   nlohmann::json summary = {{"episodes", n},
                             {"seed", o.seed},
@@ -160,7 +208,8 @@ nlohmann::json record_dataset(const RecordOptions& o) {
                             {"noise", o.noise},
                             {"label", o.label_clean ? "clean" : "executed"},
                             {"noise_phases", o.noise_in_contact ? "all" : "transit"},
-                            {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}}};
+                            {"perturb", {{"min", o.perturb.min}, {"max", o.perturb.max}}},
+                            {"format", o.format}};
   for (const auto& [f, v] : per_family)
     summary["tasks"][to_string(f)] = {{"episodes", v[0]},
                                       {"task_success", static_cast<double>(v[1]) / v[0]},

@@ -1,6 +1,7 @@
 // `fpc sim record`: expert episodes of the task suite written as an RLDS dataset in the layout of
 // the bundled Bridge shard (and read back by fpc gen-data and any RLDS reader), with success
-// flags in the episode metadata; optionally an MP4 per episode and a contact sheet.
+// flags in the episode metadata; or (format lerobot) as a LeRobot v3.0 dataset that lerobot's
+// LeRobotDataset and openpi train on; optionally an MP4 per episode and a contact sheet.
 #pragma once
 
 #include <cstdint>
@@ -27,6 +28,7 @@ struct RecordOptions {
   int image_size = 128;
   bool wrist_camera = true;
   std::int64_t episodes_per_shard = 100;
+  std::string format = "rlds";  // or lerobot: a LeRobot v3.0 dataset (data/lerobot_writer.h)
 };
 
 // Records the episodes (family-major, seeds seed .. seed+episodes-1 per family) and returns a

@@ -50,6 +50,9 @@ struct Writer {
       const int rc = avcodec_receive_packet(codec, packet);
       if (rc == AVERROR(EAGAIN) || rc == AVERROR_EOF) return;
       check(rc, "encode");
+      // Every frame lasts 1/fps: with no duration the MP4 muxer gives the last frame none, its
+      // edit list ends before it, and FFmpeg 6+ players drop it.
+      if (packet->duration <= 0) packet->duration = 1;
       av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
       packet->stream_index = stream->index;
       check(av_interleaved_write_frame(format, packet), "write frame");
