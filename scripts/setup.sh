@@ -76,6 +76,12 @@ if [ ! -x .venv/bin/python ] || [ "$(cat .venv/requirements.sha256 2>/dev/null)"
   echo "setup: making .venv from requirements.txt"
   /usr/bin/python3 -m venv --clear .venv
   .venv/bin/python -m pip install --disable-pip-version-check --no-input -q -r requirements.txt
+  # Packages installed without their declared dependencies ("# pip-no-deps: NAME==VERSION" lines).
+  no_deps="$(sed -n 's/^# pip-no-deps: *//p' requirements.txt)"
+  if [ -n "$no_deps" ]; then
+    # shellcheck disable=SC2086
+    .venv/bin/python -m pip install --disable-pip-version-check --no-input -q --no-deps $no_deps
+  fi
   echo "$want" > .venv/requirements.sha256
 fi
 # tests/node: npm's openai package, at the version tests/node/package-lock.json pins.

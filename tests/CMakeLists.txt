@@ -75,6 +75,10 @@ set_tests_properties(openai_sdk_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 # LeRobot datasets: the real G1 dataset ($FPC_DATA or ../shared/data), PyAV and pyarrow as references.
 fpc_peer_test(lerobot_test ${CMAKE_CURRENT_SOURCE_DIR}/lerobot_test.py $<TARGET_FILE:fpc> ${PROJECT_SOURCE_DIR})
 set_tests_properties(lerobot_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+# fpc's LeRobot output (sim record --format lerobot) loaded by the real lerobot library.
+fpc_peer_test(lerobot_write_test ${CMAKE_CURRENT_SOURCE_DIR}/lerobot_write_test.py $<TARGET_FILE:fpc>
+              ${PROJECT_SOURCE_DIR})
+set_tests_properties(lerobot_write_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
 # The same server from JavaScript: OpenAI's Node SDK (npm, tests/node/package.json).
 find_program(FPC_NODE node)

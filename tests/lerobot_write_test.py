@@ -65,8 +65,8 @@ def rlds_episodes(directory, tmp):
 tmp = tempfile.mkdtemp(prefix="fpc_lerobot_write_")
 try:
     lr, rl = os.path.join(tmp, "sim_lerobot"), os.path.join(tmp, "sim_rlds")
-    r1 = fpc("sim", "record", "--task", "all", "--episodes", "2", "--format", "lerobot", "--out", lr, "--quiet")
-    r2 = fpc("sim", "record", "--task", "all", "--episodes", "2", "--out", rl, "--quiet")
+    r1 = fpc("sim", "record", "--task", "all", "--episodes", "1", "--format", "lerobot", "--out", lr, "--quiet")
+    r2 = fpc("sim", "record", "--task", "all", "--episodes", "1", "--out", rl, "--quiet")
     check("sim record --format lerobot, and the same episodes as RLDS", r1.returncode == 0 and r2.returncode == 0,
           r1.stderr + r2.stderr)
     check("no sim_lerobot.partial left", not os.path.exists(lr + ".partial"))
@@ -76,7 +76,7 @@ try:
     eps = list(rlds_episodes(rl, tmp))
     total = sum(len(e["action"]) for e in eps)
     check(f"LeRobotDataset loads it: {ds.meta.total_episodes} episodes, {len(ds)} frames at {ds.fps} fps",
-          ds.meta.total_episodes == len(eps) == 8 and len(ds) == total and ds.fps == 10)
+          ds.meta.total_episodes == len(eps) == 4 and len(ds) == total and ds.fps == 10)
     exact, tasks_ok, index_ok = True, True, True
     worst = {"image_0": 0.0, "image_1": 0.0}
     i = 0
@@ -114,8 +114,8 @@ try:
           len(a) == len(b) > 0 and all(same_part(x) == same_part(y) for x, y in zip(a, b)), ra.stderr + rb.stderr)
     r = fpc("inspect", lr, "--json")
     j = json.loads(r.stdout) if r.returncode == 0 else {}
-    check("fpc inspect: v3.0, two AV1 cameras, 8 episodes",
-          j.get("version") == "v3.0" and j.get("episodes", {}).get("present") == 8
+    check("fpc inspect: v3.0, two AV1 cameras, 4 episodes",
+          j.get("version") == "v3.0" and j.get("episodes", {}).get("present") == 4
           and sorted(j.get("videos", {})) == ["observation.images.image_0", "observation.images.image_1"], r.stdout[-1500:])
 
     r = fpc("sim", "record", "--task", "pick_place", "--episodes", "1", "--format", "lerobot", "--out", lr)

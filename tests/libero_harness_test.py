@@ -15,6 +15,8 @@ from PyPI (requirements.txt), rendering headless through Mesa EGL:
    measured and printed (not required to succeed: fusion blends the chunks of earlier steps).
 4. The expert's episode recorded as a demo in LIBERO's own HDF5 layout (as released, and with
    OpenVLA's preprocessing), and read by `fpc inspect` and `fpc gen-data --spec libero`.
+5. The same demo in openpi's LeRobot layout (`record --lerobot`, lerobot's own writer), whose
+   gen-data records are those of the OpenVLA-preprocessed HDF5.
 Usage: libero_harness_test.py PATH_TO_FPC SOURCE_DIR.
 Exit 77 (skipped) without LIBERO or the peers, 1 under CI (peer_harness)."""
 import json
@@ -113,9 +115,10 @@ try:
         demos = {}
         for pre in ("none", "openvla"):
             out = os.path.join(tmp, f"demos_{pre}")
+            extra = ["--lerobot", os.path.join(tmp, "openpi_lerobot")] if pre == "openvla" else []
             r = subprocess.run([sys.executable, os.path.join(SRC, "python", "fpc", "libero.py"), "record", "--suite",
                                 SUITE, "--tasks", str(TASK), "--inits", "0", "--render", "128", "--preprocess", pre,
-                                "--out", out], capture_output=True, text=True, timeout=900)
+                                "--out", out] + extra, capture_output=True, text=True, timeout=900)
             files = [os.path.join(out, f) for f in os.listdir(out) if f.endswith("_demo.hdf5")] if r.returncode == 0 else []
             check(f"record --preprocess {pre}: one TASK_demo.hdf5", r.returncode == 0 and len(files) == 1,
                   r.stdout + r.stderr)
@@ -165,6 +168,27 @@ try:
             check(f"fpc gen-data --spec libero on it: {len(recs)} records, each with its image",
                   r.returncode == 0 and len(recs) > 0 and
                   all(os.path.isfile(os.path.join(gd, rec["images"][0])) for rec in recs), r.stdout + r.stderr)
+
+        # 5. The same demo in openpi's LeRobot layout (lerobot's own writer), read by fpc gen-data --spec libero:
+        # the records of the OpenVLA-preprocessed HDF5 (the same no-op-free actions).
+        lr = os.path.join(tmp, "openpi_lerobot")
+        if os.path.isdir(lr) and demos["openvla"]:
+            ga, gb = os.path.join(tmp, "gen_openvla"), os.path.join(tmp, "gen_lerobot")
+            ra = subprocess.run([FPC, "gen-data", "--hdf5", demos["openvla"], "--spec", "libero", "--out", ga],
+                                capture_output=True, text=True, timeout=600)
+            rb = subprocess.run([FPC, "gen-data", "--lerobot", lr, "--spec", "libero", "--out", gb],
+                                capture_output=True, text=True, timeout=600)
+            a = [json.loads(x) for x in open(os.path.join(ga, "fpc_failure.jsonl"))] if ra.returncode == 0 else []
+            b = [json.loads(x) for x in open(os.path.join(gb, "fpc_failure.jsonl"))] if rb.returncode == 0 else []
+
+            def same_part(x):  # LeRobot keeps the actions as float32: deltas to float32's precision
+                return x["messages"], {k: v for k, v in x["meta"].items() if k not in ("dataset", "file", "delta")}
+            check(f"record --lerobot (openpi's layout) read by fpc gen-data --lerobot --spec libero: the OpenVLA "
+                  f"HDF5's {len(a)} records", len(a) == len(b) > 0 and all(
+                      same_part(x) == same_part(y) and np.allclose(x["meta"]["delta"], y["meta"]["delta"], atol=1e-6)
+                      for x, y in zip(a, b)), ra.stderr + rb.stderr + json.dumps(a[:1] + b[:1]))
+        else:
+            check("record --lerobot wrote openpi's LeRobot layout", False, "no " + lr)
 
     if measured:
         print("fusion on the replayed expert (" + SUITE + f" task {TASK}, init states 0-{EPISODES - 1}): " +

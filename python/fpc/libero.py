@@ -303,6 +303,7 @@ def record_command(args):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = []
+    openpi_episodes = []  # (instruction, frames) for --lerobot
     progress = Progress("record", sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"))
                                       for t in tasks))
     for task_id in tasks:
@@ -330,6 +331,8 @@ def record_command(args):
                 if not ep["success"]:
                     failed += 1
                     continue
+                if args.lerobot:
+                    openpi_episodes.append((language, openpi_frames(steps)))
                 if args.preprocess == "openvla":  # no-ops dropped, images turned 180 degrees (upright)
                     kept_steps, previous = [], None
                     for st in steps:
@@ -380,7 +383,50 @@ def record_command(args):
         summary.append({"task": task_id, "file": str(path), "demos": kept, "expert_failures": failed})
         print(f"{path}: {kept} demos ({failed} expert failures)", flush=True)
     (out / "record.json").write_text(json.dumps(summary, indent=1))
+    if args.lerobot:
+        write_openpi_lerobot(args.lerobot, openpi_episodes, args.render)
+        print(f"{args.lerobot}: {len(openpi_episodes)} episodes in openpi's LeRobot layout", flush=True)
     return 0
+
+
+def openpi_frames(steps):
+    """A demo's steps as openpi's LIBERO training data has them (examples/libero's conversion of
+    OpenVLA's regenerated LIBERO): no-op actions dropped, both images turned upright (180 degrees),
+    state = eef position, eef axis-angle, gripper qpos (8 values, as its harness sends)."""
+    frames, previous = [], None
+    for st in steps:
+        if not is_noop(st["action"], previous):
+            frames.append({"image": np.ascontiguousarray(st["agentview_rgb"][::-1, ::-1]),
+                           "wrist_image": np.ascontiguousarray(st["eye_in_hand_rgb"][::-1, ::-1]),
+                           "state": np.concatenate([st["ee_pos"], st["ee_ori"], st["gripper_states"]]).astype(np.float32),
+                           "actions": np.asarray(st["action"], dtype=np.float32)})
+        previous = st["action"]
+    return frames
+
+
+def write_openpi_lerobot(root, episodes, size):
+    """The demos as a LeRobot dataset in openpi's LIBERO layout (the features its
+    convert_libero_data_to_lerobot.py creates: image, wrist_image, state, actions; 10 fps), written
+    by the lerobot library itself, into ROOT.partial and renamed at the end."""
+    import shutil
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    root = pathlib.Path(root)
+    if root.exists():
+        raise SystemExit(f"record: --lerobot {root} exists; a LeRobot dataset is written into a new directory")
+    partial = root.with_name(root.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    features = {"image": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channel"]},
+                "wrist_image": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channel"]},
+                "state": {"dtype": "float32", "shape": (8,), "names": ["state"]},
+                "actions": {"dtype": "float32", "shape": (7,), "names": ["actions"]}}
+    ds = LeRobotDataset.create(repo_id="fpc/libero_expert", root=partial, robot_type="panda", fps=10,
+                               features=features, use_videos=False, image_writer_threads=0)
+    for language, frames in episodes:
+        for fr in frames:
+            ds.add_frame({**fr, "task": language})
+        ds.save_episode()
+    ds.finalize()
+    os.replace(partial, root)
 
 
 def main(argv=None):
@@ -406,6 +452,8 @@ def main(argv=None):
                    help="openvla: drop no-op actions and turn the images upright, as OpenVLA's and the paper's "
                         "regenerated LIBERO data (use --render 256 for their size)")
     r.add_argument("--out", required=True, help="folder: one TASK_demo.hdf5 per task")
+    r.add_argument("--lerobot", default="", help="also a LeRobot dataset of all the demos in openpi's LIBERO layout "
+                   "(image, wrist_image, state, actions), written by the lerobot library")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
     t.add_argument("dir")
     args = p.parse_args(argv)
