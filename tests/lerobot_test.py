@@ -13,8 +13,9 @@ the references.
    lerobot library's): records from every episode, images equal to PyAV's frames within JPEG's
    tolerance, --episodes subsets.
 4. LeRobot v3.0 written by the lerobot library itself from the bundled Bridge shard (the committed
-   tests/fixtures/lerobot, made by make_fixtures.py): gen-data gives the RLDS shard's records, and
-   its images are PyAV's frames at each row's time (video) or the shard's pixels (image feature).
+   tests/fixtures/lerobot, made by make_fixtures.py; AV1, h264 and hevc video, and an image
+   feature): gen-data gives the RLDS shard's records, and its images are PyAV's frames at each
+   row's time (video) or the shard's pixels (image feature).
 5. Bad inputs, each a clear error naming the file and episode, and no fpc_failure.jsonl: a codec
    info.json does not match, fewer video frames than the episode's length, a timestamp past the
    video's end (episode 2's video where episode 1's belongs), a truncated parquet, a task index with no task; a missing mp4 or parquet makes an
@@ -204,7 +205,7 @@ try:
     env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(FPC), "python"))
     r = subprocess.run([sys.executable, "-c", code, os.path.join(tmp, "gen_py"), seven], capture_output=True,
                        text=True, env=env, timeout=300)
-    if "AddressSanitizer" in r.stderr:
+    if "AddressSanitizer" in r.stderr or "ASan runtime" in r.stderr:
         print("note: the Python module of a sanitized build is not loaded here (scripts/sanitize.sh)")
     else:
         s4 = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {}
@@ -251,17 +252,31 @@ try:
     check(f"v3.0 images: PyAV's frame at each row's time within JPEG's tolerance (worst mean |d| {worst_ref:.2f} "
           f"on 64x64); the shard's JPEG within AV1's (worst {worst_src:.2f})", b and worst_ref < 4.0 and worst_src < 12.0)
     # Exactly, without JPEG: every frame of every episode as PNG, against PyAV's at the same time.
-    frames_dir = os.path.join(tmp, "v30_frames")
-    r = fpc("inspect", v30, "--spec", "bridge", "--frames-out", frames_dir)
-    mismatched = 0
-    for e in range(25):
-        for t in range(10):
-            ref = min(by_time, key=lambda tf: abs(tf[0] - (start[e] + t / 5.0)))[1]
-            got = np.asarray(Image.open(os.path.join(frames_dir, "observation.images.image_0", f"episode_{e:06d}",
-                                                     f"frame_{t:06d}.png")))
-            mismatched += int(not np.array_equal(got, ref))
-    check(f"v3.0 frames at from_timestamp + timestamp in the shared file: all 250 equal PyAV's ({mismatched} differ)",
-          r.returncode == 0 and mismatched == 0, r.stderr)
+    def frames_match(root, episodes, name):
+        eps = pq.read_table(os.path.join(root, "meta", "episodes", "chunk-000", "file-000.parquet")).to_pylist()
+        start = {e["episode_index"]: e["videos/observation.images.image_0/from_timestamp"] for e in eps}
+        with av.open(os.path.join(root, "videos", "observation.images.image_0", "chunk-000", "file-000.mp4")) as c:
+            by_time = [(float(f.time), f.to_ndarray(format="rgb24")) for f in c.decode(video=0)]
+        frames_dir = os.path.join(tmp, name + "_frames")
+        r = fpc("inspect", root, "--spec", "bridge", "--frames-out", frames_dir)
+        mismatched = 0
+        for e in range(episodes):
+            for t in range(10):
+                ref = min(by_time, key=lambda tf: abs(tf[0] - (start[e] + t / 5.0)))[1]
+                path = os.path.join(frames_dir, "observation.images.image_0", f"episode_{e:06d}", f"frame_{t:06d}.png")
+                mismatched += int(not os.path.exists(path) or not np.array_equal(np.asarray(Image.open(path)), ref))
+        check(f"{name}: frames at from_timestamp + timestamp in the shared file: all {episodes * 10} equal PyAV's "
+              f"({mismatched} differ)", r.returncode == 0 and mismatched == 0, r.stderr)
+
+    frames_match(v30, 25, "v3.0 AV1")
+    for codec in ("h264", "hevc"):  # the other codecs lerobot encodes with
+        root = os.path.join(fixtures, f"bridge_v30_{codec}")
+        out_c = os.path.join(tmp, f"bridge_{codec}")
+        r = fpc("gen-data", "--lerobot", root, "--spec", "bridge", "--out", out_c, "--no-preview")
+        c = records(out_c) if r.returncode == 0 else []
+        check(f"v3.0 {codec}: gen-data gives the RLDS records of its 5 episodes",
+              c and [same_part(x) for x in c] == [same_part(x) for x in a if x["meta"]["episode"] < 5], r.stderr)
+        frames_match(root, 5, f"v3.0 {codec}")
     v30i = os.path.join(fixtures, "bridge_v30_image")
     out_img = os.path.join(tmp, "bridge_v30_image")
     r = fpc("gen-data", "--lerobot", v30i, "--spec", "bridge", "--out", out_img, "--no-preview")
@@ -300,6 +315,11 @@ try:
     data = open(parquet(d, 2), "rb").read()
     open(parquet(d, 2), "wb").write(data[: len(data) // 2])
     refused("a truncated parquet", d, d + "_out", ["episode_000002.parquet", "episode 2"])
+    r = gen(d, d + "_skip", "--skip-corrupt")
+    s5 = json.load(open(os.path.join(d + "_skip", "stats.json"))) if r.returncode == 0 else {}
+    check("--skip-corrupt: the truncated episode skipped, named, the other two read",
+          s5.get("episodes_read") == 2 and s5.get("episodes_skipped") == 1
+          and s5.get("skipped", [{}])[0].get("file") == "data/chunk-000/episode_000002.parquet", r.stderr + str(s5))
 
     d = bad_copy("no_task")
     open(os.path.join(d, "meta", "tasks.jsonl"), "w").write(json.dumps({"task_index": 5, "task": "x"}) + "\n")

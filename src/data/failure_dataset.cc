@@ -415,7 +415,9 @@ void generate_lerobot(const GenDataOptions& o, const DatasetSpec& spec, const st
       },
       [&](std::int64_t episode, const std::string& why) {
         if (!o.skip_corrupt) throw DataError(why);
-        skip(stats, fs::relative(info.data_file(info.episodes.front()), info.dir).string(), episode, episode, why);
+        const auto meta = std::find_if(info.episodes.begin(), info.episodes.end(),
+                                       [&](const LeRobotEpisodeMeta& m) { return m.index == episode; });
+        skip(stats, fs::relative(info.data_file(*meta), info.dir).string(), episode, episode, why);
         progress.update(++seen);
       },
       [&](std::int64_t episode, const std::vector<std::string>& files) {
