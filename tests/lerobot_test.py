@@ -14,7 +14,7 @@ the references.
    tolerance, --episodes subsets.
 4. LeRobot v3.0 written by the lerobot library itself from the bundled Bridge shard (the committed
    tests/fixtures/lerobot, made by make_fixtures.py; AV1, h264 and hevc video, and an image
-   feature): gen-data gives the RLDS shard's records, and its images are PyAV's frames at each
+   feature), and v2.1 written by lerobot 0.3.3: gen-data gives the RLDS shard's records, and its images are PyAV's frames at each
    row's time (video) or the shard's pixels (image feature).
 5. Bad inputs, each a clear error naming the file and episode, and no fpc_failure.jsonl: a codec
    info.json does not match, fewer video frames than the episode's length, a timestamp past the
@@ -277,6 +277,23 @@ try:
         check(f"v3.0 {codec}: gen-data gives the RLDS records of its 5 episodes",
               c and [same_part(x) for x in c] == [same_part(x) for x in a if x["meta"]["episode"] < 5], r.stderr)
         frames_match(root, 5, f"v3.0 {codec}")
+    # v2.1 as lerobot 0.3.3 wrote it: one parquet and one mp4 an episode.
+    v21 = os.path.join(fixtures, "bridge_v21_video")
+    out_21 = os.path.join(tmp, "bridge_v21")
+    r = fpc("gen-data", "--lerobot", v21, "--spec", "bridge", "--out", out_21, "--no-preview")
+    c = records(out_21) if r.returncode == 0 else []
+    check("v2.1 (lerobot 0.3.3): gen-data gives the RLDS records of its 5 episodes",
+          c and [same_part(x) for x in c] == [same_part(x) for x in a if x["meta"]["episode"] < 5], r.stderr)
+    frames_dir = os.path.join(tmp, "v21_frames")
+    r = fpc("inspect", v21, "--spec", "bridge", "--frames-out", frames_dir)
+    mismatched = 0
+    for e in range(5):
+        ref = pyav_frames(os.path.join(v21, "videos", "chunk-000", "observation.images.image_0", f"episode_{e:06d}.mp4"))
+        for t in range(10):
+            path = os.path.join(frames_dir, "observation.images.image_0", f"episode_{e:06d}", f"frame_{t:06d}.png")
+            mismatched += int(not os.path.exists(path) or not np.array_equal(np.asarray(Image.open(path)), ref[t]))
+    check(f"v2.1: all 50 frames equal PyAV's ({mismatched} differ)", r.returncode == 0 and mismatched == 0, r.stderr)
+
     v30i = os.path.join(fixtures, "bridge_v30_image")
     out_img = os.path.join(tmp, "bridge_v30_image")
     r = fpc("gen-data", "--lerobot", v30i, "--spec", "bridge", "--out", out_img, "--no-preview")
