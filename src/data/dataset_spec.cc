@@ -60,19 +60,6 @@ const char* kFpcSim = R"({
               "camera": "observation.images.image_0"}
 })";
 
-// LeRobot's own naming (observation.images.*, observation.state, action) with the project's
-// conventions: gripper 1 = closed, state x y z roll pitch yaw.
-const char* kLeRobot = R"({
-  "name": "lerobot",
-  "action": [{"key": "steps/action", "size": 7}],
-  "gripper": "closed_is_one",
-  "state": {"key": "steps/observation/state", "size": 7, "offset": 0, "pose": "euler"},
-  "camera": "image_0",
-  "instruction": "steps/language_instruction",
-  "lerobot": {"action": "action", "state": "observation.state", "pose": "euler",
-              "camera": "observation.images.image_0"}
-})";
-
 GripperConvention parse_gripper(const std::string& s, const std::string& where) {
   if (s == "closed_is_one") return GripperConvention::kClosedIsOne;
   if (s == "open_is_one") return GripperConvention::kOpenIsOne;
@@ -186,7 +173,13 @@ DatasetSpec load_dataset_spec(const std::string& name_or_path) {
   if (name_or_path == "fractal") return parse_dataset_spec(kFractal, "built-in spec 'fractal'");
   if (name_or_path == "libero") return parse_dataset_spec(kLibero, "built-in spec 'libero'");
   if (name_or_path == "fpc_sim") return parse_dataset_spec(kFpcSim, "built-in spec 'fpc_sim'");
-  if (name_or_path == "lerobot") return parse_dataset_spec(kLeRobot, "built-in spec 'lerobot'");
+  if (name_or_path == "lerobot") {
+    // LeRobot's own naming (observation.images.*, observation.state, action; fpc_sim's LeRobot
+    // part) with the project's conventions: gripper 1 = closed, state x y z roll pitch yaw.
+    DatasetSpec spec = parse_dataset_spec(kFpcSim, "built-in spec 'lerobot'");
+    spec.name = "lerobot";
+    return spec;
+  }
   if (!std::filesystem::exists(name_or_path))
     throw DataError("dataset spec '" + name_or_path +
                     "': neither a built-in (bridge, fractal, libero, fpc_sim, lerobot) nor a file");

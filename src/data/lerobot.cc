@@ -148,25 +148,31 @@ VideoInfo lerobot_probe_video(const std::string& file) {
 
 namespace {
 
+// Calls use(line's JSON, "'FILE' line N") for each non-blank line of a JSON-lines file.
+void for_each_json_line(const std::string& file, const std::function<void(const json&, const std::string&)>& use) {
+  std::istringstream in(read_file(file));
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::string where = "'" + file + "' line " + std::to_string(n);
+    json j;
+    try {
+      j = json::parse(line);
+    } catch (const json::exception& e) {
+      throw DataError(where + ": not JSON (" + e.what() + ")");
+    }
+    use(j, where);
+  }
+}
+
 void read_tasks(LeRobotInfo& info) {
   const fs::path dir(info.dir);
   if (fs::exists(dir / "meta/tasks.jsonl")) {
-    const std::string file = (dir / "meta/tasks.jsonl").string();
-    std::istringstream in(read_file(file));
-    std::string line;
-    for (int n = 1; std::getline(in, line); ++n) {
-      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      const std::string where = "'" + file + "' line " + std::to_string(n);
-      json j;
-      try {
-        j = json::parse(line);
-      } catch (const json::exception& e) {
-        throw DataError(where + ": not JSON (" + e.what() + ")");
-      }
+    for_each_json_line((dir / "meta/tasks.jsonl").string(), [&](const json& j, const std::string& where) {
       if (!j.contains("task") || !j["task"].is_string())
         throw DataError(where + ": field 'task' is missing or not text");
       info.tasks[int_of(j, "task_index", where)] = j["task"].get<std::string>();
-    }
+    });
   } else if (fs::exists(dir / "meta/tasks.parquet")) {
     const std::string file = (dir / "meta/tasks.parquet").string();
     const std::string where = "'" + file + "'";
@@ -194,32 +200,22 @@ void read_tasks(LeRobotInfo& info) {
 }
 
 void read_episodes_v2(LeRobotInfo& info) {
-  const std::string file = (fs::path(info.dir) / "meta/episodes.jsonl").string();
-  std::istringstream in(read_file(file));
-  std::string line;
-  for (int n = 1; std::getline(in, line); ++n) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::string where = "'" + file + "' line " + std::to_string(n);
-    json j;
-    try {
-      j = json::parse(line);
-    } catch (const json::exception& e) {
-      throw DataError(where + ": not JSON (" + e.what() + ")");
-    }
-    LeRobotEpisodeMeta ep;
-    ep.index = int_of(j, "episode_index", where);
-    ep.length = int_of(j, "length", where);
-    if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
-      throw DataError(where + ": episode_index " + std::to_string(ep.index) + " / length " + std::to_string(ep.length) +
-                      " out of range");
-    if (j.contains("tasks") && j["tasks"].is_array())
-      for (const auto& t : j["tasks"])
-        if (t.is_string()) ep.tasks.push_back(t.get<std::string>());
-    ep.chunk = ep.index / std::max<std::int64_t>(1, info.chunks_size);
-    for (const auto& f : info.features)
-      if (f.dtype == "video") ep.videos[f.name] = {ep.chunk, ep.index, 0.0};
-    info.episodes.push_back(std::move(ep));
-  }
+  for_each_json_line((fs::path(info.dir) / "meta/episodes.jsonl").string(),
+                     [&](const json& j, const std::string& where) {
+                       LeRobotEpisodeMeta ep;
+                       ep.index = int_of(j, "episode_index", where);
+                       ep.length = int_of(j, "length", where);
+                       if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
+                         throw DataError(where + ": episode_index " + std::to_string(ep.index) + " / length " +
+                                         std::to_string(ep.length) + " out of range");
+                       if (j.contains("tasks") && j["tasks"].is_array())
+                         for (const auto& t : j["tasks"])
+                           if (t.is_string()) ep.tasks.push_back(t.get<std::string>());
+                       ep.chunk = ep.index / std::max<std::int64_t>(1, info.chunks_size);
+                       for (const auto& f : info.features)
+                         if (f.dtype == "video") ep.videos[f.name] = {ep.chunk, ep.index, 0.0};
+                       info.episodes.push_back(std::move(ep));
+                     });
 }
 
 void read_episodes_v3(LeRobotInfo& info) {

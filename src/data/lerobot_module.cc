@@ -21,6 +21,7 @@ extern "C" {
 #include <vector>
 
 #include "data/lerobot_module.h"
+#include "data/mp4_encoder.h"
 
 namespace fpc {
 
@@ -237,11 +238,7 @@ void query(const std::string& sql, QueryTable& out) {
 
 // ---- video -----------------------------------------------------------------------------------
 
-std::string av_error(int code) {
-  char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
-  av_strerror(code, buf, sizeof buf);
-  return buf;
-}
+using mp4::av_error;
 
 struct Input {
   AVFormatContext* format = nullptr;
@@ -398,98 +395,16 @@ void decode_video(const std::string& path, double from, const std::vector<double
   }
 }
 
-void check(int code, const std::string& what) {
-  if (code < 0) throw std::runtime_error(what + ": " + av_error(code));
-}
-
 void encode_video(const std::string& path, int width, int height, int fps, std::size_t frames,
                   const std::function<const std::uint8_t*(std::size_t)>& frame_at) {
-  if (frames == 0) throw std::runtime_error("no frames to encode");
-  if (width < 2 || height < 2 || width % 2 || height % 2)
-    throw std::runtime_error("AV1 in yuv420p needs an even width and height, not " + std::to_string(width) + "x" +
-                             std::to_string(height));
-  av_log_set_level(AV_LOG_ERROR);
   ::setenv("SVT_LOG", "1", 0);  // SVT-AV1 prints its configuration to stderr otherwise (a user's setting stays)
-  const std::string temp = path + ".tmp." + std::to_string(::getpid()) + ".mp4";
-  struct Out {
-    AVFormatContext* format = nullptr;
-    AVCodecContext* codec = nullptr;
-    AVFrame* frame = nullptr;
-    AVPacket* packet = nullptr;
-    SwsContext* sws = nullptr;
-    ~Out() {
-      sws_freeContext(sws);
-      av_packet_free(&packet);
-      av_frame_free(&frame);
-      avcodec_free_context(&codec);
-      if (format) {
-        if (format->pb) avio_closep(&format->pb);
-        avformat_free_context(format);
-      }
-    }
-  };
-  {
-    Out v;
-    check(avformat_alloc_output_context2(&v.format, nullptr, "mp4", temp.c_str()), "output context");
-    const AVCodec* codec = avcodec_find_encoder_by_name("libsvtav1");
-    if (!codec) throw std::runtime_error("this libavcodec has no libsvtav1 encoder (LeRobot's AV1 encoder)");
-    AVStream* stream = avformat_new_stream(v.format, nullptr);
-    v.codec = avcodec_alloc_context3(codec);
-    v.codec->width = width;
-    v.codec->height = height;
-    v.codec->time_base = AVRational{1, fps};
-    v.codec->framerate = AVRational{fps, 1};
-    v.codec->pix_fmt = AV_PIX_FMT_YUV420P;
-    v.codec->gop_size = 2;
-    if (v.format->oformat->flags & AVFMT_GLOBALHEADER) v.codec->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
-    AVDictionary* options = nullptr;
-    av_dict_set(&options, "crf", "30", 0);
-    av_dict_set(&options, "preset", "12", 0);
-    const int opened = avcodec_open2(v.codec, codec, &options);
-    av_dict_free(&options);
-    check(opened, "open the libsvtav1 encoder");
-    check(avcodec_parameters_from_context(stream->codecpar, v.codec), "stream parameters");
-    stream->time_base = v.codec->time_base;
-    check(avio_open(&v.format->pb, temp.c_str(), AVIO_FLAG_WRITE), "open '" + temp + "'");
-    check(avformat_write_header(v.format, nullptr), "header");
-    v.frame = av_frame_alloc();
-    v.packet = av_packet_alloc();
-    v.frame->format = AV_PIX_FMT_YUV420P;
-    v.frame->width = width;
-    v.frame->height = height;
-    check(av_frame_get_buffer(v.frame, 0), "frame buffer");
-    v.sws = sws_getContext(width, height, AV_PIX_FMT_RGB24, width, height, AV_PIX_FMT_YUV420P, SWS_BILINEAR, nullptr,
-                           nullptr, nullptr);
-    auto drain = [&] {
-      while (true) {
-        const int rc = avcodec_receive_packet(v.codec, v.packet);
-        if (rc == AVERROR(EAGAIN) || rc == AVERROR_EOF) return;
-        check(rc, "encode");
-        // Every frame lasts 1/fps: with no duration, the MP4 muxer gives the last frame none, its
-        // edit list ends before it, and FFmpeg 6+ (PyAV, LeRobot) drop it.
-        if (v.packet->duration <= 0) v.packet->duration = 1;
-        av_packet_rescale_ts(v.packet, v.codec->time_base, stream->time_base);
-        v.packet->stream_index = stream->index;
-        check(av_interleaved_write_frame(v.format, v.packet), "write frame");
-      }
-    };
-    for (std::size_t i = 0; i < frames; ++i) {
-      check(av_frame_make_writable(v.frame), "frame");
-      const std::uint8_t* src[1] = {frame_at(i)};
-      const int stride[1] = {3 * width};
-      sws_scale(v.sws, src, stride, 0, height, v.frame->data, v.frame->linesize);
-      v.frame->pts = static_cast<std::int64_t>(i);
-      check(avcodec_send_frame(v.codec, v.frame), "send frame");
-      drain();
-    }
-    check(avcodec_send_frame(v.codec, nullptr), "flush");
-    drain();
-    check(av_write_trailer(v.format), "trailer");
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    std::remove(temp.c_str());
-    throw std::runtime_error("cannot rename '" + temp + "' into place");
-  }
+  // LeRobot's encode_video_frames: libsvtav1, yuv420p, g=2, crf=30, preset 12.
+  mp4::encode(path, width, height, fps, frames, frame_at, {"libsvtav1"},
+              [](const AVCodec*, AVCodecContext* c, AVDictionary** options) {
+                c->gop_size = 2;
+                av_dict_set(options, "crf", "30", 0);
+                av_dict_set(options, "preset", "12", 0);
+              });
 }
 
 }  // namespace
