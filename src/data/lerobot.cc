@@ -464,22 +464,36 @@ void decode_lerobot_video(const LeRobotInfo& info, const LeRobotEpisodeMeta& met
   }
 }
 
+namespace {
+
+// `select` over one episode's rows of its data file, in frame order (v3.0: the rows of its index
+// range in the shared file), checked against the episode's length.
+void query_episode_rows(const LeRobotInfo& info, const LeRobotEpisodeMeta& meta, const std::string& file,
+                        const std::map<std::string, std::string>& columns, const std::string& select,
+                        const std::string& where, QueryTable& t) {
+  std::string sql = select + " FROM read_parquet(" + sql_literal(file) + ")";
+  if (info.v3()) {
+    if (!columns.count("index")) throw DataError(where + ": no column 'index' (v3.0 locates episodes by it)");
+    sql +=
+        " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " + std::to_string(meta.to_index);
+  }
+  if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
+  run_query(sql, t, where);
+  if (t.rows != meta.length)
+    throw DataError(where + ": " + std::to_string(t.rows) + " rows, but the episode's length in meta/ is " +
+                    std::to_string(meta.length));
+}
+
+}  // namespace
+
 std::vector<double> lerobot_timestamps(const LeRobotInfo& info, const LeRobotEpisodeMeta& meta) {
   const std::string file = info.data_file(meta);
   const std::string where = "'" + file + "' episode " + std::to_string(meta.index);
   const auto columns = parquet_columns(file, where);
   if (!columns.count("timestamp")) throw DataError(where + ": no column 'timestamp'");
-  std::string sql =
-      "SELECT " + scalar_expr("timestamp", columns.at("timestamp")) + " FROM read_parquet(" + sql_literal(file) + ")";
-  if (info.v3())
-    sql +=
-        " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " + std::to_string(meta.to_index);
-  if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
   QueryTable t;
-  run_query(sql, t, where);
-  if (t.rows != meta.length)
-    throw DataError(where + ": " + std::to_string(t.rows) + " rows, but the episode's length in meta/ is " +
-                    std::to_string(meta.length));
+  query_episode_rows(info, meta, file, columns, "SELECT " + scalar_expr("timestamp", columns.at("timestamp")), where,
+                     t);
   for (std::int64_t r = 0; r < t.rows; ++r)
     if (!t.columns[0].valid[r] || !std::isfinite(t.columns[0].numbers[r]) ||
         (r > 0 && t.columns[0].numbers[r] < t.columns[0].numbers[r - 1]))
@@ -537,18 +551,8 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
         sql += t.rfind("STRUCT", 0) == 0 ? ", " + sql_ident(cam->name) + ".bytes AS img"
                                          : ", CAST(" + sql_ident(cam->name) + " AS BLOB) AS img";
       }
-      sql += " FROM read_parquet(" + sql_literal(file) + ")";
-      if (info.v3()) {
-        if (!columns.count("index")) throw DataError(where + ": no column 'index' (v3.0 locates episodes by it)");
-        sql += " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " +
-               std::to_string(meta.to_index);
-      }
-      if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
       QueryTable t;
-      run_query(sql, t, where);
-      if (t.rows != meta.length)
-        throw DataError(where + ": " + std::to_string(t.rows) + " rows, but the episode's length in meta/ is " +
-                        std::to_string(meta.length));
+      query_episode_rows(info, meta, file, columns, sql, where, t);
       if (t.rows == 0) throw DataError(where + ": no rows");
       const QueryColumn& a = *t.find("a");
       const QueryColumn& ts = *t.find("ts");
