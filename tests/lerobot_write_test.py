@@ -101,6 +101,11 @@ try:
     check("meta/stats.json: the action's mean and std as lerobot reads them",
           st is not None and np.allclose(st["action"]["mean"], np.concatenate([e["action"] for e in eps]).mean(0),
                                          atol=1e-5), st and st.get("action"))
+    mean0 = np.mean([np.mean(f, axis=(0, 1)) for e in eps for f in e["image_0"]], axis=0) / 255.0
+    im = st.get("observation.images.image_0", {}) if st else {}
+    check("meta/stats.json: each camera's per-channel statistics, shaped (3, 1, 1) as lerobot keeps them",
+          np.shape(im.get("mean")) == (3, 1, 1) and np.allclose(np.ravel(im["mean"]), mean0, atol=1e-3)
+          and np.shape(im.get("q99")) == (3, 1, 1), im.get("mean"))
 
     ga, gb = os.path.join(tmp, "gen_rlds"), os.path.join(tmp, "gen_lerobot")
     ra = fpc("gen-data", "--rlds", rl, "--out", ga, "--no-preview")

@@ -1,6 +1,7 @@
 #include "data/lerobot_writer.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -83,6 +84,39 @@ ojson stats_of(const std::vector<std::vector<float>>& rows, std::size_t dims) {
   return s;
 }
 
+// A camera's statistics as lerobot keeps them: per channel, of pixel values in [0, 1], each value
+// shaped (3, 1, 1); quantiles from the channel's histogram.
+ojson image_stats(const std::vector<std::array<std::uint64_t, 256>>& histogram, std::size_t frames) {
+  ojson s;
+  for (const char* k : {"min", "max", "mean", "std", "q01", "q10", "q50", "q90", "q99"}) s[k] = ojson::array();
+  for (const auto& h : histogram) {
+    std::uint64_t n = 0;
+    double sum = 0, sq = 0;
+    int lo = 255, hi = 0;
+    for (int v = 0; v < 256; ++v) {
+      if (!h[v]) continue;
+      n += h[v];
+      sum += static_cast<double>(h[v]) * v / 255.0;
+      sq += static_cast<double>(h[v]) * (v / 255.0) * (v / 255.0);
+      lo = std::min(lo, v), hi = std::max(hi, v);
+    }
+    const double mean = n ? sum / n : 0, var = n ? std::max(0.0, sq / n - mean * mean) : 0;
+    auto quantile = [&](double p) {
+      std::uint64_t seen = 0;
+      const double want = p * static_cast<double>(n);
+      for (int v = 0; v < 256; ++v)
+        if ((seen += h[v]) >= want && h[v]) return v / 255.0;
+      return hi / 255.0;
+    };
+    auto put = [&](const char* k, double v) { s[k].push_back({{v}}); };
+    put("min", lo / 255.0), put("max", hi / 255.0), put("mean", mean), put("std", std::sqrt(var));
+    put("q01", quantile(0.01)), put("q10", quantile(0.10)), put("q50", quantile(0.50)), put("q90", quantile(0.90));
+    put("q99", quantile(0.99));
+  }
+  s["count"] = {static_cast<std::int64_t>(frames)};
+  return s;
+}
+
 }  // namespace
 
 LeRobotWriter::LeRobotWriter(LeRobotWriteOptions options) : o_(std::move(options)) {
@@ -162,13 +196,17 @@ void LeRobotWriter::finish() {
       "data parquet");
   fs::remove(rows_file);
 
-  // videos: every camera's frames, the episodes one after another.
+  // videos: every camera's frames, the episodes one after another; per channel, a histogram of
+  // the pixels for the camera's statistics.
+  ojson stats;
   for (std::size_t c = 0; c < o_.cameras.size(); ++c) {
     const LeRobotWriteCamera& cam = o_.cameras[c];
     const fs::path dir = root / "videos" / cam.feature / "chunk-000";
     fs::create_directories(dir);
     RgbImage decoded;
     const auto& frames = images_[c];
+    std::vector<std::array<std::uint64_t, 256>> histogram(3);
+    for (auto& h : histogram) h.fill(0);
     api().encode_video((dir / "file-000.mp4").string(), cam.width, cam.height, o_.fps, frames.size(),
                        [&](std::size_t i) -> const std::uint8_t* {
                          decoded = decode_image(frames[i], cam.feature + " frame " + std::to_string(i));
@@ -176,8 +214,10 @@ void LeRobotWriter::finish() {
                            throw std::runtime_error(cam.feature + " frame " + std::to_string(i) + " is " +
                                                     std::to_string(decoded.width) + "x" +
                                                     std::to_string(decoded.height));
+                         for (std::size_t p = 0; p < decoded.pixels.size(); ++p) ++histogram[p % 3][decoded.pixels[p]];
                          return decoded.pixels.data();
                        });
+    stats[cam.feature] = image_stats(histogram, frames.size());
   }
 
   // meta/tasks.parquet: the task text as pandas' index column, as pandas.DataFrame.to_parquet writes it.
@@ -251,12 +291,25 @@ void LeRobotWriter::finish() {
           sql_literal((root / "meta/episodes/chunk-000/file-000.parquet").string()) + " (FORMAT parquet)",
       "meta/episodes parquet");
 
-  // meta/stats.json: the state and action (and the bookkeeping columns), as lerobot aggregates them.
+  // meta/stats.json: the cameras (above), the state and action, and the bookkeeping columns.
   std::int64_t total = 0;
   for (auto n : lengths_) total += n;
-  ojson stats;
   stats["observation.state"] = stats_of(states_, ns);
   stats["action"] = stats_of(actions_, na);
+  std::vector<std::vector<float>> timestamps, frame_index, episode_index, index, task_index;
+  for (std::size_t e = 0, i = 0; e < lengths_.size(); ++e)
+    for (std::int64_t t = 0; t < lengths_[e]; ++t, ++i) {
+      timestamps.push_back({static_cast<float>(static_cast<double>(t) / o_.fps)});
+      frame_index.push_back({static_cast<float>(t)});
+      episode_index.push_back({static_cast<float>(e)});
+      index.push_back({static_cast<float>(i)});
+      task_index.push_back({static_cast<float>(task_of_[e])});
+    }
+  stats["timestamp"] = stats_of(timestamps, 1);
+  stats["frame_index"] = stats_of(frame_index, 1);
+  stats["episode_index"] = stats_of(episode_index, 1);
+  stats["index"] = stats_of(index, 1);
+  stats["task_index"] = stats_of(task_index, 1);
   write_file_atomic((root / "meta/stats.json").string(), stats.dump(4) + "\n");
 
   ojson features;
