@@ -407,9 +407,15 @@ def openpi_frames(steps):
 def write_openpi_lerobot(root, episodes, size):
     """The demos as a LeRobot dataset in openpi's LIBERO layout (the features its
     convert_libero_data_to_lerobot.py creates: image, wrist_image, state, actions; 10 fps), written
-    by the lerobot library itself, into ROOT.partial and renamed at the end."""
+    by the lerobot library itself, into ROOT.partial and renamed at the end. The codebase version is
+    the one the lerobot that runs this writes: v3.0 from .venv's 0.4.2, v2.1 from 0.3.3, and inside
+    openpi's own environment the version its pinned lerobot reads."""
+    import inspect
     import shutil
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    try:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    except ImportError:  # lerobot before 0.2 (openpi pins one of early 2025)
+        from lerobot.common.datasets.lerobot_dataset import LeRobotDataset
     root = pathlib.Path(root)
     if root.exists():
         raise SystemExit(f"record: --lerobot {root} exists; a LeRobot dataset is written into a new directory")
@@ -421,11 +427,16 @@ def write_openpi_lerobot(root, episodes, size):
                 "actions": {"dtype": "float32", "shape": (7,), "names": ["actions"]}}
     ds = LeRobotDataset.create(repo_id="fpc/libero_expert", root=partial, robot_type="panda", fps=10,
                                features=features, use_videos=False, image_writer_threads=0)
+    task_argument = "task" in inspect.signature(ds.add_frame).parameters  # lerobot 0.3: add_frame(frame, task)
     for language, frames in episodes:
         for fr in frames:
-            ds.add_frame({**fr, "task": language})
+            if task_argument:
+                ds.add_frame(fr, language)
+            else:
+                ds.add_frame({**fr, "task": language})
         ds.save_episode()
-    ds.finalize()
+    if hasattr(ds, "finalize"):  # v3.0 (lerobot 0.4); v2.x has nothing to finalize
+        ds.finalize()
     os.replace(partial, root)
 
 
