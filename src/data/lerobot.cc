@@ -498,7 +498,7 @@ std::vector<double> lerobot_timestamps(const LeRobotInfo& info, const LeRobotEpi
     if (!t.columns[0].valid[r] || !std::isfinite(t.columns[0].numbers[r]) ||
         (r > 0 && t.columns[0].numbers[r] < t.columns[0].numbers[r - 1]))
       throw DataError(where + " row " + std::to_string(r) +
-                      ": timestamp is NULL, not finite or before the row's before");
+                      ": timestamp is NULL, not finite, or earlier than the previous row's");
   return t.columns[0].numbers;
 }
 
@@ -577,7 +577,7 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
         raw[r] = ep.actions[r][kGripper];
         if (!ts.valid[r] || !std::isfinite(ts.numbers[r]) || (r > 0 && ts.numbers[r] < ts.numbers[r - 1]))
           throw DataError(row + ": timestamp " + std::to_string(ts.numbers[r]) +
-                          " is NULL, not finite or before the row's before");
+                          " is NULL, not finite, or earlier than the previous row's");
       }
       const std::vector<double> g = spec.convert_gripper(raw);
       for (std::int64_t r = 0; r < t.rows; ++r) ep.actions[r][kGripper] = g[r];
@@ -615,7 +615,13 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
         for (std::int64_t r = 0; r < t.rows; ++r) {
           if (!img.valid[r] || sniff_image(img.texts[r]) == ImageFormat::kUnknown)
             throw DataError(where + " row " + std::to_string(r) + ": '" + cam->name + "' holds no PNG or JPEG bytes");
-          ep.images[r] = img.texts[r];
+          if (spec.lerobot_rotate180) {
+            const RgbImage im =
+                decode_image(img.texts[r], where + " row " + std::to_string(r) + " '" + cam->name + "'");
+            ep.images[r] = encode_jpeg(im.pixels.data(), im.width, im.height, 95, true);
+          } else {
+            ep.images[r] = img.texts[r];
+          }
         }
         ep.camera = lerobot_camera_name(cam->name);
       } else if (cam) {
@@ -659,10 +665,12 @@ std::vector<std::int64_t> parse_episode_list(const std::string& text) {
         hi = std::stoll(part.substr(dash + 1), &used);
         if (used != part.size() - dash - 1) throw std::invalid_argument("");
       }
-      if (lo < 0 || hi < lo || hi - lo > 100000000) throw std::invalid_argument("");
+      if (lo < 0 || hi < lo || hi - lo >= 10000000 || out.size() + (hi - lo) >= 10000000)
+        throw std::invalid_argument("");
       for (long long i = lo; i <= hi; ++i) out.push_back(i);
     } catch (const std::exception&) {
-      throw std::invalid_argument("--episodes: '" + part + "' is not an episode index or a range like 0-9");
+      throw std::invalid_argument("--episodes: '" + part +
+                                  "' is not an episode index or a range like 0-9 (10 million episodes at most)");
     }
   }
   if (out.empty()) throw std::invalid_argument("--episodes: no episodes in '" + text + "'");
