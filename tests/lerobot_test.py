@@ -210,6 +210,10 @@ try:
     else:
         s4 = json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {}
         check("fpc.gen_data(lerobot=..., episodes='4'): 1 episode", s4.get("episodes_read") == 1, r.stderr)
+    r = gen(seven, os.path.join(tmp, "gen_absent"), "--episodes", "0,3")
+    check("gen-data --episodes 0,3 (both absent): an error naming the missing file, nothing written",
+          r.returncode != 0 and "none of the 2 episodes" in r.stderr and "episode_000000.parquet" in r.stderr
+          and not os.path.exists(os.path.join(tmp, "gen_absent", "fpc_failure.jsonl")), r.stderr)
     r = gen(seven, os.path.join(tmp, "gen_none"), "--episodes", "100")
     check("gen-data --episodes 100: not in meta", r.returncode != 0 and "episode 100" in r.stderr, r.stderr)
 

@@ -396,9 +396,10 @@ void generate_lerobot(const GenDataOptions& o, const DatasetSpec& spec, const st
   };
   std::int64_t total = 0;
   for (const auto& ep : info.episodes) total += want(ep.index) ? 1 : 0;
+  std::vector<std::int64_t> in_meta;  // sorted: read_lerobot_info orders the episodes
+  for (const auto& ep : info.episodes) in_meta.push_back(ep.index);
   for (std::int64_t e : chosen)
-    if (!std::any_of(info.episodes.begin(), info.episodes.end(),
-                     [e](const LeRobotEpisodeMeta& m) { return m.index == e; }))
+    if (!std::binary_search(in_meta.begin(), in_meta.end(), e))
       throw std::invalid_argument("gen-data: --episodes names episode " + std::to_string(e) + ", which '" + info.dir +
                                   "/meta' does not have (" + std::to_string(info.episodes.size()) + " episodes)");
   Progress progress("gen-data lerobot", "episodes", total);
@@ -426,6 +427,9 @@ void generate_lerobot(const GenDataOptions& o, const DatasetSpec& spec, const st
         progress.update(++seen);
       });
   progress.finish();
+  if (total > 0 && static_cast<std::int64_t>(absent.size()) == total)
+    throw DataError("gen-data: none of the " + std::to_string(total) + " episodes asked for is present in '" +
+                    info.dir + "' (the first missing file: " + first_absent + ")");
   if (!absent.empty())
     std::fprintf(
         stderr,
