@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "core/geometry.h"
+#include "data/episode.h"
 #include "supervisor/language.h"
 
 namespace fpc {
@@ -62,6 +64,15 @@ struct DatasetSpec {
   // Gripper g in [0, 1], 1 = closed, for each step of one episode's raw gripper values.
   std::vector<double> convert_gripper(const std::vector<double>& raw) const;
 };
+
+// The end-effector pose (x, y, z, yaw) of one step's pose values in format f (6 values, or 7 for a
+// quaternion), as the HDF5 and LeRobot readers take it.
+inline EePose ee_pose_from(const double* v, PoseFormat f) {
+  return {v[0], v[1], v[2],
+          f == PoseFormat::kEuler        ? v[5]
+          : f == PoseFormat::kQuaternion ? yaw_from_quaternion(v[3], v[4], v[5], v[6])
+                                         : yaw_from_axis_angle(v[3], v[4], v[5])};
+}
 
 // "bridge", "fractal", "libero", or a path to a JSON spec file. Throws naming the file/field.
 DatasetSpec load_dataset_spec(const std::string& name_or_path);

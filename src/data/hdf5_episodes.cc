@@ -124,13 +124,7 @@ void read_demo(H5::Group& demo, const DatasetSpec& spec, const std::string& came
     ep.states.resize(steps);
     for (hsize_t t = 0; t < steps; ++t) {
       const double* v = s.data() + t * cols;
-      EePose& p = ep.states[t];
-      p.x = v[0];
-      p.y = v[1];
-      p.z = v[2];
-      p.yaw = spec.hdf5_state_pose == PoseFormat::kEuler        ? v[5]
-              : spec.hdf5_state_pose == PoseFormat::kQuaternion ? yaw_from_quaternion(v[3], v[4], v[5], v[6])
-                                                                : yaw_from_axis_angle(v[3], v[4], v[5]);
+      ep.states[t] = ee_pose_from(v, spec.hdf5_state_pose);
     }
   } else if (need_state) {
     throw DataError(where + ": missing dataset '" + state_key + "' (the end-effector pose that --delta state needs)");

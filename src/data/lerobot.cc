@@ -594,13 +594,7 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
           for (int i = 0; i < pose_values; ++i)
             if (!std::isfinite(v[i]))
               throw DataError(where + " row " + std::to_string(r) + ": '" + spec.lerobot_state + "' is not finite");
-          EePose& p = ep.states[r];
-          p.x = v[0];
-          p.y = v[1];
-          p.z = v[2];
-          p.yaw = spec.lerobot_state_pose == PoseFormat::kEuler        ? v[5]
-                  : spec.lerobot_state_pose == PoseFormat::kQuaternion ? yaw_from_quaternion(v[3], v[4], v[5], v[6])
-                                                                       : yaw_from_axis_angle(v[3], v[4], v[5]);
+          ep.states[r] = ee_pose_from(v, spec.lerobot_state_pose);
         }
       }
       const std::int64_t task = static_cast<std::int64_t>(ti.numbers[0]);
