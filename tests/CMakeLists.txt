@@ -107,6 +107,12 @@ fpc_peer_test(libero_harness_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_harness_tes
 set_tests_properties(libero_harness_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 2400
                      ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
 
+# fpc's own LIBERO sweep (python -m fpc.libero eval: fpc.Controller in LIBERO episodes, paired
+# configurations), demos drawn fast, and the embedded policy trained on them (train policy --hdf5).
+fpc_peer_test(libero_eval_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_eval_test.py $<TARGET_FILE:fpc> ${PROJECT_BINARY_DIR})
+set_tests_properties(libero_eval_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200
+                     ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
+
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and
 # #anchors); nothing points outside it (../shared).
 add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})

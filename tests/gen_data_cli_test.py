@@ -292,7 +292,7 @@ try:
             g = data.create_group(f"demo_{d}")
             T = 20
             actions = np.zeros((T, 7))
-            actions[:, 0] = 0.03
+            actions[:, 0] = 0.6  # LIBERO's OSC units: 0.6 x 0.05 m = 0.03 m a step
             actions[:, 6] = np.where(np.arange(T) < 10, -1.0, 1.0)
             g["actions"] = actions
             g["obs/agentview_rgb"] = np.full((T, 16, 16, 3), 90, np.uint8)

@@ -136,18 +136,78 @@ class PickPlaceExpert:
         return action
 
 
-def make_env(suite, task_id, render=0):
-    """LIBERO's env for a task: physics only (render=0), or OffScreenRenderEnv at render x render."""
+# LIBERO's renders: robosuite's offscreen renderer draws each camera into a 640x480 buffer with 4x
+# multisampling and the table's reflection, about 120 ms a camera on this VM's CPU. "fast" draws
+# the same cameras with MuJoCo's own renderer at their size, without multisampling or reflections
+# (about 40 ms a camera; pixels differ from LIBERO's by 2.7 of 255 on average), in LIBERO's
+# orientation (upside down), with the collision geoms hidden as robosuite hides them.
+RENDER_MODES = ("libero", "fast")
+CAMERAS = {"agentview_image": "agentview", "robot0_eye_in_hand_image": "robot0_eye_in_hand"}
+
+
+class FastRenderEnv:
+    """A physics-only LIBERO env (ControlEnv) whose observations carry camera images drawn by
+    mujoco.Renderer (see RENDER_MODES); `cameras` limits which (default both)."""
+
+    def __init__(self, env, size, cameras=None):
+        self.inner, self.size = env, size
+        self.cameras = list(CAMERAS) if cameras is None else list(cameras)
+        self.renderer, self.model = None, None
+        self.render_s = 0.0  # seconds spent drawing since the last reset
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def _draw(self, obs):
+        import mujoco
+        t0 = time.perf_counter()
+        model = self.inner.env.sim.model._model
+        if self.renderer is None or model is not self.model:  # reset() rebuilds the model
+            model.vis.quality.offsamples = 0
+            self.renderer, self.model = mujoco.Renderer(model, self.size, self.size), model
+            self.option = mujoco.MjvOption()
+            self.option.geomgroup[0] = 0  # robosuite: collision meshes hidden, visual ones shown
+        data = self.inner.env.sim.data._data
+        for key in self.cameras:
+            self.renderer.update_scene(data, camera=CAMERAS[key], scene_option=self.option)
+            self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            obs[key] = self.renderer.render()[::-1].copy()  # LIBERO's orientation
+        self.render_s += time.perf_counter() - t0
+        return obs
+
+    def reset(self):
+        self.render_s = 0.0
+        return self._draw(self.inner.reset())
+
+    def set_init_state(self, state):
+        return self._draw(self.inner.set_init_state(state))
+
+    def step(self, action):
+        obs, reward, done, info = self.inner.step(action)
+        return self._draw(obs), reward, done, info
+
+    def close(self):
+        self.renderer = None
+        self.inner.close()
+
+
+def make_env(suite, task_id, render=0, mode="libero", cameras=None):
+    """LIBERO's env for a task: physics only (render=0), OffScreenRenderEnv at render x render
+    (mode "libero"), or physics with fpc's faster drawing of the cameras (mode "fast")."""
     from libero.libero import get_libero_path
     from libero.libero.envs import OffScreenRenderEnv
     from libero.libero.envs.env_wrapper import ControlEnv
+    if mode not in RENDER_MODES:
+        raise SystemExit(f"fpc.libero: render mode {mode!r}: expected one of {', '.join(RENDER_MODES)}")
     task = suite.get_task(task_id)
     bddl = str(pathlib.Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file)
-    if render:
+    if render and mode == "libero":
         env = OffScreenRenderEnv(bddl_file_name=bddl, camera_heights=render, camera_widths=render)
     else:
         env = ControlEnv(bddl_file_name=bddl, has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False)
     env.seed(7)  # openpi's harness seeds 7 (the seed moves objects even with fixed init states)
+    if render and mode == "fast":
+        env = FastRenderEnv(env, render, cameras)
     return env, task.language
 
 
@@ -309,7 +369,7 @@ def record_command(args):
     for task_id in tasks:
         task = suite.get_task(task_id)
         bddl = pathlib.Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
-        env, language = make_env(suite, task_id, args.render)
+        env, language = make_env(suite, task_id, args.render, args.render_mode)
         states = suite.get_task_init_states(task_id)
         path = out / f"{task.name}_demo.hdf5"
         tmp = path.with_name(path.name + ".tmp")
@@ -376,6 +436,7 @@ def record_command(args):
             data.attrs["bddl_file_content"] = bddl.read_text()
             data.attrs["macros_image_convention"] = "opencv" if args.preprocess == "openvla" else "opengl"
             data.attrs["fpc_preprocess"] = args.preprocess
+            data.attrs["fpc_render_mode"] = args.render_mode
             data.attrs["num_demos"] = kept
             data.attrs["total"] = int(sum(data[k].attrs["num_samples"] for k in data if k.startswith("demo_")))
         env.close()
@@ -440,6 +501,320 @@ def write_openpi_lerobot(root, episodes, size):
     os.replace(partial, root)
 
 
+# LIBERO's actions are robosuite OSC_POSE deltas in [-1, 1] (0.05 m and 0.5 rad a unit), gripper -1
+# open / +1 closed; fpc's are metres and radians with g = 1 closed (docs/design.md).
+OSC_TRANSLATION, OSC_ROTATION = 0.05, 0.5
+FINGER_OPEN = 0.04  # each Panda finger's joint when open (m)
+
+# The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
+CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False), "latest": ("latest", True),
+           "mean": ("mean", True), "latest-no-supervisor": ("latest", False), "mean-no-supervisor": ("mean", False)}
+
+
+def to_fpc_action(a):
+    a = np.asarray(a, dtype=np.float64)
+    return np.concatenate([a[:3] * OSC_TRANSLATION, a[3:6] * OSC_ROTATION, [(a[6] + 1.0) / 2.0]])
+
+
+def to_libero_action(a):
+    a = np.asarray(a, dtype=np.float64)
+    return np.concatenate([a[:3] / OSC_TRANSLATION, a[3:6] / OSC_ROTATION, [2.0 * a[6] - 1.0]])
+
+
+def fpc_observation(obs, cameras):
+    """The observation fpc.Controller takes from a LIBERO observation: image_0 (agentview) and
+    image_1 (eye in hand) upright (turned 180 degrees, as openpi's harness and the libero spec
+    do), state [x, y, z, roll, pitch, yaw, gripper closure]."""
+    x, y, z, w = (float(v) for v in obs["robot0_eef_quat"])
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    q = obs["robot0_gripper_qpos"]
+    closure = float(np.clip(1.0 - (q[0] - q[1]) / (2 * FINGER_OPEN), 0.0, 1.0))
+    out = {"state": np.array([*obs["robot0_eef_pos"], roll, pitch, yaw, closure]), "libero": obs}
+    views = {"image_0": "agentview_image", "image_1": "robot0_eye_in_hand_image"}
+    for cam in cameras:
+        for part in cam.split("+"):
+            if part in views and part not in out:
+                out[part] = np.ascontiguousarray(obs[views[part]][::-1, ::-1])
+    return out
+
+
+class ExpertPolicy:
+    """The scripted expert as a chunk policy for fpc.Controller: each call answers the expert's
+    action for the current observation, repeated `horizon` times, in fpc's units. A policy the
+    tests can trust; what fusion and the supervisor do to it is measured, not assumed."""
+
+    def __init__(self, horizon=8):
+        self.horizon, self.expert = horizon, None
+
+    def start(self, env):
+        goal = pick_place_goal(env)
+        self.expert = PickPlaceExpert(env, *goal) if goal else None
+
+    def __call__(self, observation):
+        a = self.expert.act(observation["libero"]) if self.expert else np.array(DUMMY_ACTION)
+        return np.tile(to_fpc_action(a), (self.horizon, 1))
+
+
+def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None):
+    """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
+    done at LIBERO's success) with fpc.Controller choosing every action. Returns the episode's
+    record: success, steps, keyframes, corrections, supervisor calls and per-step timings (ms)."""
+    env.reset()
+    obs = env.set_init_state(init_state)
+    for _ in range(WAIT_STEPS):
+        obs, _, _, _ = env.step(DUMMY_ACTION)
+    if expert is not None:
+        expert.start(env)
+    controller.reset(instruction, seed=seed)
+    cameras = controller.cameras
+    render0 = getattr(env, "render_s", 0.0)
+    timing = {"physics": [], "render": [], "controller": [], "policy": [], "supervisor": [], "keyframe": []}
+    success, t = False, 0
+    for t in range(max_steps):
+        o = fpc_observation(obs, cameras)
+        c0 = time.perf_counter()
+        action = controller.step(o)
+        c1 = time.perf_counter()
+        info = controller.info
+        r0 = getattr(env, "render_s", 0.0)
+        obs, _, done, _ = env.step(to_libero_action(action).tolist())
+        p1 = time.perf_counter()
+        render = getattr(env, "render_s", 0.0) - r0
+        timing["controller"].append(1000 * (c1 - c0))
+        timing["policy"].append(info["policy_ms"])
+        timing["supervisor"].append(info["supervisor_ms"])
+        timing["keyframe"].append(bool(info["keyframe"]))
+        timing["render"].append(1000 * render)
+        timing["physics"].append(1000 * (p1 - c1 - render))
+        if done:
+            success = True
+            break
+        if info["stop"]:
+            break
+    log = controller.log()
+    return {"success": success, "steps": t + 1, "keyframes": log["keyframes"], "corrections": log["corrections"],
+            "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
+            "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
+            "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}
+
+
+def paired_difference(a, b, z=1.96):
+    """Mean of a - b over pairs (successes as 0/1) with a normal 95% interval."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if len(d) == 0:
+        return (float("nan"),) * 3
+    m = d.mean()
+    h = z * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return m, m - h, m + h
+
+
+def step_costs(episodes):
+    """Mean ms per step of each part, over keyframe and other steps, and fpc's own share."""
+    rows = {}
+    for kind in ("other", "keyframe"):
+        parts = {k: [] for k in ("physics", "render", "policy", "supervisor", "fpc", "step")}
+        for ep in episodes:
+            tm = ep["timing_ms"]
+            for i, key in enumerate(tm["keyframe"]):
+                if key != (kind == "keyframe"):
+                    continue
+                own = tm["controller"][i] - tm["policy"][i] - tm["supervisor"][i]
+                parts["physics"].append(tm["physics"][i])
+                parts["render"].append(tm["render"][i])
+                parts["policy"].append(tm["policy"][i])
+                parts["supervisor"].append(tm["supervisor"][i])
+                parts["fpc"].append(own)
+                parts["step"].append(tm["physics"][i] + tm["render"][i] + tm["controller"][i])
+        rows[kind] = {k: (float(np.mean(v)) if v else float("nan")) for k, v in parts.items()}
+        rows[kind]["steps"] = len(parts["step"])
+    return rows
+
+
+def eval_tables(result):
+    """results.md: success per configuration and task with Wilson 95% intervals, each
+    configuration's paired difference from no-supervisor, and the step costs."""
+    configs, tasks = result["configs"], result["tasks"]
+    eps = result["episodes"]
+    lines = [f"fpc on {result['suite']} ({len(result['inits'])} init states a task: {result['inits_text']}; "
+             f"policy {result['policy']}, supervisor {result['supervisor']}, render {result['render_mode']} "
+             f"{result['render']}, max {result['max_steps']} steps)", "",
+             "| task | " + " | ".join(configs) + " |", "| ---: |" + " ---: |" * len(configs)]
+    for t in tasks:
+        cells = []
+        for c in configs:
+            s = [e["success"] for e in eps if e["task"] == t["task"] and e["config"] == c]
+            cells.append(f"{sum(s)}/{len(s)}")
+        lines.append(f"| {t['task']} | " + " | ".join(cells) + " |")
+    cells = []
+    for c in configs:
+        s = [e["success"] for e in eps if e["config"] == c]
+        lo, hi = wilson(sum(s), len(s))
+        cells.append(f"{100 * sum(s) / max(len(s), 1):.1f} [{100 * lo:.1f}, {100 * hi:.1f}]")
+    lines.append("| all, % [95% CI] | " + " | ".join(cells) + " |")
+    base = "no-supervisor"
+    if base in configs:
+        lines += ["", f"Paired difference from {base} (same task and init state), points [95% CI]:", ""]
+        key = {(e["task"], e["init"]): e["success"] for e in eps if e["config"] == base}
+        for c in configs:
+            if c == base:
+                continue
+            pairs = [(e["success"], key[(e["task"], e["init"])]) for e in eps
+                     if e["config"] == c and (e["task"], e["init"]) in key]
+            m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+            lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+    lines += ["", "Mean ms a step (this machine), over the steps of all episodes:", "",
+              "| steps | n | render | physics | policy | supervisor | fpc (fusion, trigger, correction, safety) "
+              "| step | fpc's share |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for c in configs:
+        costs = step_costs([e for e in eps if e["config"] == c])
+        for kind, r in costs.items():
+            if r["steps"]:
+                share = 100 * (r["fpc"] + r["supervisor"]) / r["step"]
+                render = "in physics" if result["render_mode"] == "libero" else f"{r['render']:.1f}"
+                lines.append(f"| {c}, {kind} | {r['steps']} | {render} | {r['physics']:.1f} | "
+                             f"{r['policy']:.1f} | {r['supervisor']:.1f} | {r['fpc']:.2f} | {r['step']:.1f} | "
+                             f"{share:.2f}% |")
+    return "\n".join(lines) + "\n"
+
+
+def eval_picture(result, path):
+    """Success per configuration with its 95% interval, one bar each (results.png)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    configs, eps = result["configs"], result["episodes"]
+    rates, errs = [], [[], []]
+    for c in configs:
+        s = [e["success"] for e in eps if e["config"] == c]
+        p = sum(s) / max(len(s), 1)
+        lo, hi = wilson(sum(s), len(s))
+        rates.append(100 * p)
+        errs[0].append(100 * (p - lo))
+        errs[1].append(100 * (hi - p))
+    fig, ax = plt.subplots(figsize=(1.4 * len(configs) + 2, 3.2))
+    ax.bar(configs, rates, yerr=errs, capsize=4, color="#4c72b0")
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success, % (95% CI)")
+    ax.set_title(f"{result['suite']}, {len(result['tasks'])} tasks x {len(result['inits'])} init states")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def eval_command(args):
+    import fpc
+    from libero.libero import benchmark
+    suites = benchmark.get_benchmark_dict()
+    if args.suite not in suites:
+        raise SystemExit(f"fpc.libero: unknown suite {args.suite!r} (LIBERO has {', '.join(sorted(suites))})")
+    suite = suites[args.suite]()
+    tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
+    configs = [c for c in args.configs.split(",") if c]
+    for c in configs:
+        if c not in CONFIGS:
+            raise SystemExit(f"fpc.libero eval: --configs: unknown configuration {c!r} (expected {', '.join(CONFIGS)})")
+    max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    supervisor = None
+    if args.supervisor != "none" and any(CONFIGS[c][1] for c in configs):
+        supervisor = fpc.Supervisor.embedded(args.supervisor)
+    # Episodes already in the folder (a finished run's episodes.jsonl, an unfinished one's
+    # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
+    settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
+                "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
+                "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps}
+    run_file = out / "run.json"
+    if run_file.exists():
+        before = json.loads(run_file.read_text())
+        if before != settings:
+            changed = sorted(k for k in settings if before.get(k) != settings[k])
+            raise SystemExit(f"fpc.libero eval: {out} holds a run with other settings ({', '.join(changed)}); "
+                             "use another --out")
+    else:
+        tmp = out / "run.json.tmp"
+        tmp.write_text(json.dumps(settings, indent=1))
+        os.replace(tmp, run_file)
+    partial = out / "episodes.partial.jsonl"
+    done = {}
+    for name in ("episodes.jsonl", "episodes.partial.jsonl"):
+        path = out / name
+        lines = path.read_text().splitlines() if path.exists() else []
+        for n, line in enumerate(lines):
+            if line.strip():
+                try:
+                    e = json.loads(line)
+                    done[(e["config"], e["task"], e["init"])] = e
+                except (ValueError, KeyError, TypeError):
+                    # the last line of an interrupted run may be cut short: that episode runs again
+                    if name == "episodes.jsonl" or n < len(lines) - 1:
+                        raise SystemExit(f"fpc.libero eval: {path} line {n + 1}: not an episode record")
+    if (out / "episodes.jsonl").exists():  # its episodes go on in the partial log until this run ends
+        with open(partial, "a") as log:
+            for e in done.values():
+                log.write(json.dumps(e) + "\n")
+        (out / "episodes.jsonl").unlink()
+    n_inits = {t: len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits")) for t in tasks}
+    progress = Progress("eval", sum(n_inits.values()) * len(configs))
+    episodes, task_rows = [], []
+    with open(partial, "a") as log:
+        for task_id in tasks:
+            states = suite.get_task_init_states(task_id)
+            inits = parse_range(args.inits, len(states), "inits")
+            env = language = None
+            for init in inits:
+                for c in configs:
+                    if (c, task_id, init) in done:
+                        episodes.append(done[(c, task_id, init)])
+                        progress.step()
+                        continue
+                    if env is None:
+                        env, language = make_env(suite, task_id, args.render, args.render_mode, cameras=[])
+                    fusion, supervised = CONFIGS[c]
+                    expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
+                    controller = fpc.Controller(expert if expert else args.policy,
+                                                supervisor if supervised else None, fusion=fusion,
+                                                history=args.history, correction_mode=args.correction_mode,
+                                                policy_cameras=[] if expert else ["image_1"], threads=args.threads,
+                                                policy_spec=args.policy_spec)
+                    if isinstance(env, FastRenderEnv):  # draw only the cameras this configuration reads
+                        need = {p for cam in controller.cameras for p in cam.split("+")}
+                        env.cameras = [k for k, v in (("agentview_image", "image_0"),
+                                                      ("robot0_eye_in_hand_image", "image_1")) if v in need]
+                    ep = run_controller_episode(env, states[init], max_steps, controller, language, init, expert)
+                    ep.update({"config": c, "task": task_id, "init": init})
+                    log.write(json.dumps(ep) + "\n")
+                    log.flush()
+                    episodes.append(ep)
+                    progress.step()
+            if env is None:
+                language = suite.get_task(task_id).language
+            else:
+                env.close()
+            task_rows.append({"task": task_id, "language": language})
+    inits_all = sorted({e["init"] for e in episodes})
+    result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
+              "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
+              "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
+              "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
+    table = eval_tables(result)
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(result))
+    (out / "results.md").write_text(table)
+    eval_picture(result, out / "results.png")
+    os.replace(tmp, out / "results.json")
+    tmp = out / "episodes.jsonl.tmp"
+    kept = dict(done)  # every episode of the folder, this run's configurations or not
+    kept.update({(e["config"], e["task"], e["init"]): e for e in episodes})
+    tmp.write_text("".join(json.dumps(e) + "\n" for e in kept.values()))
+    os.replace(tmp, out / "episodes.jsonl")
+    partial.unlink()
+    print(table)
+    return 0
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m fpc.libero", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -459,12 +834,33 @@ def main(argv=None):
     r.add_argument("--max-steps", type=int, default=0)
     r.add_argument("--render", type=int, default=128, help="camera size (LIBERO's released demos: 128)")
     r.add_argument("--grasp-offset", type=float, default=None)
+    r.add_argument("--render-mode", choices=RENDER_MODES, default="libero",
+                   help="libero: robosuite's renders, as LIBERO's datasets; fast: fpc's drawing, 3x cheaper, "
+                        "2.7/255 from LIBERO's pixels (docs/libero-notes.md)")
     r.add_argument("--preprocess", choices=["none", "openvla"], default="none",
                    help="openvla: drop no-op actions and turn the images upright, as OpenVLA's and the paper's "
                         "regenerated LIBERO data (use --render 256 for their size)")
     r.add_argument("--out", required=True, help="folder: one TASK_demo.hdf5 per task")
     r.add_argument("--lerobot", default="", help="also a LeRobot dataset of all the demos in openpi's LIBERO layout "
                    "(image, wrist_image, state, actions), written by the lerobot library")
+    v = sub.add_parser("eval", help="fpc.Controller in LIBERO episodes, configurations paired on init states")
+    v.add_argument("--suite", default="libero_spatial")
+    v.add_argument("--tasks", default="0-9")
+    v.add_argument("--inits", default="0-9")
+    v.add_argument("--max-steps", type=int, default=0, help="default: the harness's limit for the suite")
+    v.add_argument("--policy", default="expert",
+                   help="a model directory, TorchScript file, server URL, or 'expert' (the scripted expert's chunks)")
+    v.add_argument("--policy-spec", default="auto", help="a server policy's spec (e.g. openpi-libero)")
+    v.add_argument("--horizon", type=int, default=8, help="chunk length of the expert policy")
+    v.add_argument("--supervisor", default="models/supervisor", help="an embedded supervisor directory, or none")
+    v.add_argument("--configs", default="fpc,no-supervisor,latest,mean", help=", ".join(CONFIGS))
+    v.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
+    v.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
+    v.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
+    v.add_argument("--render", type=int, default=128, help="camera size")
+    v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
+    v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
+                   "an unfinished run resumes from its episodes.partial.jsonl")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
     t.add_argument("dir")
     args = p.parse_args(argv)
@@ -475,6 +871,8 @@ def main(argv=None):
         write_table(result, d, f"{inits[0]}-{inits[-1]}" if inits == list(range(inits[0], inits[-1] + 1)) else
                     ",".join(map(str, inits)))
         return 0
+    if args.command == "eval":
+        return eval_command(args)
     return expert_command(args) if args.command == "expert" else record_command(args)
 
 

@@ -12,8 +12,11 @@ void add_learn_commands(CLI::App& app) {
   train->require_subcommand(1);
 
   auto p = std::make_shared<learn::TrainPolicyOptions>();
-  CLI::App* policy = train->add_subcommand("policy", "train the diffusion VLA on RLDS episodes");
-  policy->add_option("--data", p->data, "RLDS dataset directories")->required()->expected(1, -1);
+  CLI::App* policy =
+      train->add_subcommand("policy", "train the diffusion VLA on RLDS, HDF5 (LIBERO) or LeRobot episodes");
+  policy->add_option("--data", p->data, "RLDS dataset directories")->expected(1, -1);
+  policy->add_option("--hdf5", p->hdf5, "HDF5 files (robomimic / LIBERO layout; spec default libero)")->expected(1, -1);
+  policy->add_option("--lerobot", p->lerobot, "LeRobot dataset directories (spec default lerobot)")->expected(1, -1);
   policy->add_option("--out", p->out, "model directory")->required();
   policy->add_option("--steps", p->steps, "optimisation steps")->capture_default_str();
   policy->add_option("--batch", p->batch, "batch size")->capture_default_str();
@@ -27,7 +30,10 @@ void add_learn_commands(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(0, 1024));
   policy->add_option("--spec", p->spec, "dataset spec (default: from the dataset name)");
-  policy->add_option("--cameras", p->cameras, "cameras the policy sees (image_0 third person, image_1 wrist)")
+  policy
+      ->add_option("--cameras", p->cameras,
+                   "cameras the policy sees (image_0 third person, image_1 wrist; HDF5 and LeRobot: through the "
+                   "spec's cameras map, or the file's own key)")
       ->delimiter(',')
       ->capture_default_str();
   policy->add_flag("!--no-state", p->state, "no proprioceptive token (end-effector pose, last gripper command)");

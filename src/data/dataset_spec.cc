@@ -1,6 +1,7 @@
 #include "data/dataset_spec.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -40,12 +41,15 @@ const char* kLibero = R"({
   "name": "libero",
   "action": [{"key": "steps/action", "size": 7}],
   "gripper": "minus_one_open",
+  "translation_scale": 0.05,
+  "rotation_scale": 0.5,
   "state": {"key": "steps/observation/state", "size": 8, "offset": 0, "pose": "axis_angle"},
   "camera": "image",
   "instruction": "steps/language_instruction",
   "hdf5": {"actions": "actions", "state": "obs/ee_states", "pose": "axis_angle", "camera": "agentview_rgb",
-           "rotate180": true},
-  "lerobot": {"action": "actions", "state": "state", "pose": "axis_angle", "camera": "image"}
+           "rotate180": true, "cameras": {"image_0": "agentview_rgb", "image_1": "eye_in_hand_rgb"}},
+  "lerobot": {"action": "actions", "state": "state", "pose": "axis_angle", "camera": "image",
+              "cameras": {"image_0": "image", "image_1": "wrist_image"}}
 })";
 
 // Datasets written by `fpc sim record`: the project's own conventions.
@@ -86,6 +90,28 @@ int int_field(const nlohmann::json& v, const std::string& where, const std::stri
   return static_cast<int>(v.get<std::int64_t>());
 }
 
+// A scale factor: absent 1, else a positive finite number.
+double scale_field(const nlohmann::json& j, const std::string& key, const std::string& where) {
+  if (!j.contains(key)) return 1.0;
+  const auto& v = j[key];
+  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() <= 0)
+    throw DataError(where + ": field '" + key + "': expected a positive number, got " + v.dump());
+  return v.get<double>();
+}
+
+// {"image_0": "agentview_rgb", ...}: fpc camera names to the file's keys.
+std::vector<std::pair<std::string, std::string>> camera_map(const nlohmann::json& j, const std::string& where,
+                                                            const std::string& field) {
+  if (!j.is_object()) throw DataError(where + ": field '" + field + "': expected an object of camera names");
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& [k, v] : j.items()) {
+    if (!v.is_string() || v.get<std::string>().empty())
+      throw DataError(where + ": field '" + field + "." + k + "': expected a key name");
+    out.emplace_back(k, v.get<std::string>());
+  }
+  return out;
+}
+
 }  // namespace
 
 DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where) {
@@ -109,6 +135,8 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
     }
     if (total != 7) throw DataError(where + ": field 'action': parts add up to " + std::to_string(total) + ", not 7");
     spec.gripper = parse_gripper(j.value("gripper", "closed_is_one"), where);
+    spec.translation_scale = scale_field(j, "translation_scale", where);
+    spec.rotation_scale = scale_field(j, "rotation_scale", where);
     if (j.contains("state")) {
       const auto& s = j["state"];
       spec.state_key = s.at("key").get<std::string>();
@@ -131,6 +159,7 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
       spec.hdf5_state_pose = parse_pose(h.value("pose", "axis_angle"), where);
       spec.hdf5_camera = h.value("camera", spec.hdf5_camera);
       spec.hdf5_rotate180 = h.value("rotate180", false);
+      if (h.contains("cameras")) spec.hdf5_cameras = camera_map(h["cameras"], where, "hdf5.cameras");
     }
     if (j.contains("lerobot")) {
       // LeRobot datasets: feature names in meta/info.json.
@@ -142,6 +171,7 @@ DatasetSpec parse_dataset_spec(const std::string& text, const std::string& where
       spec.lerobot_state_pose = parse_pose(l.value("pose", "euler"), where);
       spec.lerobot_camera = l.value("camera", spec.lerobot_camera);
       spec.lerobot_rotate180 = l.value("rotate180", false);
+      if (l.contains("cameras")) spec.lerobot_cameras = camera_map(l["cameras"], where, "lerobot.cameras");
     }
     if (j.contains("directions")) {
       // {"+x": "forward", "-y": "right", ...}: overrides of the Table 1 words.
@@ -206,6 +236,25 @@ std::string to_string(GripperConvention c) {
       return "relative";
   }
   return "?";
+}
+
+namespace {
+std::string camera_key(const std::vector<std::pair<std::string, std::string>>& map, const std::string& name) {
+  for (const auto& [k, v] : map)
+    if (k == name) return v;
+  return name;
+}
+}  // namespace
+
+std::string DatasetSpec::hdf5_camera_key(const std::string& name) const { return camera_key(hdf5_cameras, name); }
+std::string DatasetSpec::lerobot_camera_key(const std::string& name) const { return camera_key(lerobot_cameras, name); }
+
+void DatasetSpec::scale_actions(std::vector<Action>& actions) const {
+  if (translation_scale == 1.0 && rotation_scale == 1.0) return;
+  for (Action& a : actions) {
+    for (int i = kDx; i <= kDz; ++i) a[i] *= translation_scale;
+    for (int i = kDz + 1; i <= kDrz; ++i) a[i] *= rotation_scale;
+  }
 }
 
 std::vector<double> DatasetSpec::convert_gripper(const std::vector<double>& raw) const {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/geometry.h"
@@ -35,6 +36,9 @@ struct DatasetSpec {
   std::string name;
   std::vector<ActionPart> action;  // concatenated to 7 values per step
   GripperConvention gripper = GripperConvention::kClosedIsOne;
+  // Metres and radians per action unit (LIBERO's OSC_POSE deltas: 0.05 m and 0.5 rad a unit),
+  // applied as the readers take the actions, so that fpc's actions are metres and radians.
+  double translation_scale = 1.0, rotation_scale = 1.0;
 
   std::string state_key;  // empty: the dataset has no end-effector pose
   int state_size = 0;     // values per step in state_key
@@ -52,6 +56,8 @@ struct DatasetSpec {
   PoseFormat hdf5_state_pose = PoseFormat::kAxisAngle;
   std::string hdf5_camera = "agentview_rgb";
   bool hdf5_rotate180 = false;  // LIBERO's HDF5 renders are upside down
+  // fpc camera names (image_0, image_1) -> obs keys, for a policy trained on the file's cameras.
+  std::vector<std::pair<std::string, std::string>> hdf5_cameras;
 
   // LeRobot feature names (meta/info.json "features"); the defaults are LeRobot's own naming.
   std::string lerobot_action = "action";            // 7 values a frame
@@ -60,9 +66,17 @@ struct DatasetSpec {
   PoseFormat lerobot_state_pose = PoseFormat::kEuler;
   std::string lerobot_camera = "observation.images.image_0";  // a video or image feature
   bool lerobot_rotate180 = false;
+  std::vector<std::pair<std::string, std::string>> lerobot_cameras;  // fpc camera names -> features
+
+  // The HDF5 obs key / LeRobot feature of camera `name`: its entry in the cameras map, else the
+  // name itself.
+  std::string hdf5_camera_key(const std::string& name) const;
+  std::string lerobot_camera_key(const std::string& name) const;
 
   // Gripper g in [0, 1], 1 = closed, for each step of one episode's raw gripper values.
   std::vector<double> convert_gripper(const std::vector<double>& raw) const;
+  // The translation and rotation parts of each action times their scales.
+  void scale_actions(std::vector<Action>& actions) const;
 };
 
 // The end-effector pose (x, y, z, yaw) of one step's pose values in format f (6 values, or 7 for a

@@ -111,6 +111,7 @@ void read_demo(H5::Group& demo, const DatasetSpec& spec, const std::string& came
   }
   const std::vector<double> g = spec.convert_gripper(raw);
   for (hsize_t t = 0; t < steps; ++t) ep.actions[t][kGripper] = g[t];
+  spec.scale_actions(ep.actions);
 
   ep.states.clear();
   const std::string& state_key = spec.hdf5_state;

@@ -581,6 +581,7 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
       }
       const std::vector<double> g = spec.convert_gripper(raw);
       for (std::int64_t r = 0; r < t.rows; ++r) ep.actions[r][kGripper] = g[r];
+      spec.scale_actions(ep.actions);
       if (with_state) {
         const QueryColumn& s = *t.find("s");
         ep.states.resize(t.rows);

@@ -233,6 +233,7 @@ void decode_rlds_episode(ExampleRecord& ex, const DatasetSpec& spec, const std::
   }
   const std::vector<double> g = spec.convert_gripper(raw_gripper);
   for (int t = 0; t < steps; ++t) ep.actions[t][kGripper] = g[t];
+  spec.scale_actions(ep.actions);
 
   // End-effector pose.
   ep.states.clear();

@@ -16,7 +16,9 @@
 namespace fpc::learn {
 
 struct TrainPolicyOptions {
-  std::vector<std::string> data;  // RLDS dataset directories
+  std::vector<std::string> data;     // RLDS dataset directories
+  std::vector<std::string> hdf5;     // HDF5 files (robomimic / LIBERO layout), spec default "libero"
+  std::vector<std::string> lerobot;  // LeRobot dataset directories, spec default from the name, else "lerobot"
   std::string out;
   std::string spec;  // empty: from the dataset name
   // Cameras (RLDS observation keys) the policy sees; fpc_sim records image_0 (third person) and

@@ -12,7 +12,9 @@
 #include "core/progress.h"
 #include "data/dataset_spec.h"
 #include "data/example.h"
+#include "data/hdf5_episodes.h"
 #include "data/jpeg.h"
+#include "data/lerobot.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
 #include "learn/learn_api.h"
@@ -64,9 +66,91 @@ torch::Tensor target_offsets(ExampleRecord& ex, const Episode& ep) {
   return out;
 }
 
+// One training episode from the same episode read once per camera (views[i] for o.cameras[i]).
+EpisodeData make_episode(std::vector<Episode>& views, const TrainPolicyOptions& o, int size) {
+  EpisodeData e;
+  const Episode& ep = views.front();
+  e.actions = ep.actions;
+  e.instruction = ep.instruction;
+  for (int t = 0; o.state && t < ep.steps(); ++t) {
+    const EePose& p = ep.states[t];
+    const float g = t > 0 ? static_cast<float>(ep.actions[t - 1].gripper()) : 0.0f;
+    e.states.push_back(
+        {static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z), static_cast<float>(p.yaw), g});
+  }
+  std::vector<torch::Tensor> steps;
+  for (int t = 0; t < ep.steps(); ++t) {
+    std::vector<torch::Tensor> v;
+    for (std::size_t c = 0; c < views.size(); ++c) {
+      const Episode& view = views[c];
+      if (view.steps() != ep.steps())
+        throw DataError("'" + ep.file + "' episode " + std::to_string(ep.record) + ": camera " + o.cameras[c] +
+                        " has " + std::to_string(view.steps()) + " steps, the actions " + std::to_string(ep.steps()));
+      const RgbImage img = decode_image(view.images[t], "'" + view.file + "' episode " + std::to_string(view.record) +
+                                                            " camera " + view.camera + " step " + std::to_string(t));
+      v.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
+    }
+    steps.push_back(torch::stack(v));
+  }
+  e.images = torch::stack(steps);
+  return e;
+}
+
+// HDF5 files and LeRobot datasets: the spec given, else libero (HDF5) or the dataset's name's
+// (LeRobot, else lerobot); cameras through the spec's cameras maps.
+void load_files(const TrainPolicyOptions& o, int size, std::vector<EpisodeData>& episodes) {
+  if (o.target_weight > 0 && (!o.hdf5.empty() || !o.lerobot.empty()))
+    throw std::invalid_argument(
+        "train policy: --target-weight needs steps/task_geometry, which only fpc sim's RLDS "
+        "datasets have (not --hdf5 or --lerobot)");
+  const auto bad = [](std::int64_t, const std::string& why) { throw DataError(why); };
+  for (const std::string& path : o.hdf5) {
+    const DatasetSpec spec = load_dataset_spec(o.spec.empty() ? "libero" : o.spec);
+    std::vector<std::vector<Episode>> eps;  // [demo][camera]
+    for (std::size_t c = 0; c < o.cameras.size(); ++c) {
+      std::size_t n = 0;
+      for_each_hdf5_episode(
+          path, spec, spec.hdf5_camera_key(o.cameras[c]), o.state, "", [](std::int64_t) { return true; },
+          [&](Episode& ep) {
+            if (c == 0) eps.emplace_back();
+            if (n >= eps.size()) throw DataError("'" + path + "': the cameras have different numbers of demos");
+            eps[n++].push_back(std::move(ep));
+          },
+          bad);
+    }
+    for (auto& views : eps) episodes.push_back(make_episode(views, o, size));
+  }
+  for (const std::string& dir : o.lerobot) {
+    const LeRobotInfo info = read_lerobot_info(dir);
+    std::string name = o.spec;
+    if (name.empty()) name = guess_spec(fs::path(dir).lexically_normal().filename().string());
+    const DatasetSpec spec = load_dataset_spec(name.empty() ? "lerobot" : name);
+    if (const std::string why = lerobot_action_problem(info, spec); !why.empty())
+      throw DataError("train policy: '" + info.dir + "/meta/info.json': " + why);
+    std::vector<std::vector<Episode>> eps;
+    for (std::size_t c = 0; c < o.cameras.size(); ++c) {
+      std::size_t n = 0;
+      for_each_lerobot_episode(
+          info, spec, spec.lerobot_camera_key(o.cameras[c]), o.state, [](std::int64_t) { return true; },
+          [&](Episode& ep) {
+            if (c == 0) eps.emplace_back();
+            if (n >= eps.size()) throw DataError("'" + dir + "': the cameras have different numbers of episodes");
+            eps[n++].push_back(std::move(ep));
+          },
+          bad,
+          [&](std::int64_t index, const std::vector<std::string>& files) {
+            throw DataError("'" + dir + "' episode " + std::to_string(index) + ": absent (" + files.front() + ")");
+          });
+    }
+    for (auto& views : eps) episodes.push_back(make_episode(views, o, size));
+  }
+}
+
 std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
   std::vector<EpisodeData> episodes;
   if (o.cameras.empty()) throw std::invalid_argument("train policy: no cameras");
+  if (o.data.empty() && o.hdf5.empty() && o.lerobot.empty())
+    throw std::invalid_argument("train policy: give --data (RLDS), --hdf5 or --lerobot");
   if (o.target_weight > 0 && !o.state)
     throw std::invalid_argument("train policy: --target-weight measures from the hand, so it needs the state");
   for (const std::string& dir : o.data) {
@@ -88,37 +172,13 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
         while (reader.next(rec)) {
           ++records;
           ex.parse(rec, "'" + file + "' record " + std::to_string(reader.record_index()));
-          EpisodeData e;
-          std::vector<std::vector<torch::Tensor>> views;
+          std::vector<Episode> views;
           for (const std::string& camera : o.cameras) {
-            Episode ep;
-            decode_rlds_episode(ex, spec, camera, o.state, ep);
-            if (views.empty()) {
-              e.actions = ep.actions;
-              e.instruction = ep.instruction;
-              for (int t = 0; o.state && t < ep.steps(); ++t) {
-                const EePose& p = ep.states[t];
-                const float g = t > 0 ? static_cast<float>(ep.actions[t - 1].gripper()) : 0.0f;
-                e.states.push_back({static_cast<float>(p.x), static_cast<float>(p.y), static_cast<float>(p.z),
-                                    static_cast<float>(p.yaw), g});
-              }
-              if (o.target_weight > 0) e.targets = target_offsets(ex, ep);
-            }
-            std::vector<torch::Tensor> frames;
-            for (int t = 0; t < ep.steps(); ++t) {
-              const RgbImage img =
-                  decode_jpeg(ep.images[t], ex.where() + " field " + camera + " step " + std::to_string(t));
-              frames.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
-            }
-            views.push_back(std::move(frames));
+            views.emplace_back();
+            decode_rlds_episode(ex, spec, camera, o.state, views.back());
           }
-          std::vector<torch::Tensor> steps;
-          for (std::size_t t = 0; t < e.actions.size(); ++t) {
-            std::vector<torch::Tensor> v;
-            for (const auto& frames : views) v.push_back(frames[t]);
-            steps.push_back(torch::stack(v));
-          }
-          e.images = torch::stack(steps);
+          EpisodeData e = make_episode(views, o, size);
+          if (o.target_weight > 0) e.targets = target_offsets(ex, views.front());
           episodes.push_back(std::move(e));
         }
         // gen-data's rule: a file must hold the records dataset_info.json lists for it.
@@ -128,7 +188,11 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
       }
     }
   }
-  if (episodes.empty()) throw DataError("train policy: no episodes in the train splits of the given datasets");
+  load_files(o, size, episodes);
+  if (episodes.empty()) throw DataError("train policy: no episodes in the given datasets");
+  for (const EpisodeData& e : episodes)
+    if (o.state && e.states.size() != e.actions.size())
+      throw DataError("train policy: an episode of '" + e.instruction + "' has no end-effector state; pass --no-state");
   return episodes;
 }
 
@@ -365,6 +429,8 @@ nlohmann::json train_policy(const TrainPolicyOptions& o) {
                                       {"model", config.to_json()},
                                       {"train",
                                        {{"data", o.data},
+                                        {"hdf5", o.hdf5},
+                                        {"lerobot", o.lerobot},
                                         {"spec", o.spec},
                                         {"cameras", o.cameras},
                                         {"state", o.state},

@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""fpc's own sweep path on real LIBERO (`python -m fpc.libero eval`: fpc.Controller choosing every
+action of openpi's harness's episode), the demos it trains on, and the policy trained on them:
+
+1. `record --render-mode fast` writes libero_spatial task 0's demo from init state 0, and the fast
+   drawing is within a few levels of LIBERO's own renders of the same state, both cameras.
+2. `fpc train policy --hdf5 DEMO` (the libero spec) trains on it: the actions are read in metres
+   (LIBERO's OSC units times 0.05 m), the cameras through the spec's map (image_1 = eye_in_hand).
+3. `eval --policy expert` runs fpc, no-supervisor, latest and mean paired on the same init state:
+   the expert succeeds through dual-stream fusion without a supervisor; results.json, results.md,
+   results.png and episodes.jsonl are written, with step costs for keyframe and other steps; a
+   rerun into the same folder keeps those episodes and runs only a new configuration; other
+   settings into that folder are refused.
+4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
+Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+FPC, BUILD = sys.argv[1], sys.argv[2]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peer_harness  # noqa: E402
+
+peer_harness.use_peers(("libero.libero.benchmark", "robosuite", "h5py", "matplotlib"))
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+os.environ["PYTHONPATH"] = os.path.join(BUILD, "python") + os.pathsep + os.environ.get("PYTHONPATH", "")
+sys.path.insert(0, os.path.join(BUILD, "python"))
+failures = []
+
+
+def check(name, cond, detail=""):
+    print(("ok   " if cond else "FAIL ") + name, flush=True)
+    if not cond:
+        failures.append(f"{name}: {str(detail)[-3000:]}")
+
+
+def libero(*args, timeout=900):
+    return subprocess.run([sys.executable, "-m", "fpc.libero"] + [str(a) for a in args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+tmp = tempfile.mkdtemp(prefix="fpc_libero_eval_")
+try:
+    import h5py
+    from fpc import libero as L
+    from libero.libero import benchmark
+
+    # 1. The fast drawing against LIBERO's own renders of the same state.
+    suite = benchmark.get_benchmark_dict()["libero_spatial"]()
+    init = suite.get_task_init_states(0)[0]
+    # One after the other: robosuite makes its GL context current only when it creates it.
+    images = {}
+    for mode in ("libero", "fast"):
+        env, _ = L.make_env(suite, 0, 128, mode)
+        env.reset()
+        env.set_init_state(init)
+        for _ in range(3):
+            obs, _, _, _ = env.step(L.DUMMY_ACTION)
+        images[mode] = {k: obs[k].copy() for k in L.CAMERAS}
+        env.close()
+    a, b = images["fast"], images["libero"]
+    diffs = [float(np.abs(a[k].astype(int) - b[k].astype(int)).mean()) for k in L.CAMERAS]
+    check(f"render fast: both cameras within 6 of 255 of LIBERO's renders on average ({diffs})",
+          len(diffs) == 2 and max(diffs) < 6.0 and a["agentview_image"].shape == (128, 128, 3), diffs)
+
+    demos = os.path.join(tmp, "demos")
+    r = libero("record", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--render", 128, "--render-mode",
+               "fast", "--out", demos)
+    files = [os.path.join(demos, f) for f in os.listdir(demos) if f.endswith("_demo.hdf5")] if r.returncode == 0 else []
+    steps = 0
+    if files:
+        with h5py.File(files[0]) as f:
+            steps = f["data/demo_0/actions"].shape[0]
+            mode = f["data"].attrs["fpc_render_mode"]
+            osc = np.abs(f["data/demo_0/actions"][()][:, :3]).max()
+    check(f"record --render-mode fast: one demo ({steps} steps)", len(files) == 1 and steps > 50 and mode == "fast",
+          r.stdout + r.stderr)
+
+    # 2. The policy trained on it.
+    model = os.path.join(tmp, "policy")
+    if files:
+        r = subprocess.run([FPC, "train", "policy", "--hdf5", files[0], "--out", model, "--steps", "30", "--batch",
+                            "8", "--threads", "1"], capture_output=True, text=True, timeout=600)
+        ok = r.returncode == 0 and os.path.isfile(os.path.join(model, "model.pt"))
+        cfg = json.load(open(os.path.join(model, "config.json"))) if ok else {}
+        stats = json.load(open(os.path.join(model, "dataset_statistics.json"))) if ok else {}
+        text = json.dumps(stats)
+        q = [abs(v) for v in stats[next(iter(stats))]["action"]["q99"][:3]] if stats else []
+        check(f"train policy --hdf5: the LIBERO demo's actions in metres (q99 {q}, OSC max {osc:.2f} units)",
+              ok and max(q) <= 0.05 + 1e-9 and max(q) > 0.005, r.stdout + r.stderr + text[:2000])
+        check("train policy --hdf5: the cameras by fpc's names", cfg.get("train", {}).get("cameras") == ["image_1"] and
+              cfg.get("train", {}).get("hdf5") == files, json.dumps(cfg)[:2000])
+
+    # 3. The sweep path, paired configurations, with the expert as the policy.
+    out = os.path.join(tmp, "eval")
+    t0 = time.time()
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "fpc,no-supervisor,latest,mean", "--out", out)
+    took = time.time() - t0
+    res = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
+    eps = {e["config"]: e for e in res.get("episodes", [])}
+    check(f"eval --policy expert: 4 configurations on init state 0 ({took:.0f} s): "
+          f"{ {c: (e['success'], e['steps']) for c, e in eps.items()} }",
+          r.returncode == 0 and sorted(eps) == ["fpc", "latest", "mean", "no-supervisor"], r.stdout + r.stderr)
+    check("the expert succeeds through dual-stream fusion without a supervisor",
+          eps.get("no-supervisor", {}).get("success") is True, json.dumps(eps.get("no-supervisor", {}))[:1000])
+    fp = eps.get("fpc", {})
+    check(f"fpc: the supervisor was asked at the keyframes ({fp.get('keyframes')} keyframes, "
+          f"{len(fp.get('calls', []))} calls)", fp.get("keyframes", 0) >= 1 and len(fp.get("calls", [])) >= 1,
+          json.dumps(fp)[:1000])
+    md = open(os.path.join(out, "results.md")).read() if r.returncode == 0 else ""
+    check("results.md: success, the paired difference and the step costs",
+          "| all, % [95% CI] |" in md and "Paired difference from no-supervisor" in md and "fpc, keyframe" in md and
+          "no-supervisor, other" in md, md)
+    check("results.png and episodes.jsonl written, no partial log left",
+          all(os.path.isfile(os.path.join(out, f)) for f in ("results.png", "episodes.jsonl")) and
+          not os.path.exists(os.path.join(out, "episodes.partial.jsonl")), os.listdir(out) if r.returncode == 0 else "")
+    t0 = time.time()
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "no-supervisor,latest-no-supervisor", "--out", out)
+    res2 = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
+    eps2 = {e["config"]: e for e in res2.get("episodes", [])}
+    check(f"a rerun keeps the episodes and runs only the new configuration ({time.time() - t0:.0f} s)",
+          r.returncode == 0 and sorted(eps2) == ["latest-no-supervisor", "no-supervisor"] and
+          eps2["no-supervisor"] == eps.get("no-supervisor") and
+          len(open(os.path.join(out, "episodes.jsonl")).read().splitlines()) == 5, r.stdout + r.stderr)
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert", "--history", 2,
+               "--configs", "no-supervisor", "--out", out)
+    check("other settings into the same folder are refused, naming them",
+          r.returncode != 0 and "history" in r.stderr and "another --out" in r.stderr, r.stdout + r.stderr)
+
+    # 4. The trained policy in the loop.
+    if os.path.isfile(os.path.join(model, "model.pt")):
+        out2 = os.path.join(tmp, "eval_policy")
+        r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", model,
+                   "--configs", "no-supervisor", "--max-steps", 40, "--out", out2)
+        res = json.load(open(os.path.join(out2, "results.json"))) if r.returncode == 0 else {}
+        ep = (res.get("episodes") or [{}])[0]
+        policy_ms = np.mean(ep.get("timing_ms", {}).get("policy", [0]))
+        check(f"eval --policy MODEL: the trained policy runs an episode ({ep.get('steps')} steps, "
+              f"{policy_ms:.1f} ms a policy call)", r.returncode == 0 and ep.get("steps", 0) >= 1 and policy_ms > 0,
+              r.stdout + r.stderr)
+finally:
+    import shutil
+    shutil.rmtree(tmp, ignore_errors=True)
+peer_harness.finish(failures, "libero_eval_test: all passed")
