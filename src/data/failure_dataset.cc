@@ -367,8 +367,10 @@ void generate_hdf5(const GenDataOptions& o, const DatasetSpec& spec, const std::
     inputs.push_back({{"kind", "hdf5"}, {"path", path}, {"split", o.split}});
     const std::string file = fs::path(path).filename().string();
     for_each_hdf5_episode(
-        path, spec, camera, need_state, o.instruction, [&](std::int64_t demo) { return wanted(o, index + demo); },
+        path, spec, spec.hdf5_camera_key(camera), need_state, o.instruction,
+        [&](std::int64_t demo) { return wanted(o, index + demo); },
         [&](Episode& ep) {
+          ep.camera = camera;  // fpc's name where the spec maps it (image_1 = eye_in_hand_rgb)
           ep.split = o.split;
           ep.index = index + ep.record;
           use_episode(ep, o, writer, cache, stats, [&](PreparedRecord&& r) { writer.append(std::move(r)); });
