@@ -10,7 +10,7 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    the expert succeeds through dual-stream fusion without a supervisor; results.json, results.md,
    results.png and episodes.jsonl are written, with step costs for keyframe and other steps; a
    rerun into the same folder keeps those episodes and runs only a new configuration; other
-   settings into that folder are refused.
+   settings into that folder are refused; `merge` makes one table of eval folders.
 4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
@@ -134,6 +134,14 @@ try:
                "--configs", "no-supervisor", "--out", out)
     check("other settings into the same folder are refused, naming them",
           r.returncode != 0 and "history" in r.stderr and "another --out" in r.stderr, r.stdout + r.stderr)
+
+    merged = os.path.join(tmp, "merged")
+    r = libero("merge", "--out", merged, out)
+    res3 = json.load(open(os.path.join(merged, "results.json"))) if r.returncode == 0 else {}
+    r2 = libero("merge", "--out", merged + "2", out, out)
+    check("merge: one folder's table again; the same episode from two folders is refused",
+          r.returncode == 0 and res3.get("episodes") == res2.get("episodes") and r2.returncode != 0 and
+          "in another folder too" in r2.stderr, r.stderr + r2.stderr)
 
     # 4. The trained policy in the loop.
     if os.path.isfile(os.path.join(model, "model.pt")):

@@ -15,6 +15,14 @@ agentview_rgb, eye_in_hand_rgb, ee_states, gripper_states, joint_states, and the
 env_args and bddl_file_content attributes), which `fpc inspect` and `fpc gen-data --spec libero`
 read as LIBERO's released data.
 
+  python -m fpc.libero eval --suite libero_spatial --tasks 0-9 --inits 0-9 --policy models/libero_policy \
+      --configs fpc,no-supervisor,latest,mean --out out/libero_eval
+
+runs fpc.Controller (policy -> fusion -> trigger -> supervisor -> correction -> safety) in the
+harness's episodes, every configuration on the same init states, and writes results.json,
+results.md (success with 95% intervals, paired differences, what a step costs), results.png and
+episodes.jsonl; `--policy expert` is the scripted expert as a chunk policy.
+
 The expert: with the gripper open, above the object's grasp point (its top; for an object wider than
 the open gripper, offset sideways so that one finger goes inside its rim), down, close, up, above the target
 (the goal's second argument: a plate, a basket's contain region, a fixture's region site), down, open, up. Positions are
@@ -307,12 +315,17 @@ def write_table(result, out, inits):
     print("\n".join(lines))
 
 
-def expert_command(args):
+def load_suite(name):
+    """LIBERO's benchmark suite by name; an unknown name ends the command, listing LIBERO's."""
     from libero.libero import benchmark
     suites = benchmark.get_benchmark_dict()
-    if args.suite not in suites:
-        raise SystemExit(f"fpc.libero: unknown suite {args.suite!r} (LIBERO has {', '.join(sorted(suites))})")
-    suite = suites[args.suite]()
+    if name not in suites:
+        raise SystemExit(f"fpc.libero: unknown suite {name!r} (LIBERO has {', '.join(sorted(suites))})")
+    return suites[name]()
+
+
+def expert_command(args):
+    suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
     out = pathlib.Path(args.out)
@@ -356,8 +369,8 @@ def is_noop(action, previous):
 def record_command(args):
     """Demos of the scripted expert in LIBERO's HDF5 layout, one file per task, successes only."""
     import h5py
-    from libero.libero import benchmark, get_libero_path
-    suite = benchmark.get_benchmark_dict()[args.suite]()
+    from libero.libero import get_libero_path
+    suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
     out = pathlib.Path(args.out)
@@ -656,12 +669,13 @@ def eval_tables(result):
     base = "no-supervisor"
     if base in configs:
         lines += ["", f"Paired difference from {base} (same task and init state), points [95% CI]:", ""]
-        key = {(e["task"], e["init"]): e["success"] for e in eps if e["config"] == base}
+        def pair(e):  # the same policy (a merge's several seeds), task and init state
+            return e.get("policy"), e["task"], e["init"]
+        key = {pair(e): e["success"] for e in eps if e["config"] == base}
         for c in configs:
             if c == base:
                 continue
-            pairs = [(e["success"], key[(e["task"], e["init"])]) for e in eps
-                     if e["config"] == c and (e["task"], e["init"]) in key]
+            pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
             lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
     lines += ["", "Mean ms a step (this machine), over the steps of all episodes:", "",
@@ -705,11 +719,7 @@ def eval_picture(result, path):
 
 def eval_command(args):
     import fpc
-    from libero.libero import benchmark
-    suites = benchmark.get_benchmark_dict()
-    if args.suite not in suites:
-        raise SystemExit(f"fpc.libero: unknown suite {args.suite!r} (LIBERO has {', '.join(sorted(suites))})")
-    suite = suites[args.suite]()
+    suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
     configs = [c for c in args.configs.split(",") if c]
     for c in configs:
@@ -784,7 +794,7 @@ def eval_command(args):
                         env.cameras = [k for k, v in (("agentview_image", "image_0"),
                                                       ("robot0_eye_in_hand_image", "image_1")) if v in need]
                     ep = run_controller_episode(env, states[init], max_steps, controller, language, init, expert)
-                    ep.update({"config": c, "task": task_id, "init": init})
+                    ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
                     log.write(json.dumps(ep) + "\n")
                     log.flush()
                     episodes.append(ep)
@@ -799,19 +809,65 @@ def eval_command(args):
               "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
-    table = eval_tables(result)
-    tmp = out / "results.json.tmp"
-    tmp.write_text(json.dumps(result))
-    (out / "results.md").write_text(table)
-    eval_picture(result, out / "results.png")
-    os.replace(tmp, out / "results.json")
+    write_results(result, out)
     tmp = out / "episodes.jsonl.tmp"
     kept = dict(done)  # every episode of the folder, this run's configurations or not
     kept.update({(e["config"], e["task"], e["init"]): e for e in episodes})
     tmp.write_text("".join(json.dumps(e) + "\n" for e in kept.values()))
     os.replace(tmp, out / "episodes.jsonl")
     partial.unlink()
+    return 0
+
+
+def write_results(result, out):
+    """results.json, results.md and results.png of an eval (or a merge), the JSON last."""
+    table = eval_tables(result)
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(result))
+    (out / "results.md").write_text(table)
+    eval_picture(result, out / "results.png")
+    os.replace(tmp, out / "results.json")
     print(table)
+
+
+def merge_command(args):
+    """One table from several eval folders (task splits of a run, or one run per policy seed):
+    their episodes together, paired within each policy; their settings other than the policy
+    and the tasks must agree."""
+    results = []
+    for d in args.dirs:
+        path = pathlib.Path(d) / "results.json"
+        if not path.exists():
+            raise SystemExit(f"fpc.libero merge: {path}: no such file (an unfinished eval?)")
+        results.append((path, json.loads(path.read_text())))
+    first_path, first = results[0]
+    same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor")
+    for path, r in results[1:]:
+        for k in same:
+            if r.get(k) != first.get(k):
+                raise SystemExit(f"fpc.libero merge: {path}: {k} {r.get(k)!r} differs from {first_path}'s "
+                                 f"{first.get(k)!r}")
+    episodes, seen, tasks = [], set(), {}
+    for path, r in results:
+        for e in r["episodes"]:
+            e.setdefault("policy", r["policy"])
+            k = (e["policy"], e["config"], e["task"], e["init"])
+            if k in seen:
+                raise SystemExit(f"fpc.libero merge: {path}: episode {k} is in another folder too")
+            seen.add(k)
+            episodes.append(e)
+        for t in r["tasks"]:
+            tasks[t["task"]] = t
+    policies = sorted({r["policy"] for _, r in results})
+    inits = sorted({e["init"] for e in episodes})
+    merged = dict(first, episodes=episodes, tasks=[tasks[k] for k in sorted(tasks)], inits=inits,
+                  inits_text=f"{inits[0]}-{inits[-1]}" if inits == list(range(inits[0], inits[-1] + 1)) else
+                  ",".join(map(str, inits)),
+                  policy=policies[0] if len(policies) == 1 else f"{len(policies)} policies ({', '.join(policies)})",
+                  merged_from=[str(p.parent) for p, _ in results])
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_results(merged, out)
     return 0
 
 
@@ -861,6 +917,9 @@ def main(argv=None):
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
+    m = sub.add_parser("merge", help="one table from several eval folders (task splits, policy seeds)")
+    m.add_argument("--out", required=True)
+    m.add_argument("dirs", nargs="+")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
     t.add_argument("dir")
     args = p.parse_args(argv)
@@ -873,6 +932,8 @@ def main(argv=None):
         return 0
     if args.command == "eval":
         return eval_command(args)
+    if args.command == "merge":
+        return merge_command(args)
     return expert_command(args) if args.command == "expert" else record_command(args)
 
 

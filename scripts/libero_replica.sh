@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# The replica on LIBERO, end to end on CPUs: the scripted expert's demos of a suite (drawn fast,
+# init states DEMO_INITS), the embedded policy trained on them (one per seed in SEEDS), and
+# fpc.libero eval of each policy on held-out init states (EVAL_INITS), its configurations paired.
+# Every step is skipped when its output exists, so a rerun continues.
+# Usage: scripts/libero_replica.sh [SUITE] [WORK_DIR]
+#   env: TASKS (0-9), DEMO_INITS (30-49), EVAL_INITS (0-9), SEEDS ("0 1 2"), STEPS (10000),
+#        CONFIGS (no-supervisor,latest-no-supervisor,mean-no-supervisor), SUPERVISOR (models/supervisor),
+#        JOBS (2: processes that split the tasks)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+suite=${1:-libero_spatial}
+work=${2:-out/libero_replica/$suite}
+tasks=${TASKS:-0-9}
+jobs=${JOBS:-2}
+export MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-${MUJOCO_GL:-egl}}
+export PYTHONPATH=build/python${PYTHONPATH:+:$PYTHONPATH}
+py=.venv/bin/python
+mkdir -p "$work"
+
+# The task list split into JOBS comma lists, one process each.
+split_tasks() {
+  $py - "$tasks" "$jobs" <<'EOF'
+import sys
+sys.path.insert(0, "python")
+from fpc.libero import parse_range
+tasks, jobs = parse_range(sys.argv[1], 1000, "tasks"), int(sys.argv[2])
+for j in range(jobs):
+    part = tasks[j::jobs]
+    if part:
+        print(",".join(map(str, part)))
+EOF
+}
+
+# 1. Demos: the expert's successful episodes, both cameras at 128 x 128 drawn fast.
+if [ ! -f "$work/demos/done" ]; then
+  i=0
+  for part in $(split_tasks); do
+    $py -m fpc.libero record --suite "$suite" --tasks "$part" --inits "${DEMO_INITS:-30-49}" --render 128 \
+      --render-mode fast --out "$work/demos/part$i" > "$work/demos_part$i.log" 2>&1 &
+    i=$((i + 1))
+  done
+  wait
+  touch "$work/demos/done"
+fi
+demos=$(ls "$work"/demos/part*/*_demo.hdf5)
+
+# 2. A policy per seed (the shipped recipe, wrist camera).
+for seed in ${SEEDS:-0 1 2}; do
+  if [ ! -f "$work/policy_s$seed/model.pt" ]; then
+    build/fpc train policy --hdf5 $demos --out "$work/policy_s$seed" --seed "$seed" --steps "${STEPS:-10000}"
+  fi
+done
+
+# 3. Each policy on the held-out init states, every configuration on the same ones.
+for seed in ${SEEDS:-0 1 2}; do
+  if [ ! -f "$work/eval_s$seed/results.json" ]; then
+    i=0
+    for part in $(split_tasks); do
+      $py -m fpc.libero eval --suite "$suite" --tasks "$part" --inits "${EVAL_INITS:-0-9}" \
+        --policy "$work/policy_s$seed" --supervisor "${SUPERVISOR:-models/supervisor}" \
+        --configs "${CONFIGS:-no-supervisor,latest-no-supervisor,mean-no-supervisor}" \
+        --out "$work/eval_s$seed/part$i" > "$work/eval_s${seed}_part$i.log" 2>&1 &
+      i=$((i + 1))
+    done
+    wait
+    $py -m fpc.libero merge --out "$work/eval_s$seed" "$work"/eval_s$seed/part*
+  fi
+done
+$py -m fpc.libero merge --out "$work/eval_all" "$work"/eval_s*/part*
+cat "$work/eval_all/results.md"
