@@ -768,42 +768,48 @@ def eval_command(args):
         (out / "episodes.jsonl").unlink()
     n_inits = {t: len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits")) for t in tasks}
     progress = Progress("eval", sum(n_inits.values()) * len(configs))
-    episodes, task_rows = [], []
+    # Init states outermost, then tasks, then configurations: a run stopped early has the same
+    # init states of every task, each under every configuration. One env per task stays open.
+    inits_of = {t: parse_range(args.inits, len(suite.get_task_init_states(t)), "inits") for t in tasks}
+    envs, controllers, episodes = {}, {}, []
     with open(partial, "a") as log:
-        for task_id in tasks:
-            states = suite.get_task_init_states(task_id)
-            inits = parse_range(args.inits, len(states), "inits")
-            env = language = None
-            for init in inits:
+        for position in range(max(len(v) for v in inits_of.values())):
+            for task_id in tasks:
+                if position >= len(inits_of[task_id]):
+                    continue
+                init = inits_of[task_id][position]
                 for c in configs:
                     if (c, task_id, init) in done:
                         episodes.append(done[(c, task_id, init)])
                         progress.step()
                         continue
-                    if env is None:
-                        env, language = make_env(suite, task_id, args.render, args.render_mode, cameras=[])
-                    fusion, supervised = CONFIGS[c]
-                    expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
-                    controller = fpc.Controller(expert if expert else args.policy,
-                                                supervisor if supervised else None, fusion=fusion,
-                                                history=args.history, correction_mode=args.correction_mode,
-                                                policy_cameras=[] if expert else ["image_1"], threads=args.threads,
-                                                policy_spec=args.policy_spec)
+                    if task_id not in envs:
+                        envs[task_id] = make_env(suite, task_id, args.render, args.render_mode, cameras=[])
+                    env, language = envs[task_id]
+                    if c not in controllers:
+                        fusion, supervised = CONFIGS[c]
+                        expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
+                        controllers[c] = (fpc.Controller(expert if expert else args.policy,
+                                                         supervisor if supervised else None, fusion=fusion,
+                                                         history=args.history, correction_mode=args.correction_mode,
+                                                         policy_cameras=[] if expert else ["image_1"],
+                                                         threads=args.threads, policy_spec=args.policy_spec), expert)
+                    controller, expert = controllers[c]
                     if isinstance(env, FastRenderEnv):  # draw only the cameras this configuration reads
                         need = {p for cam in controller.cameras for p in cam.split("+")}
                         env.cameras = [k for k, v in (("agentview_image", "image_0"),
                                                       ("robot0_eye_in_hand_image", "image_1")) if v in need]
-                    ep = run_controller_episode(env, states[init], max_steps, controller, language, init, expert)
+                    ep = run_controller_episode(env, suite.get_task_init_states(task_id)[init], max_steps, controller,
+                                                language, init, expert)
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
                     log.write(json.dumps(ep) + "\n")
                     log.flush()
                     episodes.append(ep)
                     progress.step()
-            if env is None:
-                language = suite.get_task(task_id).language
-            else:
-                env.close()
-            task_rows.append({"task": task_id, "language": language})
+    for env, _ in envs.values():
+        env.close()
+    task_rows = [{"task": t, "language": suite.get_task(t).language} for t in tasks]
+    episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
