@@ -22,7 +22,6 @@ mkdir -p "$work"
 split_tasks() {
   $py - "$tasks" "$jobs" <<'EOF'
 import sys
-sys.path.insert(0, "python")
 from fpc.libero import parse_range
 tasks, jobs = parse_range(sys.argv[1], 1000, "tasks"), int(sys.argv[2])
 for j in range(jobs):
