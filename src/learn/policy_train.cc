@@ -67,11 +67,18 @@ torch::Tensor target_offsets(ExampleRecord& ex, const Episode& ep) {
 }
 
 // One training episode from the same episode read once per camera (views[i] for o.cameras[i]).
-EpisodeData make_episode(std::vector<Episode>& views, const TrainPolicyOptions& o, int size) {
+// `where` names the episode in errors.
+EpisodeData make_episode(std::vector<Episode>& views, const TrainPolicyOptions& o, int size, const std::string& where) {
   EpisodeData e;
   const Episode& ep = views.front();
   e.actions = ep.actions;
   e.instruction = ep.instruction;
+  if (o.state && ep.states.size() != ep.actions.size())
+    throw DataError(where + ": no end-effector state for every step; pass --no-state");
+  for (std::size_t c = 0; c < views.size(); ++c)
+    if (views[c].steps() != ep.steps() || views[c].images.size() != ep.actions.size())
+      throw DataError(where + ": camera " + o.cameras[c] + " has " + std::to_string(views[c].images.size()) +
+                      " images for " + std::to_string(ep.steps()) + " steps");
   for (int t = 0; o.state && t < ep.steps(); ++t) {
     const EePose& p = ep.states[t];
     const float g = t > 0 ? static_cast<float>(ep.actions[t - 1].gripper()) : 0.0f;
@@ -83,11 +90,8 @@ EpisodeData make_episode(std::vector<Episode>& views, const TrainPolicyOptions& 
     std::vector<torch::Tensor> v;
     for (std::size_t c = 0; c < views.size(); ++c) {
       const Episode& view = views[c];
-      if (view.steps() != ep.steps())
-        throw DataError("'" + ep.file + "' episode " + std::to_string(ep.record) + ": camera " + o.cameras[c] +
-                        " has " + std::to_string(view.steps()) + " steps, the actions " + std::to_string(ep.steps()));
-      const RgbImage img = decode_image(view.images[t], "'" + view.file + "' episode " + std::to_string(view.record) +
-                                                            " camera " + view.camera + " step " + std::to_string(t));
+      const RgbImage img =
+          decode_image(view.images[t], where + " camera " + o.cameras[c] + " step " + std::to_string(t));
       v.push_back(image_tensor(img.pixels.data(), img.width, img.height, size));
     }
     steps.push_back(torch::stack(v));
@@ -118,7 +122,8 @@ void load_files(const TrainPolicyOptions& o, int size, std::vector<EpisodeData>&
           },
           bad);
     }
-    for (auto& views : eps) episodes.push_back(make_episode(views, o, size));
+    for (std::size_t d = 0; d < eps.size(); ++d)
+      episodes.push_back(make_episode(eps[d], o, size, "'" + path + "' demo " + std::to_string(eps[d][0].record)));
   }
   for (const std::string& dir : o.lerobot) {
     const LeRobotInfo info = read_lerobot_info(dir);
@@ -142,7 +147,8 @@ void load_files(const TrainPolicyOptions& o, int size, std::vector<EpisodeData>&
             throw DataError("'" + dir + "' episode " + std::to_string(index) + ": absent (" + files.front() + ")");
           });
     }
-    for (auto& views : eps) episodes.push_back(make_episode(views, o, size));
+    for (std::size_t d = 0; d < eps.size(); ++d)
+      episodes.push_back(make_episode(eps[d], o, size, "'" + dir + "' episode " + std::to_string(eps[d][0].record)));
   }
 }
 
@@ -177,7 +183,7 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
             views.emplace_back();
             decode_rlds_episode(ex, spec, camera, o.state, views.back());
           }
-          EpisodeData e = make_episode(views, o, size);
+          EpisodeData e = make_episode(views, o, size, ex.where());
           if (o.target_weight > 0) e.targets = target_offsets(ex, views.front());
           episodes.push_back(std::move(e));
         }
@@ -190,9 +196,6 @@ std::vector<EpisodeData> load_episodes(const TrainPolicyOptions& o, int size) {
   }
   load_files(o, size, episodes);
   if (episodes.empty()) throw DataError("train policy: no episodes in the given datasets");
-  for (const EpisodeData& e : episodes)
-    if (o.state && e.states.size() != e.actions.size())
-      throw DataError("train policy: an episode of '" + e.instruction + "' has no end-effector state; pass --no-state");
   return episodes;
 }
 
