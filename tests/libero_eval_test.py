@@ -97,6 +97,12 @@ try:
         check("train policy --hdf5: the cameras by fpc's names", cfg.get("train", {}).get("cameras") == ["image_1"] and
               cfg.get("train", {}).get("hdf5") == files, json.dumps(cfg)[:2000])
 
+    missing = os.path.join(tmp, "no_such_demo.hdf5")
+    r = subprocess.run([FPC, "train", "policy", "--hdf5", missing, "--out", os.path.join(tmp, "p2"), "--steps", "1"],
+                       capture_output=True, text=True, timeout=120)
+    check("train policy --hdf5 of a missing file: an error naming it", r.returncode != 0 and missing in r.stderr,
+          r.stderr)
+
     # 3. The sweep path, paired configurations, with the expert as the policy.
     out = os.path.join(tmp, "eval")
     t0 = time.time()
