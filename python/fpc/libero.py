@@ -766,11 +766,11 @@ def eval_command(args):
             for e in done.values():
                 log.write(json.dumps(e) + "\n")
         (out / "episodes.jsonl").unlink()
-    n_inits = {t: len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits")) for t in tasks}
-    progress = Progress("eval", sum(n_inits.values()) * len(configs))
     # Init states outermost, then tasks, then configurations: a run stopped early has the same
     # init states of every task, each under every configuration. One env per task stays open.
-    inits_of = {t: parse_range(args.inits, len(suite.get_task_init_states(t)), "inits") for t in tasks}
+    states_of = {t: suite.get_task_init_states(t) for t in tasks}
+    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
+    progress = Progress("eval", sum(len(v) for v in inits_of.values()) * len(configs))
     envs, controllers, episodes = {}, {}, []
     with open(partial, "a") as log:
         for position in range(max(len(v) for v in inits_of.values())):
@@ -799,7 +799,7 @@ def eval_command(args):
                         need = {p for cam in controller.cameras for p in cam.split("+")}
                         env.cameras = [k for k, v in (("agentview_image", "image_0"),
                                                       ("robot0_eye_in_hand_image", "image_1")) if v in need]
-                    ep = run_controller_episode(env, suite.get_task_init_states(task_id)[init], max_steps, controller,
+                    ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
                                                 language, init, expert)
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
                     log.write(json.dumps(ep) + "\n")

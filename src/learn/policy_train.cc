@@ -108,22 +108,27 @@ void load_files(const TrainPolicyOptions& o, int size, std::vector<EpisodeData>&
         "train policy: --target-weight needs steps/task_geometry, which only fpc sim's RLDS "
         "datasets have (not --hdf5 or --lerobot)");
   const auto bad = [](std::int64_t, const std::string& why) { throw DataError(why); };
-  for (const std::string& path : o.hdf5) {
-    const DatasetSpec spec = load_dataset_spec(o.spec.empty() ? "libero" : o.spec);
-    std::vector<std::vector<Episode>> eps;  // [demo][camera]
+  // Each file read once per camera (read(c, use) calls use for its episodes in order), the views
+  // of episode d put together.
+  const auto gather = [&](const std::string& name, const auto& read) {
+    std::vector<std::vector<Episode>> eps;  // [episode][camera]
     for (std::size_t c = 0; c < o.cameras.size(); ++c) {
       std::size_t n = 0;
-      for_each_hdf5_episode(
-          path, spec, spec.hdf5_camera_key(o.cameras[c]), o.state, "", [](std::int64_t) { return true; },
-          [&](Episode& ep) {
-            if (c == 0) eps.emplace_back();
-            if (n >= eps.size()) throw DataError("'" + path + "': the cameras have different numbers of demos");
-            eps[n++].push_back(std::move(ep));
-          },
-          bad);
+      read(c, [&](Episode& ep) {
+        if (c == 0) eps.emplace_back();
+        if (n >= eps.size()) throw DataError("'" + name + "': the cameras have different numbers of episodes");
+        eps[n++].push_back(std::move(ep));
+      });
     }
-    for (std::size_t d = 0; d < eps.size(); ++d)
-      episodes.push_back(make_episode(eps[d], o, size, "'" + path + "' demo " + std::to_string(eps[d][0].record)));
+    for (auto& views : eps)
+      episodes.push_back(make_episode(views, o, size, "'" + name + "' episode " + std::to_string(views[0].record)));
+  };
+  for (const std::string& path : o.hdf5) {
+    const DatasetSpec spec = load_dataset_spec(o.spec.empty() ? "libero" : o.spec);
+    gather(path, [&](std::size_t c, const std::function<void(Episode&)>& use) {
+      for_each_hdf5_episode(
+          path, spec, spec.hdf5_camera_key(o.cameras[c]), o.state, "", [](std::int64_t) { return true; }, use, bad);
+    });
   }
   for (const std::string& dir : o.lerobot) {
     const LeRobotInfo info = read_lerobot_info(dir);
@@ -132,23 +137,13 @@ void load_files(const TrainPolicyOptions& o, int size, std::vector<EpisodeData>&
     const DatasetSpec spec = load_dataset_spec(name.empty() ? "lerobot" : name);
     if (const std::string why = lerobot_action_problem(info, spec); !why.empty())
       throw DataError("train policy: '" + info.dir + "/meta/info.json': " + why);
-    std::vector<std::vector<Episode>> eps;
-    for (std::size_t c = 0; c < o.cameras.size(); ++c) {
-      std::size_t n = 0;
+    gather(dir, [&](std::size_t c, const std::function<void(Episode&)>& use) {
       for_each_lerobot_episode(
-          info, spec, spec.lerobot_camera_key(o.cameras[c]), o.state, [](std::int64_t) { return true; },
-          [&](Episode& ep) {
-            if (c == 0) eps.emplace_back();
-            if (n >= eps.size()) throw DataError("'" + dir + "': the cameras have different numbers of episodes");
-            eps[n++].push_back(std::move(ep));
-          },
-          bad,
+          info, spec, spec.lerobot_camera_key(o.cameras[c]), o.state, [](std::int64_t) { return true; }, use, bad,
           [&](std::int64_t index, const std::vector<std::string>& files) {
             throw DataError("'" + dir + "' episode " + std::to_string(index) + ": absent (" + files.front() + ")");
           });
-    }
-    for (std::size_t d = 0; d < eps.size(); ++d)
-      episodes.push_back(make_episode(eps[d], o, size, "'" + dir + "' episode " + std::to_string(eps[d][0].record)));
+    });
   }
 }
 
