@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # The replica on LIBERO, end to end on CPUs: the scripted expert's demos of a suite (drawn fast,
-# init states DEMO_INITS), the embedded policy trained on them (one per seed in SEEDS), and
-# fpc.libero eval of each policy on held-out init states (EVAL_INITS), its configurations paired.
+# init states DEMO_INITS), the embedded policy trained on them (one per seed in SEEDS), the
+# supervisor trained on the first seed's policy's own LIBERO rollouts (init states FAIL_INITS,
+# keyframes labelled by the oracle), and fpc.libero eval of each policy on held-out init states
+# (EVAL_INITS) with that supervisor, its configurations paired.
 # Every step is skipped when its output exists, so a rerun continues.
 # Usage: scripts/libero_replica.sh [SUITE] [WORK_DIR]
-#   env: TASKS (0-9), DEMO_INITS (30-49), EVAL_INITS (0-9), SEEDS ("0 1 2"), STEPS (10000),
-#        CONFIGS (no-supervisor,latest-no-supervisor,mean-no-supervisor), SUPERVISOR (models/supervisor),
+#   env: TASKS (0-9), DEMO_INITS (30-49), FAIL_INITS (10-29), EVAL_INITS (0-9), SEEDS ("0 1 2"),
+#        STEPS (10000), SUP_STEPS (3000),
+#        CONFIGS (no-supervisor,fpc,fpc-oracle,latest,mean), SUPERVISOR (default: the one trained here),
 #        JOBS (2: processes that split the tasks)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -51,14 +54,35 @@ for seed in ${SEEDS:-0 1 2}; do
   fi
 done
 
-# 3. Each policy on the held-out init states, every configuration on the same ones.
+# 3. The supervisor: the first seed's policy's rollouts, each keyframe labelled by the oracle (the
+#    pose rule; Large corrections left out), the supervisor's recipe of fpc's sim on them.
+seeds=(${SEEDS:-0 1 2})
+first=${seeds[0]}
+if [ ! -f "$work/failures/done" ]; then
+  i=0
+  for part in $(split_tasks); do
+    rm -rf "$work/failures/part$i"
+    $py -m fpc.libero failures --suite "$suite" --tasks "$part" --inits "${FAIL_INITS:-10-29}" \
+      --policy "$work/policy_s$first" --out "$work/failures/part$i" > "$work/failures_part$i.log" 2>&1 &
+    i=$((i + 1))
+  done
+  wait
+  touch "$work/failures/done"
+fi
+if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/config.json" ]; then
+  build/fpc train supervisor --data "$work"/failures/part* --out "$work/supervisor" --steps "${SUP_STEPS:-3000}" \
+    --batch 64 --seed 0
+fi
+supervisor=${SUPERVISOR:-$work/supervisor}
+
+# 4. Each policy on the held-out init states, every configuration on the same ones.
 for seed in ${SEEDS:-0 1 2}; do
   if [ ! -f "$work/eval_s$seed/results.json" ]; then
     i=0
     for part in $(split_tasks); do
       $py -m fpc.libero eval --suite "$suite" --tasks "$part" --inits "${EVAL_INITS:-0-9}" \
-        --policy "$work/policy_s$seed" --supervisor "${SUPERVISOR:-models/supervisor}" \
-        --configs "${CONFIGS:-no-supervisor,latest-no-supervisor,mean-no-supervisor}" \
+        --policy "$work/policy_s$seed" --supervisor "$supervisor" \
+        --configs "${CONFIGS:-no-supervisor,fpc,fpc-oracle,latest,mean}" \
         --out "$work/eval_s$seed/part$i" > "$work/eval_s${seed}_part$i.log" 2>&1 &
       i=$((i + 1))
     done

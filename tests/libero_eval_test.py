@@ -12,6 +12,10 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    rerun into the same folder keeps those episodes and runs only a new configuration; other
    settings into that folder are refused; `merge` makes one table of eval folders.
 4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
+5. The LIBERO oracle: from the start pose its answer at a close says down; in the loop
+   (`--configs fpc-oracle`) it approves the expert's close and the episode succeeds; `failures`
+   writes gen-data's output from the keyframes (a record each), refuses a finished output, and
+   `fpc train supervisor` reads it.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
 import os
@@ -160,6 +164,50 @@ try:
         check(f"eval --policy MODEL: the trained policy runs an episode ({ep.get('steps')} steps, "
               f"{policy_ms:.1f} ms a policy call)", r.returncode == 0 and ep.get("steps", 0) >= 1 and policy_ms > 0,
               r.stdout + r.stderr)
+
+    # 5. The oracle supervisor: its direction on a real scene, in the loop, and as a labeller.
+    import fpc
+    env, language = L.make_env(suite, 0, 0)
+    env.reset()
+    env.set_init_state(init)
+    for _ in range(L.WAIT_STEPS):
+        env.step(L.DUMMY_ACTION)
+    goal = L.pick_place_goal(env)
+    d = L.oracle_delta(env, goal, "close")
+    answer = fpc.parse_answer(fpc.render_delta(float(d[0]), float(d[1]), float(d[2]), 0.0))
+    nudged = fpc.correct(np.zeros(7), answer)
+    check(f"oracle at the start: the hand is above the grasp point, the answer says down ({d.round(3).tolist()}, "
+          f"{fpc.render_answer(answer)})", d[2] < -0.05 and not answer.approve and answer.axes.get("z", (0,))[0] == -1
+          and nudged[2] < 0, fpc.render_answer(answer))
+    env.close()
+    out3 = os.path.join(tmp, "eval_oracle")
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "fpc-oracle,no-supervisor", "--out", out3)
+    res = json.load(open(os.path.join(out3, "results.json"))) if r.returncode == 0 else {}
+    eps = {e["config"]: e for e in res.get("episodes", [])}
+    calls = eps.get("fpc-oracle", {}).get("calls", [])
+    check(f"eval fpc-oracle: the oracle answers the expert's keyframes ({[c['text'] for c in calls]}) and it succeeds",
+          r.returncode == 0 and len(calls) >= 2 and calls[0]["text"] == "Yes." and
+          eps["fpc-oracle"]["success"] is True, r.stdout + r.stderr)
+    fail = os.path.join(tmp, "failures")
+    r = libero("failures", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--out", fail)
+    st = json.load(open(os.path.join(fail, "stats.json"))) if r.returncode == 0 else {}
+    lines = open(os.path.join(fail, "fpc_failure.jsonl")).read().splitlines() if r.returncode == 0 else []
+    rec = json.loads(lines[0]) if lines else {}
+    image = os.path.join(fail, rec.get("images", [""])[0]) if rec else ""
+    check(f"failures --policy expert: gen-data's output, a record a keyframe ({st.get('keyframes')} records, "
+          f"answers {st.get('answers')})", r.returncode == 0 and st.get("keyframes", 0) >= 2 and
+          len(lines) == st["keyframes"] and st.get("rollouts_succeeded") == 1 and os.path.isfile(image) and
+          "gripper" in json.dumps(rec).lower(), r.stdout + r.stderr + json.dumps(rec)[:1500])
+    r = libero("failures", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--out", fail)
+    check("failures into a finished output is refused", r.returncode != 0 and "another --out" in r.stderr, r.stderr)
+    sup = os.path.join(tmp, "sup")
+    r = subprocess.run([FPC, "train", "supervisor", "--data", fail, "--out", sup, "--steps", "3", "--batch", "2"],
+                       capture_output=True, text=True, timeout=600)
+    check("train supervisor reads the LIBERO records", r.returncode == 0 and
+          os.path.isfile(os.path.join(sup, "config.json")), r.stdout + r.stderr)
 finally:
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)

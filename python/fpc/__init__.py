@@ -5,6 +5,7 @@ from fpc._fpc import (  # noqa: F401
     Answer,
     Controller,
     Ensembler,
+    FailureWriter,
     Supervisor,
     Trigger,
     correct,
@@ -17,7 +18,7 @@ from fpc._fpc import (  # noqa: F401
 from fpc._fpc import eval  # noqa: F401,A004
 from fpc import sim  # noqa: F401
 
-__all__ = ["Answer", "Controller", "Ensembler", "Supervisor", "Trigger", "correct", "gen_data", "eval", "parse_answer",
+__all__ = ["Answer", "Controller", "Ensembler", "FailureWriter", "Supervisor", "Trigger", "correct", "gen_data", "eval", "parse_answer",
            "prompt", "render_answer", "render_delta", "sim", "DualStreamEnsembler", "LatestEnsembler",
            "MeanEnsembler", "NoDecayEnsembler", "ActEnsembler", "AdaptiveEnsembler"]
 

@@ -520,8 +520,11 @@ OSC_TRANSLATION, OSC_ROTATION = 0.05, 0.5
 FINGER_OPEN = 0.04  # each Panda finger's joint when open (m)
 
 # The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
+# "fpc-oracle" is FPC with the privileged oracle (LiberoOracle) in the supervisor's seat: the ceiling
+# a supervisor could reach with this policy.
 CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False), "latest": ("latest", True),
-           "mean": ("mean", True), "latest-no-supervisor": ("latest", False), "mean-no-supervisor": ("mean", False)}
+           "mean": ("mean", True), "latest-no-supervisor": ("latest", False), "mean-no-supervisor": ("mean", False),
+           "fpc-oracle": ("dual-stream", "oracle")}
 
 
 def to_fpc_action(a):
@@ -570,6 +573,61 @@ class ExpertPolicy:
         return np.tile(to_fpc_action(a), (self.horizon, 1))
 
 
+def eef_position(env):
+    """The end effector's position (robot0_eef_pos: the gripper's grip site) read from the sim."""
+    e = env.env
+    return np.array(e.sim.data.site_xpos[e.robots[0].eef_site_id], dtype=np.float64)
+
+
+def oracle_delta(env, goal, event, grasp_offset=None, place_height=None):
+    """The privileged correction at a keyframe, in metres in the robot's (world-aligned) frame, by
+    the expert's own targets (PickPlaceExpert._plan): at a close, the grasp point of the goal's
+    object as it lies now minus the hand; at an open, the held object's middle over the target's
+    middle in x and y, and the hand at the expert's release height `place_height` in z (its place
+    waypoint, planned when the episode starts; None: z not judged)."""
+    obj, target = goal
+    lo, hi = extent(env, obj)
+    centre = (lo + hi) / 2
+    if event == "close":
+        offset = grasp_offset
+        if offset is None:
+            offset = (hi[1] - lo[1]) / 2 - 0.015 if hi[1] - lo[1] > 0.07 else 0.0
+        grasp = np.array([centre[0], centre[1] + offset, max(hi[2] - 0.025, lo[2] + 0.02)])
+        return grasp - eef_position(env)
+    tlo, thi = extent(env, target)
+    tcentre = (tlo + thi) / 2
+    dz = 0.0 if place_height is None else place_height - eef_position(env)[2]
+    return np.array([tcentre[0] - centre[0], tcentre[1] - centre[1], dz])
+
+
+class LiberoOracle:
+    """The oracle supervisor on LIBERO (privileged state, as the sim's): its answer is the pose rule
+    of the paper's generator (docs/paper-notes.md) on oracle_delta in x, y and z: Yes within 1 cm on
+    every axis, else No with a clause per axis off (Small up to 10 cm, Large beyond). The rotation is
+    not judged. As a callable for fpc.Supervisor.callable; `record` (a list) gets each keyframe's
+    image, event, delta and answer text."""
+
+    def __init__(self, grasp_offset=None, record=None):
+        import fpc
+        self.fpc, self.grasp_offset, self.record = fpc, grasp_offset, record
+        self.env, self.goal, self.place_height = None, None, None
+
+    def start(self, env):
+        self.env, self.goal = env, pick_place_goal(env)
+        if self.goal is not None:  # the expert's place waypoint, planned as the expert plans it
+            self.place_height = float(PickPlaceExpert(env, *self.goal, grasp_offset=self.grasp_offset)._plan()[5][0][2])
+
+    def __call__(self, image, instruction, event):
+        if self.goal is None:
+            return "Yes."
+        d = oracle_delta(self.env, self.goal, event, self.grasp_offset, self.place_height)
+        text = self.fpc.render_delta(float(d[0]), float(d[1]), float(d[2]), 0.0)
+        if self.record is not None:
+            self.record.append({"image": image, "event": event, "delta": [float(v) for v in d] + [0.0],
+                                "answer": text})
+        return text
+
+
 def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None):
     """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
     done at LIBERO's success) with fpc.Controller choosing every action. Returns the episode's
@@ -578,8 +636,9 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
     obs = env.set_init_state(init_state)
     for _ in range(WAIT_STEPS):
         obs, _, _, _ = env.step(DUMMY_ACTION)
-    if expert is not None:
-        expert.start(env)
+    for part in (expert if isinstance(expert, (list, tuple)) else [expert]):  # those that read the sim
+        if part is not None:
+            part.start(env)
     controller.reset(instruction, seed=seed)
     cameras = controller.cameras
     render0 = getattr(env, "render_s", 0.0)
@@ -729,7 +788,7 @@ def eval_command(args):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     supervisor = None
-    if args.supervisor != "none" and any(CONFIGS[c][1] for c in configs):
+    if args.supervisor != "none" and any(CONFIGS[c][1] is True for c in configs):
         supervisor = fpc.Supervisor.embedded(args.supervisor)
     # Episodes already in the folder (a finished run's episodes.jsonl, an unfinished one's
     # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
@@ -789,11 +848,13 @@ def eval_command(args):
                     if c not in controllers:
                         fusion, supervised = CONFIGS[c]
                         expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
-                        controllers[c] = (fpc.Controller(expert if expert else args.policy,
-                                                         supervisor if supervised else None, fusion=fusion,
+                        oracle = LiberoOracle() if supervised == "oracle" else None
+                        sup = fpc.Supervisor.callable(oracle) if oracle else supervisor if supervised else None
+                        controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
                                                          history=args.history, correction_mode=args.correction_mode,
                                                          policy_cameras=[] if expert else ["image_1"],
-                                                         threads=args.threads, policy_spec=args.policy_spec), expert)
+                                                         threads=args.threads, policy_spec=args.policy_spec),
+                                          [expert, oracle])
                     controller, expert = controllers[c]
                     if isinstance(env, FastRenderEnv):  # draw only the cameras this configuration reads
                         need = {p for cam in controller.cameras for p in cam.split("+")}
@@ -822,6 +883,77 @@ def eval_command(args):
     tmp.write_text("".join(json.dumps(e) + "\n" for e in kept.values()))
     os.replace(tmp, out / "episodes.jsonl")
     partial.unlink()
+    return 0
+
+
+def failures_command(args):
+    """The supervisor's training data from the policy's own LIBERO rollouts (the LIBERO side of `fpc
+    sim failures --policy --label pose`): fpc.Controller runs the policy with LiberoOracle in the
+    supervisor's seat, and each keyframe the loop reaches is a record: the supervisor camera's
+    image, Yes, or No with the oracle's correction. Keyframes whose correction is Large (over 10
+    cm: a far miss, another object) are not recorded (stats.json dropped_large), as in fpc's sim;
+    the rollout still goes on with the oracle's answer. Output in gen-data's format."""
+    import fpc
+    suite = load_suite(args.suite)
+    tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
+    max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
+    camera = {"wrist": "image_1"}.get(args.camera, args.camera)
+    if camera not in ("image_0", "image_1"):
+        raise SystemExit(f"fpc.libero failures: --camera {args.camera!r}: expected image_0 or image_1 (wrist)")
+    out = pathlib.Path(args.out)
+    if (out / "fpc_failure.jsonl").exists():
+        raise SystemExit(f"fpc.libero failures: {out} holds a finished output; use another --out")
+    writer = fpc.FailureWriter(str(out))
+    keyframes = []
+    oracle = LiberoOracle(record=keyframes)
+    expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
+    controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
+                                fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
+                                policy_cameras=[] if expert else ["image_1"], threads=args.threads,
+                                policy_spec=args.policy_spec)
+    states_of = {t: suite.get_task_init_states(t) for t in tasks}
+    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
+    progress = Progress("failures", sum(len(v) for v in inits_of.values()))
+    counts = {"episodes": 0, "rollouts_succeeded": 0, "keyframes": 0, "dropped_large": 0}
+    per_task = []
+    for task_id in tasks:
+        env, language = make_env(suite, task_id, args.render, "fast", cameras=[])
+        env.cameras = [k for k, v in (("agentview_image", "image_0"), ("robot0_eye_in_hand_image", "image_1"))
+                       if v in {p for cam in controller.cameras for p in cam.split("+")}]
+        row = {"task": task_id, "language": language, "episodes": 0, "succeeded": 0, "records": 0, "no": 0}
+        for init in inits_of[task_id]:
+            del keyframes[:]
+            ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller, language,
+                                        args.seed + 1000 * task_id + init, [expert, oracle])
+            if len(keyframes) != len(ep["calls"]):
+                raise RuntimeError(f"fpc.libero failures: task {task_id} init {init}: {len(ep['calls'])} supervisor "
+                                   f"calls, {len(keyframes)} oracle answers")
+            for call, k in zip(ep["calls"], keyframes):
+                step = call["step"]
+                answer = fpc.parse_answer(k["answer"])
+                if any(m == "large" for _, m in answer.axes.values()):
+                    counts["dropped_large"] += 1
+                    continue
+                writer.add(k["image"], language, k["event"], k["delta"], answer, episode=counts["episodes"],
+                           step=step, camera="wrist" if camera == "image_1" else camera, dataset="fpc_libero",
+                           file=f"{args.suite} task {task_id} init {init}")
+                counts["keyframes"] += 1
+                row["records"] += 1
+                row["no"] += not answer.approve
+            counts["episodes"] += 1
+            counts["rollouts_succeeded"] += ep["success"]
+            row["episodes"] += 1
+            row["succeeded"] += ep["success"]
+            progress.step()
+        env.close()
+        per_task.append(row)
+    stats = {"inputs": [{"kind": "LIBERO policy rollouts", "suite": args.suite, "tasks": args.tasks,
+                         "inits": args.inits, "policy": args.policy, "steered_by": "oracle", "seed": args.seed}],
+             "camera": camera, "label": "pose", "large": "drop", **counts, "per_task": per_task}
+    stats = writer.finish(stats)
+    print(f"{out}: {counts['keyframes']} records from {counts['episodes']} rollouts "
+          f"({counts['rollouts_succeeded']} succeeded with the oracle; {counts['dropped_large']} Large dropped); "
+          f"{stats.get('answers_no', 0)} No", flush=True)
     return 0
 
 
@@ -923,6 +1055,23 @@ def main(argv=None):
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
+    f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
+                       "the oracle (gen-data's format)")
+    f.add_argument("--suite", default="libero_spatial")
+    f.add_argument("--tasks", default="0-9")
+    f.add_argument("--inits", default="10-29", help="init states (keep them apart from eval's and the demos')")
+    f.add_argument("--max-steps", type=int, default=0)
+    f.add_argument("--policy", required=True, help="a model directory, TorchScript file or server URL (the policy "
+                   "whose keyframes the supervisor will meet), or 'expert' (the scripted expert's own keyframes)")
+    f.add_argument("--horizon", type=int, default=8, help="chunk length of the expert policy")
+    f.add_argument("--policy-spec", default="auto")
+    f.add_argument("--camera", default="image_1", help="the supervisor's camera: image_1 (wrist) or image_0")
+    f.add_argument("--history", type=int, default=4)
+    f.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
+    f.add_argument("--threads", type=int, default=1)
+    f.add_argument("--render", type=int, default=128)
+    f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
+    f.add_argument("--out", required=True)
     m = sub.add_parser("merge", help="one table from several eval folders (task splits, policy seeds)")
     m.add_argument("--out", required=True)
     m.add_argument("dirs", nargs="+")
@@ -940,6 +1089,8 @@ def main(argv=None):
         return eval_command(args)
     if args.command == "merge":
         return merge_command(args)
+    if args.command == "failures":
+        return failures_command(args)
     return expert_command(args) if args.command == "expert" else record_command(args)
 
 

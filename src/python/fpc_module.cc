@@ -17,6 +17,9 @@
 
 #include "core/strings.h"
 #include "data/failure_dataset.h"
+#include "data/failure_writer.h"
+#include "data/jpeg.h"
+#include "data/preview.h"
 #include "fusion/fusion_stream.h"
 #include "policy/policy_spec.h"
 #include "runtime/controller.h"
@@ -154,6 +157,37 @@ class CallablePolicy final : public learn::PolicyBackend {
   py::function f_;
   std::vector<std::string> cameras_;
   const py::dict* current_ = nullptr;
+};
+
+// A Python callable as the supervisor: fn(image, instruction, event) -> the answer text, for
+// harnesses whose supervisor is Python (a privileged oracle, a VLM client of their own). Its
+// exceptions are the backend's failures: the controller's on_failure decides, as for a timeout.
+class CallableSupervisor final : public runtime::Supervisor {
+ public:
+  explicit CallableSupervisor(py::function f) : f_(std::move(f)) {}
+  ~CallableSupervisor() override {
+    py::gil_scoped_acquire gil;
+    f_ = py::function();
+  }
+  runtime::SupervisorReply ask(const runtime::SupervisorQuery& q) override {
+    py::gil_scoped_acquire gil;
+    try {
+      py::object image = q.image ? py::object(frame_to_array(*q.image)) : py::object(py::none());
+      py::object out = f_(image, q.instruction, std::string(to_string(q.event)));
+      if (!py::isinstance<py::str>(out))
+        return {
+            false, "",
+            "the supervisor callable returned " + std::string(py::str(py::type::of(out))) + ", not the answer text"};
+      return {true, out.cast<std::string>(), ""};
+    } catch (py::error_already_set& e) {
+      std::string what = e.what();  // its first line: "KeyError: 'x'" (pybind11 appends the traceback)
+      what = what.substr(0, what.find('\n'));
+      return {false, "", "the supervisor callable raised " + what};
+    }
+  }
+
+ private:
+  py::function f_;
 };
 
 struct PySupervisor {
@@ -368,6 +402,61 @@ class SimEnvironment {
 
 GripperEvent event_of(const std::string& e) { return parse_gripper_event(e); }
 
+py::object json_to_py(const nlohmann::json& j);
+
+// gen-data's output (fpc_failure.jsonl, images/, dataset_info.json, stats.json, preview) from
+// records a Python loop makes: LIBERO's annotated keyframes (fpc.libero failures).
+class PyFailureWriter {
+ public:
+  PyFailureWriter(const std::string& out, bool corrections, bool examples) : out_(out) {
+    if (out.empty()) throw py::value_error("out: a folder");
+    std::filesystem::create_directories(out);
+    std::filesystem::remove(std::filesystem::path(out) / kFailureJsonl);
+    PromptConfig p;
+    p.examples = examples;
+    writer_ = std::make_unique<FailureWriter>(out, OutputFormat::kShareGpt, p, LanguageConfig{}, corrections);
+  }
+  void add(const py::handle& image, const std::string& instruction, const std::string& event, const py::handle& delta,
+           const Answer& answer, std::int64_t episode, int step, const std::string& camera, const std::string& dataset,
+           const std::string& file, const std::string& split) {
+    if (!writer_) throw std::runtime_error("FailureWriter: finished");
+    const runtime::Frame f = frame_of(image, "image");
+    Array d = as_array(delta, "delta");
+    if (!d || d.ndim() != 1 || d.shape(0) != kAxes) throw py::value_error("delta: expected [dx, dy, dz, drz]");
+    FailureRecord r;
+    r.dataset = dataset;
+    r.split = split;
+    r.file = file;
+    r.camera = camera;
+    r.instruction = instruction;
+    r.episode = episode;
+    r.step = r.keyframe = step;
+    r.event = parse_gripper_event(event);
+    for (int i = 0; i < kAxes; ++i) r.delta[static_cast<std::size_t>(i)] = d.at(i);
+    r.answer = answer;
+    const std::string jpeg = encode_jpeg(f.rgb.data(), f.width, f.height, 90);
+    r.image = jpeg;
+    writer_->add(r);
+    ++records_;
+  }
+  py::object finish(const py::dict& stats) {
+    if (!writer_) throw std::runtime_error("FailureWriter: finished");
+    const std::string text = py::module_::import("json").attr("dumps")(stats).cast<std::string>();
+    nlohmann::ordered_json s = nlohmann::ordered_json::parse(text);
+    s.update(writer_->answer_stats());
+    writer_->finish(s);
+    writer_.reset();
+    write_failure_preview(out_);
+    return json_to_py(nlohmann::json::parse(s.dump()));
+  }
+  std::int64_t records() const { return records_; }
+
+ private:
+  std::string out_;
+  std::unique_ptr<FailureWriter> writer_;
+  std::int64_t records_ = 0;
+};
+
 std::string ask_text(PySupervisor& s, const py::handle& image, const std::string& instruction,
                      const std::string& event) {
   const runtime::Frame f = frame_of(image, "image");
@@ -506,6 +595,15 @@ PYBIND11_MODULE(_fpc, m) {
           },
           "url"_a, "model"_a = "", "api_key_env"_a = "OPENAI_API_KEY", "timeout"_a = 10.0, "retries"_a = 1,
           "camera"_a = "image_0")
+      .def_static(
+          "callable",
+          [](py::function fn, const std::string& camera) {
+            return PySupervisor{std::make_shared<CallableSupervisor>(std::move(fn)), LanguageConfig{},
+                                canonical_camera(camera)};
+          },
+          "fn"_a, "camera"_a = "image_1",
+          "fn(image, instruction, event) -> answer text: a supervisor written in Python (an oracle, a VLM client). "
+          "Its exceptions count as the backend failing.")
       .def_readonly("camera", &PySupervisor::camera, "the camera this supervisor should be shown")
       .def("ask_text", &ask_text, "image"_a, "instruction"_a, "event"_a = "close",
            "The answer text for a keyframe image (RuntimeError when the backend fails).")
@@ -515,6 +613,18 @@ PYBIND11_MODULE(_fpc, m) {
             return parse_or_throw(ask_text(s, image, instruction, event), s.language);
           },
           "image"_a, "instruction"_a, "event"_a = "close", "The parsed answer for a keyframe image.");
+
+  py::class_<PyFailureWriter>(
+      m, "FailureWriter", "gen-data's output from a Python loop's keyframe records (fpc train supervisor reads it).")
+      .def(py::init<const std::string&, bool, bool>(), "out"_a, "corrections"_a = true, "examples"_a = true)
+      .def("add", &PyFailureWriter::add, "image"_a, "instruction"_a, "event"_a, "delta"_a, "answer"_a, "episode"_a,
+           "step"_a, "camera"_a = "wrist", "dataset"_a = "fpc_python", "file"_a = "", "split"_a = "train",
+           "One record: the keyframe image (uint8 [H, W, 3], JPEG-encoded here), the answer (fpc.parse_answer of "
+           "fpc.render_delta), delta [dx, dy, dz, drz] for meta.delta.")
+      .def("finish", &PyFailureWriter::finish, "stats"_a,
+           "Writes stats.json (these entries and the answer counts), dataset_info.json and the preview, then "
+           "fpc_failure.jsonl into place; returns the stats.")
+      .def_property_readonly("records", &PyFailureWriter::records);
 
   py::class_<PyController>(m, "Controller", "FPC's closed loop, step by step, for a harness that owns the environment.")
       .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double,
