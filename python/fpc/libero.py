@@ -628,6 +628,52 @@ class LiberoOracle:
         return text
 
 
+class JudgedSupervisor:
+    """A supervisor backend with the oracle judging each of its answers: in the supervisor's seat
+    (fpc.Supervisor.callable) it answers what `backend` answers, and keeps the oracle's answer to
+    the same keyframe beside it (`judged`, in call order), so an eval measures the supervisor's
+    accuracy on the keyframes the policy reaches in closed loop. The oracle's own time is kept
+    apart (`oracle_s`) and left out of the supervisor's in the step costs."""
+
+    def __init__(self, backend, grasp_offset=None):
+        self.backend, self.oracle, self.judged, self.oracle_s = backend, LiberoOracle(grasp_offset), [], 0.0
+
+    def start(self, env):
+        self.oracle.start(env)
+        self.judged, self.oracle_s = [], 0.0
+
+    def __call__(self, image, instruction, event):
+        t0 = time.perf_counter()
+        self.judged.append(self.oracle(image, instruction, event))
+        self.oracle_s += time.perf_counter() - t0
+        return self.backend.ask_text(image, instruction, event)
+
+
+def judge_summary(episodes):
+    """The supervisor's answers against the oracle's at the same keyframes: how often Yes/No agree,
+    how many of the oracle's No it caught (and with the oracle's direction on every axis the
+    oracle named), how many of the oracle's Yes it let through."""
+    import fpc
+    n = agree = oracle_no = caught = same_direction = oracle_yes = passed = 0
+    for ep in episodes:
+        for call, judged in zip(ep.get("calls", []), ep.get("oracle", [])):
+            if call["kind"] not in ("yes", "no_correction", "no_bare"):
+                continue
+            said, truth = fpc.parse_answer(call["text"]), fpc.parse_answer(judged)
+            n += 1
+            agree += said.approve == truth.approve
+            if truth.approve:
+                oracle_yes += 1
+                passed += said.approve
+            else:
+                oracle_no += 1
+                caught += not said.approve
+                same_direction += (not said.approve and all(said.axes.get(a, (0,))[0] == v[0]
+                                                            for a, v in truth.axes.items()))
+    return {"calls": n, "agree": agree, "oracle_no": oracle_no, "caught": caught, "same_direction": same_direction,
+            "oracle_yes": oracle_yes, "passed": passed}
+
+
 def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None):
     """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
     done at LIBERO's success) with fpc.Controller choosing every action. Returns the episode's
@@ -737,6 +783,18 @@ def eval_tables(result):
             pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
             lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+    judged = [(c, judge_summary([e for e in eps if e["config"] == c])) for c in configs]
+    judged = [(c, j) for c, j in judged if j["calls"]]
+    if judged:
+        lines += ["", "The supervisor against the oracle at the keyframes the policy reached (the oracle's pose rule "
+                  "on the same scene):", "",
+                  "| configuration | calls | Yes/No agree | oracle No caught | of them, the oracle's direction | "
+                  "oracle Yes passed |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for c, j in judged:
+            def pct(k, n):
+                return f"{k}/{n} ({100 * k / n:.0f}%)" if n else "-"
+            lines.append(f"| {c} | {j['calls']} | {pct(j['agree'], j['calls'])} | {pct(j['caught'], j['oracle_no'])} "
+                         f"| {pct(j['same_direction'], j['caught'])} | {pct(j['passed'], j['oracle_yes'])} |")
     lines += ["", "Mean ms a step (this machine), over the steps of all episodes:", "",
               "| steps | n | render | physics | policy | supervisor | fpc (fusion, trigger, correction, safety) "
               "| step | fpc's share |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -848,8 +906,13 @@ def eval_command(args):
                     if c not in controllers:
                         fusion, supervised = CONFIGS[c]
                         expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
-                        oracle = LiberoOracle() if supervised == "oracle" else None
-                        sup = fpc.Supervisor.callable(oracle) if oracle else supervisor if supervised else None
+                        oracle = None
+                        if supervised == "oracle":
+                            oracle = LiberoOracle()
+                        elif supervised and supervisor is not None:  # the oracle judges its answers
+                            oracle = JudgedSupervisor(supervisor)
+                        sup = (fpc.Supervisor.callable(oracle, camera=supervisor.camera if supervisor else "image_1")
+                               if oracle else None)
                         controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
                                                          history=args.history, correction_mode=args.correction_mode,
                                                          policy_cameras=[] if expert else ["image_1"],
@@ -863,6 +926,18 @@ def eval_command(args):
                     ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
                                                 language, init, expert)
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
+                    judge = expert[1]
+                    if isinstance(judge, JudgedSupervisor):
+                        ep["oracle"] = list(judge.judged)
+                        oracle_ms = 1000 * judge.oracle_s
+                        ep["oracle_ms"] = oracle_ms
+                        # the oracle's share of the supervisor's time is not the supervisor's
+                        sup_ms = ep["timing_ms"]["supervisor"]
+                        per_call = oracle_ms / max(1, sum(1 for v in sup_ms if v > 0))
+                        ep["timing_ms"]["supervisor"] = [max(0.0, v - per_call) if v > 0 else v for v in sup_ms]
+                        ep["timing_ms"]["controller"] = [c_ - (v - w) for c_, v, w in
+                                                         zip(ep["timing_ms"]["controller"], sup_ms,
+                                                             ep["timing_ms"]["supervisor"])]
                     log.write(json.dumps(ep) + "\n")
                     log.flush()
                     episodes.append(ep)

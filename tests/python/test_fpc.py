@@ -99,6 +99,53 @@ def test_a_python_episode_is_fpc_evals(tmp_path, task):
         [(c["step"], c["kind"], c["text"]) for c in ref["calls"]]
 
 
+def test_a_python_callable_supervisor(tmp_path):
+    # The embedded supervisor behind a Python callable gives fpc eval's episode, call for call; a
+    # callable that raises is a failing backend (fail-open: counted, the episode goes on).
+    embedded = fpc.Supervisor.embedded()
+    seen = []
+
+    def ask(image, instruction, event):
+        seen.append((image.shape, event))
+        return embedded.ask_text(image, instruction, event)
+
+    seed = 100000
+    info, steps, log = run_python_episode("pick_place", seed, fpc.Supervisor.callable(ask, camera=embedded.camera))
+    [ref] = eval_episodes(tmp_path, "pick_place", seed)
+    assert (info["success"], steps) == (ref["success"], ref["steps"])
+    assert [(c["step"], c["text"]) for c in log["calls"]] == [(c["step"], c["text"]) for c in ref["calls"]]
+    assert len(seen) == len(log["calls"]) >= 1 and seen[0][0] == (128, 128, 3)
+
+    def broken(image, instruction, event):
+        raise KeyError("no oracle here")
+
+    info, steps, log = run_python_episode("pick_place", seed, fpc.Supervisor.callable(broken))
+    assert log["supervisor_failures"] == len(log["calls"]) >= 1 and not log["stopped"]
+    assert "KeyError" in log["calls"][0]["text"] and "no oracle here" in log["calls"][0]["text"]
+    with pytest.raises(RuntimeError, match="returned <class 'int'>, not the answer text"):
+        fpc.Supervisor.callable(lambda *a: 3).ask_text(np.zeros((8, 8, 3), np.uint8), "open the drawer")
+
+
+def test_failure_writer_writes_gen_datas_output(tmp_path):
+    out = tmp_path / "records"
+    w = fpc.FailureWriter(str(out))
+    image = np.full((32, 32, 3), 90, np.uint8)
+    w.add(image, "put the bowl on the plate", "close", [0.0, 0.0, -0.03, 0.0],
+          fpc.parse_answer(fpc.render_delta(0.0, 0.0, -0.03, 0.0)), episode=0, step=12)
+    w.add(image, "put the bowl on the plate", "open", [0.0, 0.0, 0.0, 0.0], fpc.parse_answer("Yes."), episode=0,
+          step=40, file="a run")
+    assert not (out / "fpc_failure.jsonl").exists()  # not until finish
+    stats = w.finish({"kind": "test", "episodes": 1})
+    lines = [json.loads(line) for line in open(out / "fpc_failure.jsonl")]
+    assert stats["kind"] == "test" and stats["answers_no"] == 1 and stats["answers_yes"] == 1 and w.records == 2
+    assert [r["messages"][1]["content"] for r in lines] == ["No. Move down. Small.", "Yes."]
+    assert lines[0]["meta"]["event"] == "close" and lines[1]["meta"]["step"] == 40
+    assert all((out / r["images"][0]).is_file() for r in lines)
+    assert json.load(open(out / "stats.json"))["answers_no"] == 1
+    with pytest.raises(RuntimeError, match="finished"):
+        w.finish({})
+
+
 def test_loading_the_models_sets_a_passive_openmp_wait_policy():
     # In a fresh interpreter (libgomp reads the variable once, when the learn module loads it):
     # unset -> fpc's PASSIVE; a user's value is kept.
