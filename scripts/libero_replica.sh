@@ -54,8 +54,10 @@ for seed in ${SEEDS:-0 1 2}; do
   fi
 done
 
-# 3. The supervisor: the first seed's policy's rollouts, each keyframe labelled by the oracle (the
-#    pose rule; Large corrections left out), the supervisor's recipe of fpc's sim on them.
+# 3. The supervisor: gen-data on the demos (the paper's generator; --delta state, the pose
+#    difference, since LIBERO's actions are deltas) and the first seed's policy's rollouts, each
+#    keyframe labelled by the oracle (the pose rule; Large corrections left out); the
+#    supervisor's recipe of fpc's sim on both.
 seeds=(${SEEDS:-0 1 2})
 first=${seeds[0]}
 if [ ! -f "$work/failures/done" ]; then
@@ -69,9 +71,12 @@ if [ ! -f "$work/failures/done" ]; then
   wait
   touch "$work/failures/done"
 fi
+if [ ! -f "$work/gen_data/fpc_failure.jsonl" ]; then
+  build/fpc gen-data --hdf5 $demos --spec libero --camera image_1 --delta state --out "$work/gen_data" --quiet
+fi
 if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/config.json" ]; then
-  build/fpc train supervisor --data "$work"/failures/part* --out "$work/supervisor" --steps "${SUP_STEPS:-3000}" \
-    --batch 64 --seed 0
+  build/fpc train supervisor --data "$work/gen_data" "$work"/failures/part* --out "$work/supervisor" \
+    --steps "${SUP_STEPS:-3000}" --batch 64 --seed 0
 fi
 supervisor=${SUPERVISOR:-$work/supervisor}
 

@@ -21,7 +21,15 @@ read as LIBERO's released data.
 runs fpc.Controller (policy -> fusion -> trigger -> supervisor -> correction -> safety) in the
 harness's episodes, every configuration on the same init states, and writes results.json,
 results.md (success with 95% intervals, paired differences, what a step costs), results.png and
-episodes.jsonl; `--policy expert` is the scripted expert as a chunk policy.
+episodes.jsonl; `--policy expert` is the scripted expert as a chunk policy; `fpc-oracle` puts
+LiberoOracle (the expert's targets on the scene as it is) in the supervisor's seat, and under the
+other supervised configurations the oracle judges the supervisor's answers (results.md);
+
+  python -m fpc.libero failures --suite libero_spatial --tasks 0-9 --inits 10-19 --policy models/libero_policy \
+      --out out/libero_failures
+
+writes the supervisor's training data in gen-data's format: the policy's own rollouts, each keyframe
+labelled by the oracle (`fpc train supervisor --data out/libero_failures`).
 
 The expert: with the gripper open, above the object's grasp point (its top; for an object wider than
 the open gripper, offset sideways so that one finger goes inside its rim), down, close, up, above the target
