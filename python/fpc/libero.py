@@ -758,6 +758,12 @@ def step_costs(episodes):
     return rows
 
 
+def steps_text(result):
+    """', Small/Large steps S/L m' when they are not the paper's 0.01 / 0.1."""
+    small, large = result.get("small_step", 0.01), result.get("large_step", 0.1)
+    return "" if (small, large) == (0.01, 0.1) else f", Small/Large steps {small:g}/{large:g} m"
+
+
 def eval_tables(result):
     """results.md: success per configuration and task with Wilson 95% intervals, each
     configuration's paired difference from no-supervisor, and the step costs."""
@@ -765,7 +771,8 @@ def eval_tables(result):
     eps = result["episodes"]
     lines = [f"fpc on {result['suite']} ({len(result['inits'])} init states a task: {result['inits_text']}; "
              f"policy {result['policy']}, supervisor {result['supervisor']}, render {result['render_mode']} "
-             f"{result['render']}, max {result['max_steps']} steps)", "",
+             f"{result['render']}, max {result['max_steps']} steps"
+             f"{steps_text(result)})", "",
              "| task | " + " | ".join(configs) + " |", "| ---: |" + " ---: |" * len(configs)]
     for t in tasks:
         cells = []
@@ -860,10 +867,12 @@ def eval_command(args):
     # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
-                "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps}
+                "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
+                "small_step": args.small_step, "large_step": args.large_step}
     run_file = out / "run.json"
     if run_file.exists():
-        before = json.loads(run_file.read_text())
+        # a run from before the step sizes were settings had the defaults
+        before = {"small_step": 0.01, "large_step": 0.1, **json.loads(run_file.read_text())}
         if before != settings:
             changed = sorted(k for k in settings if before.get(k) != settings[k])
             raise SystemExit(f"fpc.libero eval: {out} holds a run with other settings ({', '.join(changed)}); "
@@ -924,7 +933,8 @@ def eval_command(args):
                         controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
                                                          history=args.history, correction_mode=args.correction_mode,
                                                          policy_cameras=[] if expert else ["image_1"],
-                                                         threads=args.threads, policy_spec=args.policy_spec),
+                                                         threads=args.threads, policy_spec=args.policy_spec,
+                                                         small_step=args.small_step, large_step=args.large_step),
                                           [expert, oracle])
                     controller, expert = controllers[c]
                     if isinstance(env, FastRenderEnv):  # draw only the cameras this configuration reads
@@ -956,6 +966,7 @@ def eval_command(args):
     episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
+              "small_step": args.small_step, "large_step": args.large_step,
               "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
@@ -993,7 +1004,7 @@ def failures_command(args):
     controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
                                 policy_cameras=[] if expert else ["image_1"], threads=args.threads,
-                                policy_spec=args.policy_spec)
+                                policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step)
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
@@ -1062,12 +1073,17 @@ def merge_command(args):
             raise SystemExit(f"fpc.libero merge: {path}: no such file (an unfinished eval?)")
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
-    same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor")
+    same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
+            "small_step", "large_step")
+    defaults = {"small_step": 0.01, "large_step": 0.1}  # results from before they were recorded
+
+    def setting(r, k):
+        return r.get(k, defaults.get(k))
     for path, r in results[1:]:
         for k in same:
-            if r.get(k) != first.get(k):
-                raise SystemExit(f"fpc.libero merge: {path}: {k} {r.get(k)!r} differs from {first_path}'s "
-                                 f"{first.get(k)!r}")
+            if setting(r, k) != setting(first, k):
+                raise SystemExit(f"fpc.libero merge: {path}: {k} {setting(r, k)!r} differs from {first_path}'s "
+                                 f"{setting(first, k)!r}")
     episodes, seen, tasks = [], set(), {}
     for path, r in results:
         for e in r["episodes"]:
@@ -1134,6 +1150,9 @@ def main(argv=None):
     v.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
     v.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
     v.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
+    v.add_argument("--small-step", type=float, default=0.01, help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
+                   "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
+    v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
@@ -1152,6 +1171,8 @@ def main(argv=None):
     f.add_argument("--history", type=int, default=4)
     f.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
     f.add_argument("--threads", type=int, default=1)
+    f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
+    f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--render", type=int, default=128)
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True)
