@@ -126,6 +126,21 @@ def test_a_python_callable_supervisor(tmp_path):
         fpc.Supervisor.callable(lambda *a: 3).ask_text(np.zeros((8, 8, 3), np.uint8), "open the drawer")
 
 
+@pytest.mark.parametrize("small_step", [0.01, 0.05])
+def test_the_controllers_step_sizes(small_step):
+    # A close at the first step is a keyframe; the supervisor's "Move up. Small." adds small_step to dz.
+    env = fpc.sim.make("drawer", seed=1)
+    closing = lambda obs: np.tile([0, 0, 0, 0, 0, 0, 1.0], (4, 1))  # noqa: E731
+    supervisor = fpc.Supervisor.callable(lambda image, instruction, event: "No. Move up. Small.")
+    controller = fpc.Controller(closing, supervisor, fusion="latest", small_step=small_step, large_step=0.1)
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    action = controller.step(obs)
+    assert controller.info["keyframe"] and action[2] == pytest.approx(small_step) and action[6] == 0
+    with pytest.raises(ValueError, match="small_step"):
+        fpc.Controller(closing, None, small_step=-1.0)
+
+
 def test_failure_writer_writes_gen_datas_output(tmp_path):
     out = tmp_path / "records"
     w = fpc.FailureWriter(str(out))
