@@ -74,7 +74,7 @@ fi
 if [ ! -f "$work/gen_data/fpc_failure.jsonl" ]; then
   build/fpc gen-data --hdf5 $demos --spec libero --camera image_1 --delta state --out "$work/gen_data" --quiet
 fi
-if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/config.json" ]; then
+if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/model.pt" ]; then
   build/fpc train supervisor --data "$work/gen_data" "$work"/failures/part* --out "$work/supervisor" \
     --steps "${SUP_STEPS:-3000}" --batch 64 --seed 0
 fi
