@@ -110,6 +110,18 @@ def pick_place_goal(env):
     return obj, target
 
 
+def grasp_point(lo, hi, grasp_offset=None):
+    """The expert's grasp point of an object's bounding box, and its sideways offset: wider than the
+    open gripper (8 cm, fingers closing along y), the rim, 1.5 cm in from the object's edge; else
+    its middle. 2.5 cm below the top, but the fingertips (1.1 cm below the end effector) clear of
+    the table."""
+    centre = (lo + hi) / 2
+    offset = grasp_offset
+    if offset is None:
+        offset = (hi[1] - lo[1]) / 2 - 0.015 if hi[1] - lo[1] > 0.07 else 0.0
+    return np.array([centre[0], centre[1] + offset, max(hi[2] - 0.025, lo[2] + 0.02)]), offset
+
+
 class PickPlaceExpert:
     """Waypoints in the world frame, tracked with OSC deltas (see the module's docstring)."""
 
@@ -121,14 +133,8 @@ class PickPlaceExpert:
     def _plan(self):
         lo, hi = extent(self.env, self.obj)
         tlo, thi = extent(self.env, self.target)
-        centre, tcentre = (lo + hi) / 2, (tlo + thi) / 2
-        # Wider than the open gripper (8 cm, fingers closing along y): grasp the rim, 1.5 cm in
-        # from the object's edge; else its middle.
-        offset = self.grasp_offset
-        if offset is None:
-            offset = (hi[1] - lo[1]) / 2 - 0.015 if hi[1] - lo[1] > 0.07 else 0.0
-        # 2.5 cm below the top, but the fingertips (1.1 cm below the end effector) clear of the table.
-        grasp = np.array([centre[0], centre[1] + offset, max(hi[2] - 0.025, lo[2] + 0.02)])
+        tcentre = (tlo + thi) / 2
+        grasp, offset = grasp_point(lo, hi, self.grasp_offset)
         place = np.array([tcentre[0], tcentre[1] + offset, thi[2] + (grasp[2] - lo[2]) + 0.01])
         up = np.array([0.0, 0.0, 1.0])
         # (position, gripper (-1 open, +1 closed), tolerance m, minimum steps)
@@ -597,11 +603,7 @@ def oracle_delta(env, goal, event, grasp_offset=None, place_height=None):
     lo, hi = extent(env, obj)
     centre = (lo + hi) / 2
     if event == "close":
-        offset = grasp_offset
-        if offset is None:
-            offset = (hi[1] - lo[1]) / 2 - 0.015 if hi[1] - lo[1] > 0.07 else 0.0
-        grasp = np.array([centre[0], centre[1] + offset, max(hi[2] - 0.025, lo[2] + 0.02)])
-        return grasp - eef_position(env)
+        return grasp_point(lo, hi, grasp_offset)[0] - eef_position(env)
     tlo, thi = extent(env, target)
     tcentre = (tlo + thi) / 2
     dz = 0.0 if place_height is None else place_height - eef_position(env)[2]
@@ -680,6 +682,14 @@ def judge_summary(episodes):
                                                             for a, v in truth.axes.items()))
     return {"calls": n, "agree": agree, "oracle_no": oracle_no, "caught": caught, "same_direction": same_direction,
             "oracle_yes": oracle_yes, "passed": passed}
+
+
+def draw_only_what_it_reads(env, controller):
+    """A fast-drawn env draws only the cameras the controller reads (its policy's and supervisor's)."""
+    if isinstance(env, FastRenderEnv):
+        need = {p for cam in controller.cameras for p in cam.split("+")}
+        env.cameras = [k for k, v in (("agentview_image", "image_0"), ("robot0_eye_in_hand_image", "image_1"))
+                       if v in need]
 
 
 def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None):
@@ -936,15 +946,12 @@ def eval_command(args):
                                                          threads=args.threads, policy_spec=args.policy_spec,
                                                          small_step=args.small_step, large_step=args.large_step),
                                           [expert, oracle])
-                    controller, expert = controllers[c]
-                    if isinstance(env, FastRenderEnv):  # draw only the cameras this configuration reads
-                        need = {p for cam in controller.cameras for p in cam.split("+")}
-                        env.cameras = [k for k, v in (("agentview_image", "image_0"),
-                                                      ("robot0_eye_in_hand_image", "image_1")) if v in need]
+                    controller, readers = controllers[c]
+                    draw_only_what_it_reads(env, controller)
                     ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
-                                                language, init, expert)
+                                                language, init, readers)
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
-                    judge = expert[1]
+                    judge = readers[1]
                     if isinstance(judge, JudgedSupervisor):
                         ep["oracle"] = list(judge.judged)
                         oracle_ms = 1000 * judge.oracle_s
@@ -1012,8 +1019,7 @@ def failures_command(args):
     per_task = []
     for task_id in tasks:
         env, language = make_env(suite, task_id, args.render, "fast", cameras=[])
-        env.cameras = [k for k, v in (("agentview_image", "image_0"), ("robot0_eye_in_hand_image", "image_1"))
-                       if v in {p for cam in controller.cameras for p in cam.split("+")}]
+        draw_only_what_it_reads(env, controller)
         row = {"task": task_id, "language": language, "episodes": 0, "succeeded": 0, "records": 0, "no": 0}
         for init in inits_of[task_id]:
             del keyframes[:]
