@@ -244,9 +244,11 @@ try:
 
     # A full connection table: the next connection gets 503 at once; slots free at the deadline.
     env = dict(os.environ, FPC_TEST_KEY="s3cret")
-    # (A deadline of 5 s: the checks below must finish before the idle connections' own, under ASan too.)
+    # (A deadline of 10 s: the checks below must finish before the idle connections' own, under ASan
+    # beside other tests too; CI once saw 5 s run out on a loaded 2-core machine.)
+    deadline = 10.0
     server, port = start(["serve-supervisor", "--port", "0", "--threads", "1", "--max-connections", "4",
-                          "--request-timeout", "5", "--api-key-env", "FPC_TEST_KEY"],
+                          "--request-timeout", str(deadline), "--api-key-env", "FPC_TEST_KEY"],
                          r"http://127\.0\.0\.1:(\d+)/v1", env=env)
     idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
     t_idle = time.time()
@@ -258,17 +260,33 @@ try:
           text[:300])
     probes = [socket.create_connection(("127.0.0.1", port)) for _ in range(4)]
     # The server takes the probes' connections in its own time (under ASan beside another test, more
-    # than 0.3 s once): ask until all four are in, for at most 2 s, well before the idle ones' deadline.
-    end = time.time() + 2.0
+    # than 0.3 s once), and the /health probe just answered may hold its slot a moment longer, so that
+    # one of the four got the 503 of a full table (on a loaded 2-core machine, CI): replace a probe the
+    # server answered, and ask until all four are in, for at most 4 s, well before the idle ones' deadline.
+    def answered(sock):
+        try:
+            return sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) is not None
+        except BlockingIOError:
+            return False
+        except OSError:
+            return True
+
+    end = time.time() + 4.0
     while True:
         time.sleep(0.2)
+        for i, s in enumerate(probes):
+            if answered(s):
+                s.close()
+                probes[i] = socket.create_connection(("127.0.0.1", port))
         status, text, _ = get(port)
         if status == 503 or time.time() > end:
             break
-    check("with the 4 probe slots held too: 503 at once", status == 503, text[:300])
+    since = time.time() - t_idle
+    check(f"with the 4 probe slots held too: 503 at once ({since:.1f} s into the idle ones' {deadline:.0f} s)",
+          status == 503, (since, text[:300]))
     for s in probes:
         s.close()
-    time.sleep(max(0.0, t_idle + 5.5 - time.time()))
+    time.sleep(max(0.0, t_idle + deadline + 0.5 - time.time()))
     status, _, _ = get(port)
     check("after the idle ones' deadline: 200", status == 200, status)
     for s in idle:
