@@ -541,6 +541,54 @@ TEST(Controller, StepGrowthGrowsRepeatedSmallStepsAndStartsAgainOnANewDirection)
   EXPECT_THROW(bad.validate(), std::invalid_argument);
 }
 
+// Moves forward (+x) and asks to close the gripper at every step.
+class ForwardClosePolicy final : public learn::PolicyBackend {
+ public:
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t) override {
+    std::vector<Action> chunk(4);
+    for (auto& a : chunk) a[kDx] = 0.02, a.gripper() = 1.0;
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+};
+
+TEST(Controller, CorrectionModesPaperHoldAndStill) {
+  // The same No at every step while the policy moves forward and asks to close: paper adds the
+  // correction and closes; hold keeps the gripper open and moves by the policy's motion plus the
+  // correction; still keeps it open and moves by the correction alone, the policy's motion
+  // waiting. After max_retries Nos in a row both let the change go ahead, with the policy's motion.
+  const LanguageConfig lang;
+  Answer left;
+  left.approve = false;
+  left.axes[kDy] = {+1, Magnitude::kSmall};
+  for (CorrectionMode mode : {CorrectionMode::kPaper, CorrectionMode::kHold, CorrectionMode::kStill}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+    ForwardClosePolicy policy;
+    SequenceSupervisor supervisor({render_answer(left, lang)});
+    ControllerConfig c;
+    c.fusion.method = FusionMethod::kLatest;
+    c.supervisor_camera = "image_0";
+    c.mode = mode;
+    Controller controller(policy, &supervisor, c);
+    EXPECT_EQ(parse_correction_mode(to_string(mode)), mode);
+    const std::vector<StepResult> steps = run_steps(controller, env, 4, 5);
+    const double dy = correction_delta(left, c.steps)[kDy];
+    ASSERT_NE(dy, 0.0);
+    const Action& first = steps[0].action;
+    EXPECT_NEAR(first[kDy], dy, 1e-12) << to_string(mode);
+    EXPECT_NEAR(first[kDx], mode == CorrectionMode::kStill ? 0.0 : 0.02, 1e-12) << to_string(mode);
+    EXPECT_EQ(first.gripper(), mode == CorrectionMode::kPaper ? 1.0 : 0.0) << to_string(mode);
+    if (mode != CorrectionMode::kPaper) {
+      const Action& fourth = steps[3].action;  // the 4th No in a row: the change goes ahead
+      EXPECT_EQ(fourth.gripper(), 1.0) << to_string(mode);
+      EXPECT_NEAR(fourth[kDx], 0.02, 1e-12) << to_string(mode);
+      EXPECT_NEAR(fourth[kDy], dy, 1e-12) << to_string(mode);
+    }
+  }
+  EXPECT_THROW(parse_correction_mode("stil"), std::invalid_argument);
+}
+
 // Keeps the image of its first query.
 class ImageKeeper final : public Supervisor {
  public:

@@ -859,6 +859,38 @@ def eval_picture(result, path):
     plt.close(fig)
 
 
+# What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
+SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode")
+
+
+def reused_episodes(folder, settings, configs):
+    """The episodes of `configs` that ask no supervisor from another eval folder (eval --reuse),
+    whose settings may differ from this run's only in SUPERVISOR_SETTINGS."""
+    run_file = folder / "run.json"
+    if not run_file.exists():
+        raise SystemExit(f"fpc.libero eval: --reuse {folder}: no run.json (not an eval folder)")
+    theirs = {"small_step": 0.01, "large_step": 0.1, **json.loads(run_file.read_text())}
+    changed = sorted(k for k in settings if k not in SUPERVISOR_SETTINGS and theirs.get(k) != settings[k])
+    if changed:
+        raise SystemExit(f"fpc.libero eval: --reuse {folder}: its run has other settings "
+                         f"({', '.join(f'{k} {theirs.get(k)!r}, here {settings[k]!r}' for k in changed)})")
+    path = folder / "episodes.jsonl"
+    if not path.exists():
+        raise SystemExit(f"fpc.libero eval: --reuse {path}: no such file (an unfinished eval?)")
+    unsupervised = {c for c in configs if CONFIGS[c][1] is False}
+    found = []
+    for n, line in enumerate(path.read_text().splitlines()):
+        if not line.strip():
+            continue
+        try:
+            e = json.loads(line)
+            if e["config"] in unsupervised:
+                found.append(dict(e, reused_from=str(folder)))
+        except (ValueError, KeyError, TypeError):
+            raise SystemExit(f"fpc.libero eval: --reuse {path} line {n + 1}: not an episode record")
+    return found
+
+
 def eval_command(args):
     import fpc
     suite = load_suite(args.suite)
@@ -914,6 +946,10 @@ def eval_command(args):
     # init states of every task, each under every configuration. One env per task stays open.
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
+    for d in args.reuse or []:
+        for e in reused_episodes(pathlib.Path(d), settings, configs):
+            if e["task"] in inits_of and e["init"] in inits_of[e["task"]]:
+                done.setdefault((e["config"], e["task"], e["init"]), e)
     progress = Progress("eval", sum(len(v) for v in inits_of.values()) * len(configs))
     envs, controllers, episodes = {}, {}, []
     with open(partial, "a") as log:
@@ -1154,13 +1190,18 @@ def main(argv=None):
     v.add_argument("--supervisor", default="models/supervisor", help="an embedded supervisor directory, or none")
     v.add_argument("--configs", default="fpc,no-supervisor,latest,mean", help=", ".join(CONFIGS))
     v.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
-    v.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
+    v.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
     v.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
     v.add_argument("--small-step", type=float, default=0.01, help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
                    "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
     v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
+    v.add_argument("--reuse", action="append", metavar="DIR",
+                   help="take the episodes of configurations that ask no supervisor (no-supervisor, "
+                        "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
+                        "them again; its settings may differ only in --supervisor, the step sizes and "
+                        "--correction-mode (repeatable)")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
@@ -1175,7 +1216,7 @@ def main(argv=None):
     f.add_argument("--policy-spec", default="auto")
     f.add_argument("--camera", default="image_1", help="the supervisor's camera: image_1 (wrist) or image_0")
     f.add_argument("--history", type=int, default=4)
-    f.add_argument("--correction-mode", default="hold", choices=["hold", "paper"])
+    f.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
     f.add_argument("--threads", type=int, default=1)
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")

@@ -125,7 +125,9 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--retries", o.openai.retries, "openai backend: further attempts")->capture_default_str();
   cmd->add_option("--on-failure", r->on_failure, "supervisor failure: fail-open (execute) or fail-safe (hold, stop)")
       ->capture_default_str();
-  cmd->add_option("--correction-mode", r->mode, "paper (Algorithm 2) or hold (keep the gripper, ask again)")
+  cmd->add_option("--correction-mode", r->mode,
+                  "paper (Algorithm 2), hold (keep the gripper, ask again) or still (hold, the hand moving by the "
+                  "correction alone)")
       ->capture_default_str();
   cmd->add_option("--max-retries", c.max_retries, "hold mode: Nos in a row before the change goes ahead")
       ->capture_default_str();

@@ -20,7 +20,8 @@ namespace fpc::runtime {
 CorrectionMode parse_correction_mode(const std::string& name) {
   if (name == "paper") return CorrectionMode::kPaper;
   if (name == "hold") return CorrectionMode::kHold;
-  throw std::invalid_argument("correction mode '" + name + "': expected paper or hold");
+  if (name == "still") return CorrectionMode::kStill;
+  throw std::invalid_argument("correction mode '" + name + "': expected paper, hold or still");
 }
 
 FailurePolicy parse_failure_policy(const std::string& name) {
@@ -29,7 +30,17 @@ FailurePolicy parse_failure_policy(const std::string& name) {
   throw std::invalid_argument("supervisor failure policy '" + name + "': expected fail-open or fail-safe");
 }
 
-std::string to_string(CorrectionMode mode) { return mode == CorrectionMode::kPaper ? "paper" : "hold"; }
+std::string to_string(CorrectionMode mode) {
+  switch (mode) {
+    case CorrectionMode::kPaper:
+      return "paper";
+    case CorrectionMode::kHold:
+      return "hold";
+    case CorrectionMode::kStill:
+      break;
+  }
+  return "still";
+}
 std::string to_string(FailurePolicy policy) { return policy == FailurePolicy::kFailOpen ? "fail-open" : "fail-safe"; }
 
 std::string to_string(AnswerKind kind) {
@@ -320,18 +331,25 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
           retries_ = 0;
           break;
         case AnswerKind::kNoCorrection:
-        case AnswerKind::kNoBare:
+        case AnswerKind::kNoBare: {
+          const bool held = c.mode != CorrectionMode::kPaper && retries_ < c.max_retries;
+          if (held && c.mode == CorrectionMode::kStill) {  // the policy's motion waits for the correction
+            const double g = proposed.gripper();
+            proposed = Action{};
+            proposed.gripper() = g;
+          }
           if (c.correction && answer.kind == AnswerKind::kNoCorrection) {
             proposed = proposed + grown_correction(answer.answer);
             ++log_.corrections;
           }
-          if (c.mode == CorrectionMode::kHold && retries_ < c.max_retries) {
+          if (held) {
             proposed.gripper() = g_exec;
             ++retries_;
           } else {
             retries_ = 0;
           }
           break;
+        }
         case AnswerKind::kMalformed:
         case AnswerKind::kFailed:
           ++log_.supervisor_failures;

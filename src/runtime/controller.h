@@ -29,12 +29,13 @@ namespace fpc::runtime {
 enum class CorrectionMode {
   kPaper,  // Algorithm 2: a' = a + [dx, dy, dz, 0, 0, drz, 0]; the gripper change executes
   kHold,   // on No: keep the gripper, move by the correction, ask again next step (at most M times)
+  kStill,  // as kHold, but the hand moves by the correction alone: the policy's motion waits
 };
 enum class FailurePolicy {
   kFailOpen,  // the supervisor failed: execute the fused action (counted)
   kFailSafe,  // the supervisor failed: hold and stop the episode
 };
-CorrectionMode parse_correction_mode(const std::string& name);  // paper | hold
+CorrectionMode parse_correction_mode(const std::string& name);  // paper | hold | still
 FailurePolicy parse_failure_policy(const std::string& name);    // fail-open | fail-safe
 std::string to_string(CorrectionMode mode);
 std::string to_string(FailurePolicy policy);

@@ -91,13 +91,13 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
         throw std::invalid_argument("eval config '" + spec + "': +cross needs --cross-model DIR");
       c.supervisor = "embedded";
       c.supervisor_model = o.cross_model;
-    } else if (m == "paper" || m == "hold") {
+    } else if (m == "paper" || m == "hold" || m == "still") {
       c.controller.mode = parse_correction_mode(m);
     } else if (m == "lookahead") {
       if (c.controller.lookahead == 0) c.controller.lookahead = 5;
     } else {
       throw std::invalid_argument("eval config '" + spec + "': unknown modifier '+" + m +
-                                  "' (perturb, oracle, paper, hold, lookahead, cross)");
+                                  "' (perturb, oracle, paper, hold, still, lookahead, cross)");
     }
   }
   if (c.supervised && c.supervisor != "embedded" && c.supervisor != "oracle" && c.supervisor != "openai")
