@@ -589,6 +589,38 @@ TEST(Controller, CorrectionModesPaperHoldAndStill) {
   EXPECT_THROW(parse_correction_mode("stil"), std::invalid_argument);
 }
 
+TEST(Controller, SettleStepsHoldStillAfterACorrectedNoBeforeAskingAgain) {
+  // still mode, settle 2, the same No at every call: a correction step, two steps of no motion
+  // with the gripper open and no call, then the next call; the fourth No lets the close go ahead.
+  const LanguageConfig lang;
+  Answer left;
+  left.approve = false;
+  left.axes[kDy] = {+1, Magnitude::kSmall};
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  ForwardClosePolicy policy;
+  SequenceSupervisor supervisor({render_answer(left, lang)});
+  ControllerConfig c;
+  c.fusion.method = FusionMethod::kLatest;
+  c.supervisor_camera = "image_0";
+  c.mode = CorrectionMode::kStill;
+  c.settle_steps = 2;
+  Controller controller(policy, &supervisor, c);
+  const std::vector<StepResult> steps = run_steps(controller, env, 4, 11);
+  const double dy = correction_delta(left, c.steps)[kDy];
+  for (int t = 0; t < 9; ++t) {
+    const Action& a = steps[static_cast<std::size_t>(t)].action;
+    EXPECT_EQ(a.gripper(), 0.0) << "held, step " << t;
+    EXPECT_NEAR(a[kDx], 0.0, 1e-12) << "step " << t;
+    EXPECT_NEAR(a[kDy], t % 3 == 0 ? dy : 0.0, 1e-12) << "a correction, then two still steps: step " << t;
+  }
+  EXPECT_EQ(steps[9].action.gripper(), 1.0) << "the fourth No: the change goes ahead";
+  ASSERT_EQ(controller.log().calls.size(), 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(controller.log().calls[static_cast<std::size_t>(k)].step, 3 * k);
+  ControllerConfig bad;
+  bad.settle_steps = -1;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
 // Keeps the image of its first query.
 class ImageKeeper final : public Supervisor {
  public:

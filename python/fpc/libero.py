@@ -771,7 +771,12 @@ def step_costs(episodes):
 def steps_text(result):
     """', Small/Large steps S/L m' when they are not the paper's 0.01 / 0.1."""
     small, large = result.get("small_step", 0.01), result.get("large_step", 0.1)
-    return "" if (small, large) == (0.01, 0.1) else f", Small/Large steps {small:g}/{large:g} m"
+    text = "" if (small, large) == (0.01, 0.1) else f", Small/Large steps {small:g}/{large:g} m"
+    if result.get("correction_mode", "hold") != "hold":
+        text += f", correction mode {result['correction_mode']}"
+    if result.get("settle_steps", 0):
+        text += f", {result['settle_steps']} settle steps"
+    return text
 
 
 def eval_tables(result):
@@ -860,7 +865,9 @@ def eval_picture(result, path):
 
 
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
-SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode")
+SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps")
+# Settings a run from before they were settings had.
+SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0}
 
 
 def reused_episodes(folder, settings, configs):
@@ -869,7 +876,7 @@ def reused_episodes(folder, settings, configs):
     run_file = folder / "run.json"
     if not run_file.exists():
         raise SystemExit(f"fpc.libero eval: --reuse {folder}: no run.json (not an eval folder)")
-    theirs = {"small_step": 0.01, "large_step": 0.1, **json.loads(run_file.read_text())}
+    theirs = {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
     changed = sorted(k for k in settings if k not in SUPERVISOR_SETTINGS and theirs.get(k) != settings[k])
     if changed:
         raise SystemExit(f"fpc.libero eval: --reuse {folder}: its run has other settings "
@@ -910,11 +917,11 @@ def eval_command(args):
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
                 "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
-                "small_step": args.small_step, "large_step": args.large_step}
+                "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps}
     run_file = out / "run.json"
     if run_file.exists():
         # a run from before the step sizes were settings had the defaults
-        before = {"small_step": 0.01, "large_step": 0.1, **json.loads(run_file.read_text())}
+        before = {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
         if before != settings:
             changed = sorted(k for k in settings if before.get(k) != settings[k])
             raise SystemExit(f"fpc.libero eval: {out} holds a run with other settings ({', '.join(changed)}); "
@@ -980,7 +987,8 @@ def eval_command(args):
                                                          history=args.history, correction_mode=args.correction_mode,
                                                          policy_cameras=[] if expert else ["image_1"],
                                                          threads=args.threads, policy_spec=args.policy_spec,
-                                                         small_step=args.small_step, large_step=args.large_step),
+                                                         small_step=args.small_step, large_step=args.large_step,
+                                                         settle_steps=args.settle_steps),
                                           [expert, oracle])
                     controller, readers = controllers[c]
                     draw_only_what_it_reads(env, controller)
@@ -1009,7 +1017,7 @@ def eval_command(args):
     episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
-              "small_step": args.small_step, "large_step": args.large_step,
+              "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
               "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
@@ -1047,7 +1055,8 @@ def failures_command(args):
     controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
                                 policy_cameras=[] if expert else ["image_1"], threads=args.threads,
-                                policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step)
+                                policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step,
+                                settle_steps=args.settle_steps)
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
@@ -1116,8 +1125,8 @@ def merge_command(args):
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step")
-    defaults = {"small_step": 0.01, "large_step": 0.1}  # results from before they were recorded
+            "small_step", "large_step", "settle_steps")
+    defaults = SETTING_DEFAULTS
 
     def setting(r, k):
         return r.get(k, defaults.get(k))
@@ -1195,6 +1204,8 @@ def main(argv=None):
     v.add_argument("--small-step", type=float, default=0.01, help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
                    "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
     v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
+    v.add_argument("--settle-steps", type=int, default=0,
+                   help="hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--reuse", action="append", metavar="DIR",
@@ -1220,6 +1231,7 @@ def main(argv=None):
     f.add_argument("--threads", type=int, default=1)
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
+    f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
     f.add_argument("--render", type=int, default=128)
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True)

@@ -131,6 +131,9 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--max-retries", c.max_retries, "hold mode: Nos in a row before the change goes ahead")
       ->capture_default_str();
+  cmd->add_option("--settle-steps", c.settle_steps,
+                  "hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
+      ->capture_default_str();
   cmd->add_option("--step-growth", c.step_growth,
                   "hold mode: a further No in the same direction multiplies that axis's Small step by this "
                   "(capped at --large-step; 1: the fixed step)")

@@ -69,6 +69,7 @@ void ControllerConfig::validate() const {
   if (!(std::isfinite(step_growth) && step_growth >= 1))
     throw std::invalid_argument("controller: step_growth must be >= 1");
   if (lookahead < 0) throw std::invalid_argument("controller: lookahead must be >= 0");
+  if (settle_steps < 0) throw std::invalid_argument("controller: settle_steps must be >= 0");
 }
 
 namespace {
@@ -182,6 +183,7 @@ void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   config_.seed = seed;
   t_ = 0;
   retries_ = 0;
+  settle_left_ = 0;
   fusion_.reset();
   safety_ = SafetyLayer(config_.safety);
   chunk_.clear();
@@ -263,13 +265,20 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   }
   const double g_exec = safety_.gripper();
   if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
+  // After a corrected No (settle_steps): no motion, the gripper kept, nobody asked.
+  const bool settling = have_chunk && settle_left_ > 0;
+  if (settling) {
+    --settle_left_;
+    proposed = Action{};
+    proposed.gripper() = g_exec;
+  }
   const bool keyframe =
       have_chunk && std::isfinite(proposed.gripper()) && is_keyframe(g_exec, proposed.gripper(), c.trigger.delta_g);
   timing.keyframe = keyframe;
   double supervisor_wait = 0, disturb_s = 0;
 
   // Lookahead: the newest chunk already changes the gripper a few steps ahead: ask now.
-  if (supervisor_ && have_chunk && c.lookahead > 0 && !keyframe && !pending_) {
+  if (supervisor_ && have_chunk && c.lookahead > 0 && !keyframe && !settling && !pending_) {
     const int reach = std::min<int>(c.lookahead, static_cast<int>(chunk_.size()) - 1);
     for (int k = 1; k <= reach; ++k) {
       const double g = chunk_[static_cast<std::size_t>(k)].gripper();
@@ -338,13 +347,15 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
             proposed = Action{};
             proposed.gripper() = g;
           }
-          if (c.correction && answer.kind == AnswerKind::kNoCorrection) {
+          const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
+          if (corrected) {
             proposed = proposed + grown_correction(answer.answer);
             ++log_.corrections;
           }
           if (held) {
             proposed.gripper() = g_exec;
             ++retries_;
+            if (corrected) settle_left_ = c.settle_steps;
           } else {
             retries_ = 0;
           }
@@ -358,7 +369,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
       }
       log_.calls.push_back(std::move(call));
     }
-  } else {
+  } else if (!settling) {
     retries_ = 0;
   }
 

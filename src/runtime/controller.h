@@ -55,6 +55,11 @@ struct ControllerConfig {
   // multiplies that axis's step by this factor (capped at the Large step); a new direction
   // starts again at the Small step. 1: the fixed step of Algorithm 2.
   double step_growth = 1.0;
+  // Hold / still mode: after a No whose correction moved the hand, this many steps of no motion,
+  // the gripper kept and the supervisor not asked, before the next step asks again: a controller
+  // that reaches a target over several steps (LIBERO's OSC) ends the correction's motion first.
+  // 0: ask again at once (Algorithm 2).
+  int settle_steps = 0;
   PromptConfig prompt;
   LanguageConfig language;
   CorrectionConfig steps;  // Small / Large step sizes
@@ -171,7 +176,7 @@ class Controller {
   std::vector<int> supervisor_views_;
   Frame composite_;
   std::string instruction_;
-  int t_ = 0, retries_ = 0;
+  int t_ = 0, retries_ = 0, settle_left_ = 0;
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   SafetyLayer safety_;
