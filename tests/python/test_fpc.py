@@ -141,6 +141,28 @@ def test_the_controllers_step_sizes(small_step):
         fpc.Controller(closing, None, small_step=-1.0)
 
 
+def test_still_mode_and_settle_steps():
+    # still: the policy's forward motion waits for the correction; settle_steps=1: a still step
+    # with the gripper open and no question after each corrected No.
+    env = fpc.sim.make("drawer", seed=1)
+    forward_closing = lambda obs: np.tile([0.02, 0, 0, 0, 0, 0, 1.0], (4, 1))  # noqa: E731
+    calls = []
+    supervisor = fpc.Supervisor.callable(lambda image, instruction, event: calls.append(event) or "No. Move up. Small.")
+    controller = fpc.Controller(forward_closing, supervisor, fusion="latest", correction_mode="still",
+                                settle_steps=1)
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    first = controller.step(obs)
+    obs, *_ = env.step(first)
+    second = controller.step(obs)
+    assert first[0] == 0 and first[2] == pytest.approx(0.01) and first[6] == 0
+    assert np.allclose(second[:6], 0) and second[6] == 0 and len(calls) == 1
+    with pytest.raises(ValueError, match="settle_steps"):
+        fpc.Controller(forward_closing, None, settle_steps=-1)
+    with pytest.raises(ValueError, match="correction mode"):
+        fpc.Controller(forward_closing, None, correction_mode="stil")
+
+
 def test_failure_writer_writes_gen_datas_output(tmp_path):
     out = tmp_path / "records"
     w = fpc.FailureWriter(str(out))
