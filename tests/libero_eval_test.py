@@ -12,7 +12,8 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    rerun into the same folder keeps those episodes and runs only a new configuration; other
    settings into that folder are refused; `merge` makes one table of eval folders.
 4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
-5. The LIBERO oracle: from the start pose its answer at a close says down; in the loop
+5. The LIBERO oracle: from the start pose its answer at a close says down (not with a tolerance
+   wider than the miss); in the loop
    (`--configs fpc-oracle`, another Small step) it approves the expert's close and the episode
    succeeds, beside a no-supervisor episode taken from 3's folder (`--reuse`, which refuses a run of
    other settings than those only a supervisor reads); `failures`
@@ -181,6 +182,12 @@ try:
     check(f"oracle at the start: the hand is above the grasp point, the answer says down ({d.round(3).tolist()}, "
           f"{fpc.render_answer(answer)})", d[2] < -0.05 and not answer.approve and answer.axes.get("z", (0,))[0] == -1
           and nudged[2] < 0, fpc.render_answer(answer))
+    loose, strict = L.LiberoOracle(tolerance=abs(float(d[2])) + 0.01), L.LiberoOracle()
+    for o in (loose, strict):
+        o.start(env)
+    texts = [o(None, language, "close") for o in (loose, strict)]
+    check(f"the oracle's tolerance: an axis off by less is not named ({texts})",
+          "down" not in texts[0].lower() and "down" in texts[1].lower(), texts)
     env.close()
     out3 = os.path.join(tmp, "eval_oracle")
     # (another Small step; no-supervisor's episode taken from the first eval folder: it asks no supervisor)

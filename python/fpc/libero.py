@@ -614,12 +614,13 @@ class LiberoOracle:
     """The oracle supervisor on LIBERO (privileged state, as the sim's): its answer is the pose rule
     of the paper's generator (docs/paper-notes.md) on oracle_delta in x, y and z: Yes within 1 cm on
     every axis, else No with a clause per axis off (Small up to 10 cm, Large beyond). The rotation is
-    not judged. As a callable for fpc.Supervisor.callable; `record` (a list) gets each keyframe's
-    image, event, delta and answer text."""
+    not judged. `tolerance` (m) widens the Yes: an axis off by at most this much is not named (1 cm,
+    the rule's own, by default). As a callable for fpc.Supervisor.callable; `record` (a list) gets
+    each keyframe's image, event, delta and answer text."""
 
-    def __init__(self, grasp_offset=None, record=None):
+    def __init__(self, grasp_offset=None, record=None, tolerance=0.01):
         import fpc
-        self.fpc, self.grasp_offset, self.record = fpc, grasp_offset, record
+        self.fpc, self.grasp_offset, self.record, self.tolerance = fpc, grasp_offset, record, tolerance
         self.env, self.goal, self.place_height = None, None, None
 
     def start(self, env):
@@ -631,7 +632,8 @@ class LiberoOracle:
         if self.goal is None:
             return "Yes."
         d = oracle_delta(self.env, self.goal, event, self.grasp_offset, self.place_height)
-        text = self.fpc.render_delta(float(d[0]), float(d[1]), float(d[2]), 0.0)
+        named = np.where(np.abs(d) > self.tolerance, d, 0.0)  # within 1 cm the rule says Yes anyway
+        text = self.fpc.render_delta(float(named[0]), float(named[1]), float(named[2]), 0.0)
         if self.record is not None:
             self.record.append({"image": image, "event": event, "delta": [float(v) for v in d] + [0.0],
                                 "answer": text})
@@ -645,8 +647,9 @@ class JudgedSupervisor:
     accuracy on the keyframes the policy reaches in closed loop. The oracle's own time is kept
     apart (`oracle_s`) and left out of the supervisor's in the step costs."""
 
-    def __init__(self, backend, grasp_offset=None):
-        self.backend, self.oracle, self.judged, self.oracle_s = backend, LiberoOracle(grasp_offset), [], 0.0
+    def __init__(self, backend, grasp_offset=None, tolerance=0.01):
+        self.backend, self.oracle = backend, LiberoOracle(grasp_offset, tolerance=tolerance)
+        self.judged, self.oracle_s = [], 0.0
 
     def start(self, env):
         self.oracle.start(env)
@@ -776,6 +779,8 @@ def steps_text(result):
         text += f", correction mode {result['correction_mode']}"
     if result.get("settle_steps", 0):
         text += f", {result['settle_steps']} settle steps"
+    if result.get("oracle_tolerance", 0.01) != 0.01:
+        text += f", the oracle's Yes within {result['oracle_tolerance']:g} m"
     return text
 
 
@@ -865,9 +870,10 @@ def eval_picture(result, path):
 
 
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
-SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps")
+SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps",
+                       "oracle_tolerance")
 # Settings a run from before they were settings had.
-SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0}
+SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01}
 
 
 def reused_episodes(folder, settings, configs):
@@ -917,7 +923,8 @@ def eval_command(args):
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
                 "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
-                "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps}
+                "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
+                "oracle_tolerance": args.oracle_tolerance}
     run_file = out / "run.json"
     if run_file.exists():
         # a run from before the step sizes were settings had the defaults
@@ -978,9 +985,9 @@ def eval_command(args):
                         expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
                         oracle = None
                         if supervised == "oracle":
-                            oracle = LiberoOracle()
+                            oracle = LiberoOracle(tolerance=args.oracle_tolerance)
                         elif supervised and supervisor is not None:  # the oracle judges its answers
-                            oracle = JudgedSupervisor(supervisor)
+                            oracle = JudgedSupervisor(supervisor, tolerance=args.oracle_tolerance)
                         sup = (fpc.Supervisor.callable(oracle, camera=supervisor.camera if supervisor else "image_1")
                                if oracle else None)
                         controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
@@ -1018,7 +1025,7 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
+              "oracle_tolerance": args.oracle_tolerance, "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
     write_results(result, out)
@@ -1050,7 +1057,7 @@ def failures_command(args):
         raise SystemExit(f"fpc.libero failures: {out} holds a finished output; use another --out")
     writer = fpc.FailureWriter(str(out))
     keyframes = []
-    oracle = LiberoOracle(record=keyframes)
+    oracle = LiberoOracle(record=keyframes, tolerance=args.oracle_tolerance)
     expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
     controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
@@ -1125,7 +1132,7 @@ def merge_command(args):
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step", "settle_steps")
+            "small_step", "large_step", "settle_steps", "oracle_tolerance")
     defaults = SETTING_DEFAULTS
 
     def setting(r, k):
@@ -1204,6 +1211,8 @@ def main(argv=None):
     v.add_argument("--small-step", type=float, default=0.01, help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
                    "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
     v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
+    v.add_argument("--oracle-tolerance", type=float, default=0.01,
+                   help="the oracle's Yes (fpc-oracle, and the judge of the others): within this on every axis (m)")
     v.add_argument("--settle-steps", type=int, default=0,
                    help="hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
     v.add_argument("--render", type=int, default=128, help="camera size")
@@ -1232,6 +1241,7 @@ def main(argv=None):
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
+    f.add_argument("--oracle-tolerance", type=float, default=0.01, help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--render", type=int, default=128)
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True)
