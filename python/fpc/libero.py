@@ -1025,7 +1025,8 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "oracle_tolerance": args.oracle_tolerance, "inits_text": args.inits, "policy": args.policy, "supervisor": args.supervisor if supervisor else "none",
+              "oracle_tolerance": args.oracle_tolerance, "inits_text": args.inits, "policy": args.policy,
+              "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
     write_results(result, out)
@@ -1206,10 +1207,13 @@ def main(argv=None):
     v.add_argument("--supervisor", default="models/supervisor", help="an embedded supervisor directory, or none")
     v.add_argument("--configs", default="fpc,no-supervisor,latest,mean", help=", ".join(CONFIGS))
     v.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
-    v.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
+    v.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"],
+                   help="paper: Algorithm 2; hold: keep the gripper on a No, ask again; still: hold, the hand "
+                        "moving by the correction alone")
     v.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
-    v.add_argument("--small-step", type=float, default=0.01, help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
-                   "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
+    v.add_argument("--small-step", type=float, default=0.01,
+                   help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
+                        "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")
     v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
     v.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes (fpc-oracle, and the judge of the others): within this on every axis (m)")
@@ -1241,7 +1245,8 @@ def main(argv=None):
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
-    f.add_argument("--oracle-tolerance", type=float, default=0.01, help="the oracle's Yes: within this on every axis (m)")
+    f.add_argument("--oracle-tolerance", type=float, default=0.01,
+                   help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--render", type=int, default=128)
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True)
