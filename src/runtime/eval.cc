@@ -371,6 +371,7 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"correction_mode", to_string(c.mode)},
                             {"max_retries", c.max_retries},
                             {"step_growth", c.step_growth},
+                            {"settle_steps", c.settle_steps},
                             {"small_step", c.steps.small_step},
                             {"large_step", c.steps.large_step},
                             {"lookahead", c.lookahead},
