@@ -553,15 +553,21 @@ class ForwardClosePolicy final : public learn::PolicyBackend {
   std::vector<std::string> cameras() const override { return {"image_0"}; }
 };
 
+// "No. Move left. Small." as an answer.
+Answer small_left_no() {
+  Answer left;
+  left.approve = false;
+  left.axes[kDy] = {+1, Magnitude::kSmall};
+  return left;
+}
+
 TEST(Controller, CorrectionModesPaperHoldAndStill) {
   // The same No at every step while the policy moves forward and asks to close: paper adds the
   // correction and closes; hold keeps the gripper open and moves by the policy's motion plus the
   // correction; still keeps it open and moves by the correction alone, the policy's motion
   // waiting. After max_retries Nos in a row both let the change go ahead, with the policy's motion.
   const LanguageConfig lang;
-  Answer left;
-  left.approve = false;
-  left.axes[kDy] = {+1, Magnitude::kSmall};
+  const Answer left = small_left_no();
   for (CorrectionMode mode : {CorrectionMode::kPaper, CorrectionMode::kHold, CorrectionMode::kStill}) {
     SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
     ForwardClosePolicy policy;
@@ -593,9 +599,7 @@ TEST(Controller, SettleStepsHoldStillAfterACorrectedNoBeforeAskingAgain) {
   // still mode, settle 2, the same No at every call: a correction step, two steps of no motion
   // with the gripper open and no call, then the next call; the fourth No lets the close go ahead.
   const LanguageConfig lang;
-  Answer left;
-  left.approve = false;
-  left.axes[kDy] = {+1, Magnitude::kSmall};
+  const Answer left = small_left_no();
   SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
   ForwardClosePolicy policy;
   SequenceSupervisor supervisor({render_answer(left, lang)});

@@ -771,16 +771,19 @@ def step_costs(episodes):
     return rows
 
 
-def steps_text(result):
-    """', Small/Large steps S/L m' when they are not the paper's 0.01 / 0.1."""
-    small, large = result.get("small_step", 0.01), result.get("large_step", 0.1)
-    text = "" if (small, large) == (0.01, 0.1) else f", Small/Large steps {small:g}/{large:g} m"
-    if result.get("correction_mode", "hold") != "hold":
-        text += f", correction mode {result['correction_mode']}"
-    if result.get("settle_steps", 0):
-        text += f", {result['settle_steps']} settle steps"
-    if result.get("oracle_tolerance", 0.01) != 0.01:
-        text += f", the oracle's Yes within {result['oracle_tolerance']:g} m"
+def settings_text(result):
+    """The loop's settings that are not the defaults (SETTING_DEFAULTS, correction mode hold), for
+    results.md's first line: ', Small/Large steps 0.05/0.1 m, 3 settle steps', or ''."""
+    r = {**SETTING_DEFAULTS, "correction_mode": "hold", **result}
+    text = ""
+    if (r["small_step"], r["large_step"]) != (SETTING_DEFAULTS["small_step"], SETTING_DEFAULTS["large_step"]):
+        text += f", Small/Large steps {r['small_step']:g}/{r['large_step']:g} m"
+    if r["correction_mode"] != "hold":
+        text += f", correction mode {r['correction_mode']}"
+    if r["settle_steps"] != SETTING_DEFAULTS["settle_steps"]:
+        text += f", {r['settle_steps']} settle steps"
+    if r["oracle_tolerance"] != SETTING_DEFAULTS["oracle_tolerance"]:
+        text += f", the oracle's Yes within {r['oracle_tolerance']:g} m"
     return text
 
 
@@ -792,7 +795,7 @@ def eval_tables(result):
     lines = [f"fpc on {result['suite']} ({len(result['inits'])} init states a task: {result['inits_text']}; "
              f"policy {result['policy']}, supervisor {result['supervisor']}, render {result['render_mode']} "
              f"{result['render']}, max {result['max_steps']} steps"
-             f"{steps_text(result)})", "",
+             f"{settings_text(result)})", "",
              "| task | " + " | ".join(configs) + " |", "| ---: |" + " ---: |" * len(configs)]
     for t in tasks:
         cells = []
@@ -876,13 +879,35 @@ SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mod
 SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01}
 
 
+def run_settings(run_file):
+    """An eval folder's run.json, with the defaults of settings added since it was written."""
+    return {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
+
+
+def episode_log(path, cut_last_ok=False):
+    """The episode records of an eval folder's episodes.jsonl (or, cut_last_ok, of an interrupted
+    run's episodes.partial.jsonl, whose last line may be cut short: that episode runs again)."""
+    lines = path.read_text().splitlines() if path.exists() else []
+    records = []
+    for n, line in enumerate(lines):
+        if line.strip():
+            try:
+                e = json.loads(line)
+                _ = (e["config"], e["task"], e["init"])  # what every record has
+                records.append(e)
+            except (ValueError, KeyError, TypeError):
+                if not cut_last_ok or n < len(lines) - 1:
+                    raise SystemExit(f"fpc.libero eval: {path} line {n + 1}: not an episode record")
+    return records
+
+
 def reused_episodes(folder, settings, configs):
     """The episodes of `configs` that ask no supervisor from another eval folder (eval --reuse),
     whose settings may differ from this run's only in SUPERVISOR_SETTINGS."""
     run_file = folder / "run.json"
     if not run_file.exists():
         raise SystemExit(f"fpc.libero eval: --reuse {folder}: no run.json (not an eval folder)")
-    theirs = {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
+    theirs = run_settings(run_file)
     changed = sorted(k for k in settings if k not in SUPERVISOR_SETTINGS and theirs.get(k) != settings[k])
     if changed:
         raise SystemExit(f"fpc.libero eval: --reuse {folder}: its run has other settings "
@@ -891,17 +916,7 @@ def reused_episodes(folder, settings, configs):
     if not path.exists():
         raise SystemExit(f"fpc.libero eval: --reuse {path}: no such file (an unfinished eval?)")
     unsupervised = {c for c in configs if CONFIGS[c][1] is False}
-    found = []
-    for n, line in enumerate(path.read_text().splitlines()):
-        if not line.strip():
-            continue
-        try:
-            e = json.loads(line)
-            if e["config"] in unsupervised:
-                found.append(dict(e, reused_from=str(folder)))
-        except (ValueError, KeyError, TypeError):
-            raise SystemExit(f"fpc.libero eval: --reuse {path} line {n + 1}: not an episode record")
-    return found
+    return [dict(e, reused_from=str(folder)) for e in episode_log(path) if e["config"] in unsupervised]
 
 
 def eval_command(args):
@@ -927,8 +942,7 @@ def eval_command(args):
                 "oracle_tolerance": args.oracle_tolerance}
     run_file = out / "run.json"
     if run_file.exists():
-        # a run from before the step sizes were settings had the defaults
-        before = {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
+        before = run_settings(run_file)
         if before != settings:
             changed = sorted(k for k in settings if before.get(k) != settings[k])
             raise SystemExit(f"fpc.libero eval: {out} holds a run with other settings ({', '.join(changed)}); "
@@ -940,17 +954,8 @@ def eval_command(args):
     partial = out / "episodes.partial.jsonl"
     done = {}
     for name in ("episodes.jsonl", "episodes.partial.jsonl"):
-        path = out / name
-        lines = path.read_text().splitlines() if path.exists() else []
-        for n, line in enumerate(lines):
-            if line.strip():
-                try:
-                    e = json.loads(line)
-                    done[(e["config"], e["task"], e["init"])] = e
-                except (ValueError, KeyError, TypeError):
-                    # the last line of an interrupted run may be cut short: that episode runs again
-                    if name == "episodes.jsonl" or n < len(lines) - 1:
-                        raise SystemExit(f"fpc.libero eval: {path} line {n + 1}: not an episode record")
+        for e in episode_log(out / name, cut_last_ok=name == "episodes.partial.jsonl"):
+            done[(e["config"], e["task"], e["init"])] = e
     if (out / "episodes.jsonl").exists():  # its episodes go on in the partial log until this run ends
         with open(partial, "a") as log:
             for e in done.values():
@@ -1134,10 +1139,8 @@ def merge_command(args):
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
             "small_step", "large_step", "settle_steps", "oracle_tolerance")
-    defaults = SETTING_DEFAULTS
-
     def setting(r, k):
-        return r.get(k, defaults.get(k))
+        return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:
         for k in same:
             if setting(r, k) != setting(first, k):

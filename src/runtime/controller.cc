@@ -76,6 +76,14 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+// No motion, the gripper at g.
+Action no_motion(double g) {
+  Action a;
+  a.gripper() = g;
+  return a;
+}
+
 double binarize(double g) { return g > 0.5 ? 1.0 : 0.0; }
 
 int camera_index(std::vector<std::string>& cameras, const std::string& name) {
@@ -269,8 +277,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   const bool settling = have_chunk && settle_left_ > 0;
   if (settling) {
     --settle_left_;
-    proposed = Action{};
-    proposed.gripper() = g_exec;
+    proposed = no_motion(g_exec);
   }
   const bool keyframe =
       have_chunk && std::isfinite(proposed.gripper()) && is_keyframe(g_exec, proposed.gripper(), c.trigger.delta_g);
@@ -342,11 +349,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
         case AnswerKind::kNoCorrection:
         case AnswerKind::kNoBare: {
           const bool held = c.mode != CorrectionMode::kPaper && retries_ < c.max_retries;
-          if (held && c.mode == CorrectionMode::kStill) {  // the policy's motion waits for the correction
-            const double g = proposed.gripper();
-            proposed = Action{};
-            proposed.gripper() = g;
-          }
+          if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
           const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
           if (corrected) {
             proposed = proposed + grown_correction(answer.answer);
@@ -373,10 +376,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
     retries_ = 0;
   }
 
-  if (stop) {  // hold: no motion, the gripper as it is
-    proposed = Action{};
-    proposed.gripper() = g_exec;
-  }
+  if (stop) proposed = no_motion(g_exec);  // hold: the gripper as it is
   result.action = safety_.apply(proposed, t, ctx.commanded, ctx.workspace);
   result.stop = stop;
   auto t3 = Clock::now();
