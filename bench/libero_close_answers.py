@@ -8,8 +8,9 @@ as the variant says:
   oracle-close   the LIBERO oracle's answer (libero.LiberoOracle, --oracle-tolerance)
 
 Prints, per init state and variant, success, steps, and each answer with the goal object's bottom
-height (m) at that moment (still where it started at an open: the grasp missed). The third slice
-of docs/libero-notes.md used it on libero_spatial task 2, init states 22 and 24:
+height (m; still where it started at an open: the grasp missed) and the oracle's delta (m) at that
+moment. The third slice of docs/libero-notes.md used it on libero_spatial task 2, init states 22
+and 24 (--lift 0.02: the fourth slice's lifted corrections):
 
   MUJOCO_GL=egl PYTHONPATH=build/python .venv/bin/python bench/libero_close_answers.py \\
       --policy out/libero_replica/libero_spatial/policy_s0 --task 2 --inits 22,24 --small-step 0.05
@@ -37,13 +38,15 @@ def episode(suite, task, init, args, variant):
         else:
             text = said
         closes[0] += event == "close"
-        log.append(f"{event}: {text} (object bottom {lo[2]:.3f})")
+        d = L.oracle_delta(env, oracle.goal, event, oracle.grasp_offset, oracle.place_height)
+        log.append(f"{event}: {text} (object bottom {lo[2]:.3f}, oracle delta {d[0]:+.3f} {d[1]:+.3f} {d[2]:+.3f})")
         return text
 
     answer.start = oracle.start  # run_controller_episode starts what reads the sim
     controller = fpc.Controller(args.policy, fpc.Supervisor.callable(answer, camera="image_1"),
                                 correction_mode=args.correction_mode, small_step=args.small_step,
-                                settle_steps=args.settle_steps, policy_cameras=["image_1"])
+                                settle_steps=args.settle_steps, lift=args.lift, lift_steps=args.lift_steps,
+                                policy_cameras=["image_1"])
     L.draw_only_what_it_reads(env, controller)
     ep = L.run_controller_episode(env, suite.get_task_init_states(task)[init], L.MAX_STEPS.get(args.suite, 300),
                                   controller, language, init, [None, answer])
@@ -61,6 +64,8 @@ def main():
     p.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
     p.add_argument("--small-step", type=float, default=0.01)
     p.add_argument("--settle-steps", type=int, default=0)
+    p.add_argument("--lift", type=float, default=0.0, help="lifted corrections at a close (m a step; 0: off)")
+    p.add_argument("--lift-steps", type=int, default=4)
     p.add_argument("--oracle-tolerance", type=float, default=0.01)
     p.add_argument("--render", type=int, default=128)
     args = p.parse_args()

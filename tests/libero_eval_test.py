@@ -13,11 +13,10 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    settings into that folder are refused; `merge` makes one table of eval folders.
 4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
 5. The LIBERO oracle: from the start pose its answer at a close says down (not with a tolerance
-   wider than the miss); in the loop
-   (`--configs fpc-oracle`, another Small step) it approves the expert's close and the episode
+   wider than the miss); in the loop (`--configs fpc-oracle`, another Small step, lifted
+   corrections, both named in results.md) it approves the expert's close and the episode
    succeeds, beside a no-supervisor episode taken from 3's folder (`--reuse`, which refuses a run of
-   other settings than those only a supervisor reads); `failures`
-   writes gen-data's output from the keyframes (a record each), refuses a finished output, and
+   other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
    `fpc train supervisor` reads it.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
@@ -190,15 +189,21 @@ try:
           "down" not in texts[0].lower() and "down" in texts[1].lower(), texts)
     env.close()
     out3 = os.path.join(tmp, "eval_oracle")
-    # (another Small step; no-supervisor's episode taken from the first eval folder: it asks no supervisor)
+    # (another Small step, lifted corrections; no-supervisor's episode taken from the first eval
+    # folder: it asks no supervisor)
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
-               "--configs", "fpc-oracle,no-supervisor", "--small-step", 0.02, "--reuse", out, "--out", out3)
+               "--configs", "fpc-oracle,no-supervisor", "--small-step", 0.02, "--lift", 0.02, "--reuse", out,
+               "--out", out3)
     res = json.load(open(os.path.join(out3, "results.json"))) if r.returncode == 0 else {}
     eps = {e["config"]: e for e in res.get("episodes", [])}
     calls = eps.get("fpc-oracle", {}).get("calls", [])
     check(f"eval fpc-oracle: the oracle answers the expert's keyframes ({[c['text'] for c in calls]}) and it succeeds",
           r.returncode == 0 and len(calls) >= 2 and calls[0]["text"] == "Yes." and
           eps["fpc-oracle"]["success"] is True, r.stdout + r.stderr)
+    header = open(os.path.join(out3, "results.md")).readline() if r.returncode == 0 else ""
+    check(f"results.md names the settings that are not the defaults ({header.strip()})",
+          "Small/Large steps 0.02/0.1 m" in header and "lifted corrections at a close (0.02 m x 4 steps)" in header,
+          header)
     reused = dict(eps.get("no-supervisor", {}))
     check("eval --reuse: no-supervisor's episode comes from the other folder, as it was",
           reused.pop("reused_from", None) == out and reused == eps2.get("no-supervisor"), json.dumps(reused)[:500])

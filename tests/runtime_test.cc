@@ -625,6 +625,82 @@ TEST(Controller, SettleStepsHoldStillAfterACorrectedNoBeforeAskingAgain) {
   EXPECT_THROW(bad.validate(), std::invalid_argument);
 }
 
+// Closes at its first call, opens at every later one.
+class CloseThenOpenPolicy final : public learn::PolicyBackend {
+ public:
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t) override {
+    std::vector<Action> chunk(4);
+    for (auto& a : chunk) a[kDx] = 0.02, a.gripper() = calls_ == 0 ? 1.0 : 0.0;
+    ++calls_;
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+
+ private:
+  int calls_ = 0;
+};
+
+TEST(Controller, LiftMovesUpAcrossAndDownAtACloseThenAsksAgain) {
+  // hold mode, lift 0.02 in phases of 2 steps, settle 1, the same No at every call: up, up,
+  // across, across, down, down (the policy's motion waiting, the gripper open), one still step,
+  // then the next call; the fourth No lets the close go ahead with the policy's motion.
+  const LanguageConfig lang;
+  const Answer left = small_left_no();
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  ForwardClosePolicy policy;
+  SequenceSupervisor supervisor({render_answer(left, lang)});
+  ControllerConfig c;
+  c.fusion.method = FusionMethod::kLatest;
+  c.supervisor_camera = "image_0";
+  c.lift = 0.02;
+  c.lift_steps = 2;
+  c.settle_steps = 1;
+  Controller controller(policy, &supervisor, c);
+  const std::vector<StepResult> steps = run_steps(controller, env, 4, 23);
+  const double dy = correction_delta(left, c.steps)[kDy];
+  ASSERT_NE(dy, 0.0);
+  for (int t = 0; t < 21; ++t) {
+    const Action& a = steps[static_cast<std::size_t>(t)].action;
+    const int phase = t % 7;  // 0-1 up, 2-3 across, 4-5 down, 6 settle
+    EXPECT_EQ(a.gripper(), 0.0) << "held, step " << t;
+    EXPECT_NEAR(a[kDx], 0.0, 1e-12) << "the policy's motion waits: step " << t;
+    EXPECT_NEAR(a[kDy], phase == 2 || phase == 3 ? dy : 0.0, 1e-12) << "step " << t;
+    EXPECT_NEAR(a[kDz], phase < 2 ? 0.02 : phase == 4 || phase == 5 ? -0.02 : 0.0, 1e-12) << "step " << t;
+  }
+  const Action& fourth = steps[21].action;
+  EXPECT_EQ(fourth.gripper(), 1.0) << "the fourth No: the change goes ahead";
+  EXPECT_NEAR(fourth[kDx], 0.02, 1e-12);
+  EXPECT_NEAR(fourth[kDz], 0.0, 1e-12);
+  ASSERT_EQ(controller.log().calls.size(), 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(controller.log().calls[static_cast<std::size_t>(k)].step, 7 * k);
+  EXPECT_EQ(controller.log().corrections, 4);
+
+  // At an open the No is corrected in one step, as without lift: the policy's motion plus the
+  // correction, the gripper kept closed (no settle steps here: asked again at once).
+  c.settle_steps = 0;
+  CloseThenOpenPolicy opener;
+  SequenceSupervisor open_no({"Yes.", render_answer(left, lang)});
+  Controller at_open(opener, &open_no, c);
+  const std::vector<StepResult> o = run_steps(at_open, env, 4, 3);
+  EXPECT_EQ(o[0].action.gripper(), 1.0) << "the close, approved";
+  EXPECT_EQ(o[1].action.gripper(), 1.0) << "the open, held";
+  EXPECT_NEAR(o[1].action[kDx], 0.02, 1e-12);
+  EXPECT_NEAR(o[1].action[kDy], dy, 1e-12);
+  EXPECT_NEAR(o[1].action[kDz], 0.0, 1e-12);
+  ASSERT_EQ(at_open.log().calls.size(), 3u) << "asked again at the next step";
+
+  ControllerConfig bad;
+  bad.lift = -0.01;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad.lift = 0.02;
+  bad.lift_steps = 0;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad.lift_steps = 2;
+  bad.mode = CorrectionMode::kPaper;
+  EXPECT_THROW(bad.validate(), std::invalid_argument) << "paper mode does not hold";
+}
+
 // Keeps the image of its first query.
 class ImageKeeper final : public Supervisor {
  public:

@@ -782,6 +782,8 @@ def settings_text(result):
         text += f", correction mode {r['correction_mode']}"
     if r["settle_steps"] != SETTING_DEFAULTS["settle_steps"]:
         text += f", {r['settle_steps']} settle steps"
+    if r["lift"] != SETTING_DEFAULTS["lift"]:
+        text += f", lifted corrections at a close ({r['lift']:g} m x {r['lift_steps']} steps)"
     if r["oracle_tolerance"] != SETTING_DEFAULTS["oracle_tolerance"]:
         text += f", the oracle's Yes within {r['oracle_tolerance']:g} m"
     return text
@@ -874,9 +876,10 @@ def eval_picture(result, path):
 
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps",
-                       "oracle_tolerance")
+                       "oracle_tolerance", "lift", "lift_steps")
 # Settings a run from before they were settings had.
-SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01}
+SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01, "lift": 0.0,
+                    "lift_steps": 4}
 
 
 def run_settings(run_file):
@@ -939,7 +942,7 @@ def eval_command(args):
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
                 "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
                 "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-                "oracle_tolerance": args.oracle_tolerance}
+                "oracle_tolerance": args.oracle_tolerance, "lift": args.lift, "lift_steps": args.lift_steps}
     run_file = out / "run.json"
     if run_file.exists():
         before = run_settings(run_file)
@@ -1000,7 +1003,8 @@ def eval_command(args):
                                                          policy_cameras=[] if expert else ["image_1"],
                                                          threads=args.threads, policy_spec=args.policy_spec,
                                                          small_step=args.small_step, large_step=args.large_step,
-                                                         settle_steps=args.settle_steps),
+                                                         settle_steps=args.settle_steps, lift=args.lift,
+                                                         lift_steps=args.lift_steps),
                                           [expert, oracle])
                     controller, readers = controllers[c]
                     draw_only_what_it_reads(env, controller)
@@ -1030,7 +1034,8 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "oracle_tolerance": args.oracle_tolerance, "inits_text": args.inits, "policy": args.policy,
+              "oracle_tolerance": args.oracle_tolerance, "lift": args.lift, "lift_steps": args.lift_steps,
+              "inits_text": args.inits, "policy": args.policy,
               "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
               "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
@@ -1069,7 +1074,7 @@ def failures_command(args):
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
                                 policy_cameras=[] if expert else ["image_1"], threads=args.threads,
                                 policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step,
-                                settle_steps=args.settle_steps)
+                                settle_steps=args.settle_steps, lift=args.lift, lift_steps=args.lift_steps)
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
@@ -1138,7 +1143,7 @@ def merge_command(args):
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step", "settle_steps", "oracle_tolerance")
+            "small_step", "large_step", "settle_steps", "oracle_tolerance", "lift", "lift_steps")
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:
@@ -1222,13 +1227,19 @@ def main(argv=None):
                    help="the oracle's Yes (fpc-oracle, and the judge of the others): within this on every axis (m)")
     v.add_argument("--settle-steps", type=int, default=0,
                    help="hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
+    v.add_argument("--lift", type=float, default=0.0,
+                   help="hold / still mode, at a close: a corrected No moves the hand up (+LIFT m in z a step), "
+                        "across (the correction a step) and down, --lift-steps steps each, instead of sideways "
+                        "with the fingers around the object (0: off)")
+    v.add_argument("--lift-steps", type=int, default=4, help="--lift: steps in each of the up, across and down phases")
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--reuse", action="append", metavar="DIR",
                    help="take the episodes of configurations that ask no supervisor (no-supervisor, "
                         "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
-                        "them again; its settings may differ only in --supervisor, the step sizes and "
-                        "--correction-mode (repeatable)")
+                        "them again; its settings may differ only in what a supervisor alone reads (--supervisor, "
+                        "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --lift, "
+                        "--lift-steps; repeatable)")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
@@ -1248,6 +1259,8 @@ def main(argv=None):
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
+    f.add_argument("--lift", type=float, default=0.0, help="the loop's lifted corrections at a close (m a step)")
+    f.add_argument("--lift-steps", type=int, default=4, help="--lift: steps a phase")
     f.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--render", type=int, default=128)

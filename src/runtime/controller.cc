@@ -70,6 +70,10 @@ void ControllerConfig::validate() const {
     throw std::invalid_argument("controller: step_growth must be >= 1");
   if (lookahead < 0) throw std::invalid_argument("controller: lookahead must be >= 0");
   if (settle_steps < 0) throw std::invalid_argument("controller: settle_steps must be >= 0");
+  if (!(std::isfinite(lift) && lift >= 0)) throw std::invalid_argument("controller: lift must be >= 0");
+  if (lift_steps < 1) throw std::invalid_argument("controller: lift_steps must be >= 1");
+  if (lift > 0 && mode == CorrectionMode::kPaper)
+    throw std::invalid_argument("controller: lift needs correction mode hold or still (paper mode does not hold)");
 }
 
 namespace {
@@ -192,6 +196,7 @@ void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   t_ = 0;
   retries_ = 0;
   settle_left_ = 0;
+  path_.clear();
   fusion_.reset();
   safety_ = SafetyLayer(config_.safety);
   chunk_.clear();
@@ -273,9 +278,13 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   }
   const double g_exec = safety_.gripper();
   if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
-  // After a corrected No (settle_steps): no motion, the gripper kept, nobody asked.
-  const bool settling = have_chunk && settle_left_ > 0;
-  if (settling) {
+  // After a corrected No: the rest of its lift path, then settle_steps of no motion; the gripper
+  // kept, nobody asked.
+  const bool settling = have_chunk && (!path_.empty() || settle_left_ > 0);
+  if (settling && !path_.empty()) {
+    proposed = no_motion(g_exec) + path_.front();
+    path_.erase(path_.begin());
+  } else if (settling) {
     --settle_left_;
     proposed = no_motion(g_exec);
   }
@@ -351,7 +360,19 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
           const bool held = c.mode != CorrectionMode::kPaper && retries_ < c.max_retries;
           if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
           const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
-          if (corrected) {
+          if (corrected && held && c.lift > 0 && event == GripperEvent::kClose) {
+            // up, across, down: this step is the path's first
+            Action up, down;
+            up[kDz] = c.lift;
+            down[kDz] = -c.lift;
+            const Action across = grown_correction(answer.answer);
+            path_.assign(static_cast<std::size_t>(c.lift_steps), up);
+            path_.insert(path_.end(), static_cast<std::size_t>(c.lift_steps), across);
+            path_.insert(path_.end(), static_cast<std::size_t>(c.lift_steps), down);
+            proposed = no_motion(g_exec) + path_.front();
+            path_.erase(path_.begin());
+            ++log_.corrections;
+          } else if (corrected) {
             proposed = proposed + grown_correction(answer.answer);
             ++log_.corrections;
           }
