@@ -5,7 +5,7 @@ as the variant says:
 
   yes            Yes (the loop as without a supervisor)
   bare-no        a bare "No." at the first close, then Yes (only the hold's delay)
-  oracle-close   the LIBERO oracle's answer (libero.LiberoOracle, --oracle-tolerance)
+  oracle-close   the LIBERO oracle's answer (libero.LiberoOracle, --oracle-tolerance, --oracle-rule)
 
 Prints, per init state and variant, success, steps, and each answer with the goal object's bottom
 height (m; still where it started at an open: the grasp missed) and the oracle's delta (m) at that
@@ -25,7 +25,7 @@ VARIANTS = ("yes", "bare-no", "oracle-close")
 
 def episode(suite, task, init, args, variant):
     env, language = L.make_env(suite, task, args.render, "fast", cameras=[])
-    oracle = L.LiberoOracle(tolerance=args.oracle_tolerance)
+    oracle = L.LiberoOracle(tolerance=args.oracle_tolerance, rule=args.oracle_rule)
     log, closes = [], [0]
 
     def answer(image, instruction, event):
@@ -67,6 +67,7 @@ def main():
     p.add_argument("--lift", type=float, default=0.0, help="lifted corrections at a close (m a step; 0: off)")
     p.add_argument("--lift-steps", type=int, default=4)
     p.add_argument("--oracle-tolerance", type=float, default=0.01)
+    p.add_argument("--oracle-rule", choices=L.ORACLE_RULES, default="pose")
     p.add_argument("--render", type=int, default=128)
     args = p.parse_args()
     suite = L.load_suite(args.suite)

@@ -187,6 +187,35 @@ try:
     texts = [o(None, language, "close") for o in (loose, strict)]
     check(f"the oracle's tolerance: an axis off by less is not named ({texts})",
           "down" not in texts[0].lower() and "down" in texts[1].lower(), texts)
+    # The outcome rule: the close tried ahead from the start pose (the hand 10 cm over the bowl)
+    # fails, and the branch leaves the episode as it was: a step after it is the step without it.
+    def sim_state():
+        return np.concatenate([env.env.sim.data.qpos, env.env.sim.data.qvel, [env.env.timestep]])
+    step = [0.3, -0.2, -0.4, 0.0, 0.0, 0.1, -1.0]
+    before = L.SimSnapshot(env)
+    env.step(step)
+    plain = sim_state()
+    before.restore()
+    outcome = L.LiberoOracle(rule="outcome")
+    outcome.start(env)
+    text = outcome(None, language, "close")
+    env.step(step)
+    check(f"the outcome rule at the start: the close tried ahead fails ({text}), and the branch changes "
+          f"nothing ({np.abs(sim_state() - plain).max():.1e})", outcome.branches == 1 and "down" in text.lower()
+          and np.array_equal(sim_state(), plain), text)
+    # Where the expert closes and opens, the grasp and the release tried ahead hold.
+    expert = L.PickPlaceExpert(env, *goal)
+    before.restore()
+    obs = env.env._get_observations(force_update=True)
+    held = {}
+    for _ in range(160):
+        if expert.phase in (2, 6) and expert.t_phase == 0 and expert.phase not in held:
+            held[expert.phase] = L.branch_outcome(env, goal, "close" if expert.phase == 2 else "open")
+        obs, _, done, _ = env.step(expert.act(obs).tolist())
+        if done:
+            break
+    check(f"the outcome rule holds where the expert closes and opens ({held}; the expert succeeded: {done})",
+          held == {2: True, 6: True} and done, held)
     env.close()
     out3 = os.path.join(tmp, "eval_oracle")
     # (another Small step, lifted corrections; no-supervisor's episode taken from the first eval

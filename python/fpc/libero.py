@@ -610,18 +610,91 @@ def oracle_delta(env, goal, event, grasp_offset=None, place_height=None):
     return np.array([tcentre[0] - centre[0], tcentre[1] - centre[1], dz])
 
 
-class LiberoOracle:
-    """The oracle supervisor on LIBERO (privileged state, as the sim's): its answer is the pose rule
-    of the paper's generator (docs/paper-notes.md) on oracle_delta in x, y and z: Yes within 1 cm on
-    every axis, else No with a clause per axis off (Small up to 10 cm, Large beyond). The rotation is
-    not judged. `tolerance` (m) widens the Yes: an axis off by at most this much is not named (1 cm,
-    the rule's own, by default). As a callable for fpc.Supervisor.callable; `record` (a list) gets
-    each keyframe's image, event, delta and answer text."""
+class SimSnapshot:
+    """Everything a LIBERO step changes, kept so that a branch (steps tried ahead) leaves the episode
+    as it was: MuJoCo's integration state (qpos, qvel, act, ctrl, the solver's warm start), the
+    env's step count and clock, the grippers' accumulated commands and the observables' sampling
+    clocks. The object-state trackers of fixtures (lights, faucets) are not kept: pick and place
+    only."""
 
-    def __init__(self, grasp_offset=None, record=None, tolerance=0.01):
+    def __init__(self, env):
+        import mujoco
+        e = env.env
+        self.e, self.mujoco = e, mujoco
+        self.model, self.data = e.sim.model._model, e.sim.data._data
+        self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.state = np.empty(mujoco.mj_stateSize(self.model, self.spec))
+        mujoco.mj_getState(self.model, self.data, self.state, self.spec)
+        self.counters = (e.timestep, e.cur_time, e.done, e.ignore_done)
+        self.grippers = [np.copy(r.gripper.current_action) for r in e.robots]
+        self.observables = {k: (o._time_since_last_sample, o._current_delay, np.copy(o._current_observed_value),
+                                o._sampled) for k, o in e._observables.items()}
+
+    def restore(self):
+        e = self.e
+        self.mujoco.mj_setState(self.model, self.data, self.state, self.spec)
+        e.sim.forward()
+        e.timestep, e.cur_time, e.done, e.ignore_done = self.counters
+        for r, g in zip(e.robots, self.grippers):
+            r.gripper.current_action = np.copy(g)
+        for k, (t, delay, value, sampled) in self.observables.items():
+            o = e._observables[k]
+            o._time_since_last_sample, o._current_delay, o._current_observed_value, o._sampled = (
+                t, delay, np.copy(value), sampled)
+
+
+# The outcome rule's branches (LIBERO steps at 20 Hz): a close held, then a lift; an open held.
+OUTCOME_CLOSE_STEPS, OUTCOME_LIFT_STEPS, OUTCOME_OPEN_STEPS = 12, 15, 20
+OUTCOME_LIFTED = 0.03  # m the object's bottom must rise in the lift for a grasp
+
+
+def branch_outcome(env, goal, event):
+    """Tries the gripper change ahead in LIBERO's physics and undoes it (SimSnapshot): at a close,
+    the fingers closed where the hand is (OUTCOME_CLOSE_STEPS, no motion) and lifted
+    (OUTCOME_LIFT_STEPS at half an OSC unit up); the grasp holds when the goal's object rose
+    OUTCOME_LIFTED with it. At an open, the fingers opened (OUTCOME_OPEN_STEPS, no motion); the
+    release holds when LIBERO's own goal predicates are met. Returns whether it held."""
+    e = env.env
+    obj = goal[0]
+    snap = SimSnapshot(env)
+    e.ignore_done = True  # a branch near the step limit must not end the episode
+    try:
+        if event == "close":
+            bottom = extent(env, obj)[0][2]
+            for _ in range(OUTCOME_CLOSE_STEPS):
+                e.step([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            for _ in range(OUTCOME_LIFT_STEPS):
+                e.step([0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0])
+            return bool(extent(env, obj)[0][2] - bottom >= OUTCOME_LIFTED)
+        for _ in range(OUTCOME_OPEN_STEPS):
+            e.step([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
+        return bool(e._check_success())
+    finally:
+        snap.restore()
+
+
+ORACLE_RULES = ("pose", "outcome")
+
+
+class LiberoOracle:
+    """The oracle supervisor on LIBERO (privileged state, as the sim's). Its correction is
+    oracle_delta in x, y and z, a clause per axis off by more than `tolerance` (Small up to 10 cm,
+    Large beyond); the rotation is not judged. Whether it says No is the rule's:
+      pose     the paper generator's pose rule (docs/paper-notes.md): No when an axis is off by
+               more than `tolerance` (1 cm, the rule's own, by default) from the expert's target;
+      outcome  the gripper change tried ahead in the physics (branch_outcome): Yes when the grasp
+               or the release holds, whatever the pose; else No with the correction (the largest
+               axis when none is off by more than `tolerance`).
+    As a callable for fpc.Supervisor.callable; `record` (a list) gets each keyframe's image, event,
+    delta and answer text."""
+
+    def __init__(self, grasp_offset=None, record=None, tolerance=0.01, rule="pose"):
         import fpc
-        self.fpc, self.grasp_offset, self.record, self.tolerance = fpc, grasp_offset, record, tolerance
+        if rule not in ORACLE_RULES:
+            raise ValueError(f"LiberoOracle: rule {rule!r}: expected one of {', '.join(ORACLE_RULES)}")
+        self.fpc, self.grasp_offset, self.record, self.tolerance, self.rule = fpc, grasp_offset, record, tolerance, rule
         self.env, self.goal, self.place_height = None, None, None
+        self.branches, self.branch_s = 0, 0.0  # the outcome rule's branches and their time
 
     def start(self, env):
         self.env, self.goal = env, pick_place_goal(env)
@@ -633,6 +706,15 @@ class LiberoOracle:
             return "Yes."
         d = oracle_delta(self.env, self.goal, event, self.grasp_offset, self.place_height)
         named = np.where(np.abs(d) > self.tolerance, d, 0.0)  # within 1 cm the rule says Yes anyway
+        if self.rule == "outcome":
+            t0 = time.perf_counter()
+            held = branch_outcome(self.env, self.goal, event)
+            self.branches, self.branch_s = self.branches + 1, self.branch_s + time.perf_counter() - t0
+            if held:
+                named = np.zeros(3)
+            elif not np.any(named):  # a failure within the tolerance: the axis furthest off, Small
+                k = int(np.argmax(np.abs(d)))
+                named[k] = (1.0 if d[k] >= 0 else -1.0) * max(abs(float(d[k])), 0.0101)
         text = self.fpc.render_delta(float(named[0]), float(named[1]), float(named[2]), 0.0)
         if self.record is not None:
             self.record.append({"image": image, "event": event, "delta": [float(v) for v in d] + [0.0],
@@ -647,8 +729,8 @@ class JudgedSupervisor:
     accuracy on the keyframes the policy reaches in closed loop. The oracle's own time is kept
     apart (`oracle_s`) and left out of the supervisor's in the step costs."""
 
-    def __init__(self, backend, grasp_offset=None, tolerance=0.01):
-        self.backend, self.oracle = backend, LiberoOracle(grasp_offset, tolerance=tolerance)
+    def __init__(self, backend, grasp_offset=None, tolerance=0.01, rule="pose"):
+        self.backend, self.oracle = backend, LiberoOracle(grasp_offset, tolerance=tolerance, rule=rule)
         self.judged, self.oracle_s = [], 0.0
 
     def start(self, env):
@@ -786,6 +868,8 @@ def settings_text(result):
         text += f", lifted corrections at a close ({r['lift']:g} m x {r['lift_steps']} steps)"
     if r["oracle_tolerance"] != SETTING_DEFAULTS["oracle_tolerance"]:
         text += f", the oracle's Yes within {r['oracle_tolerance']:g} m"
+    if r["oracle_rule"] != SETTING_DEFAULTS["oracle_rule"]:
+        text += f", the oracle's {r['oracle_rule']} rule"
     return text
 
 
@@ -876,10 +960,10 @@ def eval_picture(result, path):
 
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps",
-                       "oracle_tolerance", "lift", "lift_steps")
+                       "oracle_tolerance", "oracle_rule", "lift", "lift_steps")
 # Settings a run from before they were settings had.
-SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01, "lift": 0.0,
-                    "lift_steps": 4}
+SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01,
+                    "oracle_rule": "pose", "lift": 0.0, "lift_steps": 4}
 
 
 def run_settings(run_file):
@@ -942,7 +1026,8 @@ def eval_command(args):
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
                 "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
                 "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-                "oracle_tolerance": args.oracle_tolerance, "lift": args.lift, "lift_steps": args.lift_steps}
+                "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, "lift": args.lift,
+                "lift_steps": args.lift_steps}
     run_file = out / "run.json"
     if run_file.exists():
         before = run_settings(run_file)
@@ -993,9 +1078,10 @@ def eval_command(args):
                         expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
                         oracle = None
                         if supervised == "oracle":
-                            oracle = LiberoOracle(tolerance=args.oracle_tolerance)
+                            oracle = LiberoOracle(tolerance=args.oracle_tolerance, rule=args.oracle_rule)
                         elif supervised and supervisor is not None:  # the oracle judges its answers
-                            oracle = JudgedSupervisor(supervisor, tolerance=args.oracle_tolerance)
+                            oracle = JudgedSupervisor(supervisor, tolerance=args.oracle_tolerance,
+                                                      rule=args.oracle_rule)
                         sup = (fpc.Supervisor.callable(oracle, camera=supervisor.camera if supervisor else "image_1")
                                if oracle else None)
                         controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
@@ -1034,7 +1120,8 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "oracle_tolerance": args.oracle_tolerance, "lift": args.lift, "lift_steps": args.lift_steps,
+              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, "lift": args.lift,
+              "lift_steps": args.lift_steps,
               "inits_text": args.inits, "policy": args.policy,
               "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
@@ -1068,7 +1155,7 @@ def failures_command(args):
         raise SystemExit(f"fpc.libero failures: {out} holds a finished output; use another --out")
     writer = fpc.FailureWriter(str(out))
     keyframes = []
-    oracle = LiberoOracle(record=keyframes, tolerance=args.oracle_tolerance)
+    oracle = LiberoOracle(record=keyframes, tolerance=args.oracle_tolerance, rule=args.oracle_rule)
     expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
     controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
@@ -1143,7 +1230,7 @@ def merge_command(args):
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step", "settle_steps", "oracle_tolerance", "lift", "lift_steps")
+            "small_step", "large_step", "settle_steps", "oracle_tolerance", "oracle_rule", "lift", "lift_steps")
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:
@@ -1225,6 +1312,9 @@ def main(argv=None):
     v.add_argument("--large-step", type=float, default=0.1, help="what a Large clause adds (m)")
     v.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes (fpc-oracle, and the judge of the others): within this on every axis (m)")
+    v.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",
+                   help="when the oracle says No: pose (the expert's target missed by more than the tolerance) or "
+                        "outcome (the gripper change tried ahead in the physics fails)")
     v.add_argument("--settle-steps", type=int, default=0,
                    help="hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
     v.add_argument("--lift", type=float, default=0.0,
@@ -1238,7 +1328,7 @@ def main(argv=None):
                    help="take the episodes of configurations that ask no supervisor (no-supervisor, "
                         "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
                         "them again; its settings may differ only in what a supervisor alone reads (--supervisor, "
-                        "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --lift, "
+                        "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --oracle-rule, --lift, "
                         "--lift-steps; repeatable)")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
@@ -1263,6 +1353,8 @@ def main(argv=None):
     f.add_argument("--lift-steps", type=int, default=4, help="--lift: steps a phase")
     f.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes: within this on every axis (m)")
+    f.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",
+                   help="the labels' No: pose (the expert's target missed) or outcome (the change tried ahead fails)")
     f.add_argument("--render", type=int, default=128)
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True)
