@@ -10,7 +10,7 @@ as the variant says:
 Prints, per init state and variant, success, steps, and each answer with the goal object's bottom
 height (m; still where it started at an open: the grasp missed) and the oracle's delta (m) at that
 moment. The third slice of docs/libero-notes.md used it on libero_spatial task 2, init states 22
-and 24 (--lift 0.02: the fourth slice's lifted corrections):
+and 24 (--lift, --correction-steps, --oracle-rule outcome: the fourth slice's):
 
   MUJOCO_GL=egl PYTHONPATH=build/python .venv/bin/python bench/libero_close_answers.py \\
       --policy out/libero_replica/libero_spatial/policy_s0 --task 2 --inits 22,24 --small-step 0.05
@@ -45,7 +45,8 @@ def episode(suite, task, init, args, variant):
     answer.start = oracle.start  # run_controller_episode starts what reads the sim
     controller = fpc.Controller(args.policy, fpc.Supervisor.callable(answer, camera="image_1"),
                                 correction_mode=args.correction_mode, small_step=args.small_step,
-                                settle_steps=args.settle_steps, lift=args.lift, lift_steps=args.lift_steps,
+                                settle_steps=args.settle_steps, correction_steps=args.correction_steps,
+                                lift=args.lift,
                                 policy_cameras=["image_1"])
     L.draw_only_what_it_reads(env, controller)
     ep = L.run_controller_episode(env, suite.get_task_init_states(task)[init], L.MAX_STEPS.get(args.suite, 300),
@@ -64,8 +65,8 @@ def main():
     p.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
     p.add_argument("--small-step", type=float, default=0.01)
     p.add_argument("--settle-steps", type=int, default=0)
-    p.add_argument("--lift", type=float, default=0.0, help="lifted corrections at a close (m a step; 0: off)")
-    p.add_argument("--lift-steps", type=int, default=4)
+    p.add_argument("--correction-steps", type=int, default=1)
+    p.add_argument("--lift", type=float, default=0.0, help="at a close, m up and down a step (0: off)")
     p.add_argument("--oracle-tolerance", type=float, default=0.01)
     p.add_argument("--oracle-rule", choices=L.ORACLE_RULES, default="pose")
     p.add_argument("--render", type=int, default=128)

@@ -641,8 +641,8 @@ class CloseThenOpenPolicy final : public learn::PolicyBackend {
   int calls_ = 0;
 };
 
-TEST(Controller, LiftMovesUpAcrossAndDownAtACloseThenAsksAgain) {
-  // hold mode, lift 0.02 in phases of 2 steps, settle 1, the same No at every call: up, up,
+TEST(Controller, CorrectionStepsAndLiftMoveUpAcrossAndDownAtACloseThenAsksAgain) {
+  // hold mode, correction_steps 2, lift 0.02, settle 1, the same No at every call: up, up,
   // across, across, down, down (the policy's motion waiting, the gripper open), one still step,
   // then the next call; the fourth No lets the close go ahead with the policy's motion.
   const LanguageConfig lang;
@@ -653,8 +653,8 @@ TEST(Controller, LiftMovesUpAcrossAndDownAtACloseThenAsksAgain) {
   ControllerConfig c;
   c.fusion.method = FusionMethod::kLatest;
   c.supervisor_camera = "image_0";
+  c.correction_steps = 2;
   c.lift = 0.02;
-  c.lift_steps = 2;
   c.settle_steps = 1;
   Controller controller(policy, &supervisor, c);
   const std::vector<StepResult> steps = run_steps(controller, env, 4, 23);
@@ -676,27 +676,31 @@ TEST(Controller, LiftMovesUpAcrossAndDownAtACloseThenAsksAgain) {
   for (int k = 0; k < 4; ++k) EXPECT_EQ(controller.log().calls[static_cast<std::size_t>(k)].step, 7 * k);
   EXPECT_EQ(controller.log().corrections, 4);
 
-  // At an open the No is corrected in one step, as without lift: the policy's motion plus the
-  // correction, the gripper kept closed (no settle steps here: asked again at once).
+  // At an open there is no lift: the correction's 2 steps, the policy's motion waiting and the
+  // gripper kept closed, then asked again (no settle steps here).
   c.settle_steps = 0;
   CloseThenOpenPolicy opener;
   SequenceSupervisor open_no({"Yes.", render_answer(left, lang)});
   Controller at_open(opener, &open_no, c);
-  const std::vector<StepResult> o = run_steps(at_open, env, 4, 3);
+  const std::vector<StepResult> o = run_steps(at_open, env, 4, 4);
   EXPECT_EQ(o[0].action.gripper(), 1.0) << "the close, approved";
-  EXPECT_EQ(o[1].action.gripper(), 1.0) << "the open, held";
-  EXPECT_NEAR(o[1].action[kDx], 0.02, 1e-12);
-  EXPECT_NEAR(o[1].action[kDy], dy, 1e-12);
-  EXPECT_NEAR(o[1].action[kDz], 0.0, 1e-12);
-  ASSERT_EQ(at_open.log().calls.size(), 3u) << "asked again at the next step";
+  for (int t = 1; t <= 2; ++t) {
+    const Action& a = o[static_cast<std::size_t>(t)].action;
+    EXPECT_EQ(a.gripper(), 1.0) << "the open, held: step " << t;
+    EXPECT_NEAR(a[kDx], 0.0, 1e-12) << "step " << t;
+    EXPECT_NEAR(a[kDy], dy, 1e-12) << "step " << t;
+    EXPECT_NEAR(a[kDz], 0.0, 1e-12) << "step " << t;
+  }
+  ASSERT_EQ(at_open.log().calls.size(), 3u);
+  EXPECT_EQ(at_open.log().calls[2].step, 3) << "asked again after the correction's steps";
 
   ControllerConfig bad;
   bad.lift = -0.01;
   EXPECT_THROW(bad.validate(), std::invalid_argument);
   bad.lift = 0.02;
-  bad.lift_steps = 0;
+  bad.correction_steps = 0;
   EXPECT_THROW(bad.validate(), std::invalid_argument);
-  bad.lift_steps = 2;
+  bad.correction_steps = 2;
   bad.mode = CorrectionMode::kPaper;
   EXPECT_THROW(bad.validate(), std::invalid_argument) << "paper mode does not hold";
 }

@@ -864,8 +864,12 @@ def settings_text(result):
         text += f", correction mode {r['correction_mode']}"
     if r["settle_steps"] != SETTING_DEFAULTS["settle_steps"]:
         text += f", {r['settle_steps']} settle steps"
+    if r["correction_steps"] != SETTING_DEFAULTS["correction_steps"]:
+        text += f", corrections over {r['correction_steps']} steps"
     if r["lift"] != SETTING_DEFAULTS["lift"]:
-        text += f", lifted corrections at a close ({r['lift']:g} m x {r['lift_steps']} steps)"
+        text += f", lifted {r['lift']:g} m a step at a close"
+    if r["max_retries"] != SETTING_DEFAULTS["max_retries"]:
+        text += f", at most {r['max_retries']} retries"
     if r["oracle_tolerance"] != SETTING_DEFAULTS["oracle_tolerance"]:
         text += f", the oracle's Yes within {r['oracle_tolerance']:g} m"
     if r["oracle_rule"] != SETTING_DEFAULTS["oracle_rule"]:
@@ -910,8 +914,9 @@ def eval_tables(result):
     judged = [(c, judge_summary([e for e in eps if e["config"] == c])) for c in configs]
     judged = [(c, j) for c, j in judged if j["calls"]]
     if judged:
-        lines += ["", "The supervisor against the oracle at the keyframes the policy reached (the oracle's pose rule "
-                  "on the same scene):", "",
+        rule = result.get("oracle_rule", SETTING_DEFAULTS["oracle_rule"])
+        lines += ["", f"The supervisor against the oracle at the keyframes the policy reached (the oracle's {rule} "
+                  "rule on the same scene):", "",
                   "| configuration | calls | Yes/No agree | oracle No caught | of them, the oracle's direction | "
                   "oracle Yes passed |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
         for c, j in judged:
@@ -960,10 +965,10 @@ def eval_picture(result, path):
 
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps",
-                       "oracle_tolerance", "oracle_rule", "lift", "lift_steps")
+                       "oracle_tolerance", "oracle_rule", "correction_steps", "lift", "max_retries")
 # Settings a run from before they were settings had.
 SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01,
-                    "oracle_rule": "pose", "lift": 0.0, "lift_steps": 4}
+                    "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0, "max_retries": 3}
 
 
 def run_settings(run_file):
@@ -1026,8 +1031,8 @@ def eval_command(args):
                 "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
                 "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
                 "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-                "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, "lift": args.lift,
-                "lift_steps": args.lift_steps}
+                "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule,
+                "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries}
     run_file = out / "run.json"
     if run_file.exists():
         before = run_settings(run_file)
@@ -1089,8 +1094,9 @@ def eval_command(args):
                                                          policy_cameras=[] if expert else ["image_1"],
                                                          threads=args.threads, policy_spec=args.policy_spec,
                                                          small_step=args.small_step, large_step=args.large_step,
-                                                         settle_steps=args.settle_steps, lift=args.lift,
-                                                         lift_steps=args.lift_steps),
+                                                         settle_steps=args.settle_steps,
+                                                         correction_steps=args.correction_steps, lift=args.lift,
+                                                         max_retries=args.max_retries),
                                           [expert, oracle])
                     controller, readers = controllers[c]
                     draw_only_what_it_reads(env, controller)
@@ -1120,8 +1126,8 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, "lift": args.lift,
-              "lift_steps": args.lift_steps,
+              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule,
+              "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries,
               "inits_text": args.inits, "policy": args.policy,
               "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
@@ -1161,7 +1167,8 @@ def failures_command(args):
                                 fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
                                 policy_cameras=[] if expert else ["image_1"], threads=args.threads,
                                 policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step,
-                                settle_steps=args.settle_steps, lift=args.lift, lift_steps=args.lift_steps)
+                                settle_steps=args.settle_steps, correction_steps=args.correction_steps, lift=args.lift,
+                                max_retries=args.max_retries)
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
@@ -1230,7 +1237,8 @@ def merge_command(args):
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step", "settle_steps", "oracle_tolerance", "oracle_rule", "lift", "lift_steps")
+            "small_step", "large_step", "settle_steps", "oracle_tolerance", "oracle_rule", "correction_steps", "lift",
+            "max_retries")
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:
@@ -1317,19 +1325,22 @@ def main(argv=None):
                         "outcome (the gripper change tried ahead in the physics fails)")
     v.add_argument("--settle-steps", type=int, default=0,
                    help="hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
+    v.add_argument("--correction-steps", type=int, default=1,
+                   help="hold / still mode: a corrected No's motion lasts N steps, the correction in each, the "
+                        "policy's motion waiting (1: Algorithm 2's one step; OSC reaches a delta over several)")
     v.add_argument("--lift", type=float, default=0.0,
-                   help="hold / still mode, at a close: a corrected No moves the hand up (+LIFT m in z a step), "
-                        "across (the correction a step) and down, --lift-steps steps each, instead of sideways "
-                        "with the fingers around the object (0: off)")
-    v.add_argument("--lift-steps", type=int, default=4, help="--lift: steps in each of the up, across and down phases")
+                   help="hold / still mode, at a close: the correction's steps between as many up (+LIFT m in z "
+                        "each) and down, instead of a sideways move with the fingers around the object (0: off)")
+    v.add_argument("--max-retries", type=int, default=3,
+                   help="hold / still mode: Nos in a row before the gripper change goes ahead anyway")
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
     v.add_argument("--reuse", action="append", metavar="DIR",
                    help="take the episodes of configurations that ask no supervisor (no-supervisor, "
                         "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
                         "them again; its settings may differ only in what a supervisor alone reads (--supervisor, "
-                        "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --oracle-rule, --lift, "
-                        "--lift-steps; repeatable)")
+                        "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --oracle-rule, "
+                        "--correction-steps, --lift, --max-retries; repeatable)")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
@@ -1349,8 +1360,9 @@ def main(argv=None):
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
-    f.add_argument("--lift", type=float, default=0.0, help="the loop's lifted corrections at a close (m a step)")
-    f.add_argument("--lift-steps", type=int, default=4, help="--lift: steps a phase")
+    f.add_argument("--correction-steps", type=int, default=1, help="the loop's steps a corrected No moves for")
+    f.add_argument("--lift", type=float, default=0.0, help="the loop's lift at a close (m a step)")
+    f.add_argument("--max-retries", type=int, default=3, help="the loop's Nos in a row before a change goes ahead")
     f.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",

@@ -134,11 +134,13 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--settle-steps", c.settle_steps,
                   "hold / still mode: steps of no motion after a corrected No before asking again (0: at once)")
       ->capture_default_str();
-  cmd->add_option("--lift", c.lift,
-                  "hold / still mode, at a close: a corrected No moves the hand up (+LIFT in z a step), across (the "
-                  "correction a step) and down, --lift-steps steps each (0: off, Algorithm 2's one step)")
+  cmd->add_option("--correction-steps", c.correction_steps,
+                  "hold / still mode: a corrected No's motion lasts N steps, the correction in each, the policy's "
+                  "motion waiting (1: Algorithm 2's one step)")
       ->capture_default_str();
-  cmd->add_option("--lift-steps", c.lift_steps, "--lift: steps in each of the up, across and down phases")
+  cmd->add_option("--lift", c.lift,
+                  "hold / still mode, at a close: the correction's steps between as many up (+LIFT in z each) and "
+                  "down (0: off)")
       ->capture_default_str();
   cmd->add_option("--step-growth", c.step_growth,
                   "hold mode: a further No in the same direction multiplies that axis's Small step by this "

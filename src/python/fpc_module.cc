@@ -222,11 +222,11 @@ class PyController {
                const std::string& on_failure, const std::string& on_policy_failure,
                const std::string& supervisor_camera, std::vector<std::string> policy_cameras, int threads,
                double policy_timeout, int policy_retries, const std::string& policy_spec, double small_step,
-               double large_step, int settle_steps, double lift, int lift_steps) {
+               double large_step, int settle_steps, int correction_steps, double lift) {
     runtime::ControllerConfig c;
     c.settle_steps = settle_steps;
+    c.correction_steps = correction_steps;
     c.lift = lift;
-    c.lift_steps = lift_steps;
     c.steps.small_step = small_step;
     c.steps.large_step = large_step;
     c.steps.validate();
@@ -636,18 +636,18 @@ PYBIND11_MODULE(_fpc, m) {
   py::class_<PyController>(m, "Controller", "FPC's closed loop, step by step, for a harness that owns the environment.")
       .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double,
                     const std::string&, int, int, const std::string&, const std::string&, const std::string&,
-                    std::vector<std::string>, int, double, int, const std::string&, double, double, int, double, int>(),
+                    std::vector<std::string>, int, double, int, const std::string&, double, double, int, int, double>(),
            "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
            "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
            "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
            "policy_cameras"_a = std::vector<std::string>{"image_1"}, "threads"_a = 1, "policy_timeout"_a = 10.0,
            "policy_retries"_a = 1, "policy_spec"_a = "auto", "small_step"_a = 0.01, "large_step"_a = 0.1,
-           "settle_steps"_a = 0, "lift"_a = 0.0, "lift_steps"_a = 4,
+           "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0,
            "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
            "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
-           "again. lift > 0: hold / still mode, a corrected No at a close moves the hand up (+lift in z a step), "
-           "across (the correction a step) and down, lift_steps steps each, the policy's motion waiting. policy: a "
-           "model directory, TorchScript file, server URL (ws://, http://.../act, "
+           "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
+           "policy's motion waiting. lift > 0: at a close, those steps between as many up (+lift in z each) and "
+           "down. policy: a model directory, TorchScript file, server URL (ws://, http://.../act, "
            ".../api/inference), or a "
            "callable observation -> [H, 7] chunk (it sees policy_cameras' images).")
       .def("reset", &PyController::reset, "instruction"_a, "seed"_a = 0, "Starts an episode.")

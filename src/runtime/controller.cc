@@ -71,9 +71,10 @@ void ControllerConfig::validate() const {
   if (lookahead < 0) throw std::invalid_argument("controller: lookahead must be >= 0");
   if (settle_steps < 0) throw std::invalid_argument("controller: settle_steps must be >= 0");
   if (!(std::isfinite(lift) && lift >= 0)) throw std::invalid_argument("controller: lift must be >= 0");
-  if (lift_steps < 1) throw std::invalid_argument("controller: lift_steps must be >= 1");
-  if (lift > 0 && mode == CorrectionMode::kPaper)
-    throw std::invalid_argument("controller: lift needs correction mode hold or still (paper mode does not hold)");
+  if (correction_steps < 1) throw std::invalid_argument("controller: correction_steps must be >= 1");
+  if ((lift > 0 || correction_steps > 1) && mode == CorrectionMode::kPaper)
+    throw std::invalid_argument(
+        "controller: lift and correction_steps need correction mode hold or still (paper mode does not hold)");
 }
 
 namespace {
@@ -360,15 +361,17 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
           const bool held = c.mode != CorrectionMode::kPaper && retries_ < c.max_retries;
           if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
           const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
-          if (corrected && held && c.lift > 0 && event == GripperEvent::kClose) {
-            // up, across, down: this step is the path's first
+          const bool lifted = c.lift > 0 && event == GripperEvent::kClose;
+          if (corrected && held && (lifted || c.correction_steps > 1)) {
+            // (up,) across, (down,): this step is the path's first
+            const auto n = static_cast<std::size_t>(c.correction_steps);
             Action up, down;
             up[kDz] = c.lift;
             down[kDz] = -c.lift;
-            const Action across = grown_correction(answer.answer);
-            path_.assign(static_cast<std::size_t>(c.lift_steps), up);
-            path_.insert(path_.end(), static_cast<std::size_t>(c.lift_steps), across);
-            path_.insert(path_.end(), static_cast<std::size_t>(c.lift_steps), down);
+            path_.clear();
+            if (lifted) path_.insert(path_.end(), n, up);
+            path_.insert(path_.end(), n, grown_correction(answer.answer));
+            if (lifted) path_.insert(path_.end(), n, down);
             proposed = no_motion(g_exec) + path_.front();
             path_.erase(path_.begin());
             ++log_.corrections;

@@ -60,14 +60,16 @@ struct ControllerConfig {
   // that reaches a target over several steps (LIBERO's OSC) ends the correction's motion first.
   // 0: ask again at once (Algorithm 2).
   int settle_steps = 0;
-  // Hold / still mode, at a close: a corrected No moves the hand up, across and down again
-  // instead of sideways with the fingers around the object (a sideways push moves it). Each
-  // phase lasts lift_steps steps with the policy's motion waiting and the gripper kept: the up
-  // phase commands +lift in z each step, the across phase the correction each step, the down
-  // phase -lift; then the next step asks again (after settle_steps). lift (m, as the step sizes):
-  // 0 is off, the correction of Algorithm 2 in one step.
+  // Hold / still mode: a corrected No's motion lasts correction_steps steps, the correction
+  // commanded in each with the policy's motion waiting and the gripper kept; then the next step
+  // asks again (after settle_steps). 1: Algorithm 2's one step (with the policy's motion in hold
+  // mode). A controller that reaches a commanded delta over several steps (LIBERO's OSC) moves
+  // by about what the answer asks only over several.
+  int correction_steps = 1;
+  // Hold / still mode, at a close: the correction's steps are preceded by as many steps up (+lift
+  // in z each) and followed by as many down (-lift each), instead of a sideways move with the
+  // fingers around the object (which pushes it). lift (m, as the step sizes): 0 is off.
   double lift = 0;
-  int lift_steps = 4;
   PromptConfig prompt;
   LanguageConfig language;
   CorrectionConfig steps;  // Small / Large step sizes
@@ -185,7 +187,7 @@ class Controller {
   Frame composite_;
   std::string instruction_;
   int t_ = 0, retries_ = 0, settle_left_ = 0;
-  std::vector<Action> path_;                   // lift: the rest of a correction's up / across / down motion, in order
+  std::vector<Action> path_;                   // the rest of a correction's (up,) across, (down) steps, in order
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   SafetyLayer safety_;

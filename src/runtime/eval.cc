@@ -373,7 +373,7 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"step_growth", c.step_growth},
                             {"settle_steps", c.settle_steps},
                             {"lift", c.lift},
-                            {"lift_steps", c.lift_steps},
+                            {"correction_steps", c.correction_steps},
                             {"small_step", c.steps.small_step},
                             {"large_step", c.steps.large_step},
                             {"lookahead", c.lookahead},

@@ -164,13 +164,13 @@ def test_still_mode_and_settle_steps():
 
 
 def test_lifted_correction_at_a_close():
-    # lift=0.02, lift_steps=1: a corrected No at a close moves up, across by the correction, down,
-    # the policy's motion waiting and the gripper open, then asks again.
+    # lift=0.02 (correction_steps=1): a corrected No at a close moves up, across by the correction,
+    # down, the policy's motion waiting and the gripper open, then asks again.
     env = fpc.sim.make("drawer", seed=1)
     forward_closing = lambda obs: np.tile([0.02, 0, 0, 0, 0, 0, 1.0], (4, 1))  # noqa: E731
     calls = []
     supervisor = fpc.Supervisor.callable(lambda image, instruction, event: calls.append(event) or "No. Move up. Small.")
-    controller = fpc.Controller(forward_closing, supervisor, fusion="latest", lift=0.02, lift_steps=1)
+    controller = fpc.Controller(forward_closing, supervisor, fusion="latest", lift=0.02)
     controller.reset(env.instruction)
     obs, _ = env.reset()
     actions = []
@@ -181,6 +181,8 @@ def test_lifted_correction_at_a_close():
     assert all(a[0] == 0 and a[6] == 0 for a in actions[:3]) and len(calls) == 2
     with pytest.raises(ValueError, match="lift"):
         fpc.Controller(forward_closing, None, correction_mode="paper", lift=0.02)
+    with pytest.raises(ValueError, match="correction_steps"):
+        fpc.Controller(forward_closing, None, correction_steps=0)
 
 
 def test_failure_writer_writes_gen_datas_output(tmp_path):
