@@ -1206,7 +1206,11 @@ def failures_command(args):
         per_task.append(row)
     stats = {"inputs": [{"kind": "LIBERO policy rollouts", "suite": args.suite, "tasks": args.tasks,
                          "inits": args.inits, "policy": args.policy, "steered_by": "oracle", "seed": args.seed}],
-             "camera": camera, "label": "pose", "large": "drop", **counts, "per_task": per_task}
+             "camera": camera, "label": args.oracle_rule, "oracle_tolerance": args.oracle_tolerance, "large": "drop",
+             "loop": {"correction_mode": args.correction_mode, "small_step": args.small_step,
+                      "large_step": args.large_step, "settle_steps": args.settle_steps,
+                      "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries},
+             **counts, "per_task": per_task}
     stats = writer.finish(stats)
     print(f"{out}: {counts['keyframes']} records from {counts['episodes']} rollouts "
           f"({counts['rollouts_succeeded']} succeeded with the oracle; {counts['dropped_large']} Large dropped); "
