@@ -218,10 +218,10 @@ try:
           held == {2: True, 6: True} and done, held)
     env.close()
     out3 = os.path.join(tmp, "eval_oracle")
-    # (another Small step, lifted corrections; no-supervisor's episode taken from the first eval
-    # folder: it asks no supervisor)
+    # (another Small step, corrections over 2 steps and lifted; no-supervisor's episode taken from
+    # the first eval folder: it asks no supervisor)
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
-               "--configs", "fpc-oracle,no-supervisor", "--small-step", 0.02, "--lift", 0.02, "--reuse", out,
+               "--configs", "fpc-oracle,no-supervisor", "--small-step", 0.02, "--lift", 0.02, "--correction-steps", 2, "--reuse", out,
                "--out", out3)
     res = json.load(open(os.path.join(out3, "results.json"))) if r.returncode == 0 else {}
     eps = {e["config"]: e for e in res.get("episodes", [])}
@@ -231,7 +231,8 @@ try:
           eps["fpc-oracle"]["success"] is True, r.stdout + r.stderr)
     header = open(os.path.join(out3, "results.md")).readline() if r.returncode == 0 else ""
     check(f"results.md names the settings that are not the defaults ({header.strip()})",
-          "Small/Large steps 0.02/0.1 m" in header and "lifted corrections at a close (0.02 m x 4 steps)" in header,
+          "Small/Large steps 0.02/0.1 m" in header and "corrections over 2 steps" in header and
+          "lifted 0.02 m a step at a close" in header,
           header)
     reused = dict(eps.get("no-supervisor", {}))
     check("eval --reuse: no-supervisor's episode comes from the other folder, as it was",
