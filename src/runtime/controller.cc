@@ -279,8 +279,8 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   }
   const double g_exec = safety_.gripper();
   if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
-  // After a corrected No: the rest of its lift path, then settle_steps of no motion; the gripper
-  // kept, nobody asked.
+  // After a corrected No: the rest of its steps ((up,) across, (down)), then settle_steps of no
+  // motion; the gripper kept, nobody asked.
   const bool settling = have_chunk && (!path_.empty() || settle_left_ > 0);
   if (settling && !path_.empty()) {
     proposed = no_motion(g_exec) + path_.front();
