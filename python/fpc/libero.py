@@ -727,20 +727,22 @@ class JudgedSupervisor:
     (fpc.Supervisor.callable) it answers what `backend` answers, and keeps the oracle's answer to
     the same keyframe beside it (`judged`, in call order), so an eval measures the supervisor's
     accuracy on the keyframes the policy reaches in closed loop. The oracle's own time is kept
-    apart (`oracle_s`) and left out of the supervisor's in the step costs."""
+    apart (`oracle_s`, and each call's in `oracle_call_s`) and left out of the supervisor's in the
+    step costs."""
 
     def __init__(self, backend, grasp_offset=None, tolerance=0.01, rule="pose"):
         self.backend, self.oracle = backend, LiberoOracle(grasp_offset, tolerance=tolerance, rule=rule)
-        self.judged, self.oracle_s = [], 0.0
+        self.judged, self.oracle_s, self.oracle_call_s = [], 0.0, []
 
     def start(self, env):
         self.oracle.start(env)
-        self.judged, self.oracle_s = [], 0.0
+        self.judged, self.oracle_s, self.oracle_call_s = [], 0.0, []
 
     def __call__(self, image, instruction, event):
         t0 = time.perf_counter()
         self.judged.append(self.oracle(image, instruction, event))
-        self.oracle_s += time.perf_counter() - t0
+        self.oracle_call_s.append(time.perf_counter() - t0)
+        self.oracle_s += self.oracle_call_s[-1]
         return self.backend.ask_text(image, instruction, event)
 
 
@@ -1108,10 +1110,16 @@ def eval_command(args):
                         ep["oracle"] = list(judge.judged)
                         oracle_ms = 1000 * judge.oracle_s
                         ep["oracle_ms"] = oracle_ms
-                        # the oracle's share of the supervisor's time is not the supervisor's
+                        # the oracle's share of the supervisor's time is not the supervisor's: each
+                        # call's own (a call a step; one mean a call if they do not match up)
                         sup_ms = ep["timing_ms"]["supervisor"]
-                        per_call = oracle_ms / max(1, sum(1 for v in sup_ms if v > 0))
-                        ep["timing_ms"]["supervisor"] = [max(0.0, v - per_call) if v > 0 else v for v in sup_ms]
+                        asked = [i for i, v in enumerate(sup_ms) if v > 0]
+                        own = [1000 * x for x in judge.oracle_call_s]
+                        if len(own) != len(asked):
+                            own = [oracle_ms / max(1, len(asked))] * len(asked)
+                        judged_ms = dict(zip(asked, own))
+                        ep["timing_ms"]["supervisor"] = [max(0.0, v - judged_ms.get(i, 0.0)) for i, v in
+                                                         enumerate(sup_ms)]
                         ep["timing_ms"]["controller"] = [c_ - (v - w) for c_, v, w in
                                                          zip(ep["timing_ms"]["controller"], sup_ms,
                                                              ep["timing_ms"]["supervisor"])]
