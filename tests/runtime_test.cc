@@ -499,6 +499,15 @@ class SequenceSupervisor final : public Supervisor {
   std::size_t calls_ = 0;
 };
 
+// A controller config that executes the newest chunk's row (latest fusion) and shows the
+// supervisor the third-person camera.
+ControllerConfig latest_on_image0() {
+  ControllerConfig c;
+  c.fusion.method = FusionMethod::kLatest;
+  c.supervisor_camera = "image_0";
+  return c;
+}
+
 TEST(Controller, StepGrowthGrowsRepeatedSmallStepsAndStartsAgainOnANewDirection) {
   // Four Nos at one gripper change (hold mode, 3 retries): left, left, left + up, right. Each
   // further Small step in the same direction is step_growth times the last, up to the Large
@@ -518,9 +527,7 @@ TEST(Controller, StepGrowthGrowsRepeatedSmallStepsAndStartsAgainOnANewDirection)
     SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
     ClosePolicy policy;
     SequenceSupervisor supervisor(texts);
-    ControllerConfig c;
-    c.fusion.method = FusionMethod::kLatest;
-    c.supervisor_camera = "image_0";
+    ControllerConfig c = latest_on_image0();
     c.step_growth = growth;
     Controller controller(policy, &supervisor, c);
     std::vector<Action> out;
@@ -572,9 +579,7 @@ TEST(Controller, CorrectionModesPaperHoldAndStill) {
     SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
     ForwardClosePolicy policy;
     SequenceSupervisor supervisor({render_answer(left, lang)});
-    ControllerConfig c;
-    c.fusion.method = FusionMethod::kLatest;
-    c.supervisor_camera = "image_0";
+    ControllerConfig c = latest_on_image0();
     c.mode = mode;
     Controller controller(policy, &supervisor, c);
     EXPECT_EQ(parse_correction_mode(to_string(mode)), mode);
@@ -603,9 +608,7 @@ TEST(Controller, SettleStepsHoldStillAfterACorrectedNoBeforeAskingAgain) {
   SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
   ForwardClosePolicy policy;
   SequenceSupervisor supervisor({render_answer(left, lang)});
-  ControllerConfig c;
-  c.fusion.method = FusionMethod::kLatest;
-  c.supervisor_camera = "image_0";
+  ControllerConfig c = latest_on_image0();
   c.mode = CorrectionMode::kStill;
   c.settle_steps = 2;
   Controller controller(policy, &supervisor, c);
@@ -650,9 +653,7 @@ TEST(Controller, CorrectionStepsAndLiftMoveUpAcrossAndDownAtACloseThenAsksAgain)
   SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
   ForwardClosePolicy policy;
   SequenceSupervisor supervisor({render_answer(left, lang)});
-  ControllerConfig c;
-  c.fusion.method = FusionMethod::kLatest;
-  c.supervisor_camera = "image_0";
+  ControllerConfig c = latest_on_image0();
   c.correction_steps = 2;
   c.lift = 0.02;
   c.settle_steps = 1;

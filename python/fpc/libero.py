@@ -694,7 +694,7 @@ class LiberoOracle:
             raise ValueError(f"LiberoOracle: rule {rule!r}: expected one of {', '.join(ORACLE_RULES)}")
         self.fpc, self.grasp_offset, self.record, self.tolerance, self.rule = fpc, grasp_offset, record, tolerance, rule
         self.env, self.goal, self.place_height = None, None, None
-        self.branches, self.branch_s = 0, 0.0  # the outcome rule's branches and their time
+        self.branches = 0  # the outcome rule's branches
 
     def start(self, env):
         self.env, self.goal = env, pick_place_goal(env)
@@ -707,9 +707,8 @@ class LiberoOracle:
         d = oracle_delta(self.env, self.goal, event, self.grasp_offset, self.place_height)
         named = np.where(np.abs(d) > self.tolerance, d, 0.0)  # within 1 cm the rule says Yes anyway
         if self.rule == "outcome":
-            t0 = time.perf_counter()
             held = branch_outcome(self.env, self.goal, event)
-            self.branches, self.branch_s = self.branches + 1, self.branch_s + time.perf_counter() - t0
+            self.branches += 1
             if held:
                 named = np.zeros(3)
             elif not np.any(named):  # a failure within the tolerance: the axis furthest off, Small
@@ -727,22 +726,20 @@ class JudgedSupervisor:
     (fpc.Supervisor.callable) it answers what `backend` answers, and keeps the oracle's answer to
     the same keyframe beside it (`judged`, in call order), so an eval measures the supervisor's
     accuracy on the keyframes the policy reaches in closed loop. The oracle's own time is kept
-    apart (`oracle_s`, and each call's in `oracle_call_s`) and left out of the supervisor's in the
-    step costs."""
+    apart (each call's in `oracle_call_s`) and left out of the supervisor's in the step costs."""
 
     def __init__(self, backend, grasp_offset=None, tolerance=0.01, rule="pose"):
         self.backend, self.oracle = backend, LiberoOracle(grasp_offset, tolerance=tolerance, rule=rule)
-        self.judged, self.oracle_s, self.oracle_call_s = [], 0.0, []
+        self.judged, self.oracle_call_s = [], []
 
     def start(self, env):
         self.oracle.start(env)
-        self.judged, self.oracle_s, self.oracle_call_s = [], 0.0, []
+        self.judged, self.oracle_call_s = [], []
 
     def __call__(self, image, instruction, event):
         t0 = time.perf_counter()
         self.judged.append(self.oracle(image, instruction, event))
         self.oracle_call_s.append(time.perf_counter() - t0)
-        self.oracle_s += self.oracle_call_s[-1]
         return self.backend.ask_text(image, instruction, event)
 
 
@@ -858,24 +855,13 @@ def step_costs(episodes):
 def settings_text(result):
     """The loop's settings that are not the defaults (SETTING_DEFAULTS, correction mode hold), for
     results.md's first line: ', Small/Large steps 0.05/0.1 m, 3 settle steps', or ''."""
-    r = {**SETTING_DEFAULTS, "correction_mode": "hold", **result}
+    r = {**SETTING_DEFAULTS, **result}
     text = ""
     if (r["small_step"], r["large_step"]) != (SETTING_DEFAULTS["small_step"], SETTING_DEFAULTS["large_step"]):
         text += f", Small/Large steps {r['small_step']:g}/{r['large_step']:g} m"
-    if r["correction_mode"] != "hold":
-        text += f", correction mode {r['correction_mode']}"
-    if r["settle_steps"] != SETTING_DEFAULTS["settle_steps"]:
-        text += f", {r['settle_steps']} settle steps"
-    if r["correction_steps"] != SETTING_DEFAULTS["correction_steps"]:
-        text += f", corrections over {r['correction_steps']} steps"
-    if r["lift"] != SETTING_DEFAULTS["lift"]:
-        text += f", lifted {r['lift']:g} m a step at a close"
-    if r["max_retries"] != SETTING_DEFAULTS["max_retries"]:
-        text += f", at most {r['max_retries']} retries"
-    if r["oracle_tolerance"] != SETTING_DEFAULTS["oracle_tolerance"]:
-        text += f", the oracle's Yes within {r['oracle_tolerance']:g} m"
-    if r["oracle_rule"] != SETTING_DEFAULTS["oracle_rule"]:
-        text += f", the oracle's {r['oracle_rule']} rule"
+    for key, phrase in SETTING_PHRASES:
+        if r[key] != SETTING_DEFAULTS[key]:
+            text += ", " + phrase.format(r[key])
     return text
 
 
@@ -965,12 +951,25 @@ def eval_picture(result, path):
     plt.close(fig)
 
 
+# How the loop answers a No: fpc.Controller's keyword arguments of the same names (eval, failures).
+LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
+                 "max_retries")
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
-SUPERVISOR_SETTINGS = ("supervisor", "small_step", "large_step", "correction_mode", "settle_steps",
-                       "oracle_tolerance", "oracle_rule", "correction_steps", "lift", "max_retries")
+SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
 # Settings a run from before they were settings had.
-SETTING_DEFAULTS = {"small_step": 0.01, "large_step": 0.1, "settle_steps": 0, "oracle_tolerance": 0.01,
-                    "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0, "max_retries": 3}
+SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step": 0.1, "settle_steps": 0,
+                    "oracle_tolerance": 0.01, "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0,
+                    "max_retries": 3}
+# results.md's first line names each setting off its default so (the step sizes together).
+SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
+                   ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
+                   ("max_retries", "at most {} retries"), ("oracle_tolerance", "the oracle's Yes within {:g} m"),
+                   ("oracle_rule", "the oracle's {} rule"))
+
+
+def loop_settings(args):
+    """The LOOP_SETTINGS of a command's arguments."""
+    return {k: getattr(args, k) for k in LOOP_SETTINGS}
 
 
 def run_settings(run_file):
@@ -1030,11 +1029,9 @@ def eval_command(args):
     # Episodes already in the folder (a finished run's episodes.jsonl, an unfinished one's
     # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
-                "supervisor": args.supervisor, "history": args.history, "correction_mode": args.correction_mode,
-                "render": args.render, "render_mode": args.render_mode, "max_steps": max_steps,
-                "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-                "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule,
-                "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries}
+                "supervisor": args.supervisor, "history": args.history, "render": args.render,
+                "render_mode": args.render_mode, "max_steps": max_steps, "oracle_tolerance": args.oracle_tolerance,
+                "oracle_rule": args.oracle_rule, **loop_settings(args)}
     run_file = out / "run.json"
     if run_file.exists():
         before = run_settings(run_file)
@@ -1092,13 +1089,10 @@ def eval_command(args):
                         sup = (fpc.Supervisor.callable(oracle, camera=supervisor.camera if supervisor else "image_1")
                                if oracle else None)
                         controllers[c] = (fpc.Controller(expert if expert else args.policy, sup, fusion=fusion,
-                                                         history=args.history, correction_mode=args.correction_mode,
+                                                         history=args.history,
                                                          policy_cameras=[] if expert else ["image_1"],
                                                          threads=args.threads, policy_spec=args.policy_spec,
-                                                         small_step=args.small_step, large_step=args.large_step,
-                                                         settle_steps=args.settle_steps,
-                                                         correction_steps=args.correction_steps, lift=args.lift,
-                                                         max_retries=args.max_retries),
+                                                         **loop_settings(args)),
                                           [expert, oracle])
                     controller, readers = controllers[c]
                     draw_only_what_it_reads(env, controller)
@@ -1108,7 +1102,7 @@ def eval_command(args):
                     judge = readers[1]
                     if isinstance(judge, JudgedSupervisor):
                         ep["oracle"] = list(judge.judged)
-                        oracle_ms = 1000 * judge.oracle_s
+                        oracle_ms = 1000 * sum(judge.oracle_call_s)
                         ep["oracle_ms"] = oracle_ms
                         # the oracle's share of the supervisor's time is not the supervisor's: each
                         # call's own (a call a step; one mean a call if they do not match up)
@@ -1133,13 +1127,11 @@ def eval_command(args):
     episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
-              "small_step": args.small_step, "large_step": args.large_step, "settle_steps": args.settle_steps,
-              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule,
-              "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries,
+              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, **loop_settings(args),
               "inits_text": args.inits, "policy": args.policy,
               "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
-              "correction_mode": args.correction_mode, "history": args.history, "episodes": episodes}
+              "history": args.history, "episodes": episodes}
     write_results(result, out)
     tmp = out / "episodes.jsonl.tmp"
     kept = dict(done)  # every episode of the folder, this run's configurations or not
@@ -1172,11 +1164,9 @@ def failures_command(args):
     oracle = LiberoOracle(record=keyframes, tolerance=args.oracle_tolerance, rule=args.oracle_rule)
     expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
     controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
-                                fusion="dual-stream", history=args.history, correction_mode=args.correction_mode,
+                                fusion="dual-stream", history=args.history,
                                 policy_cameras=[] if expert else ["image_1"], threads=args.threads,
-                                policy_spec=args.policy_spec, small_step=args.small_step, large_step=args.large_step,
-                                settle_steps=args.settle_steps, correction_steps=args.correction_steps, lift=args.lift,
-                                max_retries=args.max_retries)
+                                policy_spec=args.policy_spec, **loop_settings(args))
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
@@ -1215,9 +1205,7 @@ def failures_command(args):
     stats = {"inputs": [{"kind": "LIBERO policy rollouts", "suite": args.suite, "tasks": args.tasks,
                          "inits": args.inits, "policy": args.policy, "steered_by": "oracle", "seed": args.seed}],
              "camera": camera, "label": args.oracle_rule, "oracle_tolerance": args.oracle_tolerance, "large": "drop",
-             "loop": {"correction_mode": args.correction_mode, "small_step": args.small_step,
-                      "large_step": args.large_step, "settle_steps": args.settle_steps,
-                      "correction_steps": args.correction_steps, "lift": args.lift, "max_retries": args.max_retries},
+             "loop": loop_settings(args),
              **counts, "per_task": per_task}
     stats = writer.finish(stats)
     print(f"{out}: {counts['keyframes']} records from {counts['episodes']} rollouts "
@@ -1248,9 +1236,7 @@ def merge_command(args):
             raise SystemExit(f"fpc.libero merge: {path}: no such file (an unfinished eval?)")
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
-    same = ("suite", "configs", "render_mode", "render", "max_steps", "correction_mode", "history", "supervisor",
-            "small_step", "large_step", "settle_steps", "oracle_tolerance", "oracle_rule", "correction_steps", "lift",
-            "max_retries")
+    same = ("suite", "configs", "render_mode", "render", "max_steps", "history") + SUPERVISOR_SETTINGS
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:

@@ -281,10 +281,14 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
   // After a corrected No: the rest of its steps ((up,) across, (down)), then settle_steps of no
   // motion; the gripper kept, nobody asked.
+  auto next_path_step = [&] {
+    const Action a = no_motion(g_exec) + path_.front();
+    path_.pop_front();
+    return a;
+  };
   const bool settling = have_chunk && (!path_.empty() || settle_left_ > 0);
   if (settling && !path_.empty()) {
-    proposed = no_motion(g_exec) + path_.front();
-    path_.erase(path_.begin());
+    proposed = next_path_step();
   } else if (settling) {
     --settle_left_;
     proposed = no_motion(g_exec);
@@ -372,8 +376,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
             if (lifted) path_.insert(path_.end(), n, up);
             path_.insert(path_.end(), n, grown_correction(answer.answer));
             if (lifted) path_.insert(path_.end(), n, down);
-            proposed = no_motion(g_exec) + path_.front();
-            path_.erase(path_.begin());
+            proposed = next_path_step();
             ++log_.corrections;
           } else if (corrected) {
             proposed = proposed + grown_correction(answer.answer);

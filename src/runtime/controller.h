@@ -8,6 +8,7 @@
 
 #include <array>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -187,7 +188,7 @@ class Controller {
   Frame composite_;
   std::string instruction_;
   int t_ = 0, retries_ = 0, settle_left_ = 0;
-  std::vector<Action> path_;                   // the rest of a correction's (up,) across, (down) steps, in order
+  std::deque<Action> path_;                    // the rest of a correction's (up,) across, (down) steps, in order
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   SafetyLayer safety_;
