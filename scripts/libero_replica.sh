@@ -7,7 +7,7 @@
 # Every step is skipped when its output exists, so a rerun continues.
 # Usage: scripts/libero_replica.sh [SUITE] [WORK_DIR]
 #   env: TASKS (0-9), DEMO_INITS (30-49), FAIL_INITS (10-29), EVAL_INITS (0-9), SEEDS ("0 1 2"),
-#        STEPS (10000), SUP_STEPS (3000),
+#        STEPS (10000), SUP_STEPS (3000), ORACLE_RULE (outcome: the failures' labels and fpc-oracle),
 #        CONFIGS (no-supervisor,fpc,fpc-oracle,latest,mean), SUPERVISOR (default: the one trained here),
 #        JOBS (2: processes that split the tasks)
 set -euo pipefail
@@ -16,6 +16,7 @@ suite=${1:-libero_spatial}
 work=${2:-out/libero_replica/$suite}
 tasks=${TASKS:-0-9}
 jobs=${JOBS:-2}
+oracle_rule=${ORACLE_RULE:-outcome}
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-${MUJOCO_GL:-egl}}
 export PYTHONPATH=build/python${PYTHONPATH:+:$PYTHONPATH}
 py=.venv/bin/python
@@ -56,7 +57,8 @@ done
 
 # 3. The supervisor: gen-data on the demos (the paper's generator; --delta state, the pose
 #    difference, since LIBERO's actions are deltas) and the first seed's policy's rollouts, each
-#    keyframe labelled by the oracle (the pose rule; Large corrections left out); the
+#    keyframe labelled by the oracle (ORACLE_RULE: outcome, the gripper change tried ahead in
+#    LIBERO's physics, which the fourth slice chose on tuning init states; Large corrections left out); the
 #    supervisor's recipe of fpc's sim on both.
 seeds=(${SEEDS:-0 1 2})
 first=${seeds[0]}
@@ -65,7 +67,7 @@ if [ ! -f "$work/failures/done" ]; then
   for part in $(split_tasks); do
     rm -rf "$work/failures/part$i"
     $py -m fpc.libero failures --suite "$suite" --tasks "$part" --inits "${FAIL_INITS:-10-29}" \
-      --policy "$work/policy_s$first" --out "$work/failures/part$i" > "$work/failures_part$i.log" 2>&1 &
+      --policy "$work/policy_s$first" --oracle-rule "$oracle_rule" --out "$work/failures/part$i" > "$work/failures_part$i.log" 2>&1 &
     i=$((i + 1))
   done
   wait
@@ -86,7 +88,7 @@ for seed in ${SEEDS:-0 1 2}; do
     i=0
     for part in $(split_tasks); do
       $py -m fpc.libero eval --suite "$suite" --tasks "$part" --inits "${EVAL_INITS:-0-9}" \
-        --policy "$work/policy_s$seed" --supervisor "$supervisor" \
+        --policy "$work/policy_s$seed" --supervisor "$supervisor" --oracle-rule "$oracle_rule" \
         --configs "${CONFIGS:-no-supervisor,fpc,fpc-oracle,latest,mean}" \
         --out "$work/eval_s$seed/part$i" > "$work/eval_s${seed}_part$i.log" 2>&1 &
       i=$((i + 1))
