@@ -6,7 +6,8 @@
 # (EVAL_INITS) with that supervisor, its configurations paired.
 # Every step is skipped when its output exists, so a rerun continues.
 # Usage: scripts/libero_replica.sh [SUITE] [WORK_DIR]
-#   env: TASKS (0-9), DEMO_INITS (30-49), FAIL_INITS (10-29), EVAL_INITS (0-9), SEEDS ("0 1 2"),
+#   env: TASKS (0-9), DEMO_INITS (30-49), FAIL_INITS (10-29; none: the supervisor on gen-data alone),
+#        EVAL_INITS (0-9), SEEDS ("0 1 2"),
 #        STEPS (10000), SUP_STEPS (3000), ORACLE_RULE (outcome: the failures' labels and fpc-oracle),
 #        CONFIGS (no-supervisor,fpc,fpc-oracle,latest,mean), SUPERVISOR (default: the one trained here),
 #        JOBS (2: processes that split the tasks)
@@ -59,25 +60,29 @@ done
 #    difference, since LIBERO's actions are deltas) and the first seed's policy's rollouts, each
 #    keyframe labelled by the oracle (ORACLE_RULE: outcome, the gripper change tried ahead in
 #    LIBERO's physics, which the fourth slice chose on tuning init states; Large corrections left out); the
-#    supervisor's recipe of fpc's sim on both.
+#    supervisor's recipe of fpc's sim on both (FAIL_INITS=none: on gen-data alone, the paper's
+#    generator without sim-annotated failures).
 seeds=(${SEEDS:-0 1 2})
 first=${seeds[0]}
-if [ ! -f "$work/failures/done" ]; then
+fail_inits=${FAIL_INITS:-10-29}
+failures=()
+if [ "$fail_inits" != none ] && [ ! -f "$work/failures/done" ]; then
   i=0
   for part in $(split_tasks); do
     rm -rf "$work/failures/part$i"
-    $py -m fpc.libero failures --suite "$suite" --tasks "$part" --inits "${FAIL_INITS:-10-29}" \
+    $py -m fpc.libero failures --suite "$suite" --tasks "$part" --inits "$fail_inits" \
       --policy "$work/policy_s$first" --oracle-rule "$oracle_rule" --out "$work/failures/part$i" > "$work/failures_part$i.log" 2>&1 &
     i=$((i + 1))
   done
   wait
   touch "$work/failures/done"
 fi
+if [ "$fail_inits" != none ]; then failures=("$work"/failures/part*); fi
 if [ ! -f "$work/gen_data/fpc_failure.jsonl" ]; then
   build/fpc gen-data --hdf5 $demos --spec libero --camera image_1 --delta state --out "$work/gen_data" --quiet
 fi
 if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/model.pt" ]; then
-  build/fpc train supervisor --data "$work/gen_data" "$work"/failures/part* --out "$work/supervisor" \
+  build/fpc train supervisor --data "$work/gen_data" "${failures[@]}" --out "$work/supervisor" \
     --steps "${SUP_STEPS:-3000}" --batch 64 --seed 0
 fi
 supervisor=${SUPERVISOR:-$work/supervisor}
