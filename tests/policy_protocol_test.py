@@ -129,7 +129,8 @@ try:
     check("at least two recorded episodes stay inside the workspace and ask the supervisor",
           len(inside) >= 2 and sum(e["supervisor_calls"] for e in ran if (e["task"], e["seed"]) in inside) > 0,
           [(e["task"], e["safety"], e["supervisor_calls"]) for e in ran])
-    server, port = serve("--workers", "2")
+    serve_log = os.path.join(tmp, "serve_episodes.jsonl")
+    server, port = serve("--workers", "2", "--log", serve_log)
     meta = None
     import threading
     replays = {}
@@ -172,6 +173,18 @@ try:
     except RuntimeError as e:
         check("a bad observation is an error frame naming the key", "observation/wrist_image" in str(e), e)
     stop(server)
+    # --log: one line per episode, its supervisor answers those of the in-process loop.
+    logged = {(x["prompt"], x["seed"]): x for x in log_lines(serve_log)}
+    ran_by = {(e["instruction"], e["seed"]): e for e in ran}
+    want = {(ep["instruction"], int(ep["seed"])) for ep in chosen}
+    check(f"serve --log: one line per episode ({len(logged)} of {len(want)}), each its steps, its answers and "
+          f"the loop's ms a step", set(logged) == want and all(
+              x["end"] == "connection closed" and x["steps"] == ran_by[k]["steps"] and
+              [(c["step"], c["kind"], c["text"]) for c in x["calls"]] ==
+              [(c["step"], c["kind"], c["text"]) for c in ran_by[k]["calls"]] and
+              x["ms"]["other"]["steps"] + x["ms"]["keyframe"]["steps"] == x["steps"] and
+              x["ms"]["other"]["server"] >= x["ms"]["other"]["policy"] > 0 for k, x in logged.items()),
+          (list(logged.values())[:1], [ran_by.get(k, {}).get("calls") for k in want]))
 
     # An API key: refused without it, served with it.
     env = dict(os.environ, FPC_SERVE_API_KEY="s3cret")

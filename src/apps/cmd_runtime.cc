@@ -394,6 +394,9 @@ void add_runtime_commands(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--episode-jump", so->episode_jump, "metres the state may jump between calls before a new episode")
         ->capture_default_str();
+    cmd->add_option("--log", so->log,
+                    "JSONL file, appended: one line per finished episode (supervisor answers, ms a step: policy, "
+                    "supervisor, fpc, the server's whole call; keyframes apart)");
     cmd->callback([r, so, api_key_env] {
       resolve(r.get());
       const auto& e = r->eval;

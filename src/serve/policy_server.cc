@@ -5,7 +5,9 @@
 #include <cmath>
 #include <condition_variable>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <stdexcept>
 
@@ -94,6 +96,19 @@ struct Shared {
   std::vector<std::string> cameras;  // what each observation must hold (the controller's order)
   std::atomic<std::uint64_t> episodes{0};
   Value metadata;
+  std::mutex log_m;  // --log: one episode's line at a time, flushed as it is written
+  std::ofstream log;
+};
+
+// Mean and count of a set of per-step figures.
+struct Mean {
+  double sum = 0;
+  int n = 0;
+  void add(double x) {
+    sum += x;
+    ++n;
+  }
+  nlohmann::json json() const { return n ? nlohmann::json(std::round(1e3 * sum / n) / 1e3) : nlohmann::json(); }
 };
 
 // One harness observation under the spec.
@@ -262,6 +277,7 @@ class FpcSession final : public policy::WsSession {
     const auto t0 = Clock::now();
     Request r = decode_request(s_, policy::unpack(bytes, "observation"));
     Value out = Value::object();
+    bool stepped = false;  // the controller stepped (not after a fail-safe stop)
     if (s_.o.chunk) {
       learn::PolicyObservation po;
       const auto& im = r.obs.images;
@@ -283,11 +299,14 @@ class FpcSession final : public policy::WsSession {
       const bool jumped = started_ && std::hypot(position[0] - last_[0], position[1] - last_[1],
                                                  position[2] - last_[2]) > s_.o.episode_jump;
       if (!started_ || r.reset || r.prompt != prompt_ || jumped) {
-        const std::uint64_t e = s_.episodes++;
-        controller_->reset(r.prompt, r.seed.value_or(s_.o.seed + e));
+        if (started_) write_log(r.reset ? "fpc/reset" : r.prompt != prompt_ ? "new prompt" : "state jump");
+        episode_ = s_.episodes++;
+        seed_ = r.seed.value_or(s_.o.seed + episode_);
+        controller_->reset(r.prompt, seed_);
         prompt_ = r.prompt;
         started_ = true;
         stopped_ = false;
+        server_ms_.clear();
       }
       last_ = position;
       runtime::StepContext ctx;
@@ -298,6 +317,7 @@ class FpcSession final : public policy::WsSession {
       runtime::StepResult step;
       if (!stopped_) {
         step = controller_->step(r.obs, ctx);
+        stepped = true;
         a = step.action;
         stopped_ = step.stop;
       }
@@ -317,9 +337,15 @@ class FpcSession final : public policy::WsSession {
       out.set("fpc", info);
     }
     Value timing = Value::object();
-    timing.set("infer_ms", Value::number(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()));
+    const double infer_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    timing.set("infer_ms", Value::number(infer_ms));
     out.set("server_timing", timing);
+    if (stepped) server_ms_.push_back(infer_ms);
     return policy::pack(out);
+  }
+
+  ~FpcSession() override {
+    if (started_) write_log("connection closed");
   }
 
  private:
@@ -332,6 +358,54 @@ class FpcSession final : public policy::WsSession {
   std::string prompt_;
   std::array<double, 3> last_{};
   std::uint64_t calls_ = 0;
+  std::uint64_t episode_ = 0, seed_ = 0;
+  std::vector<double> server_ms_;  // each controller step's whole time in the server (decode to encode)
+
+  // --log: the episode that just ended, as one JSON line. `end` says what ended it (the harness
+  // sends no episode boundary: a reset, a new prompt, the state's jump, or the connection's close).
+  void write_log(const char* end) {
+    if (!s_.log.is_open()) return;
+    const runtime::EpisodeLog& l = controller_->log();
+    nlohmann::json calls = nlohmann::json::array();
+    for (const auto& c : l.calls)
+      calls.push_back({{"step", c.step},
+                       {"event", std::string(to_string(c.event))},
+                       {"kind", runtime::to_string(c.kind)},
+                       {"text", c.text},
+                       {"wait_ms", std::round(1e3 * 1000 * c.wait_s) / 1e3}});
+    // Per step, keyframes apart from the others: the policy, the supervisor, fpc's own part
+    // (fusion, trigger, correction, safety) and the server's whole time for the call.
+    Mean policy[2], supervisor[2], fpc[2], server[2];
+    for (std::size_t t = 0; t < l.timing.size(); ++t) {
+      const auto& st = l.timing[t];
+      const int k = st.keyframe ? 1 : 0;
+      policy[k].add(1000 * st.policy_s);
+      supervisor[k].add(1000 * st.supervisor_s);
+      fpc[k].add(1000 * st.runtime_s);
+      if (t < server_ms_.size()) server[k].add(server_ms_[t]);
+    }
+    auto ms = [&](int k) {
+      return nlohmann::json{{"steps", policy[k].n},
+                            {"policy", policy[k].json()},
+                            {"supervisor", supervisor[k].json()},
+                            {"fpc", fpc[k].json()},
+                            {"server", server[k].json()}};
+    };
+    const nlohmann::json line = {{"episode", episode_},
+                                 {"seed", seed_},
+                                 {"prompt", prompt_},
+                                 {"end", end},
+                                 {"steps", l.steps},
+                                 {"keyframes", l.keyframes},
+                                 {"corrections", l.corrections},
+                                 {"supervisor_failures", l.supervisor_failures},
+                                 {"policy_failures", l.policy_failures},
+                                 {"stopped", l.stopped},
+                                 {"calls", calls},
+                                 {"ms", {{"other", ms(0)}, {"keyframe", ms(1)}}}};
+    std::lock_guard<std::mutex> lock(s_.log_m);
+    s_.log << line.dump() << '\n' << std::flush;
+  }
 };
 
 std::atomic<policy::WsServer*> g_server{nullptr};
@@ -394,6 +468,11 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
                        std::to_string(o.episode_jump) + " m between calls"},
   };
   s.metadata = policy::from_json(meta);
+  if (!o.log.empty()) {
+    if (o.chunk) throw std::invalid_argument("serve: --log records FPC's episodes; --chunk has none");
+    s.log.open(o.log, std::ios::app);
+    if (!s.log) throw std::runtime_error("serve: --log " + o.log + ": cannot open for appending");
+  }
   policy::WsServer server(o.server,
                           [&s]() -> std::unique_ptr<policy::WsSession> { return std::make_unique<FpcSession>(s); });
   g_server = &server;

@@ -30,6 +30,7 @@ struct PolicyServeOptions {
   std::uint64_t seed = 0;      // episode seed when the harness sends no fpc/seed (episode e: seed + e)
   double episode_jump = 0.15;  // metres: a state this far from the last one starts a new episode
   int threads = 1;             // torch threads per policy copy
+  std::string log;             // JSONL: one line per finished episode (its answers and step times); empty: none
   policy::WsServerOptions server;
 };
 
