@@ -345,7 +345,10 @@ class FpcSession final : public policy::WsSession {
   }
 
   ~FpcSession() override {
-    if (started_) write_log("connection closed");
+    try {
+      if (started_) write_log("connection closed");
+    } catch (const std::exception&) {  // a destructor does not throw; the line is lost, the server goes on
+    }
   }
 
  private:
@@ -404,7 +407,8 @@ class FpcSession final : public policy::WsSession {
                                  {"calls", calls},
                                  {"ms", {{"other", ms(0)}, {"keyframe", ms(1)}}}};
     std::lock_guard<std::mutex> lock(s_.log_m);
-    s_.log << line.dump() << '\n' << std::flush;
+    // A prompt is the client's text: bytes that are not UTF-8 are replaced, not thrown on.
+    s_.log << line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) << '\n' << std::flush;
   }
 };
 
