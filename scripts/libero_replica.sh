@@ -87,14 +87,21 @@ if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/model.pt" ]; then
 fi
 supervisor=${SUPERVISOR:-$work/supervisor}
 
-# 4. Each policy on the held-out init states, every configuration on the same ones.
+# 4. Each policy on the held-out init states, every configuration on the same ones. A folder
+#    whose results have other configurations is run again: eval keeps its episodes and runs only
+#    the new configurations.
+configs=${CONFIGS:-no-supervisor,fpc,fpc-oracle,latest,mean}
+same_configs() {
+  [ -f "$1/results.json" ] && $py -c 'import json, sys
+sys.exit(json.load(open(sys.argv[1]))["configs"] != sys.argv[2].split(","))' "$1/results.json" "$configs"
+}
 for seed in ${SEEDS:-0 1 2}; do
-  if [ ! -f "$work/eval_s$seed/results.json" ]; then
+  if ! same_configs "$work/eval_s$seed"; then
     i=0
     for part in $(split_tasks); do
       $py -m fpc.libero eval --suite "$suite" --tasks "$part" --inits "${EVAL_INITS:-0-9}" \
         --policy "$work/policy_s$seed" --supervisor "$supervisor" --oracle-rule "$oracle_rule" \
-        --configs "${CONFIGS:-no-supervisor,fpc,fpc-oracle,latest,mean}" \
+        --configs "$configs" \
         --out "$work/eval_s$seed/part$i" > "$work/eval_s${seed}_part$i.log" 2>&1 &
       i=$((i + 1))
     done
