@@ -109,5 +109,6 @@ for seed in ${SEEDS:-0 1 2}; do
     $py -m fpc.libero merge --out "$work/eval_s$seed" "$work"/eval_s$seed/part*
   fi
 done
-$py -m fpc.libero merge --out "$work/eval_all" "$work"/eval_s*/part*
+# Every seed's table together, of the configurations asked for now (an earlier seed may have more).
+$py -m fpc.libero merge --out "$work/eval_all" --configs "$configs" "$work"/eval_s*/part*
 cat "$work/eval_all/results.md"

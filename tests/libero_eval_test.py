@@ -154,6 +154,13 @@ try:
     check("merge: one folder's table again; the same episode from two folders is refused",
           r.returncode == 0 and res3.get("episodes") == res2.get("episodes") and r2.returncode != 0 and
           "in another folder too" in r2.stderr, r.stderr + r2.stderr)
+    r = libero("merge", "--out", merged + "3", "--configs", "no-supervisor", out)
+    res4 = json.load(open(os.path.join(merged + "3", "results.json"))) if r.returncode == 0 else {}
+    r2 = libero("merge", "--out", merged + "4", "--configs", "no-supervisor,fpc", out)
+    check("merge --configs: only those configurations' episodes; a folder without one is refused, naming it",
+          r.returncode == 0 and res4.get("configs") == ["no-supervisor"] and
+          res4.get("episodes") == [e for e in res2.get("episodes", []) if e["config"] == "no-supervisor"] and
+          r2.returncode != 0 and "no fpc" in r2.stderr, r.stderr + r2.stderr)
 
     # 4. The trained policy in the loop.
     if os.path.isfile(os.path.join(model, "model.pt")):

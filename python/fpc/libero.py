@@ -1236,6 +1236,16 @@ def merge_command(args):
             raise SystemExit(f"fpc.libero merge: {path}: no such file (an unfinished eval?)")
         results.append((path, json.loads(path.read_text())))
     first_path, first = results[0]
+    configs = [c for c in args.configs.split(",") if c] if args.configs else None
+    if configs:  # only these configurations, each folder holding them all (seeds run with fewer ablations)
+        for path, r in results:
+            missing = [c for c in configs if c not in r["configs"]]
+            if missing:
+                raise SystemExit(f"fpc.libero merge: {path}: no {', '.join(missing)} (its configurations: "
+                                 f"{', '.join(r['configs'])})")
+        results = [(path, dict(r, configs=configs, episodes=[e for e in r["episodes"] if e["config"] in configs]))
+                   for path, r in results]
+        first = results[0][1]
     same = ("suite", "configs", "render_mode", "render", "max_steps", "history") + SUPERVISOR_SETTINGS
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
@@ -1370,6 +1380,8 @@ def main(argv=None):
     f.add_argument("--out", required=True)
     m = sub.add_parser("merge", help="one table from several eval folders (task splits, policy seeds)")
     m.add_argument("--out", required=True)
+    m.add_argument("--configs", default="", help="only these configurations (comma list; every folder must have "
+                   "them); default: all, the same in every folder")
     m.add_argument("dirs", nargs="+")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
     t.add_argument("dir")
