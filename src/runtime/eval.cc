@@ -540,6 +540,11 @@ void write_eval_outputs(const std::string& out, const nlohmann::json& results, c
 
 }  // namespace
 
+nlohmann::json call_json(const SupervisorCall& call) {
+  return {{"step", call.step},   {"event", to_string(call.event)}, {"kind", to_string(call.kind)}, {"text", call.text},
+          {"early", call.early}, {"wait_ms", 1000 * call.wait_s}};
+}
+
 nlohmann::json run_eval(const EvalOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("eval: --out is required");
   if (o.families.empty()) throw std::invalid_argument("eval: no task families");
@@ -676,13 +681,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
           policy_s += t.policy_s;
         }
         nlohmann::json calls = nlohmann::json::array();
-        for (const auto& call : log.calls)
-          calls.push_back({{"step", call.step},
-                           {"event", to_string(call.event)},
-                           {"kind", to_string(call.kind)},
-                           {"text", call.text},
-                           {"early", call.early},
-                           {"wait_ms", 1000 * call.wait_s}});
+        for (const auto& call : log.calls) calls.push_back(call_json(call));
         out.row = {{"job", job.index},
                    {"config", cfg.name},
                    {"task", sim::to_string(job.family)},

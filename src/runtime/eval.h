@@ -84,6 +84,9 @@ struct EvalConfig {
 };
 EvalConfig resolve_config(const std::string& name, const EvalOptions& options);  // throws std::invalid_argument
 
+// One supervisor call as eval's episodes.jsonl and `fpc serve --log` write it.
+nlohmann::json call_json(const SupervisorCall& call);
+
 // Runs the evaluation, writes OUT/results.json, episodes.csv, results.md and report.html, and
 // returns results.json's content.
 nlohmann::json run_eval(const EvalOptions& options);

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "policy/msgpack_numpy.h"
+#include "runtime/eval.h"
 #include "runtime/policy_loader.h"
 
 namespace fpc::serve {
@@ -370,12 +371,7 @@ class FpcSession final : public policy::WsSession {
     if (!s_.log.is_open()) return;
     const runtime::EpisodeLog& l = controller_->log();
     nlohmann::json calls = nlohmann::json::array();
-    for (const auto& c : l.calls)
-      calls.push_back({{"step", c.step},
-                       {"event", std::string(to_string(c.event))},
-                       {"kind", runtime::to_string(c.kind)},
-                       {"text", c.text},
-                       {"wait_ms", std::round(1e3 * 1000 * c.wait_s) / 1e3}});
+    for (const auto& c : l.calls) calls.push_back(runtime::call_json(c));
     // Per step, keyframes apart from the others: the policy, the supervisor, fpc's own part
     // (fusion, trigger, correction, safety) and the server's whole time for the call.
     Mean policy[2], supervisor[2], fpc[2], server[2];
