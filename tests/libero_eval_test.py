@@ -18,6 +18,7 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    succeeds, beside a no-supervisor episode taken from 3's folder (`--reuse`, which refuses a run of
    other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
    `fpc train supervisor` reads it.
+6. The knob expert turns libero_goal's stove on by LIBERO's own check, and a drawer goal is refused.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
 import os
@@ -267,6 +268,16 @@ try:
                        capture_output=True, text=True, timeout=600)
     check("train supervisor reads the LIBERO records", r.returncode == 0 and
           os.path.isfile(os.path.join(sup, "config.json")), r.stdout + r.stderr)
+
+    # 6. The knob expert: libero_goal's "turn on the stove" by LIBERO's own success check; a goal
+    #    the expert has no plan for (open a drawer) is refused by name.
+    exp = os.path.join(tmp, "expert_goal")
+    r = libero("expert", "--suite", "libero_goal", "--tasks", "0,7", "--inits", 0, "--out", exp)
+    res = json.load(open(os.path.join(exp, "expert.json"))) if r.returncode == 0 else {"tasks": []}
+    eps = {t["task"]: t["episodes"][0] for t in res["tasks"]}
+    check(f"expert: the stove knob turned on ({eps.get(7, {}).get('steps')} steps), the drawer refused by name "
+          f"({eps.get(0, {}).get('reason')})", r.returncode == 0 and eps.get(7, {}).get("success") is True and
+          eps.get(0, {}).get("success") is False and "open" in eps[0].get("reason", ""), r.stdout + r.stderr)
 finally:
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)
