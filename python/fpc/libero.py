@@ -74,6 +74,16 @@ def _site_id(model, name):
     return None
 
 
+def geom_boxes(model, data, bodies):
+    """The world-frame bounding boxes (lo, hi) of the colliding geoms of `bodies`."""
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] in bodies and model.geom_contype[g] + model.geom_conaffinity[g] > 0:
+            rot = data.geom_xmat[g].reshape(3, 3)
+            box = model.geom_aabb[g]
+            centre, half = data.geom_xpos[g] + rot @ box[:3], np.abs(rot) @ box[3:]
+            yield centre - half, centre + half
+
+
 def extent(env, name):
     """The world-frame bounding box (lo, hi) of an object's colliding geoms, or of a region's site
     (a fixture's region in a goal: the stove's cook region, the cabinet's top side)."""
@@ -84,14 +94,9 @@ def extent(env, name):
         if site is None:
             raise ValueError(f"LIBERO has no object or region {name!r}")
         return data.site_xpos[site] - model.site_size[site], data.site_xpos[site] + model.site_size[site]
-    bodies = set(_subtree(model, e.obj_body_id[name]))
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] in bodies and model.geom_contype[g] + model.geom_conaffinity[g] > 0:
-            rot = data.geom_xmat[g].reshape(3, 3)
-            box = model.geom_aabb[g]
-            centre, half = data.geom_xpos[g] + rot @ box[:3], np.abs(rot) @ box[3:]
-            lo, hi = np.minimum(lo, centre - half), np.maximum(hi, centre + half)
+    for glo, ghi in geom_boxes(model, data, set(_subtree(model, e.obj_body_id[name]))):
+        lo, hi = np.minimum(lo, glo), np.maximum(hi, ghi)
     if not np.all(np.isfinite(lo)):
         raise ValueError(f"LIBERO object {name!r} has no colliding geoms")
     return lo, hi
@@ -215,12 +220,7 @@ class TurnOnExpert(WaypointExpert):
         j = model.joint_name2id(e.get_object(self.fixture).joints[0])
         anchor, sign = np.array(data.xanchor[j]), float(np.sign(data.xaxis[j][2]))
         body = model.jnt_bodyid[j]
-        boxes = []
-        for g in range(model.ngeom):
-            if model.geom_bodyid[g] == body and model.geom_contype[g] + model.geom_conaffinity[g] > 0:
-                rot = data.geom_xmat[g].reshape(3, 3)
-                centre, half = data.geom_xpos[g] + rot @ model.geom_aabb[g][:3], np.abs(rot) @ model.geom_aabb[g][3:]
-                boxes.append((centre - half - anchor, centre + half - anchor))
+        boxes = [(glo - anchor, ghi - anchor) for glo, ghi in geom_boxes(model, data, {body})]
         # The lever: the knob's geoms that stand above halfway between its lowest and highest tops
         # (the stove's knob body also holds the flat ring it turns in).
         tops = [b[1][2] for b in boxes]
