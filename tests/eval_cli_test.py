@@ -184,7 +184,7 @@ try:
             c = json.load(open(os.path.join(out2, "results.json")))["configs"]["fpc"]
             check("openai calls", c["supervisor_calls_per_episode"] >= 1 and c["supervisor_failures"] == 0, c)
         server.send_signal(signal.SIGTERM)
-        server.wait(timeout=10)
+        server.wait(timeout=60)  # a sanitizer build exits slowly on a busy machine
         check("server stops on SIGTERM", server.returncode == 0, server.returncode)
         server = None
         # The server is gone: fail-open finishes the episodes, fail-safe stops them.

@@ -205,7 +205,7 @@ try:
           r.stderr)
     check("the refused run wrote nothing", not os.path.exists(os.path.join(tmp, "cam.json")))
     server.send_signal(signal.SIGTERM)
-    server.wait(timeout=10)
+    server.wait(timeout=60)  # a sanitizer build exits slowly on a busy machine (LeakSanitizer scans the heap)
 
     # Remote image URLs when allowed: fetched and decoded like a data URL.
     class Files(http.server.BaseHTTPRequestHandler):
@@ -235,7 +235,7 @@ try:
         {"type": "text", "text": prompt}]}]).choices[0].message.content
     check("--allow-remote-images: an http:// image URL is fetched", got == answer, got)
     remote.send_signal(signal.SIGTERM)
-    remote.wait(timeout=10)
+    remote.wait(timeout=60)
     files.shutdown()
 
     # Backoff on 429: a server that answers 429 twice (Retry-After: 0.3), then the answer.
