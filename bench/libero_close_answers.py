@@ -50,7 +50,7 @@ def episode(suite, task, init, args, variant):
                                 policy_cameras=["image_1"])
     L.draw_only_what_it_reads(env, controller)
     ep = L.run_controller_episode(env, suite.get_task_init_states(task)[init], L.MAX_STEPS.get(args.suite, 300),
-                                  controller, language, init, [None, answer])
+                                  controller, language, init, [None, answer], L.scene_seed(task, init))
     env.close()
     return ep, log
 

@@ -10,7 +10,11 @@
 #        EVAL_INITS (0-9), SEEDS ("0 1 2"),
 #        STEPS (10000), SUP_STEPS (3000), ORACLE_RULE (outcome: the failures' labels and fpc-oracle),
 #        CONFIGS (no-supervisor,fpc,fpc-oracle,latest,mean), SUPERVISOR (default: the one trained here),
-#        JOBS (2: processes that split the tasks)
+#        JOBS (2: processes that split the tasks),
+#        VARIANT (a name: the failures, supervisor and eval folders get the suffix _VARIANT, so a
+#        second supervisor recipe runs beside the first on the same demos and policies; the eval
+#        keeps the no-supervisor episodes of the folders without the suffix, --reuse, when those
+#        ran on scenes seeded per episode)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 suite=${1:-libero_spatial}
@@ -21,6 +25,7 @@ oracle_rule=${ORACLE_RULE:-outcome}
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-${MUJOCO_GL:-egl}}
 export PYTHONPATH=build/python${PYTHONPATH:+:$PYTHONPATH}
 py=.venv/bin/python
+v=${VARIANT:+_$VARIANT}
 mkdir -p "$work"
 
 # The task list split into JOBS comma lists, one process each.
@@ -66,26 +71,27 @@ seeds=(${SEEDS:-0 1 2})
 first=${seeds[0]}
 fail_inits=${FAIL_INITS:-10-29}
 failures=()
-if [ "$fail_inits" != none ] && [ ! -f "$work/failures/done" ]; then
+if [ "$fail_inits" != none ] && [ ! -f "$work/failures$v/done" ]; then
   i=0
   for part in $(split_tasks); do
-    rm -rf "$work/failures/part$i"
+    rm -rf "$work/failures$v/part$i"
     $py -m fpc.libero failures --suite "$suite" --tasks "$part" --inits "$fail_inits" \
-      --policy "$work/policy_s$first" --oracle-rule "$oracle_rule" --out "$work/failures/part$i" > "$work/failures_part$i.log" 2>&1 &
+      --policy "$work/policy_s$first" --oracle-rule "$oracle_rule" --out "$work/failures$v/part$i" \
+      > "$work/failures${v}_part$i.log" 2>&1 &
     i=$((i + 1))
   done
   wait
-  touch "$work/failures/done"
+  touch "$work/failures$v/done"
 fi
-if [ "$fail_inits" != none ]; then failures=("$work"/failures/part*); fi
+if [ "$fail_inits" != none ]; then failures=("$work"/failures$v/part*); fi
 if [ ! -f "$work/gen_data/fpc_failure.jsonl" ]; then
   build/fpc gen-data --hdf5 $demos --spec libero --camera image_1 --delta state --out "$work/gen_data" --quiet
 fi
-if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor/model.pt" ]; then
-  build/fpc train supervisor --data "$work/gen_data" "${failures[@]}" --out "$work/supervisor" \
+if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor$v/model.pt" ]; then
+  build/fpc train supervisor --data "$work/gen_data" "${failures[@]}" --out "$work/supervisor$v" \
     --steps "${SUP_STEPS:-3000}" --batch 64 --seed 0
 fi
-supervisor=${SUPERVISOR:-$work/supervisor}
+supervisor=${SUPERVISOR:-$work/supervisor$v}
 
 # 4. Each policy on the held-out init states, every configuration on the same ones. A folder
 #    whose results have other configurations is run again: eval keeps its episodes and runs only
@@ -96,19 +102,24 @@ same_configs() {
 sys.exit(json.load(open(sys.argv[1]))["configs"] != sys.argv[2].split(","))' "$1/results.json" "$configs"
 }
 for seed in ${SEEDS:-0 1 2}; do
-  if ! same_configs "$work/eval_s$seed"; then
+  if ! same_configs "$work/eval_s$seed$v"; then
     i=0
     for part in $(split_tasks); do
+      reuse=()
+      # (only a run whose scenes were seeded per episode, as every run since 2026-12-22: its
+      # episodes are the ones this run would make)
+      if [ -n "$v" ] && [ -f "$work/eval_s$seed/part$i/episodes.jsonl" ] &&
+        grep -q '"scenes"' "$work/eval_s$seed/part$i/run.json"; then reuse=(--reuse "$work/eval_s$seed/part$i"); fi
       $py -m fpc.libero eval --suite "$suite" --tasks "$part" --inits "${EVAL_INITS:-0-9}" \
         --policy "$work/policy_s$seed" --supervisor "$supervisor" --oracle-rule "$oracle_rule" \
-        --configs "$configs" \
-        --out "$work/eval_s$seed/part$i" > "$work/eval_s${seed}_part$i.log" 2>&1 &
+        --configs "$configs" "${reuse[@]}" \
+        --out "$work/eval_s$seed$v/part$i" > "$work/eval_s${seed}${v}_part$i.log" 2>&1 &
       i=$((i + 1))
     done
     wait
-    $py -m fpc.libero merge --out "$work/eval_s$seed" "$work"/eval_s$seed/part*
+    $py -m fpc.libero merge --out "$work/eval_s$seed$v" "$work"/eval_s$seed$v/part*
   fi
 done
 # Every seed's table together, of the configurations asked for now (an earlier seed may have more).
-$py -m fpc.libero merge --out "$work/eval_all" --configs "$configs" "$work"/eval_s*/part*
-cat "$work/eval_all/results.md"
+$py -m fpc.libero merge --out "$work/eval_all$v" --configs "$configs" "$work"/eval_s?$v/part*
+cat "$work/eval_all$v/results.md"

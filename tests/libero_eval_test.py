@@ -18,7 +18,10 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    succeeds, beside a no-supervisor episode taken from 3's folder (`--reuse`, which refuses a run of
    other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
    `fpc train supervisor` reads it.
-6. The knob expert turns libero_goal's stove on by LIBERO's own check, and a drawer goal is refused.
+6. The knob expert turns libero_goal's stove on and the push expert pushes its plate to the
+   front of the stove, by LIBERO's own check, and a drawer goal is refused.
+7. An episode's scene (the fixtures' places, drawn at reset from numpy's global RNG) is seeded
+   from its task and init state, the same whatever drew from the RNG before.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
 import os
@@ -269,15 +272,37 @@ try:
     check("train supervisor reads the LIBERO records", r.returncode == 0 and
           os.path.isfile(os.path.join(sup, "config.json")), r.stdout + r.stderr)
 
-    # 6. The knob expert: libero_goal's "turn on the stove" by LIBERO's own success check; a goal
-    #    the expert has no plan for (open a drawer) is refused by name.
+    # 6. The knob and push experts: libero_goal's "turn on the stove" and "push the plate to the
+    #    front of the stove" by LIBERO's own success check; a goal the expert has no plan for (open
+    #    a drawer) is refused by name.
     exp = os.path.join(tmp, "expert_goal")
-    r = libero("expert", "--suite", "libero_goal", "--tasks", "0,7", "--inits", 0, "--out", exp)
+    r = libero("expert", "--suite", "libero_goal", "--tasks", "0,5,7", "--inits", 0, "--out", exp)
     res = json.load(open(os.path.join(exp, "expert.json"))) if r.returncode == 0 else {"tasks": []}
     eps = {t["task"]: t["episodes"][0] for t in res["tasks"]}
-    check(f"expert: the stove knob turned on ({eps.get(7, {}).get('steps')} steps), the drawer refused by name "
-          f"({eps.get(0, {}).get('reason')})", r.returncode == 0 and eps.get(7, {}).get("success") is True and
+    check(f"expert: the stove knob turned on ({eps.get(7, {}).get('steps')} steps), the plate pushed "
+          f"({eps.get(5, {}).get('steps')} steps), the drawer refused by name ({eps.get(0, {}).get('reason')})",
+          r.returncode == 0 and eps.get(7, {}).get("success") is True and eps.get(5, {}).get("success") is True and
           eps.get(0, {}).get("success") is False and "open" in eps[0].get("reason", ""), r.stdout + r.stderr)
+    # 7. The scene of an episode: LIBERO's reset draws the fixtures' places from numpy's global RNG,
+    #    which the init state does not hold; fpc seeds it per episode, so a task and init state
+    #    give one scene whatever drew from the RNG before.
+    env, _ = L.make_env(suite, 0, 0)
+
+    def fixtures():
+        e = env.env
+        return np.array([e.sim.data.body_xpos[e.obj_body_id[n]] for n in sorted(e.fixtures_dict)])
+    L.reset_scene(env, L.scene_seed(0, 1))
+    first = fixtures()
+    np.random.seed(123)
+    np.random.uniform(size=17)  # what an earlier episode (or anything else) drew
+    env.reset()
+    unseeded = fixtures()
+    L.reset_scene(env, L.scene_seed(0, 1))
+    again = fixtures()
+    env.close()
+    check(f"a seeded scene is the same after other draws ({len(first)} fixtures; an unseeded reset moved them "
+          f"{np.abs(unseeded - first).max() * 1000:.1f} mm)", len(first) > 0 and np.array_equal(first, again) and
+          not np.array_equal(first, unseeded), (first, again, unseeded))
 finally:
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)
