@@ -7,7 +7,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -15,6 +14,8 @@ import time
 import zlib
 
 FPC, SRC = sys.argv[1], sys.argv[2]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import peer_harness  # noqa: E402
 failures = []
 
 
@@ -183,9 +184,8 @@ try:
         if r.returncode == 0:
             c = json.load(open(os.path.join(out2, "results.json")))["configs"]["fpc"]
             check("openai calls", c["supervisor_calls_per_episode"] >= 1 and c["supervisor_failures"] == 0, c)
-        server.send_signal(signal.SIGTERM)
-        server.wait(timeout=60)  # a sanitizer build exits slowly on a busy machine
-        check("server stops on SIGTERM", server.returncode == 0, server.returncode)
+        stuck = peer_harness.sigterm_and_wait(server)
+        check("server stops on SIGTERM", stuck is None and server.returncode == 0, stuck or server.returncode)
         server = None
         # The server is gone: fail-open finishes the episodes, fail-safe stops them.
         for policy, want_stopped in (("fail-open", 0), ("fail-safe", 2)):

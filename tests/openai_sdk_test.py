@@ -12,7 +12,6 @@ import io
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import tempfile
@@ -204,8 +203,8 @@ try:
     check("records of another camera than the served model's are refused", r.returncode != 0 and "image_0" in r.stderr,
           r.stderr)
     check("the refused run wrote nothing", not os.path.exists(os.path.join(tmp, "cam.json")))
-    server.send_signal(signal.SIGTERM)
-    server.wait(timeout=60)  # a sanitizer build exits slowly on a busy machine (LeakSanitizer scans the heap)
+    stuck = peer_harness.sigterm_and_wait(server)
+    check("serve-supervisor stops on SIGTERM", stuck is None and server.returncode == 0, stuck or server.returncode)
 
     # Remote image URLs when allowed: fetched and decoded like a data URL.
     class Files(http.server.BaseHTTPRequestHandler):
@@ -234,8 +233,9 @@ try:
         {"type": "image_url", "image_url": {"url": f"http://127.0.0.1:{files.server_port}/frame.png"}},
         {"type": "text", "text": prompt}]}]).choices[0].message.content
     check("--allow-remote-images: an http:// image URL is fetched", got == answer, got)
-    remote.send_signal(signal.SIGTERM)
-    remote.wait(timeout=60)
+    stuck = peer_harness.sigterm_and_wait(remote)
+    check("serve-supervisor stops on SIGTERM after fetching an image", stuck is None and remote.returncode == 0,
+          stuck or remote.returncode)
     files.shutdown()
 
     # Backoff on 429: a server that answers 429 twice (Retry-After: 0.3), then the answer.

@@ -10,6 +10,8 @@ missing skips what needs it (exit 77 at the end), with a message naming what to 
 (CI=true) it is a failure instead, so that CI never passes by skipping."""
 import os
 import re
+import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -145,6 +147,43 @@ def peer(kind, log, procs):
     if not wait_port(port, p):
         raise RuntimeError(f"peer server {kind} did not start: " + (p.stderr.read() if p.poll() is not None else ""))
     return p, port
+
+
+def threads_of(pid):
+    """What each thread of process `pid` is doing: its name, state and kernel wait channel from /proc,
+    and every thread's backtrace from gdb when it is installed (a diagnosis of a process that does
+    not exit)."""
+    lines = []
+    for tid in sorted(os.listdir(f"/proc/{pid}/task"), key=int):
+        def read(name):
+            try:
+                with open(f"/proc/{pid}/task/{tid}/{name}") as f:
+                    return f.read().strip()
+            except OSError:
+                return "?"
+        state = read("stat").rsplit(")", 1)[-1].split()[:1]
+        lines.append(f"thread {tid} {read('comm')} state {' '.join(state)} wchan {read('wchan')}")
+    gdb = shutil.which("gdb")
+    if gdb:
+        r = subprocess.run([gdb, "-batch", "-p", str(pid), "-ex", "thread apply all bt 30"], capture_output=True,
+                           text=True, timeout=120)
+        lines.append(r.stdout[-20000:])
+    return "\n".join(lines)
+
+
+def sigterm_and_wait(p, timeout=60):
+    """SIGTERM to a server, then its exit within `timeout` seconds (a sanitizer build exits slowly on
+    a busy machine). Returns None when it exited, else what its threads were doing (threads_of),
+    and kills it."""
+    p.send_signal(signal.SIGTERM)
+    try:
+        p.wait(timeout=timeout)
+        return None
+    except subprocess.TimeoutExpired:
+        diagnosis = f"still running {timeout} s after SIGTERM:\n" + threads_of(p.pid)
+        p.kill()
+        p.wait()
+        return diagnosis
 
 
 def stop(p, timeout=10):
