@@ -165,9 +165,12 @@ def threads_of(pid):
         lines.append(f"thread {tid} {read('comm')} state {' '.join(state)} wchan {read('wchan')}")
     gdb = shutil.which("gdb")
     if gdb:
-        r = subprocess.run([gdb, "-batch", "-p", str(pid), "-ex", "thread apply all bt 30"], capture_output=True,
-                           text=True, timeout=120)
-        lines.append(r.stdout[-20000:])
+        try:
+            r = subprocess.run([gdb, "-batch", "-p", str(pid), "-ex", "thread apply all bt 30"],
+                               capture_output=True, text=True, timeout=120)
+            lines.append(r.stdout[-20000:])
+        except subprocess.TimeoutExpired:
+            lines.append("gdb: no backtrace within 120 s")
     return "\n".join(lines)
 
 
