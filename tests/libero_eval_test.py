@@ -19,7 +19,8 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
    `fpc train supervisor` reads it.
 6. The knob expert turns libero_goal's stove on and the push expert pushes its plate to the
-   front of the stove, by LIBERO's own check, and a drawer goal is refused.
+   front of the stove, by LIBERO's own check, and a drawer goal is refused; the three tasks run
+   in two processes (`--jobs 2`), the table in the tasks' order.
 7. An episode's scene (the fixtures' places, drawn at reset from numpy's global RNG) is seeded
    from its task and init state, the same whatever drew from the RNG before.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
@@ -276,13 +277,15 @@ try:
     #    front of the stove" by LIBERO's own success check; a goal the expert has no plan for (open
     #    a drawer) is refused by name.
     exp = os.path.join(tmp, "expert_goal")
-    r = libero("expert", "--suite", "libero_goal", "--tasks", "0,5,7", "--inits", 0, "--out", exp)
+    r = libero("expert", "--suite", "libero_goal", "--tasks", "0,5,7", "--inits", 0, "--jobs", 2, "--out", exp)
     res = json.load(open(os.path.join(exp, "expert.json"))) if r.returncode == 0 else {"tasks": []}
     eps = {t["task"]: t["episodes"][0] for t in res["tasks"]}
     check(f"expert: the stove knob turned on ({eps.get(7, {}).get('steps')} steps), the plate pushed "
           f"({eps.get(5, {}).get('steps')} steps), the drawer refused by name ({eps.get(0, {}).get('reason')})",
           r.returncode == 0 and eps.get(7, {}).get("success") is True and eps.get(5, {}).get("success") is True and
           eps.get(0, {}).get("success") is False and "open" in eps[0].get("reason", ""), r.stdout + r.stderr)
+    check(f"expert --jobs 2: the tasks in their order ({[t['task'] for t in res['tasks']]})",
+          [t["task"] for t in res["tasks"]] == [0, 5, 7], r.stdout + r.stderr)
     # 7. The scene of an episode: LIBERO's reset draws the fixtures' places from numpy's global RNG,
     #    which the init state does not hold; fpc seeds it per episode, so a task and init state
     #    give one scene whatever drew from the RNG before.

@@ -537,27 +537,55 @@ def load_suite(name):
     return suites[name]()
 
 
+def expert_task(suite_name, task_id, inits, max_steps, render=0, grasp_offset=None, step=None):
+    """The expert's episodes on one task's init states: dict(task, language, episodes); step() after each."""
+    suite = load_suite(suite_name)
+    env, language = make_env(suite, task_id, render)
+    states = suite.get_task_init_states(task_id)
+    episodes = []
+    for init in inits:
+        ep = run_episode(env, states[init], max_steps, grasp_offset, scene=scene_seed(task_id, init))
+        ep["init"] = init
+        episodes.append(ep)
+        if step:
+            step()
+    env.close()
+    return {"task": task_id, "language": language, "episodes": episodes}
+
+
+def _expert_job(job):  # a worker process of `expert --jobs N`
+    try:
+        return expert_task(*job)
+    except SystemExit as e:  # a pool's worker that exits leaves its task waiting for ever: an error instead
+        raise RuntimeError(str(e)) from None
+
+
 def expert_command(args):
     suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
+    if args.jobs < 1:
+        raise SystemExit(f"fpc.libero expert: --jobs {args.jobs}: expected at least 1")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     result = {"suite": args.suite, "max_steps": max_steps, "render": args.render, "grasp_offset": args.grasp_offset,
               "tasks": []}
-    progress = Progress("expert", sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"))
-                                      for t in tasks))
-    for task_id in tasks:
-        env, language = make_env(suite, task_id, args.render)
-        states = suite.get_task_init_states(task_id)
-        episodes = []
-        for init in parse_range(args.inits, len(states), "inits"):
-            ep = run_episode(env, states[init], max_steps, args.grasp_offset, scene=scene_seed(task_id, init))
-            ep["init"] = init
-            episodes.append(ep)
-            progress.step()
-        env.close()
-        result["tasks"].append({"task": task_id, "language": language, "episodes": episodes})
+    jobs = [(args.suite, t, parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"), max_steps,
+             args.render, args.grasp_offset) for t in tasks]
+    progress = Progress("expert", sum(len(j[2]) for j in jobs))
+    if args.jobs > 1 and len(jobs) > 1:
+        # One task a process (its env built once). Every episode's scene is seeded from its task and
+        # init state, so the results are those of one process, in the tasks' order.
+        import multiprocessing
+        done = {}
+        with multiprocessing.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+            for t in pool.imap_unordered(_expert_job, jobs):
+                done[t["task"]] = t
+                for _ in t["episodes"]:
+                    progress.step()
+        result["tasks"] = [done[j[1]] for j in jobs]
+    else:
+        result["tasks"] = [expert_task(*j, step=progress.step) for j in jobs]
     tmp = out / "expert.json.tmp"
     tmp.write_text(json.dumps(result))
     os.replace(tmp, out / "expert.json")
@@ -1488,6 +1516,7 @@ def main(argv=None):
     e.add_argument("--render", type=int, default=0, help="camera size (0: physics only, no cameras)")
     e.add_argument("--grasp-offset", type=float, default=None,
                    help="grasp point's sideways offset (m; default: the rim of objects wider than the gripper, else 0)")
+    e.add_argument("--jobs", type=int, default=1, help="processes, one task each (default 1)")
     e.add_argument("--out", required=True)
     r = sub.add_parser("record", help="the expert's successful episodes as demos in LIBERO's HDF5 layout")
     r.add_argument("--suite", default="libero_spatial")
