@@ -537,9 +537,8 @@ def load_suite(name):
     return suites[name]()
 
 
-def expert_task(suite_name, task_id, inits, max_steps, render=0, grasp_offset=None, step=None):
+def expert_task(suite, task_id, inits, max_steps, render=0, grasp_offset=None, step=None):
     """The expert's episodes on one task's init states: dict(task, language, episodes); step() after each."""
-    suite = load_suite(suite_name)
     env, language = make_env(suite, task_id, render)
     states = suite.get_task_init_states(task_id)
     episodes = []
@@ -553,9 +552,9 @@ def expert_task(suite_name, task_id, inits, max_steps, render=0, grasp_offset=No
     return {"task": task_id, "language": language, "episodes": episodes}
 
 
-def _expert_job(job):  # a worker process of `expert --jobs N`
+def _expert_job(job):  # a worker process of `expert --jobs N`: the suite by name, loaded here
     try:
-        return expert_task(*job)
+        return expert_task(load_suite(job[0]), *job[1:])
     except SystemExit as e:  # a pool's worker that exits leaves its task waiting for ever: an error instead
         raise RuntimeError(str(e)) from None
 
@@ -585,7 +584,7 @@ def expert_command(args):
                     progress.step()
         result["tasks"] = [done[j[1]] for j in jobs]
     else:
-        result["tasks"] = [expert_task(*j, step=progress.step) for j in jobs]
+        result["tasks"] = [expert_task(suite, *j[1:], step=progress.step) for j in jobs]
     tmp = out / "expert.json.tmp"
     tmp.write_text(json.dumps(result))
     os.replace(tmp, out / "expert.json")
