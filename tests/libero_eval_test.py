@@ -10,7 +10,9 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    the expert succeeds through dual-stream fusion without a supervisor; results.json, results.md,
    results.png and episodes.jsonl are written, with step costs for keyframe and other steps; a
    rerun into the same folder keeps those episodes and runs only a new configuration; other
-   settings into that folder are refused; `merge` makes one table of eval folders.
+   settings into that folder are refused; `merge` makes one table of eval folders. Beside a
+   supervised configuration that said Yes at every keyframe, no-supervisor's episode is its twin,
+   taken from it (the same steps as when it runs), and results.md says so.
 4. `eval --policy MODEL` runs the trained embedded policy for an episode (its policy time counted).
 5. The LIBERO oracle: from the start pose its answer at a close says down (not with a tolerance
    wider than the miss); in the loop (`--configs fpc-oracle`, another Small step, lifted
@@ -118,7 +120,7 @@ try:
     out = os.path.join(tmp, "eval")
     t0 = time.time()
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
-               "--configs", "fpc,no-supervisor,latest,mean", "--out", out)
+               "--configs", "fpc,no-supervisor,latest,mean", "--no-share", "--out", out)
     took = time.time() - t0
     res = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
     eps = {e["config"]: e for e in res.get("episodes", [])}
@@ -138,6 +140,22 @@ try:
     check("results.png and episodes.jsonl written, no partial log left",
           all(os.path.isfile(os.path.join(out, f)) for f in ("results.png", "episodes.jsonl")) and
           not os.path.exists(os.path.join(out, "episodes.partial.jsonl")), os.listdir(out) if r.returncode == 0 else "")
+    # Shared twins: an oracle that says Yes at every keyframe (the pose rule with a 1 m tolerance)
+    # changes no action, so no-supervisor's episode is taken from its episode, not run again; it is
+    # the one run above in every step.
+    shared = os.path.join(tmp, "eval_shared")
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "no-supervisor,fpc-oracle", "--oracle-tolerance", 1.0, "--out", shared)
+    res_s = json.load(open(os.path.join(shared, "results.json"))) if r.returncode == 0 else {}
+    eps_s = {e["config"]: e for e in res_s.get("episodes", [])}
+    twin, ran = eps_s.get("no-supervisor", {}), eps.get("no-supervisor", {})
+    fields = ("success", "steps", "keyframes", "corrections", "stopped")
+    md_s = open(os.path.join(shared, "results.md")).read() if r.returncode == 0 else ""
+    check(f"eval shares an all-Yes episode's twin: no-supervisor from fpc-oracle "
+          f"({ {k: twin.get(k) for k in fields} }), as it ran", r.returncode == 0 and
+          twin.get("shared_from") == "fpc-oracle" and len(eps_s["fpc-oracle"]["calls"]) >= 2 and
+          all(twin.get(k) == ran.get(k) for k in fields) and "timing_ms" not in twin and
+          "1 of 1 no-supervisor episodes are their twins' of fpc-oracle" in md_s, r.stdout + r.stderr + md_s)
     t0 = time.time()
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
                "--configs", "no-supervisor,latest-no-supervisor", "--out", out)

@@ -1062,6 +1062,8 @@ def step_costs(episodes):
     for kind in ("other", "keyframe"):
         parts = {k: [] for k in ("physics", "render", "policy", "supervisor", "fpc", "step")}
         for ep in episodes:
+            if "timing_ms" not in ep:  # an episode shared from its supervised twin: not timed itself
+                continue
             tm = ep["timing_ms"]
             for i, key in enumerate(tm["keyframe"]):
                 if key != (kind == "keyframe"):
@@ -1125,6 +1127,12 @@ def eval_tables(result):
             pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
             lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+    for c in configs:
+        twins = [e["shared_from"] for e in eps if e["config"] == c and e.get("shared_from")]
+        if twins:
+            n = sum(e["config"] == c for e in eps)
+            lines += ["", f"{len(twins)} of {n} {c} episodes are their twins' of {', '.join(sorted(set(twins)))} "
+                      "(Yes at every keyframe: the same actions; not timed, not run again)"]
     judged = [(c, judge_summary([e for e in eps if e["config"] == c])) for c in configs]
     judged = [(c, j) for c, j in judged if j["calls"]]
     if judged:
@@ -1238,6 +1246,29 @@ def reused_episodes(folder, settings, configs):
     return [dict(e, reused_from=str(folder)) for e in episode_log(path) if e["config"] in unsupervised]
 
 
+def all_yes(ep):
+    """Whether a supervised episode went as its unsupervised twin would: every keyframe answered
+    Yes, nothing corrected, held or stopped (the supervisor changes no action then)."""
+    return (not ep.get("shared_from") and ep["corrections"] == 0 and ep["supervisor_failures"] == 0 and
+            ep["policy_failures"] == 0 and not ep["stopped"] and all(c["kind"] == "yes" for c in ep["calls"]))
+
+
+def shared_episode(c, source, ep):
+    """The unsupervised configuration c's episode taken from `source`'s all-Yes episode `ep` (eval
+    shares them): the same steps and outcome, no supervisor calls; its timings were not measured
+    for c, so the step costs leave it out."""
+    out = {k: v for k, v in ep.items() if k not in ("oracle", "oracle_ms", "timing_ms", "render_ms_reset")}
+    out.update({"config": c, "calls": [], "shared_from": source})
+    return out
+
+
+def can_share(policy):
+    """Whether a policy's episodes are the same for the same seed and scene: the expert and an embedded
+    model (a folder or TorchScript file here, its noise drawn from the controller's seed); a server's
+    policy may draw its own."""
+    return policy == "expert" or os.path.exists(policy)
+
+
 def eval_command(args):
     import fpc
     suite = load_suite(args.suite)
@@ -1295,9 +1326,23 @@ def eval_command(args):
                 if position >= len(inits_of[task_id]):
                     continue
                 init = inits_of[task_id][position]
-                for c in configs:
+                # Supervised configurations first: an unsupervised one's episode is the twin of a
+                # supervised one of its fusion that said Yes at every keyframe (--no-share: run it).
+                for c in sorted(configs, key=lambda c: not CONFIGS[c][1]):
                     if (c, task_id, init) in done:
                         episodes.append(done[(c, task_id, init)])
+                        progress.step()
+                        continue
+                    twin = None
+                    if args.share and not CONFIGS[c][1] and can_share(args.policy):
+                        twin = next((s for s in configs if CONFIGS[s][1] and CONFIGS[s][0] == CONFIGS[c][0] and
+                                     (s, task_id, init) in done and all_yes(done[(s, task_id, init)])), None)
+                    if twin is not None:
+                        ep = shared_episode(c, twin, done[(twin, task_id, init)])
+                        done[(c, task_id, init)] = ep
+                        log.write(json.dumps(ep) + "\n")
+                        log.flush()
+                        episodes.append(ep)
                         progress.step()
                         continue
                     if task_id not in envs:
@@ -1346,6 +1391,7 @@ def eval_command(args):
                     log.write(json.dumps(ep) + "\n")
                     log.flush()
                     episodes.append(ep)
+                    done[(c, task_id, init)] = ep
                     progress.step()
     for env, _ in envs.values():
         env.close()
@@ -1576,6 +1622,10 @@ def main(argv=None):
                         "them again; its settings may differ only in what a supervisor alone reads (--supervisor, "
                         "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --oracle-rule, "
                         "--correction-steps, --lift, --max-retries; repeatable)")
+    v.add_argument("--no-share", dest="share", action="store_false",
+                   help="run every unsupervised episode, even where a supervised configuration of the same "
+                        "fusion said Yes at every keyframe (by default such an episode is that one's twin, "
+                        "taken from it: the same actions, seeds and scene; an embedded policy or the expert)")
     v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
                    "an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
