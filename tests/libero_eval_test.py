@@ -153,7 +153,7 @@ try:
     md_s = open(os.path.join(shared, "results.md")).read() if r.returncode == 0 else ""
     check(f"eval shares an all-Yes episode's twin: no-supervisor from fpc-oracle "
           f"({ {k: twin.get(k) for k in fields} }), as it ran", r.returncode == 0 and
-          twin.get("shared_from") == "fpc-oracle" and len(eps_s["fpc-oracle"]["calls"]) >= 2 and
+          twin.get("shared_from") == "fpc-oracle" and len(eps_s.get("fpc-oracle", {}).get("calls", [])) >= 2 and
           all(twin.get(k) == ran.get(k) for k in fields) and "timing_ms" not in twin and
           "1 of 1 no-supervisor episodes are their twins' of fpc-oracle" in md_s, r.stdout + r.stderr + md_s)
     t0 = time.time()
