@@ -1249,7 +1249,7 @@ def reused_episodes(folder, settings, configs):
 def all_yes(ep):
     """Whether a supervised episode went as its unsupervised twin would: every keyframe answered
     Yes, nothing corrected, held or stopped (the supervisor changes no action then)."""
-    return (not ep.get("shared_from") and ep["corrections"] == 0 and ep["supervisor_failures"] == 0 and
+    return (ep["corrections"] == 0 and ep["supervisor_failures"] == 0 and
             ep["policy_failures"] == 0 and not ep["stopped"] and all(c["kind"] == "yes" for c in ep["calls"]))
 
 
@@ -1321,6 +1321,13 @@ def eval_command(args):
     progress = Progress("eval", sum(len(v) for v in inits_of.values()) * len(configs))
     envs, controllers, episodes = {}, {}, []
     with open(partial, "a") as log:
+        def keep(c, task_id, init, ep):  # an episode of this run: logged at once, and a twin's source
+            log.write(json.dumps(ep) + "\n")
+            log.flush()
+            episodes.append(ep)
+            done[(c, task_id, init)] = ep
+            progress.step()
+
         for position in range(max(len(v) for v in inits_of.values())):
             for task_id in tasks:
                 if position >= len(inits_of[task_id]):
@@ -1338,12 +1345,7 @@ def eval_command(args):
                         twin = next((s for s in configs if CONFIGS[s][1] and CONFIGS[s][0] == CONFIGS[c][0] and
                                      (s, task_id, init) in done and all_yes(done[(s, task_id, init)])), None)
                     if twin is not None:
-                        ep = shared_episode(c, twin, done[(twin, task_id, init)])
-                        done[(c, task_id, init)] = ep
-                        log.write(json.dumps(ep) + "\n")
-                        log.flush()
-                        episodes.append(ep)
-                        progress.step()
+                        keep(c, task_id, init, shared_episode(c, twin, done[(twin, task_id, init)]))
                         continue
                     if task_id not in envs:
                         envs[task_id] = make_env(suite, task_id, args.render, args.render_mode, cameras=[])
@@ -1388,11 +1390,7 @@ def eval_command(args):
                         ep["timing_ms"]["controller"] = [c_ - (v - w) for c_, v, w in
                                                          zip(ep["timing_ms"]["controller"], sup_ms,
                                                              ep["timing_ms"]["supervisor"])]
-                    log.write(json.dumps(ep) + "\n")
-                    log.flush()
-                    episodes.append(ep)
-                    done[(c, task_id, init)] = ep
-                    progress.step()
+                    keep(c, task_id, init, ep)
     for env, _ in envs.values():
         env.close()
     task_rows = [{"task": t, "language": suite.get_task(t).language} for t in tasks]
