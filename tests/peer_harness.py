@@ -175,18 +175,31 @@ def threads_of(pid):
 
 
 def sigterm_and_wait(p, timeout=60):
-    """SIGTERM to a server, then its exit within `timeout` seconds (a sanitizer build exits slowly on
-    a busy machine). Returns None when it exited, else what its threads were doing (threads_of),
-    and kills it."""
+    """SIGTERM to a server, then its exit, with status 0, within `timeout` seconds (a sanitizer
+    build exits slowly on a busy machine). Its pipes are drained meanwhile, so a long report on
+    stderr (a sanitizer's) cannot fill the pipe and hold the process. Returns None when it exited
+    with 0; otherwise its status and the end of its stderr, or, when it did not exit, what its
+    threads were doing (threads_of), and kills it."""
     p.send_signal(signal.SIGTERM)
     try:
-        p.wait(timeout=timeout)
-        return None
+        _, err = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         diagnosis = f"still running {timeout} s after SIGTERM:\n" + threads_of(p.pid)
         p.kill()
-        p.wait()
-        return diagnosis
+        _, err = p.communicate()
+        return diagnosis + "\nstderr (end):\n" + tail_of(err)
+    if p.returncode == 0:
+        return None
+    return f"exited with status {p.returncode} after SIGTERM; stderr (end):\n" + tail_of(err)
+
+
+def tail_of(text, limit=20000):
+    """The last `limit` characters of a pipe's text (None when it was not a pipe)."""
+    if text is None:
+        return "(not captured)"
+    if isinstance(text, bytes):
+        text = text.decode(errors="replace")
+    return text[-limit:]
 
 
 def stop(p, timeout=10):

@@ -1,16 +1,23 @@
 // PolicySpecs and msgpack-numpy against numbers worked out by hand: rotation forms, gripper
-// conventions, state layouts, action scales, image padding, spec errors. The wire protocols
-// themselves are tested against the real peers in policy_protocol_test.py.
+// conventions, state layouts, action scales, image padding, spec errors; and the server's shutdown
+// under its own threads. The wire protocols themselves are tested against the real peers in
+// policy_protocol_test.py.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <fstream>
+#include <thread>
 #include <vector>
 
 #include "policy/msgpack_numpy.h"
 #include "policy/policy_spec.h"
 #include "policy/remote_policy.h"
 #include "policy/rest_answer.h"
+#include "policy/websocket.h"
 
 namespace fpc::policy {
 namespace {
@@ -55,7 +62,7 @@ TEST(MsgpackNumpy, RejectsTruncatedAndInconsistentMessages) {
 // A header that claims more elements than the frame has bytes is refused before anything is
 // allocated for it (5 bytes claiming 2^31 entries took the fuzzer's process out of memory).
 TEST(MsgpackNumpy, RefusesLengthsTheFrameCannotHold) {
-  for (const std::string frame : {std::string("\xdd\x7f\xff\xff\xff", 5), std::string("\xdf\x7f\xff\xff\xff", 5)}) {
+  for (const std::string& frame : {std::string("\xdd\x7f\xff\xff\xff", 5), std::string("\xdf\x7f\xff\xff\xff", 5)}) {
     try {
       unpack(frame, "frame");
       FAIL() << "accepted";
@@ -291,6 +298,46 @@ TEST(PolicySpec, OpenpiObservationUnderTheFpcSpec) {
   EXPECT_EQ(chunk[0].gripper(), 1.0);
   EXPECT_EQ(chunk[1].gripper(), 0.0);
   EXPECT_THROW(decode_actions(s, {0, 0, 0, 0, 0, 0}, 2, 3, po.state, "actions"), std::runtime_error);
+}
+
+// One GET /healthz on a fresh connection; the reply's first line, or "" when none came.
+std::string healthz(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string reply;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) {
+    const std::string req = "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n";
+    if (::send(fd, req.data(), req.size(), 0) == static_cast<ssize_t>(req.size())) {
+      char buf[256];
+      for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) reply.append(buf, static_cast<std::size_t>(n));
+    }
+  }
+  ::close(fd);
+  return reply.substr(0, reply.find("\r\n"));
+}
+
+// stop() while the other server threads wait for work: the acceptor is closed only after they have
+// all returned. Closing it from stop()'s own handler let an idle thread run the aborted accept's
+// handler, which starts the next accept on the acceptor being closed (a null descriptor state in
+// asio's epoll_reactor::start_op: a crash at shutdown, seen once under the sanitizer suite). Many
+// short lives make the race likely there; here each must answer and then stop.
+TEST(WsServer, StopsCleanlyWhileIdleThreadsWait) {
+  for (int life = 0; life < 2000; ++life) {
+    WsServerOptions o;
+    o.port = 0;
+    o.threads = 4;
+    o.websocket = false;
+    WsServer server(o, nullptr);
+    std::thread serving([&] { server.run(); });
+    if (life % 20 == 0) {
+      EXPECT_EQ(healthz(server.port()), "HTTP/1.1 200 OK") << "life " << life;
+    }
+    server.stop();
+    serving.join();
+  }
 }
 
 }  // namespace

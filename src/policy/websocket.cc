@@ -390,13 +390,19 @@ void WsServer::run() {
   for (int i = 1; i < std::max(1, impl_->options.threads); ++i) extra.emplace_back([this] { impl_->server.run(); });
   impl_->server.run();
   for (auto& t : extra) t.join();
+  // Every server thread has returned, so no accept handler runs: only now is the acceptor closed.
+  // websocketpp's acceptor is not safe for concurrent use, and the aborted accept's handler (on
+  // any idle thread) starts the next accept at once; closing it from stop()'s handler raced that
+  // accept, which met a descriptor state nulled under it (asio's epoll_reactor::start_op: a crash
+  // at shutdown; WsServer.StopsCleanlyWhileIdleThreadsWait in the sanitizer suite).
+  websocketpp::lib::error_code ec;
+  impl_->server.stop_listening(ec);
 }
 
 void WsServer::stop() {
   Impl& d = *impl_;
   asio::post(d.server.get_io_service(), [&d] {
     websocketpp::lib::error_code ec;
-    d.server.stop_listening(ec);
     std::vector<websocketpp::connection_hdl> open;
     {
       std::lock_guard<std::mutex> lock(d.m);
