@@ -2,6 +2,7 @@
 // per seed, normalisation round-trips, the supervisor's text always parses, TorchScript loads.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -462,8 +463,15 @@ TEST(Learn, SupervisorWordPositionsReadWordOrderWhereTheMeanCannot) {
     o.batch = 8;
     o.threads = 1;
     o.word_input = input;
-    train_supervisor(o);
+    const auto r = train_supervisor(o);
     EXPECT_EQ(nlohmann::json::parse(std::ifstream(o.out + "/config.json"))["model"]["word_input"], input);
+    // Half Yes, and every No the same correction: the answers' frequencies alone give ln 2. The
+    // bag of words cannot beat it (each image and bag comes with both answers) and is told it has
+    // not learned; word positions can.
+    EXPECT_NEAR(r["frequency_loss"].get<double>(), std::log(2.0), 1e-9);
+    EXPECT_EQ(r["recent_steps"], 6);
+    EXPECT_EQ(r["learned"], input == "positions") << r.dump();
+    EXPECT_EQ(nlohmann::json::parse(std::ifstream(o.out + "/train_result.json"))["learned"], r["learned"]);
     auto sup = load_supervisor(o.out, 1);
     const auto img = test_image(96, 7);
     PromptConfig pc;

@@ -1,4 +1,5 @@
 // fpc train policy | supervisor: the embedded models (libfpc_learn.so).
+#include <cstdio>
 #include <iostream>
 #include <memory>
 
@@ -91,8 +92,23 @@ void add_learn_commands(CLI::App& app) {
   sup->add_flag("--resume", s->resume, "continue from the model directory's checkpoint");
   sup->callback([s] {
     const auto r = learn::learn_api().train_supervisor(*s);
+    auto f3 = [](const nlohmann::json& x) {
+      char b[32];
+      std::snprintf(b, sizeof b, "%.3f", x.get<double>());
+      return std::string(b);
+    };
     std::cout << "train supervisor: " << r["records"] << " records, " << r["steps"] << " steps in "
-              << r["wall_s"].get<double>() << " s, loss " << r["final_loss"] << " -> " << s->out << "\n";
+              << r["wall_s"].get<double>() << " s, loss " << f3(r["final_loss"]) << " (mean of the last "
+              << r["recent_steps"] << (r["recent_steps"] == 1 ? " step " : " steps ") << f3(r["recent_loss"])
+              << "; the answers' frequencies alone give " << f3(r["frequency_loss"]) << ") -> " << s->out << "\n";
+    if (!r["learned"].get<bool>())
+      std::cerr << "train supervisor: warning: it has not learned: the mean loss of its last " << r["recent_steps"]
+                << (r["recent_steps"] == 1 ? " step, " : " steps, ") << f3(r["recent_loss"])
+                << ", is not below half of the " << f3(r["frequency_loss"])
+                << " that knowing only how often each answer comes gives, so it reads the images and the "
+                   "instruction no better than that (it may answer Yes always). Train again with another --seed, "
+                   "more --steps or a lower --lr ("
+                << s->out << "/train_result.json says learned: false)\n";
   });
 }
 

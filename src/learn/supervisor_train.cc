@@ -3,6 +3,8 @@
 // a Yes/No head and one head per axis over {none, +small, +large, -small, -large}; the answer
 // text is rendered by the foundation's renderer, so it always parses. fpc train supervisor,
 // fpc eval-supervisor, and the supervisor backend.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -201,6 +203,49 @@ class EmbeddedSupervisor final : public SupervisorBackend {
   int views_ = 1;
 };
 
+// The loss of a supervisor that has learned only how often each answer comes: the Yes/No
+// cross-entropy of the Yes rate, plus, as the loss weighs the axes (on "No" records only), the mean
+// over the four axes of the entropy of each axis's classes among the "No" records. A supervisor
+// whose loss stays near it has learned nothing from the images or the instruction.
+double frequency_loss(const std::vector<int64_t>& yes, const std::vector<int64_t>& axes) {
+  auto entropy = [](const std::vector<double>& counts) {
+    double n = 0, h = 0;
+    for (double c : counts) n += c;
+    for (double c : counts)
+      if (c > 0) h -= c / n * std::log(c / n);
+    return h;
+  };
+  std::vector<double> yes_no(2, 0);
+  std::vector<std::vector<double>> axis(4, std::vector<double>(kClasses, 0));
+  for (std::size_t i = 0; i < yes.size(); ++i) {
+    yes_no[static_cast<std::size_t>(yes[i])] += 1;
+    if (yes[i] == 0)
+      for (std::size_t a = 0; a < 4; ++a) axis[a][static_cast<std::size_t>(axes[i * 4 + a])] += 1;
+  }
+  double h = entropy(yes_no);
+  if (yes_no[0] > 0) {
+    double ha = 0;
+    for (const auto& c : axis) ha += entropy(c);
+    h += ha / 4;
+  }
+  return h;
+}
+
+// The last `window` losses of an earlier run in `dir` (train_log.jsonl) up to step `until`: a
+// resumed run judges its last steps across the resume.
+std::vector<double> logged_losses(const std::string& dir, int until, std::size_t window) {
+  std::vector<double> out;
+  std::ifstream in(fs::path(dir) / "train_log.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    const auto j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_discarded() || !j.contains("step") || !j.contains("loss") || j["step"].get<int>() > until) continue;
+    out.push_back(j["loss"].get<double>());
+  }
+  if (out.size() > window) out.erase(out.begin(), out.end() - static_cast<std::ptrdiff_t>(window));
+  return out;
+}
+
 }  // namespace
 
 nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
@@ -295,6 +340,12 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                        {"augment", "shift 4 px, brightness and contrast 10%"},
                        {"majority_answer", majority}}}});
   write_json_atomic((fs::path(o.out) / "tokenizer.json").string(), tokenizer.to_json());
+  // The mean loss of the last tenth of the steps (at most 100) against the answers' frequencies
+  // alone (frequency_loss): it learned when it is below kLearnedFraction of that.
+  const std::size_t recent_steps = static_cast<std::size_t>(std::clamp(o.steps / 10, 1, 100));
+  constexpr double kLearnedFraction = 0.5;
+  const double prior = frequency_loss(yes_labels, axis_labels);
+  std::vector<double> recent = resuming ? logged_losses(o.out, start, recent_steps) : std::vector<double>{};
   Progress progress("train supervisor", "steps", o.steps);
   net->train();
   double last = 0;
@@ -316,6 +367,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
     loss.backward();
     optimizer.step();
     last = loss.item<double>();
+    recent.push_back(last);
+    if (recent.size() > recent_steps) recent.erase(recent.begin());
     run.log(step + 1, last);
     if ((step + 1) % o.checkpoint_every == 0 || step + 1 == o.steps) run.checkpoint(net.ptr(), optimizer, step + 1);
     progress.update(step + 1);
@@ -323,7 +376,21 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   progress.finish();
   save_atomic((fs::path(o.out) / "model.pt").string(), [&](const std::string& p) { torch::save(net, p); });
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  const nlohmann::json result = {{"records", N}, {"steps", o.steps}, {"final_loss", last}, {"wall_s", wall}};
+  double recent_loss = last;
+  if (!recent.empty()) {
+    recent_loss = 0;
+    for (double l : recent) recent_loss += l;
+    recent_loss /= static_cast<double>(recent.size());
+  }
+  const bool learned = recent_loss < kLearnedFraction * prior;
+  const nlohmann::json result = {{"records", N},
+                                 {"steps", o.steps},
+                                 {"final_loss", last},
+                                 {"recent_loss", recent_loss},
+                                 {"recent_steps", recent.size()},
+                                 {"frequency_loss", prior},
+                                 {"learned", learned},
+                                 {"wall_s", wall}};
   write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
   return result;
 }
