@@ -19,7 +19,8 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    corrections, both named in results.md) it approves the expert's close and the episode
    succeeds, beside a no-supervisor episode taken from 3's folder (`--reuse`, which refuses a run of
    other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
-   `fpc train supervisor` reads it.
+   `fpc train supervisor` reads it, and says that records of one answer taught it nothing, as eval
+   warns when it loads that supervisor.
 6. The knob expert turns libero_goal's stove on and the push expert pushes its plate to the
    front of the stove, by LIBERO's own check, and a drawer goal is refused; the three tasks run
    in two processes (`--jobs 2`), the table in the tasks' order.
@@ -290,6 +291,16 @@ try:
                        capture_output=True, text=True, timeout=600)
     check("train supervisor reads the LIBERO records", r.returncode == 0 and
           os.path.isfile(os.path.join(sup, "config.json")), r.stdout + r.stderr)
+    # Two records, both Yes: there is nothing to learn but that answer. train supervisor says so,
+    # and eval warns when it loads the model.
+    tr = json.load(open(os.path.join(sup, "train_result.json"))) if r.returncode == 0 else {}
+    check("train supervisor: records of one answer have taught it nothing, and it says so",
+          tr.get("learned") is False and tr.get("answers") == 1 and tr.get("frequency_loss") == 0 and
+          "has not learned: every record answers Yes." in r.stderr, r.stderr + json.dumps(tr))
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--supervisor", sup, "--configs", "fpc", "--max-steps", 5, "--out", os.path.join(tmp, "eval_unlearned"))
+    check("eval warns of a supervisor that has not learned", r.returncode == 0 and
+          "has not learned" in r.stderr and sup in r.stderr, r.stdout + r.stderr)
 
     # 6. The knob and push experts: libero_goal's "turn on the stove" and "push the plate to the
     #    front of the stove" by LIBERO's own success check; a goal the expert has no plan for (open

@@ -1269,6 +1269,20 @@ def can_share(policy):
     return policy == "expert" or os.path.exists(policy)
 
 
+def warn_unlearned(model_dir):
+    """A warning on stderr when `fpc train supervisor` found that the model has not learned
+    (train_result.json: learned false): it answers no better than the answers' frequencies."""
+    try:
+        r = json.loads((pathlib.Path(model_dir) / "train_result.json").read_text())
+    except (OSError, ValueError):
+        return
+    if r.get("learned") is False:
+        print(f"fpc.libero eval: warning: the supervisor {model_dir} has not learned (train_result.json: the mean "
+              f"loss of its last {r.get('recent_steps')} steps {r.get('recent_loss', 0):.3f}, the answers' "
+              f"frequencies alone {r.get('frequency_loss', 0):.3f}); it may answer Yes at every keyframe",
+              file=sys.stderr)
+
+
 def eval_command(args):
     import fpc
     suite = load_suite(args.suite)
@@ -1283,6 +1297,7 @@ def eval_command(args):
     supervisor = None
     if args.supervisor != "none" and any(CONFIGS[c][1] is True for c in configs):
         supervisor = fpc.Supervisor.embedded(args.supervisor)
+        warn_unlearned(args.supervisor)
     # Episodes already in the folder (a finished run's episodes.jsonl, an unfinished one's
     # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,

@@ -101,7 +101,12 @@ void add_learn_commands(CLI::App& app) {
               << r["wall_s"].get<double>() << " s, loss " << f3(r["final_loss"]) << " (mean of the last "
               << r["recent_steps"] << (r["recent_steps"] == 1 ? " step " : " steps ") << f3(r["recent_loss"])
               << "; the answers' frequencies alone give " << f3(r["frequency_loss"]) << ") -> " << s->out << "\n";
-    if (!r["learned"].get<bool>())
+    if (r["answers"].get<int>() == 1)
+      std::cerr << "train supervisor: warning: it has not learned: every record answers "
+                << r["majority_answer"].get<std::string>()
+                << ", so that answer is all there is to learn; a supervisor needs records of other answers (" << s->out
+                << "/train_result.json says learned: false)\n";
+    else if (!r["learned"].get<bool>())
       std::cerr << "train supervisor: warning: it has not learned: the mean loss of its last " << r["recent_steps"]
                 << (r["recent_steps"] == 1 ? " step, " : " steps, ") << f3(r["recent_loss"])
                 << ", is not below half of the " << f3(r["frequency_loss"])

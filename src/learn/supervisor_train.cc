@@ -389,6 +389,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                                  {"recent_loss", recent_loss},
                                  {"recent_steps", recent.size()},
                                  {"frequency_loss", prior},
+                                 {"answers", answer_counts.size()},
+                                 {"majority_answer", majority},
                                  {"learned", learned},
                                  {"wall_s", wall}};
   write_json_atomic((fs::path(o.out) / "train_result.json").string(), result);
