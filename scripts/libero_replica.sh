@@ -8,7 +8,8 @@
 # Usage: scripts/libero_replica.sh [SUITE] [WORK_DIR]
 #   env: TASKS (0-9), DEMO_INITS (30-49), FAIL_INITS (10-29; none: the supervisor on gen-data alone),
 #        EVAL_INITS (0-9), SEEDS ("0 1 2"),
-#        STEPS (10000), SUP_STEPS (3000), SUP_TRIES (3: supervisor seeds tried until one learns),
+#        STEPS (10000), SUP_STEPS (3000), SUP_RECIPES ("uniform:0 uniform:1 uniform:2 balanced:0":
+#        the supervisor's --sample:--seed, tried in turn until one has learned),
 #        ORACLE_RULE (outcome: the failures' labels and fpc-oracle),
 #        CONFIGS (no-supervisor,fpc,fpc-oracle,latest,mean), SUPERVISOR (default: the one trained here),
 #        JOBS (2: processes that split the tasks),
@@ -89,20 +90,24 @@ if [ ! -f "$work/gen_data/fpc_failure.jsonl" ]; then
   build/fpc gen-data --hdf5 $demos --spec libero --camera image_1 --delta state --out "$work/gen_data" --quiet
 fi
 # A supervisor that has not learned (train_result.json: learned false; the mean loss of its last
-# steps not below half of what the answers' frequencies alone give) is trained again from the next
-# seed, up to SUP_TRIES (3) seeds; each that did not learn is kept beside it as supervisor$v.seedK.
-# The choice reads only the supervisor's own training, never an eval init state.
+# steps not below half of what the answers' frequencies alone give) is trained again with the next
+# of SUP_RECIPES (--sample:--seed; by default three seeds of uniform batches, then batches half Yes
+# and half No); each that did not learn is kept beside it as supervisor$v.SAMPLE-seedK, and a rerun
+# skips those. The choice reads only the supervisor's own training, never an eval init state.
 if [ -z "${SUPERVISOR:-}" ] && [ ! -f "$work/supervisor$v/model.pt" ]; then
-  tries=${SUP_TRIES:-3}
-  for ((sup_seed = 0; sup_seed < tries; sup_seed++)); do
+  recipes=(${SUP_RECIPES:-uniform:0 uniform:1 uniform:2 balanced:0})
+  for ((k = 0; k < ${#recipes[@]}; k++)); do
+    sample=${recipes[k]%%:*} sup_seed=${recipes[k]##*:}
+    kept="$work/supervisor$v.$sample-seed$sup_seed"
+    last=$((k + 1 == ${#recipes[@]}))
+    if [ "$last" = 0 ] && [ -f "$kept/train_result.json" ]; then continue; fi
     rm -rf "$work/supervisor$v"
     build/fpc train supervisor --data "$work/gen_data" "${failures[@]}" --out "$work/supervisor$v" \
-      --steps "${SUP_STEPS:-3000}" --batch 64 --seed "$sup_seed"
-    if $py -c 'import json, sys
-sys.exit(not json.load(open(sys.argv[1]))["learned"])' "$work/supervisor$v/train_result.json" ||
-      [ $((sup_seed + 1)) -eq "$tries" ]; then break; fi
-    rm -rf "$work/supervisor$v.seed$sup_seed"
-    mv "$work/supervisor$v" "$work/supervisor$v.seed$sup_seed"
+      --steps "${SUP_STEPS:-3000}" --batch 64 --sample "$sample" --seed "$sup_seed"
+    if [ "$last" = 1 ] || $py -c 'import json, sys
+sys.exit(not json.load(open(sys.argv[1]))["learned"])' "$work/supervisor$v/train_result.json"; then break; fi
+    rm -rf "$kept"
+    mv "$work/supervisor$v" "$kept"
   done
 fi
 supervisor=${SUPERVISOR:-$work/supervisor$v}

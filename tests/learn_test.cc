@@ -426,6 +426,64 @@ TEST(Learn, SupervisorTextAlwaysParses) {
   EXPECT_EQ(config["camera"], "image_0");
 }
 
+// A 96 px image lit on its left half, or on its right.
+std::vector<std::uint8_t> half_lit(bool left) {
+  std::vector<std::uint8_t> img(96 * 96 * 3, 20);
+  for (int y = 0; y < 96; ++y)
+    for (int x = left ? 0 : 48; x < (left ? 48 : 96); ++x)
+      for (int c = 0; c < 3; ++c) img[(static_cast<std::size_t>(y) * 96 + x) * 3 + c] = 230;
+  return img;
+}
+
+// --sample balanced: batches of as many No records as Yes ones. One No in four here, each answer
+// with its own image: the frequencies alone give ln 2 under balanced batches (not the 0.56 of the
+// records' own Yes rate), and the supervisor learns the No (the images lit on the other side).
+TEST(Learn, SupervisorBalancedBatchesLearnTheRareNo) {
+  const std::string data = (work() / "rare_no").string();
+  const LanguageConfig lang;
+  {
+    FailureWriter w(data, OutputFormat::kShareGpt, PromptConfig{}, lang);
+    const auto yes_img = half_lit(true), no_img = half_lit(false);
+    const std::string yes_jpeg = encode_jpeg(yes_img.data(), 96, 96, 90),
+                      no_jpeg = encode_jpeg(no_img.data(), 96, 96, 90);
+    for (int i = 0; i < 16; ++i) {
+      FailureRecord r;
+      r.dataset = "rare";
+      r.split = "train";
+      r.file = "rare no";
+      r.camera = "image_1";
+      r.instruction = "stack the red block on the green block";
+      r.episode = i;
+      r.step = r.keyframe = 3;
+      r.answer.approve = i % 4 != 0;
+      if (!r.answer.approve) r.answer.axes[0] = {+1, Magnitude::kSmall};
+      r.image = r.answer.approve ? yes_jpeg : no_jpeg;  // a view: the bytes outlive the writer's add
+      w.add(r);
+    }
+    w.finish({});
+  }
+  TrainSupervisorOptions o;
+  o.data = {data};
+  o.out = (work() / "sup_balanced").string();
+  o.steps = 40;
+  o.batch = 8;
+  o.threads = 1;
+  o.sample = "balanced";
+  const auto r = train_supervisor(o);
+  EXPECT_NEAR(r["frequency_loss"].get<double>(), std::log(2.0), 1e-9);
+  EXPECT_TRUE(r["learned"].get<bool>()) << r.dump();
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(o.out + "/config.json"))["train"]["sample"], "balanced");
+  auto sup = load_supervisor(o.out, 1);
+  PromptConfig pc;
+  const std::string prompt = build_prompt("stack the red block on the green block", GripperEvent::kClose, lang, pc);
+  const auto no_img = half_lit(false), yes_img = half_lit(true);
+  EXPECT_EQ(sup->answer(no_img.data(), 96, 96, prompt), "No. Move forward. Small.");
+  EXPECT_EQ(sup->answer(yes_img.data(), 96, 96, prompt), "Yes.");
+  o.sample = "sideways";
+  o.out = (work() / "sup_bad_sample").string();
+  EXPECT_THROW(train_supervisor(o), std::invalid_argument);
+}
+
 // A bag of words cannot tell "stack the red block on the green block" from its reverse; word
 // slots can. The same image, Yes for one order and No for the other: only --word-input
 // positions learns it.

@@ -88,6 +88,9 @@ void add_learn_commands(CLI::App& app) {
                   "the instruction's words: mean (a bag of words) or positions (slot by slot, so word order counts)")
       ->check(CLI::IsMember({"mean", "positions"}))
       ->capture_default_str();
+  sup->add_option("--sample", s->sample, "how a batch draws records: uniform, or balanced (half Yes, half No records)")
+      ->check(CLI::IsMember({"uniform", "balanced"}))
+      ->capture_default_str();
   sup->add_option("--checkpoint-every", s->checkpoint_every, "steps between checkpoints")->capture_default_str();
   sup->add_flag("--resume", s->resume, "continue from the model directory's checkpoint");
   sup->callback([s] {

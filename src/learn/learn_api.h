@@ -67,6 +67,9 @@ struct TrainSupervisorOptions {
   // word slot's embedding, so "put the red block on the green plate" names which colour is the
   // block's).
   std::string word_input = "mean";
+  // How a batch draws its records: "uniform" (any record alike) or "balanced" (half from the Yes
+  // records, half from the No ones, so a rare No is not outweighed into a supervisor that says Yes).
+  std::string sample = "uniform";
   bool resume = false;
   int checkpoint_every = 500;
   bool progress = true;

@@ -207,7 +207,8 @@ class EmbeddedSupervisor final : public SupervisorBackend {
 // cross-entropy of the Yes rate, plus, as the loss weighs the axes (on "No" records only), the mean
 // over the four axes of the entropy of each axis's classes among the "No" records. A supervisor
 // whose loss stays near it has learned nothing from the images or the instruction.
-double frequency_loss(const std::vector<int64_t>& yes, const std::vector<int64_t>& axes) {
+// Under --sample balanced the batches hold as many Yes as No records, so the rate it knows is 1/2.
+double frequency_loss(const std::vector<int64_t>& yes, const std::vector<int64_t>& axes, bool balanced) {
   auto entropy = [](const std::vector<double>& counts) {
     double n = 0, h = 0;
     for (double c : counts) n += c;
@@ -222,7 +223,7 @@ double frequency_loss(const std::vector<int64_t>& yes, const std::vector<int64_t
     if (yes[i] == 0)
       for (std::size_t a = 0; a < 4; ++a) axis[a][static_cast<std::size_t>(axes[i * 4 + a])] += 1;
   }
-  double h = entropy(yes_no);
+  double h = balanced && yes_no[0] > 0 && yes_no[1] > 0 ? std::log(2.0) : entropy(yes_no);
   if (yes_no[0] > 0) {
     double ha = 0;
     for (const auto& c : axis) ha += entropy(c);
@@ -252,6 +253,8 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   if (o.out.empty()) throw std::invalid_argument("train supervisor: --out is required");
   if (o.word_input != "mean" && o.word_input != "positions")
     throw std::invalid_argument("train supervisor: --word-input '" + o.word_input + "': expected mean or positions");
+  if (o.sample != "uniform" && o.sample != "balanced")
+    throw std::invalid_argument("train supervisor: --sample '" + o.sample + "': expected uniform or balanced");
   set_threads(o.threads);
   torch::manual_seed(o.seed);
   auto gen = at::detail::createCPUGenerator(o.seed);
@@ -336,6 +339,7 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
                        {"batch", o.batch},
                        {"seed", o.seed},
                        {"lr", o.lr},
+                       {"sample", o.sample},
                        {"weight_decay", 1e-4},
                        {"augment", "shift 4 px, brightness and contrast 10%"},
                        {"majority_answer", majority}}}});
@@ -344,13 +348,26 @@ nlohmann::json train_supervisor(const TrainSupervisorOptions& o) {
   // alone (frequency_loss): it learned when it is below kLearnedFraction of that.
   const std::size_t recent_steps = static_cast<std::size_t>(std::clamp(o.steps / 10, 1, 100));
   constexpr double kLearnedFraction = 0.5;
-  const double prior = frequency_loss(yes_labels, axis_labels);
   std::vector<double> recent = resuming ? logged_losses(o.out, start, recent_steps) : std::vector<double>{};
   Progress progress("train supervisor", "steps", o.steps);
   net->train();
   double last = 0;
+  // --sample balanced: the batch's first half drawn from the Yes records, the rest from the No ones.
+  std::vector<int64_t> yes_rows, no_rows;
+  for (int i = 0; i < N; ++i) (yes_labels[i] ? yes_rows : no_rows).push_back(i);
+  const bool balanced = o.sample == "balanced" && !yes_rows.empty() && !no_rows.empty();
+  const auto yes_index = torch::tensor(yes_rows), no_index = torch::tensor(no_rows);
+  const double prior = frequency_loss(yes_labels, axis_labels, balanced);
+  auto draw = [&]() {
+    const int64_t b = std::min(o.batch, N);
+    if (!balanced) return torch::randint(0, N, {b}, gen, torch::kInt64);
+    const int64_t half = std::max<int64_t>(1, b / 2);
+    auto y = yes_index.index_select(0, torch::randint(0, yes_index.size(0), {half}, gen, torch::kInt64));
+    auto n = no_index.index_select(0, torch::randint(0, no_index.size(0), {b - half}, gen, torch::kInt64));
+    return torch::cat({y, n});
+  };
   for (int step = start; step < o.steps; ++step) {
-    auto idx = torch::randint(0, N, {std::min(o.batch, N)}, gen, torch::kInt64);
+    auto idx = draw();
     auto images = prepare_images(set.images.index_select(0, idx), true, gen);
     auto [yes, axes] = net->forward(images, words.index_select(0, idx), events.index_select(0, idx));
     auto target_axes = axes_t.index_select(0, idx);
