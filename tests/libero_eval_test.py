@@ -266,8 +266,11 @@ try:
           "lifted 0.02 m a step at a close" in header,
           header)
     reused = dict(eps.get("no-supervisor", {}))
-    check("eval --reuse: no-supervisor's episode comes from the other folder, as it was",
-          reused.pop("reused_from", None) == out and reused == eps2.get("no-supervisor"), json.dumps(reused)[:500])
+    md3 = open(os.path.join(out3, "results.md")).read() if r.returncode == 0 else ""
+    check("eval --reuse: no-supervisor's episode comes from the other folder, as it was, and results.md says so",
+          reused.pop("reused_from", None) == out and reused == eps2.get("no-supervisor") and
+          f"1 of 1 no-supervisor episodes come from {out} (--reuse" in md3 and "twins' of" not in md3,
+          json.dumps(reused)[:500] + md3)
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert", "--history", 2,
                "--configs", "no-supervisor", "--reuse", out, "--out", out3 + "_h2")
     check("eval --reuse of a run with another fusion history is refused, naming it",

@@ -1128,11 +1128,21 @@ def eval_tables(result):
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
             lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
     for c in configs:
-        twins = [e["shared_from"] for e in eps if e["config"] == c and e.get("shared_from")]
+        n = sum(e["config"] == c for e in eps)
+        reused = [e for e in eps if e["config"] == c and e.get("reused_from")]
+        twins = [e["shared_from"] for e in eps if e["config"] == c and e.get("shared_from") and
+                 not e.get("reused_from")]
         if twins:
-            n = sum(e["config"] == c for e in eps)
             lines += ["", f"{len(twins)} of {n} {c} episodes are their twins' of {', '.join(sorted(set(twins)))} "
                       "(Yes at every keyframe: the same actions; not timed, not run again)"]
+        if reused:
+            # --reuse: episodes of another folder's run; a twin there was the twin of that folder's
+            # supervised configuration, not of this one's
+            there = [e["shared_from"] for e in reused if e.get("shared_from")]
+            where = ", ".join(sorted({e["reused_from"] for e in reused}))
+            lines += ["", f"{len(reused)} of {n} {c} episodes come from {where} (--reuse: that run's, as they were" +
+                      (f"; {len(there)} of them were there the twins of {', '.join(sorted(set(there)))}, which said "
+                       "Yes at every keyframe of that run)" if there else ")")]
     judged = [(c, judge_summary([e for e in eps if e["config"] == c])) for c in configs]
     judged = [(c, j) for c, j in judged if j["calls"]]
     if judged:
