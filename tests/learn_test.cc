@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 
@@ -426,6 +427,35 @@ TEST(Learn, SupervisorTextAlwaysParses) {
   EXPECT_EQ(config["camera"], "image_0");
 }
 
+// One keyframe record of the supervisor's: its instruction, whether it approves (a No says
+// "Move forward. Small."), and its JPEG (a view: the bytes outlive the write).
+struct TestRecord {
+  std::string instruction;
+  bool approve;
+  std::string_view jpeg;
+};
+
+// 16 records, record(i) the i-th, written to `dir` as gen-data writes them (wrist camera).
+void write_records(const std::string& dir, const LanguageConfig& lang, const std::function<TestRecord(int)>& record) {
+  FailureWriter w(dir, OutputFormat::kShareGpt, PromptConfig{}, lang);
+  for (int i = 0; i < 16; ++i) {
+    const TestRecord t = record(i);
+    FailureRecord r;
+    r.dataset = fs::path(dir).filename().string();
+    r.split = "train";
+    r.file = "test records";
+    r.camera = "image_1";
+    r.instruction = t.instruction;
+    r.episode = i;
+    r.step = r.keyframe = 3;
+    r.answer.approve = t.approve;
+    if (!t.approve) r.answer.axes[0] = {+1, Magnitude::kSmall};
+    r.image = t.jpeg;
+    w.add(r);
+  }
+  w.finish({});
+}
+
 // A 96 px image lit on its left half, or on its right.
 std::vector<std::uint8_t> half_lit(bool left) {
   std::vector<std::uint8_t> img(96 * 96 * 3, 20);
@@ -441,27 +471,13 @@ std::vector<std::uint8_t> half_lit(bool left) {
 TEST(Learn, SupervisorBalancedBatchesLearnTheRareNo) {
   const std::string data = (work() / "rare_no").string();
   const LanguageConfig lang;
-  {
-    FailureWriter w(data, OutputFormat::kShareGpt, PromptConfig{}, lang);
-    const auto yes_img = half_lit(true), no_img = half_lit(false);
-    const std::string yes_jpeg = encode_jpeg(yes_img.data(), 96, 96, 90),
-                      no_jpeg = encode_jpeg(no_img.data(), 96, 96, 90);
-    for (int i = 0; i < 16; ++i) {
-      FailureRecord r;
-      r.dataset = "rare";
-      r.split = "train";
-      r.file = "rare no";
-      r.camera = "image_1";
-      r.instruction = "stack the red block on the green block";
-      r.episode = i;
-      r.step = r.keyframe = 3;
-      r.answer.approve = i % 4 != 0;
-      if (!r.answer.approve) r.answer.axes[0] = {+1, Magnitude::kSmall};
-      r.image = r.answer.approve ? yes_jpeg : no_jpeg;  // a view: the bytes outlive the writer's add
-      w.add(r);
-    }
-    w.finish({});
-  }
+  const auto yes_img = half_lit(true), no_img = half_lit(false);
+  const std::string yes_jpeg = encode_jpeg(yes_img.data(), 96, 96, 90),
+                    no_jpeg = encode_jpeg(no_img.data(), 96, 96, 90);
+  write_records(data, lang, [&](int i) {
+    const bool approve = i % 4 != 0;
+    return TestRecord{"stack the red block on the green block", approve, approve ? yes_jpeg : no_jpeg};
+  });
   TrainSupervisorOptions o;
   o.data = {data};
   o.out = (work() / "sup_balanced").string();
@@ -476,7 +492,6 @@ TEST(Learn, SupervisorBalancedBatchesLearnTheRareNo) {
   auto sup = load_supervisor(o.out, 1);
   PromptConfig pc;
   const std::string prompt = build_prompt("stack the red block on the green block", GripperEvent::kClose, lang, pc);
-  const auto no_img = half_lit(false), yes_img = half_lit(true);
   EXPECT_EQ(sup->answer(no_img.data(), 96, 96, prompt), "No. Move forward. Small.");
   EXPECT_EQ(sup->answer(yes_img.data(), 96, 96, prompt), "Yes.");
   o.sample = "sideways";
@@ -492,26 +507,9 @@ TEST(Learn, SupervisorWordPositionsReadWordOrderWhereTheMeanCannot) {
   const std::string right = "stack the red block on the green block",
                     reverse = "stack the green block on the red block";
   const LanguageConfig lang;
-  {
-    FailureWriter w(data, OutputFormat::kShareGpt, PromptConfig{}, lang);
-    const auto img = test_image(96, 7);
-    const std::string jpeg = encode_jpeg(img.data(), 96, 96, 90);
-    for (int i = 0; i < 16; ++i) {
-      FailureRecord r;
-      r.dataset = "order";
-      r.split = "train";
-      r.file = "word order";
-      r.camera = "image_1";
-      r.instruction = i % 2 ? reverse : right;
-      r.episode = i;
-      r.step = r.keyframe = 3;
-      r.answer.approve = i % 2 == 0;
-      if (i % 2) r.answer.axes[0] = {+1, Magnitude::kSmall};
-      r.image = jpeg;
-      w.add(r);
-    }
-    w.finish({});
-  }
+  const auto img = test_image(96, 7);
+  const std::string jpeg = encode_jpeg(img.data(), 96, 96, 90);
+  write_records(data, lang, [&](int i) { return TestRecord{i % 2 ? reverse : right, i % 2 == 0, jpeg}; });
   std::map<std::string, std::pair<std::string, std::string>> answers;  // by word input: (right, reverse)
   for (const std::string input : {"mean", "positions"}) {
     TrainSupervisorOptions o;
