@@ -438,10 +438,11 @@ struct TestRecord {
 // 16 records, record(i) the i-th, written to `dir` as gen-data writes them (wrist camera).
 void write_records(const std::string& dir, const LanguageConfig& lang, const std::function<TestRecord(int)>& record) {
   FailureWriter w(dir, OutputFormat::kShareGpt, PromptConfig{}, lang);
+  const std::string dataset = fs::path(dir).filename().string();  // FailureRecord holds views
   for (int i = 0; i < 16; ++i) {
     const TestRecord t = record(i);
     FailureRecord r;
-    r.dataset = fs::path(dir).filename().string();
+    r.dataset = dataset;
     r.split = "train";
     r.file = "test records";
     r.camera = "image_1";
