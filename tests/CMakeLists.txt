@@ -18,6 +18,9 @@ add_test(NAME fusion_numpy_crosscheck
 add_test(NAME cli_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.py $<TARGET_FILE:fpc>)
 
 fpc_test(data_test fpc_data)
+if(TARGET fpc_lerobot)
+  add_dependencies(data_test fpc_lerobot)  # the LeRobot writer's tests load it
+endif()
 target_include_directories(data_test PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(data_test PRIVATE ${HDF5_CXX_LIBRARIES} ${HDF5_C_LIBRARIES})
 target_compile_definitions(data_test PRIVATE FPC_BRIDGE_DIR="${PROJECT_SOURCE_DIR}/data/rlds/bridge_dataset/1.0.0"
@@ -79,6 +82,11 @@ set_tests_properties(lerobot_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 fpc_peer_test(lerobot_write_test ${CMAKE_CURRENT_SOURCE_DIR}/lerobot_write_test.py $<TARGET_FILE:fpc>
               ${PROJECT_SOURCE_DIR})
 set_tests_properties(lerobot_write_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+# The LeRobot reader and writer under crafted datasets (issue 48): deep JSON, names and templates
+# that climb out, HLS playlists as .mp4, lying sizes; each exit 1 naming the file and field.
+fpc_peer_test(lerobot_attack_test ${CMAKE_CURRENT_SOURCE_DIR}/lerobot_attack_test.py $<TARGET_FILE:fpc>
+              ${PROJECT_SOURCE_DIR})
+set_tests_properties(lerobot_attack_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
 # The same server from JavaScript: OpenAI's Node SDK (npm, tests/node/package.json).
 find_program(FPC_NODE node)

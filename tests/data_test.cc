@@ -4,20 +4,27 @@
 #include <H5Cpp.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <thread>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/geometry.h"
+#include "core/paths.h"
 #include "data/crc32c.h"
 #include "data/example.h"
 #include "data/failure_dataset.h"
 #include "data/jpeg.h"
+#include "data/lerobot.h"
+#include "data/lerobot_writer.h"
+#include "data/png.h"
 #include "data/rlds.h"
 #include "data/tfrecord.h"
 
@@ -594,6 +601,141 @@ TEST(Geometry, YawFromQuaternionAndAxisAngle) {
   EXPECT_NEAR(yaw_from_axis_angle(0, 0, a), a, 1e-12);
   EXPECT_NEAR(yaw_from_axis_angle(0, 0, 0), 0, 1e-12);
   EXPECT_NEAR(wrap_angle(3 * M_PI / 2), -M_PI / 2, 1e-12);
+}
+
+TEST(Paths, NamesFromDataAreSingleComponentsAndTemplatesStayInside) {
+  for (const char* ok : {"observation.images.cam_high", "image_0", "a b", "x..y", "..."})
+    EXPECT_TRUE(is_path_component(ok)) << ok;
+  for (const std::string bad :
+       {std::string(""), std::string("."), std::string(".."), std::string("a/b"), std::string("/abs"),
+        std::string("a\\b"), std::string("a\nb"), std::string(1, '\0'), std::string(256, 'x')})
+    EXPECT_FALSE(is_path_component(bad)) << bad;
+  EXPECT_TRUE(stays_inside("data/chunk-000/episode_000000.parquet"));
+  for (const char* bad : {"", "/etc/passwd", "../x", "data/../../x", "data/.."}) EXPECT_FALSE(stays_inside(bad)) << bad;
+  const fs::path dir = temp_dir("paths");
+  EXPECT_TRUE(is_within(dir / "a" / "b", dir));
+  EXPECT_TRUE(is_within(dir, dir));
+  EXPECT_FALSE(is_within(dir.parent_path(), dir));
+  EXPECT_FALSE(is_within(dir.string() + "x", dir));  // a sibling with the same prefix
+  fs::create_symlink(dir.parent_path(), dir / "up");
+  EXPECT_FALSE(is_within(dir / "up" / "elsewhere", dir));  // through a symlink out
+  EXPECT_FALSE(path_taken(dir / "none"));
+  fs::create_symlink(dir / "nowhere", dir / "dangling");
+  EXPECT_TRUE(path_taken(dir / "dangling"));
+}
+
+TEST(LeRobot, EpisodeListsEndAtTheirLastIndex) {
+  EXPECT_EQ(parse_episode_list("9223372036854775807"), std::vector<std::int64_t>{INT64_MAX});
+  EXPECT_EQ(parse_episode_list("9223372036854775806-9223372036854775807"),
+            (std::vector<std::int64_t>{INT64_MAX - 1, INT64_MAX}));
+  EXPECT_EQ(parse_episode_list("3,0-2,2"), (std::vector<std::int64_t>{0, 1, 2, 3}));
+  EXPECT_THROW(parse_episode_list("9223372036854775808"), std::invalid_argument);
+  EXPECT_THROW(parse_episode_list("0-99999999"), std::invalid_argument);
+}
+
+TEST(LeRobot, MetaIsBoundedByWhatInfoJsonDeclares) {
+  const std::string info = R"({"codebase_version": "v2.1", "fps": 10, "total_episodes": 2, "total_tasks": 1,
+    "total_frames": 20, "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+    "video_path": "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4",
+    "features": {"observation.images.top": {"dtype": "video", "shape": [48, 64, 3],
+                 "names": ["height", "width", "channels"]}, "action": {"dtype": "float32", "shape": [7]}}})";
+  const std::string tasks = R"({"task_index": 0, "task": "pick"})"
+                            "\n";
+  const std::string episodes = R"({"episode_index": 0, "tasks": ["pick"], "length": 10})"
+                               "\n"
+                               R"({"episode_index": 1, "tasks": ["pick"], "length": 10})"
+                               "\n";
+  const LeRobotInfo ok = parse_lerobot_meta("/d", info, tasks, episodes);
+  ASSERT_EQ(ok.episodes.size(), 2u);
+  EXPECT_EQ(ok.data_file(ok.episodes[1]), "/d/data/chunk-000/episode_000001.parquet");
+  EXPECT_EQ(ok.features[0].width, 64);
+  EXPECT_EQ(ok.features[0].height, 48);
+  auto refused = [&](const std::string& i, const std::string& t, const std::string& e, const std::string& says) {
+    try {
+      parse_lerobot_meta("/d", i, t, e);
+      ADD_FAILURE() << "accepted; expected: " << says;
+    } catch (const DataError& err) {
+      EXPECT_NE(std::string(err.what()).find(says), std::string::npos) << err.what();
+    }
+  };
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string i = info;
+    i.replace(i.find(from), from.size(), to);
+    return i;
+  };
+  refused(with("\"fps\": 10", "\"fps\": 10, \"x\": " + std::string(100000, '[') + std::string(100000, ']')), tasks,
+          episodes, "nested deeper than 64");
+  refused(info, tasks,
+          episodes + R"({"episode_index": 2, "length": 1})"
+                     "\n",
+          "more episodes than meta/info.json's total_episodes declares (2)");
+  refused(info,
+          tasks + R"({"task_index": 1, "task": "place"})"
+                  "\n",
+          episodes, "more tasks than meta/info.json's total_tasks declares (1)");
+  refused(with("\"total_frames\": 20", "\"total_frames\": 19"), tasks, episodes, "add up to 20 frames");
+  refused(with("\"total_tasks\": 1", "\"total_tasks\": -1"), tasks, episodes, "negative");
+  refused(with("{episode_index:06d}.parquet", "{episode_index:0100000000d}.parquet"), tasks, episodes, "at most 32");
+  refused(with("data/chunk", "/etc/chunk"), tasks, episodes, "not a path inside the dataset");
+  refused(with("observation.images.top", "observation.images.top/../../x"), tasks, episodes, "single file name");
+  refused(info, tasks,
+          R"({"episode_index": 18446744073709551615, "length": 1})"
+          "\n",
+          "not an integer");
+}
+
+// The LeRobot writer's AV1 encoder (SVT-AV1) waits forever in its deinit for an end of stream it
+// never got: every way out of encode_video after the encoder started must send one.
+void expect_returns(const std::string& what, const std::function<void()>& run) {
+  auto done = std::make_shared<std::promise<std::string>>();
+  std::future<std::string> result = done->get_future();
+  std::thread([run, done] {
+    try {
+      run();
+      done->set_value("returned");
+    } catch (const std::exception& e) {
+      done->set_value(std::string("threw: ") + e.what());
+    }
+  }).detach();
+  if (result.wait_for(std::chrono::seconds(120)) != std::future_status::ready) {
+    ADD_FAILURE() << what << ": still running after 120 s (the encoder hangs)";
+    std::fflush(nullptr);
+    std::_Exit(1);  // a hung thread cannot be joined
+  }
+  const std::string how = result.get();
+  EXPECT_EQ(how.rfind("threw: ", 0), 0u) << what << ": " << how;
+  std::cout << what << ": " << how << "\n";
+}
+
+TEST(LeRobotWriter, AnEncoderStoppedMidwayReturnsWithAnError) {
+  const fs::path dir = temp_dir("lerobot_writer");
+  std::vector<std::uint8_t> small(32 * 32 * 3, 128), right(64 * 64 * 3, 100);
+  const std::string wrong_size = encode_png(small.data(), 32, 32, 1), good = encode_png(right.data(), 64, 64, 1);
+  auto options = [&](const std::string& name) {
+    LeRobotWriteOptions o;
+    o.dir = (dir / name).string();
+    o.state_names = {"x"};
+    o.action_names = {"dx"};
+    o.cameras.push_back({"observation.images.image_0", 64, 64});
+    return o;
+  };
+  // A frame of the wrong size, after two good ones went into the encoder.
+  expect_returns("a frame of the wrong size", [&] {
+    LeRobotWriter w(options("wrong_size"));
+    w.add_episode("pick", {{0}, {0}, {0}}, {{0}, {0}, {0}}, {{good, good, wrong_size}});
+    w.finish();
+  });
+  EXPECT_FALSE(fs::exists(dir / "wrong_size"));
+  EXPECT_FALSE(fs::exists(dir / "wrong_size.partial"));
+  // The temporary video file cannot be opened (a directory stands where it goes).
+  expect_returns("an unopenable temporary video file", [&] {
+    LeRobotWriter w(options("unopenable"));
+    const fs::path video = fs::path(w.partial_dir()) / "videos/observation.images.image_0/chunk-000/file-000.mp4";
+    fs::create_directories(video.string() + ".tmp." + std::to_string(::getpid()) + ".mp4");
+    w.add_episode("pick", {{0}, {0}}, {{0}, {0}}, {{good, good}});
+    w.finish();
+  });
+  EXPECT_FALSE(fs::exists(dir / "unopenable"));
 }
 
 }  // namespace

@@ -34,6 +34,13 @@ void add_inspect_command(CLI::App& app) {
   cmd->callback([o] {
     const auto report = inspect_dataset(o->path, o->split, o->spec, o->inspect);
     std::cout << (o->json ? report.dump(2) + "\n" : format_inspection(report));
+    // A dataset whose videos disagree with its meta (or do not decode) is reported, then refused.
+    if (report.contains("video_problems") && !report["video_problems"].empty()) {
+      std::cout.flush();
+      std::cerr << "fpc: inspect: " << report["video_problems"].size() << " video problem(s) in '" << o->path
+                << "' (listed above)\n";
+      throw ExitStatus{1};
+    }
   });
 }
 

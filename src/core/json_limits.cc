@@ -31,15 +31,28 @@ int json_depth(std::string_view text, int limit) {
   return deepest;
 }
 
-nlohmann::json parse_json_bounded(std::string_view text, const std::string& what, int max_depth) {
+namespace {
+
+template <class Json>
+Json parse_bounded(std::string_view text, const std::string& what, int max_depth) {
   if (json_depth(text, max_depth) > max_depth)
     throw std::runtime_error(what + ": JSON nested deeper than " + std::to_string(max_depth) +
                              " levels: " + truncate(text, 80));
   try {
-    return nlohmann::json::parse(text);
+    return Json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw std::runtime_error(what + ": not JSON (" + e.what() + "): " + truncate(text, 200));
   }
+}
+
+}  // namespace
+
+nlohmann::json parse_json_bounded(std::string_view text, const std::string& what, int max_depth) {
+  return parse_bounded<nlohmann::json>(text, what, max_depth);
+}
+
+nlohmann::ordered_json parse_ordered_json_bounded(std::string_view text, const std::string& what, int max_depth) {
+  return parse_bounded<nlohmann::ordered_json>(text, what, max_depth);
 }
 
 std::string json_brief(const nlohmann::json& j, std::size_t max_chars) {

@@ -20,6 +20,9 @@ int json_depth(std::string_view text, int limit = kMaxJsonDepth);
 // Parses `text`; std::runtime_error naming `what` when it is not JSON or nests deeper than
 // `max_depth` (the error quotes at most 200 characters of the text).
 nlohmann::json parse_json_bounded(std::string_view text, const std::string& what, int max_depth = kMaxJsonDepth);
+// The same, keeping the objects' key order (a LeRobot info.json's features, in their order).
+nlohmann::ordered_json parse_ordered_json_bounded(std::string_view text, const std::string& what,
+                                                  int max_depth = kMaxJsonDepth);
 
 // A value as an error message may quote it: a scalar's JSON, or "a list of N values" / "an object
 // with keys a, b, ...", never more than about `max_chars` characters.

@@ -4,6 +4,9 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "core/error.h"
+#include "core/paths.h"
+#include "core/strings.h"
 #include "data/episode.h"
 #include "supervisor/language_json.h"
 
@@ -51,6 +54,16 @@ PreparedRecord FailureWriter::prepare(const FailureRecord& record, PromptCache& 
   // The image, under its episode and step.
   char name[64];
   std::snprintf(name, sizeof name, "ep%06lld_t%04d_", static_cast<long long>(r.episode), r.step);
+  // Each name from the data is one folder or file name: an image never lands outside the output.
+  for (const auto& [what, part] :
+       {std::pair<const char*, std::string_view>{"dataset", r.dataset}, {"split", r.split}, {"camera", r.camera}})
+    if (!part.empty() && !is_path_component(part))
+      throw DataError("'" + std::string(r.file) + "' episode " + std::to_string(r.episode) + ": the " + what +
+                      " name '" + truncate(part, 200) +
+                      "' is not a single file name; its images would leave the output");
+  if (!r.variant.empty() && !is_path_component(r.variant))
+    throw DataError("'" + std::string(r.file) + "' episode " + std::to_string(r.episode) + ": the variant '" +
+                    truncate(r.variant, 200) + "' is not a single file name");
   std::string image = "images/";
   image.append(r.dataset).append("/").append(r.split).append("/").append(name);
   if (!r.variant.empty()) image.append(r.variant).append("_");

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/geometry.h"
+#include "core/json_limits.h"
 #include "data/hdf5_module.h"
 #include "data/jpeg.h"
 
@@ -54,6 +55,9 @@ std::string instruction_of(H5::H5File& file, const std::string& path, const std:
   const std::string info = string_attribute(data, "problem_info");
   if (!info.empty()) {
     try {
+      if (json_depth(info) > kMaxJsonDepth)
+        throw DataError("'" + path + "': attribute data.problem_info is JSON nested deeper than " +
+                        std::to_string(kMaxJsonDepth) + " levels");
       return nlohmann::json::parse(info).at("language_instruction").get<std::string>();
     } catch (const nlohmann::json::exception& e) {
       throw DataError("'" + path + "': attribute data.problem_info has no 'language_instruction' (" + e.what() + ")");

@@ -8,6 +8,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/paths.h"
 #include "core/progress.h"
 #include "data/dataset_spec.h"
 #include "data/example.h"
@@ -60,8 +61,9 @@ struct Summary {
     ojson j;
     j["episodes"] = episodes;
     j["steps"] = steps;
-    j["steps_per_episode"] = {
-        {"min", min_steps}, {"mean", episodes ? double(steps) / episodes : 0.0}, {"max", max_steps}};
+    j["steps_per_episode"] = {{"min", std::max<std::int64_t>(min_steps, 0)},
+                              {"mean", episodes ? double(steps) / episodes : 0.0},
+                              {"max", max_steps}};
     ojson ins = ojson::array();
     std::vector<std::pair<std::int64_t, std::string>> sorted;
     for (const auto& [k, v] : instructions) sorted.push_back({-v, k});
@@ -74,8 +76,10 @@ struct Summary {
         j["gripper"]["raw_min"] = raw_min;
         j["gripper"]["raw_max"] = raw_max;
       }
-      j["gripper"]["g_min"] = g_min;
-      j["gripper"]["g_max"] = g_max;
+      if (g_min <= g_max) {  // none when no step was read
+        j["gripper"]["g_min"] = g_min;
+        j["gripper"]["g_max"] = g_max;
+      }
       j["gripper"]["keyframes"] = keyframes;
     }
     return j;
@@ -207,13 +211,12 @@ ojson inspect_lerobot(const std::string& path, const std::string& spec_name, con
         if (std::find(summary["paths"].begin(), summary["paths"].end(), file) == summary["paths"].end())
           summary["paths"].push_back(file);
         summary["files"] = summary["paths"].size();
-        if (!f.codec.empty() && lerobot_codec_family(f.codec) != lerobot_codec_family(v.codec))
-          video_problems.push_back(fs::relative(file, info.dir).string() + ": meta/info.json says video.codec '" +
-                                   f.codec + "', the file is " + v.codec);
+        const std::string name = fs::path(file).lexically_relative(info.dir).string();
+        if (const std::string why = lerobot_video_mismatch(&f, v); !why.empty())
+          video_problems.push_back(name + ": " + why);
         if (!info.v3() && v.frames > 0 && v.frames < ep.length)
-          video_problems.push_back(fs::relative(file, info.dir).string() + ": " + std::to_string(v.frames) +
-                                   " frames for episode " + std::to_string(ep.index) + "'s " +
-                                   std::to_string(ep.length));
+          video_problems.push_back(name + ": " + std::to_string(v.frames) + " frames for episode " +
+                                   std::to_string(ep.index) + "'s " + std::to_string(ep.length));
       } catch (const DataError& e) {
         video_problems.push_back(e.what());
       }
@@ -228,6 +231,12 @@ ojson inspect_lerobot(const std::string& path, const std::string& spec_name, con
     ojson first = ojson::array();
     for (std::size_t i = 0; i < absent.size() && i < 5; ++i) first.push_back(absent[i]);
     j["episodes"]["absent_first"] = first;
+  }
+  if (!options.frames_out.empty()) {  // every PNG lands in DIR/<feature>/: none of them in the dataset
+    for (const auto& f : info.features)
+      if (f.dtype == "video" && is_within(fs::path(options.frames_out) / f.name, info.dir))
+        throw std::invalid_argument("inspect: --frames-out '" + options.frames_out + "' would write " + f.name +
+                                    "'s frames inside the dataset '" + info.dir + "'; write them somewhere else");
   }
   if (options.decode || !options.frames_out.empty()) {
     ojson decoded = ojson::object();
@@ -384,7 +393,7 @@ std::string format_read(const ojson& d) {
   std::ostringstream o;
   o << "  read" << (d.contains("split") ? " (split " + d["split"].get<std::string>() + ")" : "") << ": "
     << d["episodes"] << " episodes";
-  if (d.contains("steps")) {
+  if (d.contains("steps") && d["episodes"].get<std::int64_t>() > 0) {
     char line[160];
     std::snprintf(line, sizeof line, ", %lld steps (per episode min %lld, mean %.1f, max %lld)",
                   static_cast<long long>(d["steps"].get<std::int64_t>()),
@@ -404,11 +413,14 @@ std::string format_read(const ojson& d) {
     char raw[96] = "";
     if (g.contains("raw_min"))
       std::snprintf(raw, sizeof raw, "raw [%.3g, %.3g] -> ", g["raw_min"].get<double>(), g["raw_max"].get<double>());
-    char line[320];
-    std::snprintf(
-        line, sizeof line, "  gripper (spec %s, %s): %sg [%.3g, %.3g] (1 = closed); %lld keyframes (|dg| > 0.5)\n",
-        g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(), raw, g["g_min"].get<double>(),
-        g["g_max"].get<double>(), static_cast<long long>(g["keyframes"].get<std::int64_t>()));
+    char range[96] = "no steps read";
+    if (g.contains("g_min"))
+      std::snprintf(range, sizeof range, "g [%.3g, %.3g] (1 = closed)", g["g_min"].get<double>(),
+                    g["g_max"].get<double>());
+    char line[384];
+    std::snprintf(line, sizeof line, "  gripper (spec %s, %s): %s%s; %lld keyframes (|dg| > 0.5)\n",
+                  g["spec"].get<std::string>().c_str(), g["convention"].get<std::string>().c_str(), raw, range,
+                  static_cast<long long>(g["keyframes"].get<std::int64_t>()));
     o << line;
   }
   return o.str();

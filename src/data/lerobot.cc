@@ -2,13 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <sstream>
+#include <tuple>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/geometry.h"
+#include "core/json_limits.h"
 #include "core/module.h"
+#include "core/paths.h"
+#include "core/strings.h"
 #include "data/jpeg.h"
 #include "data/lerobot_module.h"
 
@@ -24,6 +30,15 @@ namespace {
 constexpr double kTimestampTolerance = 1e-4;
 constexpr std::int64_t kMaxEpisodeFrames = 1000000;
 constexpr std::int64_t kMaxEpisodeBytes = std::int64_t{4} << 30;
+// What info.json may declare: episodes and tasks (DROID, among the largest, has 92,233 episodes).
+constexpr std::int64_t kMaxEpisodes = 10000000;
+// A task is an instruction; it goes into every record gen-data writes of its episodes.
+constexpr std::size_t kMaxTaskBytes = 4096;
+// A path template's number width ({episode_index:06d}); LeRobot's are 03d and 06d.
+constexpr int kMaxTemplateWidth = 32;
+// A line of meta/episodes.jsonl or tasks.jsonl, as much as fpc allows for each one declared.
+constexpr std::uintmax_t kMetaLineBytes = 16384;
+constexpr std::uintmax_t kMaxInfoBytes = std::uintmax_t{16} << 20;
 
 const LeRobotApi& api() {
   static const LeRobotApi* loaded = [] {
@@ -93,7 +108,8 @@ std::string format_template(const std::string& tpl, const std::map<std::string, 
       continue;
     }
     const std::size_t close = tpl.find('}', i);
-    if (close == std::string::npos) throw DataError(where + ": unclosed '{' in path template '" + tpl + "'");
+    if (close == std::string::npos)
+      throw DataError(where + ": unclosed '{' in path template '" + truncate(tpl, 200) + "'");
     std::string field = tpl.substr(i + 1, close - i - 1), fmt;
     if (const std::size_t colon = field.find(':'); colon != std::string::npos) {
       fmt = field.substr(colon + 1);
@@ -104,26 +120,47 @@ std::string format_template(const std::string& tpl, const std::map<std::string, 
     } else if (auto nt = numbers.find(field); nt != numbers.end()) {
       int width = 0;
       if (!fmt.empty()) {
-        if (fmt.back() != 'd' || fmt.size() < 2 || fmt[0] != '0')
-          throw DataError(where + ": path template '" + tpl + "': format '" + fmt + "' (expected like 03d)");
-        width = std::stoi(fmt.substr(1, fmt.size() - 2));
+        const std::string digits = fmt.size() >= 2 ? fmt.substr(1, fmt.size() - 2) : "";
+        const bool ok = fmt.back() == 'd' && fmt[0] == '0' && fmt.size() <= 5 &&
+                        digits.find_first_not_of("0123456789") == std::string::npos;
+        if (ok && !digits.empty()) width = std::stoi(digits);
+        if (!ok || width > kMaxTemplateWidth)
+          throw DataError(where + ": path template '" + truncate(tpl, 200) + "': format '" + truncate(fmt, 40) +
+                          "' (expected like 03d, at most " + std::to_string(kMaxTemplateWidth) + " digits)");
       }
       std::string digits = std::to_string(nt->second);
       if (static_cast<int>(digits.size()) < width) digits.insert(0, width - digits.size(), '0');
       out += digits;
     } else {
-      throw DataError(where + ": path template '" + tpl + "' names '{" + field + "}', which fpc does not know");
+      throw DataError(where + ": path template '" + truncate(tpl, 200) + "' names '{" + truncate(field, 40) +
+                      "}', which fpc does not know");
     }
     i = close;
   }
+  // A dataset names only its own files: never an absolute path, never one that climbs out.
+  if (!stays_inside(fs::path(out)))
+    throw DataError(where + ": path template '" + truncate(tpl, 200) + "' gives '" + truncate(out, 200) +
+                    "', which is not a path inside the dataset (absolute, empty, or with '..')");
   return out;
 }
 
 template <class J>
 std::int64_t int_of(const J& j, const char* field, const std::string& where) {
-  if (!j.contains(field) || !j[field].is_number_integer())
+  if (!j.contains(field) || !j[field].is_number_integer() ||
+      (j[field].is_number_unsigned() && j[field].template get<std::uint64_t>() > std::uint64_t{INT64_MAX}))
     throw DataError(where + ": field '" + field + "' is missing or not an integer");
   return j[field].template get<std::int64_t>();
+}
+
+// A count or index that came through DuckDB as a double: a whole number in [0, 2^53], or an error
+// naming `where` and the field (a UBIGINT of 2^64 - 1 is no index, and casting it is undefined).
+std::int64_t index_of(double v, const std::string& where, const std::string& field) {
+  if (!(v >= 0 && v <= 9007199254740992.0) || v != std::floor(v)) {
+    char text[64];
+    std::snprintf(text, sizeof text, std::isfinite(v) && v == std::floor(v) ? "%.0f" : "%.17g", v);
+    throw DataError(where + ": " + field + " " + text + " is not an index (a whole number from 0)");
+  }
+  return static_cast<std::int64_t>(v);
 }
 
 }  // namespace
@@ -134,6 +171,16 @@ std::string lerobot_codec_family(std::string c) {
   if (c == "h264" || c == "libx264" || c == "avc" || c == "avc1") return "h264";
   if (c == "hevc" || c == "h265" || c == "libx265") return "hevc";
   return c;
+}
+
+std::string lerobot_video_mismatch(const LeRobotFeature* f, const VideoInfo& v) {
+  if (!f) return "";
+  if (!f->codec.empty() && lerobot_codec_family(f->codec) != lerobot_codec_family(v.codec))
+    return "meta/info.json says video.codec '" + f->codec + "', but the file is " + v.codec;
+  if (f->width > 0 && (v.width != f->width || v.height != f->height))
+    return "the file's frames are " + std::to_string(v.width) + "x" + std::to_string(v.height) +
+           ", but meta/info.json says " + std::to_string(f->width) + "x" + std::to_string(f->height);
+  return "";
 }
 
 VideoInfo lerobot_probe_video(const std::string& file) {
@@ -148,31 +195,80 @@ VideoInfo lerobot_probe_video(const std::string& file) {
 
 namespace {
 
-// Calls use(line's JSON, "'FILE' line N") for each non-blank line of a JSON-lines file.
-void for_each_json_line(const std::string& file, const std::function<void(const json&, const std::string&)>& use) {
-  std::istringstream in(read_file(file));
+// A file of meta/, read whole once it is known to be at most `most` bytes (`why` says whence).
+std::string read_meta_file(const std::string& file, std::uintmax_t most, const std::string& why) {
+  std::error_code ec;
+  const auto size = fs::file_size(file, ec);
+  if (!ec && size > most)
+    throw DataError("'" + file + "': " + std::to_string(size) + " bytes, more than " + why + " (" +
+                    std::to_string(most) + " bytes)");
+  return read_file(file);
+}
+
+// A JSON-lines file of meta/ with `declared` lines: at most kMetaLineBytes a line (1 MB in all at least).
+std::string read_meta_lines(const std::string& file, std::int64_t declared, const std::string& info_field) {
+  const std::uintmax_t most =
+      std::max<std::uintmax_t>(std::uintmax_t{1} << 20, (static_cast<std::uintmax_t>(declared) + 1) * kMetaLineBytes);
+  return read_meta_file(file, most, "meta/info.json's " + info_field + " allows");
+}
+
+// Calls use(line's JSON, "'FILE' line N") for each non-blank line of a JSON-lines text.
+void for_each_json_line(std::string_view text, const std::string& file,
+                        const std::function<void(const json&, const std::string&)>& use) {
+  std::istringstream in{std::string(text)};
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     const std::string where = "'" + file + "' line " + std::to_string(n);
     json j;
     try {
-      j = json::parse(line);
-    } catch (const json::exception& e) {
-      throw DataError(where + ": not JSON (" + e.what() + ")");
+      j = parse_json_bounded(line, where);
+    } catch (const std::runtime_error& e) {
+      throw DataError(e.what());
     }
     use(j, where);
   }
 }
 
-void read_tasks(LeRobotInfo& info) {
+// The number of rows of a parquet file (or of those `where_sql` keeps), before any is loaded.
+std::int64_t parquet_rows(const std::string& file, const std::string& where_sql, const std::string& where) {
+  QueryTable t;
+  run_query("SELECT COUNT(*) FROM read_parquet(" + sql_literal(file) + ")" + where_sql, t, where);
+  if (t.rows != 1 || t.columns.size() != 1) throw DataError(where + ": DuckDB's COUNT(*) returned no count");
+  return index_of(t.columns[0].numbers[0], where, "the row count");
+}
+
+// More rows than info.json declares: refused before they are read, so that a lying metadata
+// file costs no more than the dataset it claims to be.
+void check_declared(std::int64_t rows, std::int64_t declared, const std::string& what, const std::string& where,
+                    const std::string& info_field) {
+  if (rows > declared)
+    throw DataError(where + ": more " + what + " than meta/info.json's " + info_field + " declares (" +
+                    std::to_string(declared) + ")");
+}
+
+// What info.json declares the rest of meta/ holds (kMaxEpisodes where it declares nothing).
+struct Declared {
+  std::int64_t episodes = kMaxEpisodes, tasks = kMaxEpisodes;
+  bool frames = false;  // total_frames given
+};
+
+void parse_tasks_jsonl(LeRobotInfo& info, std::string_view text, const std::string& file, std::int64_t declared) {
+  std::int64_t rows = 0;
+  for_each_json_line(text, file, [&](const json& j, const std::string& where) {
+    check_declared(++rows, declared, "tasks", where, "total_tasks");
+    if (!j.contains("task") || !j["task"].is_string()) throw DataError(where + ": field 'task' is missing or not text");
+    const std::int64_t index = int_of(j, "task_index", where);
+    if (index < 0) throw DataError(where + ": task_index " + std::to_string(index) + " is negative");
+    info.tasks[index] = j["task"].get<std::string>();
+  });
+}
+
+void read_tasks(LeRobotInfo& info, std::int64_t declared) {
   const fs::path dir(info.dir);
   if (fs::exists(dir / "meta/tasks.jsonl")) {
-    for_each_json_line((dir / "meta/tasks.jsonl").string(), [&](const json& j, const std::string& where) {
-      if (!j.contains("task") || !j["task"].is_string())
-        throw DataError(where + ": field 'task' is missing or not text");
-      info.tasks[int_of(j, "task_index", where)] = j["task"].get<std::string>();
-    });
+    const std::string file = (dir / "meta/tasks.jsonl").string();
+    parse_tasks_jsonl(info, read_meta_lines(file, declared, "total_tasks"), file, declared);
   } else if (fs::exists(dir / "meta/tasks.parquet")) {
     const std::string file = (dir / "meta/tasks.parquet").string();
     const std::string where = "'" + file + "'";
@@ -185,40 +281,48 @@ void read_tasks(LeRobotInfo& info) {
       }
     if (text.empty() || !columns.count("task_index"))
       throw DataError(where + ": expected columns task_index and task (or pandas' __index_level_0__)");
+    check_declared(parquet_rows(file, "", where), declared, "tasks", where, "total_tasks");
     QueryTable t;
-    run_query("SELECT CAST(task_index AS BIGINT) AS i, CAST(" + sql_ident(text) +
+    run_query("SELECT CAST(task_index AS DOUBLE) AS i, CAST(" + sql_ident(text) +
                   " AS VARCHAR) AS t FROM read_parquet(" + sql_literal(file) + ")",
               t, where);
     for (std::int64_t r = 0; r < t.rows; ++r) {
       if (!t.columns[0].valid[r] || !t.columns[1].valid[r])
         throw DataError(where + " row " + std::to_string(r) + ": task_index or task is NULL");
-      info.tasks[static_cast<std::int64_t>(t.columns[0].numbers[r])] = t.columns[1].texts[r];
+      info.tasks[index_of(t.columns[0].numbers[r], where + " row " + std::to_string(r), "task_index")] =
+          t.columns[1].texts[r];
     }
   } else {
     throw DataError("'" + info.dir + "': neither meta/tasks.jsonl nor meta/tasks.parquet");
   }
 }
 
-void read_episodes_v2(LeRobotInfo& info) {
-  for_each_json_line((fs::path(info.dir) / "meta/episodes.jsonl").string(),
-                     [&](const json& j, const std::string& where) {
-                       LeRobotEpisodeMeta ep;
-                       ep.index = int_of(j, "episode_index", where);
-                       ep.length = int_of(j, "length", where);
-                       if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
-                         throw DataError(where + ": episode_index " + std::to_string(ep.index) + " / length " +
-                                         std::to_string(ep.length) + " out of range");
-                       if (j.contains("tasks") && j["tasks"].is_array())
-                         for (const auto& t : j["tasks"])
-                           if (t.is_string()) ep.tasks.push_back(t.get<std::string>());
-                       ep.chunk = ep.index / std::max<std::int64_t>(1, info.chunks_size);
-                       for (const auto& f : info.features)
-                         if (f.dtype == "video") ep.videos[f.name] = {ep.chunk, ep.index, 0.0};
-                       info.episodes.push_back(std::move(ep));
-                     });
+void parse_episodes_jsonl(LeRobotInfo& info, std::string_view text, const std::string& file, std::int64_t declared) {
+  std::int64_t rows = 0;
+  for_each_json_line(text, file, [&](const json& j, const std::string& where) {
+    check_declared(++rows, declared, "episodes", where, "total_episodes");
+    LeRobotEpisodeMeta ep;
+    ep.index = int_of(j, "episode_index", where);
+    ep.length = int_of(j, "length", where);
+    if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
+      throw DataError(where + ": episode_index " + std::to_string(ep.index) + " / length " + std::to_string(ep.length) +
+                      " out of range");
+    if (j.contains("tasks") && j["tasks"].is_array())
+      for (const auto& t : j["tasks"])
+        if (t.is_string()) ep.tasks.push_back(t.get<std::string>());
+    ep.chunk = ep.index / std::max<std::int64_t>(1, info.chunks_size);
+    for (const auto& f : info.features)
+      if (f.dtype == "video") ep.videos[f.name] = {ep.chunk, ep.index, 0.0};
+    info.episodes.push_back(std::move(ep));
+  });
 }
 
-void read_episodes_v3(LeRobotInfo& info) {
+void read_episodes_v2(LeRobotInfo& info, std::int64_t declared) {
+  const std::string file = (fs::path(info.dir) / "meta/episodes.jsonl").string();
+  parse_episodes_jsonl(info, read_meta_lines(file, declared, "total_episodes"), file, declared);
+}
+
+void read_episodes_v3(LeRobotInfo& info, std::int64_t declared) {
   const fs::path dir = fs::path(info.dir) / "meta/episodes";
   std::vector<std::string> files;
   if (fs::is_directory(dir))
@@ -227,24 +331,31 @@ void read_episodes_v3(LeRobotInfo& info) {
   if (files.empty())
     throw DataError("'" + dir.string() + "': no episode parquet files (meta/episodes/chunk-*/file-*.parquet)");
   std::sort(files.begin(), files.end());
+  std::int64_t rows = 0;
   for (const std::string& file : files) {
     const std::string where = "'" + file + "'";
+    rows += parquet_rows(file, "", where);
+    check_declared(rows, declared, "episodes (" + std::to_string(rows) + " up to this file)", where, "total_episodes");
     const auto columns = parquet_columns(file, where);
     for (const char* c :
          {"episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index"})
       if (!columns.count(c)) throw DataError(where + ": no column '" + std::string(c) + "'");
-    std::string sql = "SELECT CAST(episode_index AS BIGINT), CAST(length AS BIGINT), " +
+    std::string sql = "SELECT CAST(episode_index AS DOUBLE), CAST(length AS DOUBLE), " +
                       std::string(columns.count("tasks") ? "CAST(to_json(tasks) AS VARCHAR)" : "''") +
-                      ", CAST(\"data/chunk_index\" AS BIGINT), CAST(\"data/file_index\" AS BIGINT), "
-                      "CAST(dataset_from_index AS BIGINT), CAST(dataset_to_index AS BIGINT)";
+                      ", CAST(\"data/chunk_index\" AS DOUBLE), CAST(\"data/file_index\" AS DOUBLE), "
+                      "CAST(dataset_from_index AS DOUBLE), CAST(dataset_to_index AS DOUBLE)";
     std::vector<std::string> videos;
+    std::vector<std::string> fields = {"episode_index",    "length",          "tasks",
+                                       "data/chunk_index", "data/file_index", "dataset_from_index",
+                                       "dataset_to_index"};  // the selected columns' names, for errors
     for (const auto& f : info.features)
       if (f.dtype == "video") {
         const std::string p = "videos/" + f.name + "/";
+        for (const char* c : {"chunk_index", "file_index", "from_timestamp"}) fields.push_back(p + c);
         for (const char* c : {"chunk_index", "file_index", "from_timestamp"})
           if (!columns.count(p + c)) throw DataError(where + ": no column '" + p + c + "' for video feature " + f.name);
-        sql += ", CAST(" + sql_ident(p + "chunk_index") + " AS BIGINT), CAST(" + sql_ident(p + "file_index") +
-               " AS BIGINT), CAST(" + sql_ident(p + "from_timestamp") + " AS DOUBLE)";
+        sql += ", CAST(" + sql_ident(p + "chunk_index") + " AS DOUBLE), CAST(" + sql_ident(p + "file_index") +
+               " AS DOUBLE), CAST(" + sql_ident(p + "from_timestamp") + " AS DOUBLE)";
         videos.push_back(f.name);
       }
     QueryTable t;
@@ -252,26 +363,39 @@ void read_episodes_v3(LeRobotInfo& info) {
     for (std::int64_t r = 0; r < t.rows; ++r) {
       const std::string row = where + " row " + std::to_string(r);
       for (std::size_t c = 0; c < t.columns.size(); ++c)
-        if (!t.columns[c].valid[r]) throw DataError(row + ": column " + std::to_string(c) + " is NULL");
+        if (!t.columns[c].valid[r]) throw DataError(row + ": " + fields[c] + " is NULL");
       LeRobotEpisodeMeta ep;
-      auto num = [&](std::size_t c) { return static_cast<std::int64_t>(t.columns[c].numbers[r]); };
+      auto num = [&](std::size_t c) { return index_of(t.columns[c].numbers[r], row, fields[c]); };
       ep.index = num(0);
       ep.length = num(1);
-      if (ep.index < 0 || ep.length < 0 || ep.length > kMaxEpisodeFrames)
-        throw DataError(row + ": episode_index / length out of range");
+      if (ep.length > kMaxEpisodeFrames)
+        throw DataError(row + ": length " + std::to_string(ep.length) + " is more than " +
+                        std::to_string(kMaxEpisodeFrames) + " frames");
       if (!t.columns[2].texts[r].empty()) {
+        json tasks;
         try {
-          for (const auto& s : json::parse(t.columns[2].texts[r]))
-            if (s.is_string()) ep.tasks.push_back(s.get<std::string>());
-        } catch (const json::exception&) {
+          tasks = parse_json_bounded(t.columns[2].texts[r], row + " tasks");
+        } catch (const std::runtime_error& e) {
+          throw DataError(e.what());
         }
+        if (tasks.is_array())
+          for (const auto& s : tasks)
+            if (s.is_string()) ep.tasks.push_back(s.get<std::string>());
       }
       ep.chunk = num(3);
       ep.file = num(4);
       ep.from_index = num(5);
       ep.to_index = num(6);
-      for (std::size_t v = 0; v < videos.size(); ++v)
-        ep.videos[videos[v]] = {num(7 + 3 * v), num(8 + 3 * v), t.columns[9 + 3 * v].numbers[r]};
+      if (ep.to_index - ep.from_index != ep.length)
+        throw DataError(row + ": dataset_from_index " + std::to_string(ep.from_index) + " to dataset_to_index " +
+                        std::to_string(ep.to_index) + " is not the episode's length " + std::to_string(ep.length));
+      for (std::size_t v = 0; v < videos.size(); ++v) {
+        const double from = t.columns[9 + 3 * v].numbers[r];
+        if (!(from >= 0) || !std::isfinite(from))
+          throw DataError(row + ": videos/" + videos[v] + "/from_timestamp is " + std::to_string(from) +
+                          ", not a time from 0 s");
+        ep.videos[videos[v]] = {num(7 + 3 * v), num(8 + 3 * v), from};
+      }
       info.episodes.push_back(std::move(ep));
     }
   }
@@ -312,7 +436,10 @@ std::vector<std::string> LeRobotInfo::absent_files(const LeRobotEpisodeMeta& ep,
   std::vector<std::string> absent;
   auto check = [&](const std::string& f) {
     std::error_code ec;
-    if (!fs::is_regular_file(f, ec)) absent.push_back(fs::relative(f, dir, ec).string());
+    if (fs::is_regular_file(f, ec)) return;
+    std::string name = fs::path(f).lexically_relative(dir).string();
+    if (ec && ec != std::errc::no_such_file_or_directory) name += " (" + ec.message() + ")";  // a symlink loop
+    absent.push_back(name);
   };
   check(data_file(ep));
   for (const auto& f : features)
@@ -325,18 +452,19 @@ bool is_lerobot_dir(const std::string& path) {
   return fs::is_regular_file(fs::path(path) / "meta" / "info.json", ec);
 }
 
-LeRobotInfo read_lerobot_info(const std::string& dir) {
-  LeRobotInfo info;
-  info.dir = fs::path(dir).lexically_normal().string();
-  if (info.dir.size() > 1 && info.dir.back() == '/') info.dir.pop_back();
-  const std::string file = (fs::path(dir) / "meta/info.json").string();
+namespace {
+
+// meta/info.json's text into `info` (all but the tasks and episodes), and what it declares.
+Declared parse_info_json(LeRobotInfo& info, std::string_view text) {
+  const std::string file = info.dir + "/meta/info.json";
+  const std::string where = "'" + file + "'";
+  Declared declared;
   nlohmann::ordered_json j;
   try {
-    j = nlohmann::ordered_json::parse(read_file(file));
-  } catch (const json::exception& e) {
-    throw DataError("'" + file + "': not JSON (" + e.what() + ")");
+    j = parse_ordered_json_bounded(text, where);
+  } catch (const std::runtime_error& e) {
+    throw DataError(e.what());
   }
-  const std::string where = "'" + file + "'";
   if (!j.is_object()) throw DataError(where + ": not a JSON object");
   if (!j.contains("codebase_version") || !j["codebase_version"].is_string())
     throw DataError(where + ": field 'codebase_version' is missing or not text");
@@ -347,11 +475,23 @@ LeRobotInfo read_lerobot_info(const std::string& dir) {
     throw DataError(where + ": field 'fps' is missing or not a positive number");
   info.fps = j["fps"].get<double>();
   info.robot_type = j.contains("robot_type") && j["robot_type"].is_string() ? j["robot_type"].get<std::string>() : "";
-  for (const auto& [field, out] : {std::pair<const char*, std::int64_t*>{"total_episodes", &info.total_episodes},
-                                   {"total_frames", &info.total_frames},
-                                   {"total_tasks", &info.total_tasks},
-                                   {"chunks_size", &info.chunks_size}})
-    if (j.contains(field)) *out = int_of(j, field, where);
+  // The declared sizes bound what the rest of meta/ may hold.
+  declared.frames = j.contains("total_frames");
+  for (const auto& [field, out, limit] : {std::tuple<const char*, std::int64_t*, std::int64_t*>{
+                                              "total_episodes", &info.total_episodes, &declared.episodes},
+                                          {"total_frames", &info.total_frames, nullptr},
+                                          {"total_tasks", &info.total_tasks, &declared.tasks},
+                                          {"chunks_size", &info.chunks_size, nullptr}})
+    if (j.contains(field)) {
+      *out = int_of(j, field, where);
+      if (*out < 0) throw DataError(where + ": field '" + field + "' is " + std::to_string(*out) + ", negative");
+      if (limit) {
+        if (*out > kMaxEpisodes)
+          throw DataError(where + ": field '" + field + "' is " + std::to_string(*out) + ", more than fpc reads (" +
+                          std::to_string(kMaxEpisodes) + ")");
+        *limit = *out;
+      }
+    }
   if (info.chunks_size < 1) throw DataError(where + ": field 'chunks_size' must be at least 1");
   if (!j.contains("data_path") || !j["data_path"].is_string())
     throw DataError(where + ": field 'data_path' is missing or not text");
@@ -360,33 +500,109 @@ LeRobotInfo read_lerobot_info(const std::string& dir) {
   if (!j.contains("features") || !j["features"].is_object())
     throw DataError(where + ": field 'features' is missing or not an object");
   for (const auto& [name, f] : j["features"].items()) {
-    const std::string fw = where + " features." + name;
+    const std::string fw = where + " features." + truncate(name, 200);
     if (!f.is_object() || !f.contains("dtype") || !f["dtype"].is_string()) throw DataError(fw + ": no 'dtype'");
     LeRobotFeature feat;
     feat.name = name;
     feat.dtype = f["dtype"].get<std::string>();
+    // A camera's name is a folder in video_path (videos/{video_key}/...) and in fpc's outputs.
+    if ((feat.dtype == "video" || feat.dtype == "image") && !is_path_component(name))
+      throw DataError(fw + ": a " + feat.dtype +
+                      " feature's name must be a single file name (no '/', '\\', '..' or control characters, at "
+                      "most 255 bytes): it names a folder of the dataset's videos and of fpc's outputs");
     if (f.contains("shape") && f["shape"].is_array())
       for (const auto& d : f["shape"]) {
         if (!d.is_number_integer()) throw DataError(fw + ": 'shape' holds " + d.dump() + ", not an integer");
         feat.shape.push_back(d.get<std::int64_t>());
       }
     if (f.contains("names")) feat.names = json::parse(f["names"].dump());
-    for (const char* k : {"info", "video_info"})
-      if (f.contains(k) && f[k].is_object() && f[k].contains("video.codec") && f[k]["video.codec"].is_string())
-        feat.codec = f[k]["video.codec"].get<std::string>();
+    for (const char* k : {"info", "video_info"}) {
+      if (!f.contains(k) || !f[k].is_object()) continue;
+      const auto& vi = f[k];
+      if (vi.contains("video.codec") && vi["video.codec"].is_string())
+        feat.codec = vi["video.codec"].get<std::string>();
+      auto side = [&](const char* key) {
+        return vi.contains(key) && vi[key].is_number_integer() && vi[key].template get<std::int64_t>() > 0 &&
+                       vi[key].template get<std::int64_t>() <= 32768
+                   ? static_cast<int>(vi[key].template get<std::int64_t>())
+                   : 0;
+      };
+      if (side("video.width") && side("video.height"))
+        feat.width = side("video.width"), feat.height = side("video.height");
+    }
+    if (feat.dtype == "video" && !feat.width && feat.shape.size() == 3) {  // [h, w, c] as LeRobot writes, or [c, h, w]
+      int h = 0, w = 0;
+      if (feat.names.is_array() && feat.names.size() == 3)
+        for (std::size_t d = 0; d < 3; ++d) {
+          const std::string n = feat.names[d].is_string() ? feat.names[d].get<std::string>() : "";
+          if (n == "height") h = static_cast<int>(std::clamp<std::int64_t>(feat.shape[d], 0, 32768));
+          if (n == "width") w = static_cast<int>(std::clamp<std::int64_t>(feat.shape[d], 0, 32768));
+        }
+      if (h > 0 && w > 0) feat.width = w, feat.height = h;
+    }
     info.features.push_back(std::move(feat));
   }
-  read_tasks(info);
-  if (info.v3())
-    read_episodes_v3(info);
-  else
-    read_episodes_v2(info);
+  // The path templates, checked once with the first episode's numbers: a dataset names its own files only.
+  {
+    LeRobotEpisodeMeta first;
+    (void)info.data_file(first);
+    for (const auto& f : info.features)
+      if (f.dtype == "video" && !info.video_path.empty()) {
+        (void)info.video_file(first, f.name);
+        break;
+      }
+  }
+  return declared;
+}
+
+// The episodes in index order, each once, their lengths within the declared total_frames.
+void check_episodes(LeRobotInfo& info, const Declared& declared) {
   std::sort(info.episodes.begin(), info.episodes.end(),
             [](const LeRobotEpisodeMeta& a, const LeRobotEpisodeMeta& b) { return a.index < b.index; });
+  if (declared.frames) {
+    std::int64_t frames = 0;
+    for (const auto& ep : info.episodes) frames += ep.length;  // each at most kMaxEpisodeFrames: no overflow
+    if (frames > info.total_frames)
+      throw DataError("'" + info.dir + "/meta': the episodes' lengths add up to " + std::to_string(frames) +
+                      " frames, but meta/info.json's total_frames is " + std::to_string(info.total_frames));
+  }
   for (std::size_t i = 1; i < info.episodes.size(); ++i)
     if (info.episodes[i].index == info.episodes[i - 1].index)
       throw DataError("'" + info.dir + "/meta': episode_index " + std::to_string(info.episodes[i].index) +
                       " appears twice");
+}
+
+std::string dataset_dir(const std::string& dir) {
+  std::string d = fs::path(dir).lexically_normal().string();
+  if (d.size() > 1 && d.back() == '/') d.pop_back();
+  return d;
+}
+
+}  // namespace
+
+LeRobotInfo read_lerobot_info(const std::string& dir) {
+  LeRobotInfo info;
+  info.dir = dataset_dir(dir);
+  const std::string file = (fs::path(dir) / "meta/info.json").string();
+  const Declared declared = parse_info_json(info, read_meta_file(file, kMaxInfoBytes, "fpc reads of an info.json"));
+  read_tasks(info, declared.tasks);
+  if (info.v3())
+    read_episodes_v3(info, declared.episodes);
+  else
+    read_episodes_v2(info, declared.episodes);
+  check_episodes(info, declared);
+  return info;
+}
+
+LeRobotInfo parse_lerobot_meta(const std::string& dir, std::string_view info_json, std::string_view tasks_jsonl,
+                               std::string_view episodes_jsonl) {
+  LeRobotInfo info;
+  info.dir = dataset_dir(dir);
+  const Declared declared = parse_info_json(info, info_json);
+  if (info.v3()) return info;
+  parse_tasks_jsonl(info, tasks_jsonl, info.dir + "/meta/tasks.jsonl", declared.tasks);
+  parse_episodes_jsonl(info, episodes_jsonl, info.dir + "/meta/episodes.jsonl", declared.episodes);
+  check_episodes(info, declared);
   return info;
 }
 
@@ -435,8 +651,7 @@ void decode_lerobot_video(const LeRobotInfo& info, const LeRobotEpisodeMeta& met
   const std::string video = info.video_file(meta, feature);
   const std::string vwhere = "'" + video + "' (episode " + std::to_string(meta.index) + ", " + feature + ")";
   const VideoInfo vi = lerobot_probe_video(video);
-  if (f && !f->codec.empty() && lerobot_codec_family(f->codec) != lerobot_codec_family(vi.codec))
-    throw DataError(vwhere + ": meta/info.json says video.codec '" + f->codec + "', but the file is " + vi.codec);
+  if (const std::string why = lerobot_video_mismatch(f, vi); !why.empty()) throw DataError(vwhere + ": " + why);
   const auto rows = static_cast<std::int64_t>(timestamps.size());
   if (static_cast<std::int64_t>(vi.width) * vi.height * 3 * rows > kMaxEpisodeBytes)
     throw DataError(vwhere + ": " + std::to_string(vi.width) + "x" + std::to_string(vi.height) + " x " +
@@ -471,12 +686,19 @@ namespace {
 void query_episode_rows(const LeRobotInfo& info, const LeRobotEpisodeMeta& meta, const std::string& file,
                         const std::map<std::string, std::string>& columns, const std::string& select,
                         const std::string& where, QueryTable& t) {
-  std::string sql = select + " FROM read_parquet(" + sql_literal(file) + ")";
+  std::string filter;
   if (info.v3()) {
     if (!columns.count("index")) throw DataError(where + ": no column 'index' (v3.0 locates episodes by it)");
-    sql +=
+    filter =
         " WHERE \"index\" >= " + std::to_string(meta.from_index) + " AND \"index\" < " + std::to_string(meta.to_index);
   }
+  // Counted before anything is loaded: a file with many more rows than meta/ declares is refused
+  // at the cost of reading its footer (or its index column), not its rows.
+  const std::int64_t rows = parquet_rows(file, filter, where);
+  if (rows != meta.length)
+    throw DataError(where + ": " + std::to_string(rows) + " rows, but the episode's length in meta/ is " +
+                    std::to_string(meta.length));
+  std::string sql = select + " FROM read_parquet(" + sql_literal(file) + ")" + filter;
   if (columns.count("frame_index")) sql += " ORDER BY " + scalar_expr("frame_index", columns.at("frame_index"));
   run_query(sql, t, where);
   if (t.rows != meta.length)
@@ -562,9 +784,12 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
       std::vector<double> raw(t.rows);
       for (std::int64_t r = 0; r < t.rows; ++r) {
         const std::string row = where + " row " + std::to_string(r);
-        if (!ei.valid[r] || static_cast<std::int64_t>(ei.numbers[r]) != meta.index)
-          throw DataError(row + ": episode_index " + std::to_string(ei.numbers[r]) + ", expected " +
+        if (!ei.valid[r] || ei.numbers[r] != static_cast<double>(meta.index)) {
+          char got[64];
+          std::snprintf(got, sizeof got, "%.17g", ei.numbers[r]);
+          throw DataError(row + ": episode_index " + (ei.valid[r] ? got : "NULL") + ", expected " +
                           std::to_string(meta.index));
+        }
         if (!a.valid[r] || a.offsets[r + 1] - a.offsets[r] != 7)
           throw DataError(row + ": '" + spec.lerobot_action + "' has " +
                           std::to_string(a.offsets[r + 1] - a.offsets[r]) + " values (or a NULL), expected 7");
@@ -598,11 +823,16 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
           ep.states[r] = ee_pose_from(v, spec.lerobot_state_pose);
         }
       }
-      const std::int64_t task = static_cast<std::int64_t>(ti.numbers[0]);
-      const auto it = ti.valid[0] ? info.tasks.find(task) : info.tasks.end();
+      if (!ti.valid[0]) throw DataError(where + " row 0: task_index is NULL");
+      const std::int64_t task = index_of(ti.numbers[0], where + " row 0", "task_index");
+      const auto it = info.tasks.find(task);
       if (it == info.tasks.end())
         throw DataError(where + ": task_index " + std::to_string(task) + " has no task in meta/tasks." +
                         (info.v3() ? "parquet" : "jsonl"));
+      if (it->second.size() > kMaxTaskBytes)
+        throw DataError(where + ": task " + std::to_string(task) + " is " + std::to_string(it->second.size()) +
+                        " bytes long (an instruction; fpc takes at most " + std::to_string(kMaxTaskBytes) +
+                        ", as it goes into every record of the episode): " + truncate(it->second, 80));
       ep.instruction = it->second;
       if (cam && cam->dtype == "image") {
         const QueryColumn& img = *t.find("img");
@@ -660,9 +890,12 @@ std::vector<std::int64_t> parse_episode_list(const std::string& text) {
         hi = std::stoll(part.substr(dash + 1), &used);
         if (used != part.size() - dash - 1) throw std::invalid_argument("");
       }
-      if (lo < 0 || hi < lo || hi - lo >= 10000000 || out.size() + (hi - lo) >= 10000000)
+      if (lo < 0 || hi < lo || hi - lo >= kMaxEpisodes || out.size() + (hi - lo) >= kMaxEpisodes)
         throw std::invalid_argument("");
-      for (long long i = lo; i <= hi; ++i) out.push_back(i);
+      for (long long i = lo;; ++i) {  // never past hi: hi may be LLONG_MAX
+        out.push_back(i);
+        if (i == hi) break;
+      }
     } catch (const std::exception&) {
       throw std::invalid_argument("--episodes: '" + part +
                                   "' is not an episode index or a range like 0-9 (10 million episodes at most)");

@@ -17,6 +17,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "data/dataset_spec.h"
@@ -29,8 +30,9 @@ struct LeRobotFeature {
   std::string name;
   std::string dtype;  // float32, int64, video, image, string, ...
   std::vector<std::int64_t> shape;
-  nlohmann::json names;  // as info.json has it (null, a list, or {"motors": [...]})
-  std::string codec;     // video: info's "video.codec"
+  nlohmann::json names;       // as info.json has it (null, a list, or {"motors": [...]})
+  std::string codec;          // video: info's "video.codec"
+  int width = 0, height = 0;  // video: info's "video.width" / "video.height", or the shape's (0: unknown)
 };
 
 struct LeRobotVideoPlace {
@@ -69,8 +71,14 @@ struct LeRobotInfo {
 
 // A directory with meta/info.json.
 bool is_lerobot_dir(const std::string& path);
-// Reads meta/: info, episodes and tasks. Throws DataError naming the file, line and field.
+// Reads meta/: info, episodes and tasks. Throws DataError naming the file, line and field. What
+// info.json declares (total_episodes, total_tasks, total_frames) bounds the rest: more episodes or
+// tasks, longer lengths or larger files are refused before they are read.
 LeRobotInfo read_lerobot_info(const std::string& dir);
+// The same from the texts of a v2.x dataset's meta/info.json, tasks.jsonl and episodes.jsonl (for
+// v3.0, whose tasks and episodes are parquet, info.json's part only): the fuzz target's way in.
+LeRobotInfo parse_lerobot_meta(const std::string& dir, std::string_view info_json, std::string_view tasks_jsonl,
+                               std::string_view episodes_jsonl);
 
 // The feature a camera name means: the name itself, or observation.images.NAME. Throws DataError
 // listing the dataset's video and image features when neither is one.
@@ -95,6 +103,9 @@ void for_each_lerobot_episode(const LeRobotInfo& info, const DatasetSpec& spec, 
 
 // The first video stream of a file (codec, size, frames); throws DataError naming the file.
 VideoInfo lerobot_probe_video(const std::string& file);
+// How a video file differs from its feature in meta/info.json (codec family, width x height), or
+// "" when it does not (or `feature` is null).
+std::string lerobot_video_mismatch(const LeRobotFeature* feature, const VideoInfo& video);
 // av1 for av1 / libsvtav1 / libaom-av1, h264 for libx264, hevc for h265 / libx265.
 std::string lerobot_codec_family(std::string codec);
 

@@ -11,6 +11,7 @@ extern "C" {
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdarg>
 #include <cstdio>
 #include <limits>
 #include <memory>
@@ -238,19 +239,56 @@ void query(const std::string& sql, QueryTable& out) {
 
 // ---- video -----------------------------------------------------------------------------------
 
-using mp4::av_error;
+// libav's own messages never reach the terminal: the last error line of this thread is kept and
+// quoted in the error fpc throws (libav logs from the thread that calls it).
+thread_local std::string last_av_message;
 
+void keep_av_message(void*, int level, const char* format, va_list args) {
+  if (level > AV_LOG_ERROR || !format) return;
+  char line[512];
+  std::vsnprintf(line, sizeof line, format, args);
+  std::string text = line;
+  while (!text.empty() && (text.back() == '\n' || text.back() == '\r')) text.pop_back();
+  if (!text.empty()) last_av_message = text;
+}
+
+std::string av_error(int code) {
+  std::string why = mp4::av_error(code);
+  if (!last_av_message.empty()) why += " (libav: " + last_av_message + ")";
+  last_av_message.clear();
+  return why;
+}
+
+// A LeRobot video is an MP4 file on disk: libav opens it with the MP4 demuxer only (never by
+// probing: a playlist named .mp4 is not followed) and through the file protocol only (no
+// network, no other file a container names).
 struct Input {
   AVFormatContext* format = nullptr;
   int stream = -1;
   explicit Input(const std::string& path) {
-    av_log_set_level(AV_LOG_ERROR);
-    int rc = avformat_open_input(&format, path.c_str(), nullptr, nullptr);
-    if (rc < 0) throw std::runtime_error("cannot open video: " + av_error(rc));
+    static std::once_flag quiet;
+    std::call_once(quiet, [] { av_log_set_callback(keep_av_message); });
+    last_av_message.clear();
+    const AVInputFormat* mp4 = av_find_input_format("mp4");
+    if (!mp4) throw std::runtime_error("this libavformat has no MP4 demuxer");
+    AVDictionary* options = nullptr;
+    av_dict_set(&options, "protocol_whitelist", "file", 0);
+    av_dict_set(&options, "format_whitelist", "mov,mp4,m4a,3gp,3g2,mj2", 0);
+    av_dict_set(&options, "enable_drefs", "0", 0);  // the MP4 demuxer's external data references: never
+    const std::string url = "file:" + path;         // a path with ':' in it is a file, not a protocol
+    int rc = avformat_open_input(&format, url.c_str(), mp4, &options);
+    av_dict_free(&options);
+    if (rc < 0) throw std::runtime_error("cannot open as an MP4 video: " + av_error(rc));
     rc = avformat_find_stream_info(format, nullptr);
     if (rc < 0) throw std::runtime_error("cannot read the video's streams: " + av_error(rc));
     stream = av_find_best_stream(format, AVMEDIA_TYPE_VIDEO, -1, -1, nullptr, 0);
     if (stream < 0) throw std::runtime_error("no video stream in the file");
+    const AVCodecParameters* par = format->streams[stream]->codecpar;
+    if (par->codec_id == AV_CODEC_ID_NONE)
+      throw std::runtime_error("the video stream's codec is unknown (a damaged file?)");
+    if (par->width < 1 || par->height < 1 || par->width > 32768 || par->height > 32768)
+      throw std::runtime_error("the video stream's size " + std::to_string(par->width) + "x" +
+                               std::to_string(par->height) + " is not a picture's (a damaged file?)");
   }
   ~Input() { avformat_close_input(&format); }
   Input(const Input&) = delete;
@@ -334,7 +372,7 @@ void decode_video(const std::string& path, double from, const std::vector<double
     return use_prev ? prev : cur;
   };
   auto deliver = [&](Kept& k, double q) {
-    if (!k.have || std::abs(k.t - q) > tolerance)
+    if (!k.have || !(std::abs(k.t - q) <= tolerance))  // a NaN time matches no frame
       throw std::runtime_error("no frame within " + std::to_string(tolerance) + " s of " + std::to_string(q) +
                                " s (nearest: " + describe(k) + ")");
     emit(next, k.rgb.data(), width, height);

@@ -11,6 +11,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/module.h"
+#include "core/paths.h"
 #include "data/jpeg.h"
 #include "data/lerobot_module.h"
 
@@ -20,6 +21,8 @@ namespace fs = std::filesystem;
 using ojson = nlohmann::ordered_json;
 
 namespace {
+
+constexpr const char* kPartialMarker = ".fpc-partial";
 
 const LeRobotApi& api() {
   static const LeRobotApi* loaded =
@@ -122,13 +125,22 @@ ojson image_stats(const std::vector<std::array<std::uint64_t, 256>>& histogram, 
 LeRobotWriter::LeRobotWriter(LeRobotWriteOptions options) : o_(std::move(options)) {
   if (o_.dir.empty()) throw std::invalid_argument("LeRobot writer: no output directory");
   if (o_.fps < 1) throw std::invalid_argument("LeRobot writer: fps must be at least 1");
-  if (fs::exists(o_.dir))
-    throw std::invalid_argument("'" + o_.dir + "' exists; a LeRobot dataset is written into a new directory");
+  if (path_taken(o_.dir))
+    throw std::invalid_argument("'" + o_.dir + "' exists" + (fs::is_symlink(o_.dir) ? " (a symlink)" : "") +
+                                "; a LeRobot dataset is written into a new directory");
   partial_ = fs::path(o_.dir).lexically_normal().string();
   if (!partial_.empty() && partial_.back() == '/') partial_.pop_back();
   partial_ += ".partial";
-  fs::remove_all(partial_);
+  const fs::path marker = fs::path(partial_) / kPartialMarker;
+  if (path_taken(partial_)) {
+    std::error_code ec;
+    if (fs::is_symlink(partial_) || !fs::is_directory(partial_, ec) || !fs::is_regular_file(marker, ec))
+      throw std::invalid_argument("'" + partial_ + "' exists and is not an interrupted fpc recording (it has no " +
+                                  kPartialMarker + "); move it away, fpc writes the dataset there first");
+    fs::remove_all(partial_);  // an interrupted run of fpc's own
+  }
   fs::create_directories(partial_);
+  write_file_atomic(marker.string(), "an unfinished LeRobot dataset fpc is writing; renamed to its name when done\n");
   images_.resize(o_.cameras.size());
 }
 
@@ -346,6 +358,12 @@ void LeRobotWriter::finish() {
                                                                 "file-{file_index:03d}.mp4")},
                       {"features", features}};
   write_file_atomic((root / "meta/info.json").string(), info.dump(4) + "\n");
+  fs::remove(root / kPartialMarker);
+  if (path_taken(o_.dir)) {  // made while this ran: rename would replace an empty directory, or fail
+    finished_ = true;        // the dataset stays where it is, named in the error
+    throw std::runtime_error("LeRobot writer: '" + o_.dir + "' appeared while the dataset was written; it is in '" +
+                             partial_ + "'");
+  }
   fs::rename(partial_, o_.dir);
   finished_ = true;
 }

@@ -5,8 +5,11 @@
 // meta/tasks.parquet (the task text as pandas' index), meta/episodes/chunk-000/file-000.parquet
 // (where each episode's rows and frames are) and meta/stats.json.
 // Everything is written into DIR.partial and renamed to DIR at finish(), so an interrupted run
-// never leaves a directory that looks like a dataset. All episodes go into one file of each kind
-// (LeRobot starts a new file past 100 MB of data or 200 MB of video; fpc's recordings are smaller).
+// never leaves a directory that looks like a dataset. DIR.partial holds a marker file
+// (.fpc-partial) from its first moment: an existing DIR.partial with it is an interrupted run of
+// fpc's and is replaced; any other existing DIR.partial is the user's and is refused, never deleted. All episodes go
+// into one file of each kind (LeRobot starts a new file past 100 MB of data or 200 MB of video; fpc's recordings are
+// smaller).
 #pragma once
 
 #include <cstdint>
@@ -31,8 +34,14 @@ struct LeRobotWriteOptions {
 
 class LeRobotWriter {
  public:
-  explicit LeRobotWriter(LeRobotWriteOptions options);  // throws if DIR exists (never overwritten)
-  ~LeRobotWriter();                                     // removes DIR.partial unless finished
+  // Throws if DIR exists as anything (a dangling symlink too: never overwritten) or DIR.partial is
+  // not fpc's own.
+  explicit LeRobotWriter(LeRobotWriteOptions options);
+  ~LeRobotWriter();  // removes DIR.partial unless finished
+
+  // Where the dataset is being written until finish() (DIR.partial): files a caller puts here
+  // (fpc sim record's videos and summary) arrive in DIR with it.
+  const std::string& partial_dir() const { return partial_; }
 
   // One episode: states and actions one row a step (each row the feature's size), images[c][t]
   // camera c's encoded JPEG or PNG at step t.

@@ -54,7 +54,17 @@ inline void encode(const std::string& path, int width, int height, int fps, std:
     AVFrame* frame = nullptr;
     AVPacket* packet = nullptr;
     SwsContext* sws = nullptr;
+    bool flushed = false;
     ~Out() {
+      // An encoder opened and left without its end of stream (an error on the way) is flushed
+      // first: SVT-AV1's deinit waits forever for an EOS that never comes.
+      if (codec && avcodec_is_open(codec) && !flushed) {
+        if (avcodec_send_frame(codec, nullptr) >= 0) {
+          AVPacket* rest = av_packet_alloc();
+          while (rest && avcodec_receive_packet(codec, rest) >= 0) av_packet_unref(rest);
+          av_packet_free(&rest);
+        }
+      }
       sws_freeContext(sws);
       av_packet_free(&packet);
       av_frame_free(&frame);
@@ -83,6 +93,8 @@ inline void encode(const std::string& path, int width, int height, int fps, std:
     v.codec->framerate = AVRational{fps, 1};
     v.codec->pix_fmt = AV_PIX_FMT_YUV420P;
     if (v.format->oformat->flags & AVFMT_GLOBALHEADER) v.codec->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+    // The file first: nothing is left to unwind in an encoder that never started.
+    check(avio_open(&v.format->pb, temp.c_str(), AVIO_FLAG_WRITE), "open '" + temp + "'");
     AVDictionary* options = nullptr;
     configure(codec, v.codec, &options);
     const int opened = avcodec_open2(v.codec, codec, &options);
@@ -90,7 +102,6 @@ inline void encode(const std::string& path, int width, int height, int fps, std:
     check(opened, std::string("open the ") + codec->name + " encoder");
     check(avcodec_parameters_from_context(stream->codecpar, v.codec), "stream parameters");
     stream->time_base = v.codec->time_base;
-    check(avio_open(&v.format->pb, temp.c_str(), AVIO_FLAG_WRITE), "open '" + temp + "'");
     check(avformat_write_header(v.format, nullptr), "header");
     v.frame = av_frame_alloc();
     v.packet = av_packet_alloc();
@@ -123,6 +134,7 @@ inline void encode(const std::string& path, int width, int height, int fps, std:
       drain();
     }
     check(avcodec_send_frame(v.codec, nullptr), "flush");
+    v.flushed = true;
     drain();
     check(av_write_trailer(v.format), "trailer");
   } catch (...) {

@@ -9,6 +9,9 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/geometry.h"
+#include "core/json_limits.h"
+#include "core/paths.h"
+#include "core/strings.h"
 
 namespace fpc {
 
@@ -48,11 +51,21 @@ const RldsFeature* RldsInfo::feature(const std::string& name) const {
 namespace {
 
 nlohmann::json parse_json(const std::string& text, const std::string& path) {
+  if (json_depth(text) > kMaxJsonDepth)
+    throw DataError("'" + path + "': JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
     throw DataError("'" + path + "': not valid JSON (" + e.what() + ")");
   }
+}
+
+// A name the dataset gives that becomes part of a path (the dataset's, a split's, a shard file's).
+const std::string& path_component(const std::string& name, const std::string& what) {
+  if (!is_path_component(name))
+    throw DataError(what + " '" + truncate(name, 200) +
+                    "' is not a single file name (no '/', '\\', '..' or control characters, at most 255 bytes)");
+  return name;
 }
 
 // A count of tfds's JSON (a number, or a string holding one, as tfds writes int64s): an integer
@@ -160,12 +173,12 @@ RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, c
   const std::string info_path = (fs::path(dir) / "dataset_info.json").string();
   const nlohmann::json j = parse_json(info_text, info_path);
   try {
-    info.name = j.at("name").get<std::string>();
+    info.name = path_component(j.at("name").get<std::string>(), "name");
     info.version = j.value("version", fs::path(dir).filename().string());
     info.file_format = j.value("fileFormat", "tfrecord");
     for (const auto& s : j.at("splits")) {
       RldsSplit split;
-      split.name = s.at("name").get<std::string>();
+      split.name = path_component(s.at("name").get<std::string>(), "split name");
       const auto& lengths = s.at("shardLengths");
       if (!lengths.is_array()) throw DataError("split '" + split.name + "': shardLengths is not an array");
       for (std::size_t i = 0; i < lengths.size(); ++i)
@@ -175,7 +188,9 @@ RldsInfo parse_rlds_info(const std::string& dir, const std::string& info_text, c
       const std::string tmpl = s.value("filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}");
       for (std::size_t i = 0; i < split.shard_lengths.size(); ++i)
         split.files.push_back(
-            (fs::path(dir) / shard_name(tmpl, info.name, split.name, info.file_format, i, split.shard_lengths.size()))
+            (fs::path(dir) /
+             path_component(shard_name(tmpl, info.name, split.name, info.file_format, i, split.shard_lengths.size()),
+                            "split '" + split.name + "': the shard file its filepathTemplate gives,"))
                 .string());
       info.splits.push_back(std::move(split));
     }

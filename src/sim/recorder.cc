@@ -138,6 +138,9 @@ nlohmann::json record_dataset(const RecordOptions& o) {
   } else {
     rlds = std::make_unique<RldsWriter>(o.out, "fpc_sim", "train", n, o.episodes_per_shard);
   }
+  // Where this run writes: the LeRobot writer's DIR.partial until it is renamed to DIR at the
+  // end, so the videos and the summary arrive in DIR with the dataset.
+  const fs::path dir = lerobot ? fs::path(lerobot_writer->partial_dir()) : fs::path(o.out);
   Progress progress("sim record", "episodes", n);
   std::map<TaskFamily, std::array<int, 4>> per_family;  // episodes, success, grasp, steps
   std::vector<Image> sheet_frames;
@@ -190,17 +193,12 @@ nlohmann::json record_dataset(const RecordOptions& o) {
         if (o.video) {
           char name[64];
           std::snprintf(name, sizeof name, "videos/ep%06d_%s.mp4", k, to_string(d.family).c_str());
-          write_mp4((fs::path(o.out) / name).string(), d.frames, 10);
+          write_mp4((dir / name).string(), d.frames, 10);
           if (!d.frames.empty()) sheet_frames.push_back(d.frames[d.frames.size() / 2]);
         }
         progress.update(k + 1);
       });
   progress.finish();
-  if (lerobot)
-    lerobot_writer->finish();
-  else
-    rlds->finish(sim_features(o.image_size, o.wrist_camera),
-                 "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
 
   nlohmann::json summary = {{"episodes", n},
                             {"seed", o.seed},
@@ -215,9 +213,13 @@ nlohmann::json record_dataset(const RecordOptions& o) {
                                       {"task_success", static_cast<double>(v[1]) / v[0]},
                                       {"grasp_success", static_cast<double>(v[2]) / v[0]},
                                       {"mean_steps", static_cast<double>(v[3]) / v[0]}};
-  write_file_atomic((fs::path(o.out) / "fpc_sim_summary.json").string(), summary.dump(2) + "\n");
-  if (o.video && !sheet_frames.empty())
-    write_contact_sheet((fs::path(o.out) / "contact_sheet.png").string(), sheet_frames, 8);
+  write_file_atomic((dir / "fpc_sim_summary.json").string(), summary.dump(2) + "\n");
+  if (o.video && !sheet_frames.empty()) write_contact_sheet((dir / "contact_sheet.png").string(), sheet_frames, 8);
+  if (lerobot)
+    lerobot_writer->finish();
+  else
+    rlds->finish(sim_features(o.image_size, o.wrist_camera),
+                 "fpc MuJoCo tabletop suite, scripted expert demonstrations.");
   return summary;
 }
 
