@@ -5,8 +5,10 @@
 # (fuzz/tfrecord.cc), chat-completion requests and responses (fuzz/chat_wire.cc), dataset
 # specs, dataset_info.json and features.json (fuzz/dataset_meta.cc), the prompt parser
 # (fuzz/prompt_parse.cc), REST policy answers (fuzz/rest_answer.cc) and the rows of an eval
-# shard that `fpc eval merge` reads (fuzz/eval_rows.cc). Seed corpora come from real inputs: the
-# Bridge shard's records, the prompt's example answers, an openpi frame, the paper's prompt.
+# shard that `fpc eval merge` reads (fuzz/eval_rows.cc) and a LeRobot dataset's meta/: info.json,
+# tasks.jsonl and episodes.jsonl with its path templates (fuzz/lerobot_meta.cc). Seed corpora come from real inputs: the
+# Bridge shard's records, the prompt's example answers, an openpi frame, the paper's prompt, the
+# LeRobot fixtures' meta/ (tests/fixtures/lerobot, written by the lerobot library).
 # Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=30] [BUILD_DIR=build] [TARGET...]  (the main build
 # provides the generated tf.Example code); FUZZ_RUNS=N runs each target N inputs instead of for a
 # time; a crash leaves its input in build-fuzz/ and exits non-zero.
@@ -37,9 +39,14 @@ proto="$build/src/data/proto"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/dataset_meta.cc src/data/dataset_spec.cc src/data/rlds.cc \
   src/data/example.cc "$proto/example.pb.cc" src/supervisor/language.cc src/core/atomic_file.cc -lprotobuf \
   -o "$out/dataset_meta"
+"$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/lerobot_meta.cc src/data/lerobot.cc src/data/rlds.cc \
+  src/data/example.cc "$proto/example.pb.cc" src/data/dataset_spec.cc src/data/image_decode.cc src/data/jpeg.cc \
+  src/data/png.cc src/supervisor/language.cc src/core/json_limits.cc src/core/paths.cc src/core/atomic_file.cc \
+  src/core/module.cc -lprotobuf -ljpeg -lpng -ldl -o "$out/lerobot_meta"
 
 # Seed corpora from real inputs.
-all=(answer_parse msgpack_numpy tf_example tfrecord chat_wire dataset_meta prompt_parse rest_answer eval_rows)
+all=(answer_parse msgpack_numpy tf_example tfrecord chat_wire dataset_meta prompt_parse rest_answer eval_rows
+  lerobot_meta)
 targets=("${@:-${all[@]}}")
 for t in "${all[@]}"; do mkdir -p "$out/corpus_$t"; done
 /usr/bin/python3 - "$out" <<'PY'
@@ -123,6 +130,14 @@ rows = [{"job": 0, "config": "fpc", "task": "drawer", "trial": 0, "seed": 200000
         {"job": 2, "config": "fpc+oracle", "task": "stack", "trial": 23, "calls": [{"step": 3}]}]
 for i, r in enumerate(rows):
     open(os.path.join(out, "corpus_eval_rows", f"seed{i}"), "w").write(json.dumps(r))
+# LeRobot meta/: each file alone (tried as info.json, tasks.jsonl and episodes.jsonl) and the v2.1
+# fixture's three joined at NUL bytes, as the target splits them.
+fixtures = "tests/fixtures/lerobot"
+v21 = [open(os.path.join(fixtures, "bridge_v21_video", "meta", n), "rb").read()
+       for n in ("info.json", "tasks.jsonl", "episodes.jsonl")]
+for i, b in enumerate(v21 + [open(os.path.join(fixtures, "bridge_v30_video", "meta", "info.json"), "rb").read()]):
+    open(os.path.join(out, "corpus_lerobot_meta", f"file{i}"), "wb").write(b)
+open(os.path.join(out, "corpus_lerobot_meta", "v21_all"), "wb").write(b"\0".join(v21))
 PY
 status=0
 for t in "${targets[@]}"; do

@@ -229,7 +229,7 @@ try:
     for _ in range(200):  # 400 JSON levels (Python's encoder stops near 1000)
         deep = {"featuresDict": {"features": {"a": deep}}}
     for content, why in ((b'{"featuresDict":{}}', "key 'features' not found"),
-                         (json.dumps(deep).encode(), "nested more than 32 levels")):
+                         (json.dumps(deep).encode(), "nested deeper than 256 levels")):
         open(os.path.join(meta, "features.json"), "wb").write(content)
         r = fpc("inspect", meta)
         check(f"features.json: {why}", r.returncode == 1 and "features.json" in r.stderr and why in r.stderr, r.stderr)

@@ -13,7 +13,7 @@ complete and deletes no user file:
 4. The writer: `sim record --format lerobot --video` (always failed), a user's OUT.partial (was
    deleted), fpc's own OUT.partial (replaced), a dangling symlink as OUT (found only at the end).
 5. Resource bounds: `--episodes 9223372036854775807`, template widths of 10^8 digits, an
-   episodes.jsonl of 10^6 lines where info.json says 5, a parquet of 10^6 rows where meta says 10
+   episodes.jsonl of 10^6 lines where info.json says 5, a parquet of 2*10^6 rows where meta says 10
    (counted, not loaded: the process stays small), a task of 100 KB.
 6. Checks that passed on nothing: a NaN from_timestamp, a video whose size differs from info.json,
    `inspect --decode` with problems (was rc 0), a task index of 2^64 - 1 (printed negative), an
@@ -262,7 +262,7 @@ try:
     rss_kb, rc = (int(x) for x in last.split())
     check(f"a parquet of {n} rows where meta says 10: refused naming both ({rss_kb / 1024:.0f} MB peak)",
           rc == 1 and f"{n} rows, but the episode's length in meta/ is 10" in "\n".join(lines), p.stdout[-1500:])
-    check("... and counted, not loaded: the process stays under 400 MB (loading them took ~1 GB)",
+    check("... and counted, not loaded: the process stays under 400 MB (loading them took 1.1 GB)",
           rss_kb < 400 * 1024, rss_kb)
     root = copy("bridge_v21_video", os.path.join(tmp, "long_task"))
     tasks = [json.loads(x) for x in open(os.path.join(root, "meta", "tasks.jsonl"))]

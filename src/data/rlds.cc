@@ -50,9 +50,13 @@ const RldsFeature* RldsInfo::feature(const std::string& name) const {
 
 namespace {
 
+// tfds nests three JSON levels per feature level (featuresDict, features, the name), and
+// walk_features allows 32 of those: 256 leaves it room and keeps nlohmann's recursion shallow.
+constexpr int kMaxRldsJsonDepth = 256;
+
 nlohmann::json parse_json(const std::string& text, const std::string& path) {
-  if (json_depth(text) > kMaxJsonDepth)
-    throw DataError("'" + path + "': JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+  if (json_depth(text, kMaxRldsJsonDepth) > kMaxRldsJsonDepth)
+    throw DataError("'" + path + "': JSON nested deeper than " + std::to_string(kMaxRldsJsonDepth) + " levels");
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
