@@ -121,6 +121,13 @@ fpc_peer_test(libero_eval_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_eval_test.py $
 set_tests_properties(libero_eval_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200
                      ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
 
+# python -m fpc.libero on bad input (resume files, episode records, merge --out, a model directory,
+# record --lerobot's target, arguments): one line and exit 1, nothing written, no user file removed.
+fpc_peer_test(libero_bad_input_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_bad_input_test.py $<TARGET_FILE:fpc>
+              ${PROJECT_BINARY_DIR})
+set_tests_properties(libero_bad_input_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
+                     ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
+
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and
 # #anchors); nothing points outside it (../shared).
 add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})

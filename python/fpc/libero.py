@@ -44,6 +44,7 @@ as refused.
 """
 import argparse
 import json
+import math
 import os
 import pathlib
 import sys
@@ -59,6 +60,127 @@ if __name__ == "__main__":  # run as a script: its folder (fpc/) must not shadow
 MAX_STEPS = {"libero_spatial": 220, "libero_object": 280, "libero_goal": 300, "libero_10": 520, "libero_90": 400}
 WAIT_STEPS = 10
 DUMMY_ACTION = [0.0] * 6 + [-1.0]
+
+
+class LiberoError(Exception):
+    """A bad argument or input file: main() prints its message as one line on stderr (`fpc.libero
+    COMMAND: message`) and exits 1. Raised before anything is written where it can be."""
+
+
+def first_line(e):
+    """An exception's message up to its first line break (the C++ module's errors carry a stack after
+    it), without libtorch's request for a better message."""
+    text = str(e).strip().split("\n", 1)[0].split("(Could this error message be improved?", 1)[0].strip()
+    return text or type(e).__name__
+
+
+# The JSON files fpc.libero reads (its own records, a model's config) nest a few levels; the checks
+# below refuse deeper values, NaN and Infinity (which Python's json reads but JSON does not have).
+MAX_JSON_DEPTH = 32
+
+
+def read_text(path):
+    try:
+        return pathlib.Path(path).read_text()
+    except UnicodeDecodeError:
+        raise LiberoError(f"{path}: not UTF-8 text") from None
+    except OSError as e:
+        raise LiberoError(f"{path}: cannot read it ({e.strerror or e})") from None
+
+
+def parse_json(text, where, whole_file=True):
+    """json.loads, its errors one line naming `where` (a file, or a file's line)."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise LiberoError(f"{where}: not JSON fpc can read (nested too deep)") from None
+    except json.JSONDecodeError as e:
+        at = f"line {e.lineno} column {e.colno}" if whole_file else f"column {e.colno}"
+        raise LiberoError(f"{where}: not JSON ({e.msg} at {at})") from None
+
+
+def read_json(path):
+    return parse_json(read_text(path), str(path))
+
+
+def shown(v):
+    """A JSON value as a message shows it: short, never the whole of a list or an object."""
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list):
+        return "a list"
+    text = json.dumps(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def bad_value(value, at=""):
+    """The first place in parsed JSON (a path such as 'timing_ms.physics[3]') nested more than
+    MAX_JSON_DEPTH levels deep or holding a number that is not finite, and what is wrong there; None
+    if there is none. Iterative: a value nested as deep as json reads is no deeper a stack here."""
+    stack = [(value, at, 0)]
+    while stack:
+        v, where, depth = stack.pop()
+        if isinstance(v, float) and not math.isfinite(v):
+            return where, f"expected a finite number, got {shown(v)}"
+        if isinstance(v, (dict, list)):
+            if depth >= MAX_JSON_DEPTH:
+                return where, f"nested more than {MAX_JSON_DEPTH} levels deep"
+            if isinstance(v, dict):
+                stack += [(x, f"{where}.{k}" if where else str(k), depth + 1) for k, x in v.items()]
+            else:
+                stack += [(x, f"{where}[{i}]", depth + 1) for i, x in enumerate(v)]
+    return None
+
+
+def _is_int(v):
+    return type(v) is int  # not bool
+
+
+def _is_number(v):
+    return type(v) in (int, float) and math.isfinite(v)
+
+
+# Field checks: (test, what is expected).
+INT = (_is_int, "an integer")
+COUNT = (lambda v: _is_int(v) and v >= 0, "an integer >= 0")
+NUMBER = (_is_number, "a finite number")
+BOOL = (lambda v: type(v) is bool, "true or false")
+STRING = (lambda v: type(v) is str, "a string")
+OBJECT = (lambda v: type(v) is dict, "an object")
+LIST = (lambda v: type(v) is list, "a list")
+
+
+def list_of(item):
+    """The check of a list whose every item passes `item` (its third part: the item's check)."""
+    return (lambda v: type(v) is list and all(item[0](x) for x in v), f"a list, each {item[1]}", item)
+
+
+STRINGS, NUMBERS, BOOLS, COUNTS = list_of(STRING), list_of(NUMBER), list_of(BOOL), list_of(COUNT)
+
+
+def check_fields(obj, where, required, optional=None, others_ok=True):
+    """The fields of one JSON object of a file checked: `required` and `optional` map a field to its
+    check; any other field must hold finite numbers and nest at most MAX_JSON_DEPTH levels. Raises
+    LiberoError naming `where` (the file, and its line) and the field."""
+    if type(obj) is not dict:
+        raise LiberoError(f"{where}: expected a JSON object, got {shown(obj)}")
+    optional = optional or {}
+    for k, check in required.items():
+        if k not in obj:
+            raise LiberoError(f"{where}: no field {k!r} (expected {check[1]})")
+    for k, v in obj.items():
+        check = required.get(k) or optional.get(k)
+        if check is not None:
+            if not check[0](v):
+                if len(check) > 2 and type(v) is list:  # the first item that is not what it should be
+                    i = next(i for i, x in enumerate(v) if not check[2][0](x))
+                    raise LiberoError(f"{where}: {k}[{i}]: expected {check[2][1]}, got {shown(v[i])}")
+                raise LiberoError(f"{where}: {k}: expected {check[1]}, got {shown(v)}")
+        elif others_ok:
+            bad = bad_value(v, k)
+            if bad:
+                raise LiberoError(f"{where}: {bad[0]}: {bad[1]}")
+    return obj
 
 
 def _subtree(model, body):
@@ -484,6 +606,8 @@ def parse_range(text, limit, what):
             a, b = int(lo), int(hi or lo)
         except ValueError:
             raise SystemExit(f"fpc.libero: --{what} '{text}': expected N, N-M or a comma list")
+        if a > b:
+            raise SystemExit(f"fpc.libero: --{what} '{text}': {part} is empty (expected N-M with N <= M)")
         if not 0 <= a <= b < limit:
             raise SystemExit(f"fpc.libero: --{what} '{text}': outside 0-{limit - 1}")
         out += range(a, b + 1)
@@ -491,8 +615,9 @@ def parse_range(text, limit, what):
 
 
 def wilson(k, n, z=1.96):
+    """Wilson's 95% interval of k successes in n; (None, None) for n = 0 (no interval)."""
     if n == 0:
-        return (float("nan"), float("nan"))
+        return (None, None)
     p = k / n
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
@@ -565,12 +690,12 @@ def expert_command(args):
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
     if args.jobs < 1:
         raise SystemExit(f"fpc.libero expert: --jobs {args.jobs}: expected at least 1")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    result = {"suite": args.suite, "max_steps": max_steps, "render": args.render, "grasp_offset": args.grasp_offset,
-              "tasks": []}
+    check_numbers(args)
     jobs = [(args.suite, t, parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"), max_steps,
              args.render, args.grasp_offset) for t in tasks]
+    out = make_out_dir(args.out)
+    result = {"suite": args.suite, "max_steps": max_steps, "render": args.render, "grasp_offset": args.grasp_offset,
+              "tasks": []}
     progress = Progress("expert", sum(len(j[2]) for j in jobs))
     if args.jobs > 1 and len(jobs) > 1:
         # One task a process (its env built once). Every episode's scene is seeded from its task and
@@ -612,13 +737,17 @@ def record_command(args):
     from libero.libero import get_libero_path
     suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
+    check_numbers(args)
+    if args.render < 1:
+        raise LiberoError(f"--render {args.render}: expected a camera size of at least 1 (the demos hold images)")
+    inits_of = {t: parse_range(args.inits, len(suite.get_task_init_states(t)), "inits") for t in tasks}
+    if args.lerobot:  # before anything is recorded: a dataset is written into a new directory only
+        check_lerobot_target(args.lerobot)
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     summary = []
     openpi_episodes = []  # (instruction, frames) for --lerobot
-    progress = Progress("record", sum(len(parse_range(args.inits, len(suite.get_task_init_states(t)), "inits"))
-                                      for t in tasks))
+    progress = Progress("record", sum(len(v) for v in inits_of.values()))
     for task_id in tasks:
         task = suite.get_task(task_id)
         bddl = pathlib.Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
@@ -629,7 +758,7 @@ def record_command(args):
         kept = failed = 0
         with h5py.File(tmp, "w") as f:
             data = f.create_group("data")
-            for init in parse_range(args.inits, len(states), "inits"):
+            for init in inits_of[task_id]:
                 steps = []
 
                 def observe(obs, action):
@@ -696,6 +825,10 @@ def record_command(args):
         os.replace(tmp, path)
         summary.append({"task": task_id, "file": str(path), "demos": kept, "expert_failures": failed})
         print(f"{path}: {kept} demos ({failed} expert failures)", flush=True)
+    if args.lerobot and not openpi_episodes:  # (record.json not written: the command did not do what it was asked)
+        remove_lerobot_leftover(args.lerobot)
+        raise LiberoError(f"--lerobot {args.lerobot}: no demo succeeded (the expert failed in all {progress.done} "
+                          "episodes), so there is nothing to write; no dataset written")
     (out / "record.json").write_text(json.dumps(summary, indent=1))
     if args.lerobot:
         write_openpi_lerobot(args.lerobot, openpi_episodes, args.render)
@@ -718,29 +851,64 @@ def openpi_frames(steps):
     return frames
 
 
+# fpc's own unfinished LeRobot dataset: ROOT.partial holding this file, written as soon as lerobot has
+# made the folder (LeRobotDataset.create makes it, and refuses one that exists) and removed just
+# before the folder is renamed ROOT. Any other ROOT.partial is the user's, never removed.
+LEROBOT_MARKER = ".fpc-partial"
+
+
+def check_lerobot_target(root):
+    """record --lerobot ROOT, before anything is recorded: ROOT must not exist (a file, a folder, a
+    link, even a dangling one), and ROOT.partial only as an interrupted fpc run's (LEROBOT_MARKER in
+    it). Returns ROOT.partial."""
+    root = pathlib.Path(root)
+    if os.path.lexists(root):
+        what = ("a dangling link" if not os.path.exists(root) else "a link" if os.path.islink(root) else
+                "a folder" if root.is_dir() else "a file")
+        raise LiberoError(f"--lerobot {root}: exists ({what}); a LeRobot dataset is written into a new directory: "
+                          "move it away or name another")
+    partial = root.with_name(root.name + ".partial")
+    if os.path.lexists(partial) and not (partial.is_dir() and not partial.is_symlink() and
+                                         (partial / LEROBOT_MARKER).is_file()):
+        raise LiberoError(f"--lerobot {root}: {partial} exists and is not an unfinished fpc dataset (no "
+                          f"{LEROBOT_MARKER} in it); move it away or name another --lerobot")
+    return partial
+
+
+def remove_lerobot_leftover(root):
+    """Removes ROOT.partial when it is an interrupted fpc run's (check_lerobot_target), saying so."""
+    import shutil
+    partial = check_lerobot_target(root)
+    if os.path.lexists(partial):
+        print(f"fpc.libero record: removing {partial}, an interrupted run's unfinished dataset", file=sys.stderr)
+        shutil.rmtree(partial)
+    return partial
+
+
 def write_openpi_lerobot(root, episodes, size):
     """The demos as a LeRobot dataset in openpi's LIBERO layout (the features its
     convert_libero_data_to_lerobot.py creates: image, wrist_image, state, actions; 10 fps), written
-    by the lerobot library itself, into ROOT.partial and renamed at the end. The codebase version is
-    the one the lerobot that runs this writes: v3.0 from .venv's 0.4.2, v2.1 from 0.3.3, and inside
-    openpi's own environment the version its pinned lerobot reads."""
+    by the lerobot library itself, into ROOT.partial (marked as fpc's: LEROBOT_MARKER) and renamed
+    at the end. The codebase version is the one the lerobot that runs this writes: v3.0 from
+    .venv's 0.4.2, v2.1 from 0.3.3, and inside openpi's own environment the version its pinned
+    lerobot reads. No episodes: an error, nothing written."""
     import inspect
-    import shutil
     try:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
     except ImportError:  # lerobot before 0.2 (openpi pins one of early 2025)
         from lerobot.common.datasets.lerobot_dataset import LeRobotDataset
     root = pathlib.Path(root)
-    if root.exists():
-        raise SystemExit(f"record: --lerobot {root} exists; a LeRobot dataset is written into a new directory")
-    partial = root.with_name(root.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
+    if not episodes:
+        raise LiberoError(f"--lerobot {root}: no demo succeeded, so there is nothing to write; no dataset written")
+    partial = remove_lerobot_leftover(root)
     features = {"image": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channel"]},
                 "wrist_image": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channel"]},
                 "state": {"dtype": "float32", "shape": (8,), "names": ["state"]},
                 "actions": {"dtype": "float32", "shape": (7,), "names": ["actions"]}}
     ds = LeRobotDataset.create(repo_id="fpc/libero_expert", root=partial, robot_type="panda", fps=10,
                                features=features, use_videos=False, image_writer_threads=0)
+    (partial / LEROBOT_MARKER).write_text(f"An unfinished LeRobot dataset of fpc.libero record --lerobot {root}: "
+                                          "the next such run removes it.\n")
     task_argument = "task" in inspect.signature(ds.add_frame).parameters  # lerobot 0.3: add_frame(frame, task)
     for language, frames in episodes:
         for fr in frames:
@@ -751,6 +919,9 @@ def write_openpi_lerobot(root, episodes, size):
         ds.save_episode()
     if hasattr(ds, "finalize"):  # v3.0 (lerobot 0.4); v2.x has nothing to finalize
         ds.finalize()
+    (partial / LEROBOT_MARKER).unlink()
+    if os.path.lexists(root):  # made while this ran: left as it is, the finished dataset kept in ROOT.partial
+        raise LiberoError(f"--lerobot {root}: appeared while the dataset was written; the dataset is in {partial}")
     os.replace(partial, root)
 
 
@@ -1047,12 +1218,15 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
 
 
 def paired_difference(a, b, z=1.96):
-    """Mean of a - b over pairs (successes as 0/1) with a normal 95% interval."""
+    """Mean of a - b over pairs (successes as 0/1) with a normal 95% interval: (mean, lo, hi), the
+    interval (None, None) for one pair and everything None for none (no interval, never NaN)."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     if len(d) == 0:
-        return (float("nan"),) * 3
-    m = d.mean()
-    h = z * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+        return (None,) * 3
+    m = float(d.mean())
+    if len(d) == 1:
+        return m, None, None
+    h = float(z * d.std(ddof=1) / np.sqrt(len(d)))
     return m, m - h, m + h
 
 
@@ -1113,7 +1287,7 @@ def eval_tables(result):
     for c in configs:
         s = [e["success"] for e in eps if e["config"] == c]
         lo, hi = wilson(sum(s), len(s))
-        cells.append(f"{100 * sum(s) / max(len(s), 1):.1f} [{100 * lo:.1f}, {100 * hi:.1f}]")
+        cells.append(f"{100 * sum(s) / len(s):.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" if s else "- (no episodes)")
     lines.append("| all, % [95% CI] | " + " | ".join(cells) + " |")
     base = "no-supervisor"
     if base in configs:
@@ -1126,7 +1300,12 @@ def eval_tables(result):
                 continue
             pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
-            lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+            if m is None:
+                lines.append(f"- {c}: no pairs (no episode of both on the same task and init state)")
+            elif lo is None:
+                lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval)")
+            else:
+                lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
     for c in configs:
         n = sum(e["config"] == c for e in eps)
         reused = [e for e in eps if e["config"] == c and e.get("reused_from")]
@@ -1163,11 +1342,11 @@ def eval_tables(result):
         costs = step_costs([e for e in eps if e["config"] == c])
         for kind, r in costs.items():
             if r["steps"]:
-                share = 100 * (r["fpc"] + r["supervisor"]) / r["step"]
+                share = f"{100 * (r['fpc'] + r['supervisor']) / r['step']:.2f}%" if r["step"] else "-"
                 render = "in physics" if result["render_mode"] == "libero" else f"{r['render']:.1f}"
                 lines.append(f"| {c}, {kind} | {r['steps']} | {render} | {r['physics']:.1f} | "
                              f"{r['policy']:.1f} | {r['supervisor']:.1f} | {r['fpc']:.2f} | {r['step']:.1f} | "
-                             f"{share:.2f}% |")
+                             f"{share} |")
     return "\n".join(lines) + "\n"
 
 
@@ -1183,8 +1362,8 @@ def eval_picture(result, path):
         p = sum(s) / max(len(s), 1)
         lo, hi = wilson(sum(s), len(s))
         rates.append(100 * p)
-        errs[0].append(100 * (p - lo))
-        errs[1].append(100 * (hi - p))
+        errs[0].append(100 * (p - lo) if s else 0.0)  # no episodes: no bar, no interval
+        errs[1].append(100 * (hi - p) if s else 0.0)
     fig, ax = plt.subplots(figsize=(1.4 * len(configs) + 2, 3.2))
     ax.bar(configs, rates, yerr=errs, capsize=4, color="#4c72b0")
     ax.set_ylim(0, 100)
@@ -1216,26 +1395,80 @@ def loop_settings(args):
     return {k: getattr(args, k) for k in LOOP_SETTINGS}
 
 
+# The types of run.json's settings (eval_command's `settings`).
+SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "horizon": INT, "supervisor": STRING,
+                 "history": INT, "render": INT, "render_mode": STRING, "max_steps": INT, "oracle_tolerance": NUMBER,
+                 "oracle_rule": STRING, "scenes": STRING, "correction_mode": STRING, "small_step": NUMBER,
+                 "large_step": NUMBER, "settle_steps": INT, "correction_steps": INT, "lift": NUMBER,
+                 "max_retries": INT}
+
+
 def run_settings(run_file):
     """An eval folder's run.json, with the defaults of settings added since it was written."""
-    return {**SETTING_DEFAULTS, **json.loads(run_file.read_text())}
+    return {**SETTING_DEFAULTS, **check_fields(read_json(run_file), str(run_file), {}, SETTING_TYPES)}
+
+
+# What every episode record of an eval has had (run_controller_episode's, and config, task, init),
+# and what some have.
+EPISODE_FIELDS = {"config": STRING, "task": COUNT, "init": COUNT, "success": BOOL, "steps": COUNT,
+                  "keyframes": COUNT, "corrections": COUNT, "supervisor_failures": COUNT, "policy_failures": COUNT,
+                  "stopped": BOOL, "calls": list_of(OBJECT)}
+EPISODE_OPTIONAL = {"policy": STRING, "shared_from": STRING, "reused_from": STRING, "oracle": STRINGS,
+                    "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT}
+CALL_FIELDS = {"kind": STRING, "text": STRING}
+CALL_OPTIONAL = {"step": COUNT, "event": STRING}
+TIMING_FIELDS = {"physics": NUMBERS, "render": NUMBERS, "controller": NUMBERS, "policy": NUMBERS,
+                 "supervisor": NUMBERS, "keyframe": BOOLS}
+JUDGED_KINDS = ("yes", "no_correction", "no_bare")  # the calls judge_summary compares with the oracle's
+
+
+def check_episode(e, where):
+    """An episode record read from a file (eval's logs, a results.json), each field that fpc.libero
+    reads checked; raises LiberoError naming `where` and the field."""
+    check_fields(e, where, EPISODE_FIELDS, EPISODE_OPTIONAL)
+    for i, call in enumerate(e["calls"]):
+        check_fields(call, f"{where}: calls[{i}]", CALL_FIELDS, CALL_OPTIONAL)
+    if "timing_ms" in e:
+        tm = check_fields(e["timing_ms"], f"{where}: timing_ms", TIMING_FIELDS)
+        lengths = {k: len(tm[k]) for k in TIMING_FIELDS}
+        if len(set(lengths.values())) > 1:
+            raise LiberoError(f"{where}: timing_ms: expected lists of one length, a value a step "
+                              f"(lengths {', '.join(f'{k} {n}' for k, n in lengths.items())})")
+    if e.get("oracle"):  # the answers judge_summary reads: the oracle's, and the supervisor's beside them
+        import fpc
+        texts = [(f"oracle[{i}]", t) for i, t in enumerate(e["oracle"])]
+        texts += [(f"calls[{i}].text", c["text"]) for i, c in enumerate(e["calls"]) if c["kind"] in JUDGED_KINDS]
+        for field, text in texts:
+            try:
+                fpc.parse_answer(text)
+            except ValueError as err:
+                raise LiberoError(f"{where}: {field}: not a supervisor's answer ({first_line(err)})") from None
+    return e
+
+
+def read_episode_log(path, cut_last_ok=False):
+    """The episode records of an eval folder's episodes.jsonl (or, cut_last_ok, of an interrupted
+    run's episodes.partial.jsonl, whose last line may be cut short: that episode runs again), each
+    checked (check_episode), and the number of the line cut short (None: none)."""
+    lines = read_text(path).splitlines() if os.path.lexists(path) else []
+    records, cut = [], None
+    for n, line in enumerate(lines):
+        if line.strip():
+            where = f"{path} line {n + 1}"
+            try:
+                e = parse_json(line, where, whole_file=False)
+            except LiberoError:
+                if cut_last_ok and n == len(lines) - 1 and line.lstrip().startswith("{"):
+                    cut = n + 1
+                    continue
+                raise
+            records.append(check_episode(e, where))
+    return records, cut
 
 
 def episode_log(path, cut_last_ok=False):
-    """The episode records of an eval folder's episodes.jsonl (or, cut_last_ok, of an interrupted
-    run's episodes.partial.jsonl, whose last line may be cut short: that episode runs again)."""
-    lines = path.read_text().splitlines() if path.exists() else []
-    records = []
-    for n, line in enumerate(lines):
-        if line.strip():
-            try:
-                e = json.loads(line)
-                _ = (e["config"], e["task"], e["init"])  # what every record has
-                records.append(e)
-            except (ValueError, KeyError, TypeError):
-                if not cut_last_ok or n < len(lines) - 1:
-                    raise SystemExit(f"fpc.libero eval: {path} line {n + 1}: not an episode record")
-    return records
+    """read_episode_log's records."""
+    return read_episode_log(path, cut_last_ok)[0]
 
 
 def reused_episodes(folder, settings, configs):
@@ -1293,20 +1526,148 @@ def warn_unlearned(model_dir):
               file=sys.stderr)
 
 
-def eval_command(args):
+# The numeric options (those a command has): what each must be; checked before anything is written
+# (the loop's own, as fpc.Controller checks them, by check_loop).
+ARG_RANGES = {"max_steps": (0, "an integer >= 0 (0: the harness's limit)"), "render": (0, "an integer >= 0"),
+              "horizon": (1, "an integer >= 1"), "history": (1, "an integer >= 1"), "threads": (1, "an integer >= 1"),
+              "jobs": (1, "an integer >= 1"), "settle_steps": (0, "an integer >= 0"),
+              "correction_steps": (1, "an integer >= 1"), "max_retries": (0, "an integer >= 0")}
+FINITE_ARGS = ("grasp_offset", "small_step", "large_step", "lift", "oracle_tolerance")
+
+
+def check_numbers(args):
+    """The numeric options of a command: in range, and the floats finite (argparse reads 'nan')."""
+    for k, (lo, expected) in ARG_RANGES.items():
+        v = getattr(args, k, None)
+        if v is not None and v < lo:
+            raise LiberoError(f"--{k.replace('_', '-')} {v}: expected {expected}")
+    for k in FINITE_ARGS:
+        v = getattr(args, k, None)
+        if v is not None and not math.isfinite(v):
+            raise LiberoError(f"--{k.replace('_', '-')} {v}: expected a finite number")
+    if getattr(args, "oracle_tolerance", 0.0) < 0:
+        raise LiberoError(f"--oracle-tolerance {args.oracle_tolerance}: expected a number >= 0 (m)")
+
+
+def is_remote(policy):
+    return policy.startswith(("ws://", "wss://", "http://", "https://"))
+
+
+# config.json's model settings an embedded policy reads (PolicyConfig::from_json): required, and
+# those it reads when present.
+POLICY_MODEL_FIELDS = {k: (lambda v: _is_number(v) and float(v).is_integer() and v >= 1, "an integer >= 1")
+                       for k in ("image_size", "patch", "width", "heads", "vlm_layers", "dit_layers", "max_words",
+                                 "vocab", "horizon", "train_timesteps", "sample_steps")}
+POLICY_MODEL_OPTIONAL = {"aux_weight": NUMBER, "target_weight": NUMBER, "prediction": STRING, "cameras": STRINGS,
+                         "state": BOOL, "keypoints": BOOL, "film": BOOL, "film_input": STRING, "repeats": INT,
+                         "state_mean": NUMBERS, "state_std": NUMBERS}
+
+
+def check_model_dir(d):
+    """A model directory behind --policy, before the C++ module loads it: model.pt a PyTorch archive,
+    config.json, tokenizer.json and dataset_statistics.json JSON of the shape the loader reads."""
+    import zipfile
+    d = pathlib.Path(d)
+    for name in ("config.json", "tokenizer.json", "dataset_statistics.json", "model.pt"):
+        if not (d / name).is_file():
+            raise LiberoError(f"--policy {d}: no {name} (a model directory of `fpc train policy` holds config.json, "
+                              "tokenizer.json, dataset_statistics.json and model.pt)")
+    config = check_fields(read_json(d / "config.json"), str(d / "config.json"), {"model": OBJECT})
+    check_fields(config["model"], f"{d / 'config.json'}: model", POLICY_MODEL_FIELDS, POLICY_MODEL_OPTIONAL)
+    check_fields(read_json(d / "tokenizer.json"), str(d / "tokenizer.json"), {"vocab": STRINGS})
+    stats = check_fields(read_json(d / "dataset_statistics.json"), str(d / "dataset_statistics.json"), {})
+    if not stats:
+        raise LiberoError(f"{d / 'dataset_statistics.json'}: no dataset entry (expected {{NAME: {{\"action\": ...}}}})")
+    name, entry = next(iter(stats.items()))
+    where = f"{d / 'dataset_statistics.json'}: {name}"
+    action = check_fields(entry, where, {"action": OBJECT})["action"]
+    check_fields(action, f"{where}.action", {**{k: NUMBERS for k in ("mean", "std", "min", "max", "q01", "q99")},
+                                             "mask": BOOLS})
+    if not zipfile.is_zipfile(d / "model.pt"):
+        raise LiberoError(f"{d / 'model.pt'}: not a PyTorch archive (a zip file): damaged, cut short or not a model")
+
+
+def check_loop(args, fusions, policy=None):
+    """The loop's settings as fpc.Controller checks them (a stand-in policy, one controller a fusion),
+    and a local --policy (a model directory, checked by check_model_dir, or a TorchScript file) loaded
+    once, all before anything is written; LiberoError naming what is wrong."""
     import fpc
+    stand_in = lambda observation: np.zeros((1, 7))  # noqa: E731
+    for fusion in fusions:
+        try:
+            fpc.Controller(stand_in, None, fusion=fusion, history=args.history, policy_cameras=[],
+                           **loop_settings(args))
+        except (ValueError, RuntimeError, TypeError) as e:
+            raise LiberoError(f"the loop's settings: {first_line(e)}") from None
+    if policy is None or policy == "expert" or is_remote(policy):
+        return
+    if os.path.isdir(policy):
+        check_model_dir(policy)
+    elif os.path.isfile(policy):
+        import zipfile
+        if not zipfile.is_zipfile(policy):
+            raise LiberoError(f"--policy {policy}: not a TorchScript file (a zip archive): damaged or not a model")
+    elif policy != "models/policy":  # (fpc.Controller finds the shipped model under that name)
+        raise LiberoError(f"--policy {policy}: no such file or folder (expected a model directory, a TorchScript "
+                          "file, a server URL ws:// or http://, or 'expert')")
+    try:
+        fpc.Controller(policy, None, fusion=fusions[0] if fusions else "dual-stream", history=args.history,
+                       policy_cameras=["image_1"], threads=args.threads, policy_spec=args.policy_spec,
+                       **loop_settings(args))
+    except (ValueError, RuntimeError, TypeError) as e:
+        if "Exception raised from" in str(e):  # libtorch's (torch::load): the weights
+            weights = pathlib.Path(policy) / "model.pt" if os.path.isdir(policy) else policy
+            raise LiberoError(f"{weights}: the model's weights do not load ({first_line(e)})") from None
+        raise LiberoError(f"--policy {policy}: the model does not load ({first_line(e)})") from None
+
+
+def load_supervisor(name):
+    """fpc.Supervisor.embedded(name), its error one line naming the directory."""
+    import fpc
+    try:
+        return fpc.Supervisor.embedded(name)
+    except (ValueError, RuntimeError, TypeError) as e:
+        raise LiberoError(f"--supervisor {name}: the model does not load ({first_line(e)})") from None
+
+
+def make_out_dir(path, option="--out"):
+    """mkdir -p of an output folder; an existing file there is an error, not a traceback."""
+    path = pathlib.Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise LiberoError(f"{option} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise LiberoError(f"{option} {path}: cannot make the folder ({e.strerror or e})") from None
+    return path
+
+
+def eval_command(args):
+    # Everything is checked before anything is written in --out: the arguments, the policy and the
+    # supervisor, --reuse's folders, and what the folder holds from an earlier run.
     suite = load_suite(args.suite)
     tasks = parse_range(args.tasks, suite.n_tasks, "tasks")
     configs = [c for c in args.configs.split(",") if c]
     for c in configs:
         if c not in CONFIGS:
             raise SystemExit(f"fpc.libero eval: --configs: unknown configuration {c!r} (expected {', '.join(CONFIGS)})")
+    if not configs or len(set(configs)) != len(configs):
+        raise LiberoError(f"--configs {args.configs!r}: expected a comma list of different configurations "
+                          f"({', '.join(CONFIGS)})")
+    check_numbers(args)
+    # Init states outermost, then tasks, then configurations: a run stopped early has the same
+    # init states of every task, each under every configuration. One env per task stays open.
+    states_of = {t: suite.get_task_init_states(t) for t in tasks}
+    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
+    check_loop(args, sorted({CONFIGS[c][0] for c in configs}), args.policy)
+    import fpc
     out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if os.path.lexists(out) and not out.is_dir():
+        raise LiberoError(f"--out {out}: exists and is not a folder")
     supervisor = None
     if args.supervisor != "none" and any(CONFIGS[c][1] is True for c in configs):
-        supervisor = fpc.Supervisor.embedded(args.supervisor)
+        supervisor = load_supervisor(args.supervisor)
         warn_unlearned(args.supervisor)
     # Episodes already in the folder (a finished run's episodes.jsonl, an unfinished one's
     # episodes.partial.jsonl) are kept, not rerun, when the run's settings are the same.
@@ -1315,34 +1676,39 @@ def eval_command(args):
                 "render_mode": args.render_mode, "max_steps": max_steps, "oracle_tolerance": args.oracle_tolerance,
                 "oracle_rule": args.oracle_rule, "scenes": "seeded per episode", **loop_settings(args)}
     run_file = out / "run.json"
-    if run_file.exists():
+    if os.path.lexists(run_file):
         before = run_settings(run_file)
         if before != settings:
-            changed = sorted(k for k in settings if before.get(k) != settings[k])
+            changed = sorted(k for k in set(settings) | set(before) if before.get(k) != settings.get(k))
             raise SystemExit(f"fpc.libero eval: {out} holds a run with other settings ({', '.join(changed)}); "
                              "use another --out")
-    else:
+    partial = out / "episodes.partial.jsonl"
+    done = {}
+    finished, _ = read_episode_log(out / "episodes.jsonl")
+    unfinished, cut = read_episode_log(partial, cut_last_ok=True)
+    for e in finished + unfinished:
+        done[(e["config"], e["task"], e["init"])] = e
+    reused = [e for d in args.reuse or [] for e in reused_episodes(pathlib.Path(d), settings, configs)]
+    make_out_dir(out)
+    if not os.path.lexists(run_file):
         tmp = out / "run.json.tmp"
         tmp.write_text(json.dumps(settings, indent=1))
         os.replace(tmp, run_file)
-    partial = out / "episodes.partial.jsonl"
-    done = {}
-    for name in ("episodes.jsonl", "episodes.partial.jsonl"):
-        for e in episode_log(out / name, cut_last_ok=name == "episodes.partial.jsonl"):
-            done[(e["config"], e["task"], e["init"])] = e
+    if unfinished or cut is not None:  # this run's lines start on a line of their own: a line cut short goes
+        text = read_text(partial)
+        if cut is not None or not text.endswith("\n"):
+            lines = text.splitlines(keepends=True)
+            tmp = out / "episodes.partial.jsonl.tmp"
+            tmp.write_text("".join(lines[:cut - 1] if cut is not None else lines + ["\n"]))
+            os.replace(tmp, partial)
     if (out / "episodes.jsonl").exists():  # its episodes go on in the partial log until this run ends
         with open(partial, "a") as log:
             for e in done.values():
                 log.write(json.dumps(e) + "\n")
         (out / "episodes.jsonl").unlink()
-    # Init states outermost, then tasks, then configurations: a run stopped early has the same
-    # init states of every task, each under every configuration. One env per task stays open.
-    states_of = {t: suite.get_task_init_states(t) for t in tasks}
-    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
-    for d in args.reuse or []:
-        for e in reused_episodes(pathlib.Path(d), settings, configs):
-            if e["task"] in inits_of and e["init"] in inits_of[e["task"]]:
-                done.setdefault((e["config"], e["task"], e["init"]), e)
+    for e in reused:
+        if e["task"] in inits_of and e["init"] in inits_of[e["task"]]:
+            done.setdefault((e["config"], e["task"], e["init"]), e)
     progress = Progress("eval", sum(len(v) for v in inits_of.values()) * len(configs))
     envs, controllers, episodes = {}, {}, []
     with open(partial, "a") as log:
@@ -1451,19 +1817,26 @@ def failures_command(args):
     camera = {"wrist": "image_1"}.get(args.camera, args.camera)
     if camera not in ("image_0", "image_1"):
         raise SystemExit(f"fpc.libero failures: --camera {args.camera!r}: expected image_0 or image_1 (wrist)")
+    check_numbers(args)
+    states_of = {t: suite.get_task_init_states(t) for t in tasks}
+    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     out = pathlib.Path(args.out)
+    if os.path.lexists(out) and not out.is_dir():
+        raise LiberoError(f"--out {out}: exists and is not a folder")
     if (out / "fpc_failure.jsonl").exists():
         raise SystemExit(f"fpc.libero failures: {out} holds a finished output; use another --out")
-    writer = fpc.FailureWriter(str(out))
+    check_loop(args, ["dual-stream"], args.policy)
     keyframes = []
     oracle = LiberoOracle(record=keyframes, tolerance=args.oracle_tolerance, rule=args.oracle_rule)
     expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
-    controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
-                                fusion="dual-stream", history=args.history,
-                                policy_cameras=[] if expert else ["image_1"], threads=args.threads,
-                                policy_spec=args.policy_spec, **loop_settings(args))
-    states_of = {t: suite.get_task_init_states(t) for t in tasks}
-    inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
+    try:
+        controller = fpc.Controller(expert if expert else args.policy, fpc.Supervisor.callable(oracle, camera=camera),
+                                    fusion="dual-stream", history=args.history,
+                                    policy_cameras=[] if expert else ["image_1"], threads=args.threads,
+                                    policy_spec=args.policy_spec, **loop_settings(args))
+    except (ValueError, RuntimeError, TypeError) as e:
+        raise LiberoError(f"--policy {args.policy}: {first_line(e)}") from None
+    writer = fpc.FailureWriter(str(out))
     progress = Progress("failures", sum(len(v) for v in inits_of.values()))
     counts = {"episodes": 0, "rollouts_succeeded": 0, "keyframes": 0, "dropped_large": 0}
     per_task = []
@@ -1520,16 +1893,56 @@ def write_results(result, out):
     print(table)
 
 
+# What merge reads of an eval's results.json (eval_command's `result`): required, and read when there.
+RESULT_FIELDS = {"suite": STRING, "configs": STRINGS, "tasks": list_of(OBJECT), "episodes": LIST, "policy": STRING,
+                 "supervisor": STRING, "render_mode": STRING, "render": INT, "max_steps": INT}
+RESULT_OPTIONAL = {"history": INT, "inits": COUNTS, "inits_text": STRING, "merged_from": STRINGS,
+                   **{k: v for k, v in SETTING_TYPES.items() if k in SETTING_DEFAULTS}}
+
+
+def read_results(path):
+    """An eval folder's results.json, every field merge reads checked, its episodes too."""
+    r = check_fields(read_json(path), str(path), RESULT_FIELDS, RESULT_OPTIONAL)
+    if not r["configs"]:
+        raise LiberoError(f"{path}: configs: expected at least one configuration")
+    for i, t in enumerate(r["tasks"]):
+        check_fields(t, f"{path}: tasks[{i}]", {"task": COUNT, "language": STRING})
+    for i, e in enumerate(r["episodes"]):
+        check_episode(e, f"{path}: episodes[{i}]")
+    return r
+
+
+def check_merge_out(out, dirs):
+    """merge --out: never one of its inputs or a folder inside one (its results would be overwritten,
+    or it would gain a folder), by their real paths, nor an eval folder of its own; an input inside
+    --out is fine (task splits merged into the folder that holds them)."""
+    real_out = os.path.realpath(out)
+    for d in dirs:
+        real = os.path.realpath(d)
+        if real_out == real:
+            raise LiberoError(f"--out {out} is the input {d}: merging there would overwrite its results.json; "
+                              "use another --out")
+        if real_out.startswith(real.rstrip(os.sep) + os.sep):
+            raise LiberoError(f"--out {out} is inside the input {d}: use a folder outside the inputs")
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise LiberoError(f"--out {out}: exists and is not a folder")
+    for name in ("run.json", "episodes.jsonl", "episodes.partial.jsonl"):
+        if os.path.lexists(os.path.join(out, name)):
+            raise LiberoError(f"--out {out} holds an eval run ({name}): merging there would overwrite its results; "
+                              "use another --out")
+
+
 def merge_command(args):
     """One table from several eval folders (task splits of a run, or one run per policy seed):
     their episodes together, paired within each policy; their settings other than the policy
-    and the tasks must agree."""
+    and the tasks must agree. Everything is read and checked before anything is written."""
+    check_merge_out(args.out, args.dirs)
     results = []
     for d in args.dirs:
         path = pathlib.Path(d) / "results.json"
         if not path.exists():
             raise SystemExit(f"fpc.libero merge: {path}: no such file (an unfinished eval?)")
-        results.append((path, json.loads(path.read_text())))
+        results.append((path, read_results(path)))
     first_path, first = results[0]
     configs = [c for c in args.configs.split(",") if c] if args.configs else None
     if configs:  # only these configurations, each folder holding them all (seeds run with fewer ablations)
@@ -1560,6 +1973,8 @@ def merge_command(args):
             episodes.append(e)
         for t in r["tasks"]:
             tasks[t["task"]] = t
+    if not episodes:
+        raise LiberoError(f"no episodes in {', '.join(str(p) for p, _ in results)}: nothing to merge")
     policies = sorted({r["policy"] for _, r in results})
     inits = sorted({e["init"] for e in episodes})
     merged = dict(first, episodes=episodes, tasks=[tasks[k] for k in sorted(tasks)], inits=inits,
@@ -1567,32 +1982,38 @@ def merge_command(args):
                   ",".join(map(str, inits)),
                   policy=policies[0] if len(policies) == 1 else f"{len(policies)} policies ({', '.join(policies)})",
                   merged_from=[str(p.parent) for p, _ in results])
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_results(merged, out)
+    write_results(merged, make_out_dir(args.out))
     return 0
 
 
-def main(argv=None):
+SUITE_HELP = "LIBERO's benchmark suite (libero_spatial, libero_object, libero_goal, libero_10, libero_90)"
+TASKS_HELP = "task ids of the suite: N, N-M or a comma list"
+
+
+def make_parser():
+    """The command line of python -m fpc.libero."""
     p = argparse.ArgumentParser(prog="python -m fpc.libero", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("expert", help="run the scripted expert over a suite's init states")
-    e.add_argument("--suite", default="libero_spatial")
-    e.add_argument("--tasks", default="0-9", help="task ids: N, N-M or a comma list")
-    e.add_argument("--inits", default="0-49", help="init state ids of each task")
+    e.add_argument("--suite", default="libero_spatial", help=SUITE_HELP)
+    e.add_argument("--tasks", default="0-9", help=TASKS_HELP)
+    e.add_argument("--inits", default="0-49", help="init state ids of each task (N, N-M or a comma list; LIBERO "
+                   "has 50 a task)")
     e.add_argument("--max-steps", type=int, default=0, help="default: the harness's limit for the suite")
     e.add_argument("--render", type=int, default=0, help="camera size (0: physics only, no cameras)")
     e.add_argument("--grasp-offset", type=float, default=None,
                    help="grasp point's sideways offset (m; default: the rim of objects wider than the gripper, else 0)")
     e.add_argument("--jobs", type=int, default=1, help="processes, one task each (default 1)")
-    e.add_argument("--out", required=True)
+    e.add_argument("--out", required=True, help="folder: expert.json and expert.md")
     r = sub.add_parser("record", help="the expert's successful episodes as demos in LIBERO's HDF5 layout")
-    r.add_argument("--suite", default="libero_spatial")
-    r.add_argument("--tasks", default="0-9")
-    r.add_argument("--inits", default="0-49")
-    r.add_argument("--max-steps", type=int, default=0)
+    r.add_argument("--suite", default="libero_spatial", help=SUITE_HELP)
+    r.add_argument("--tasks", default="0-9", help=TASKS_HELP)
+    r.add_argument("--inits", default="0-49", help="init state ids of each task (N, N-M or a comma list)")
+    r.add_argument("--max-steps", type=int, default=0, help="the expert's step limit (default: the harness's "
+                   "limit for the suite)")
     r.add_argument("--render", type=int, default=128, help="camera size (LIBERO's released demos: 128)")
-    r.add_argument("--grasp-offset", type=float, default=None)
+    r.add_argument("--grasp-offset", type=float, default=None,
+                   help="grasp point's sideways offset (m; default: the rim of objects wider than the gripper, else 0)")
     r.add_argument("--render-mode", choices=RENDER_MODES, default="libero",
                    help="libero: robosuite's renders, as LIBERO's datasets; fast: fpc's drawing, 3x cheaper, "
                         "2.7/255 from LIBERO's pixels (docs/libero-notes.md)")
@@ -1601,11 +2022,12 @@ def main(argv=None):
                         "regenerated LIBERO data (use --render 256 for their size)")
     r.add_argument("--out", required=True, help="folder: one TASK_demo.hdf5 per task")
     r.add_argument("--lerobot", default="", help="also a LeRobot dataset of all the demos in openpi's LIBERO layout "
-                   "(image, wrist_image, state, actions), written by the lerobot library")
+                   "(image, wrist_image, state, actions), written by the lerobot library into this new directory "
+                   "(through DIR.partial)")
     v = sub.add_parser("eval", help="fpc.Controller in LIBERO episodes, configurations paired on init states")
-    v.add_argument("--suite", default="libero_spatial")
-    v.add_argument("--tasks", default="0-9")
-    v.add_argument("--inits", default="0-9")
+    v.add_argument("--suite", default="libero_spatial", help=SUITE_HELP)
+    v.add_argument("--tasks", default="0-9", help=TASKS_HELP)
+    v.add_argument("--inits", default="0-9", help="init state ids of each task (N, N-M or a comma list)")
     v.add_argument("--max-steps", type=int, default=0, help="default: the harness's limit for the suite")
     v.add_argument("--policy", default="expert",
                    help="a model directory, TorchScript file, server URL, or 'expert' (the scripted expert's chunks)")
@@ -1638,7 +2060,8 @@ def main(argv=None):
     v.add_argument("--max-retries", type=int, default=3,
                    help="hold / still mode: Nos in a row before the gripper change goes ahead anyway")
     v.add_argument("--render", type=int, default=128, help="camera size")
-    v.add_argument("--render-mode", choices=RENDER_MODES, default="fast")
+    v.add_argument("--render-mode", choices=RENDER_MODES, default="fast",
+                   help="fast: fpc's drawing of the cameras (default); libero: robosuite's renders")
     v.add_argument("--reuse", action="append", metavar="DIR",
                    help="take the episodes of configurations that ask no supervisor (no-supervisor, "
                         "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
@@ -1653,18 +2076,19 @@ def main(argv=None):
                    "an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
                        "the oracle (gen-data's format)")
-    f.add_argument("--suite", default="libero_spatial")
-    f.add_argument("--tasks", default="0-9")
+    f.add_argument("--suite", default="libero_spatial", help=SUITE_HELP)
+    f.add_argument("--tasks", default="0-9", help=TASKS_HELP)
     f.add_argument("--inits", default="10-29", help="init states (keep them apart from eval's and the demos')")
-    f.add_argument("--max-steps", type=int, default=0)
+    f.add_argument("--max-steps", type=int, default=0, help="default: the harness's limit for the suite")
     f.add_argument("--policy", required=True, help="a model directory, TorchScript file or server URL (the policy "
                    "whose keyframes the supervisor will meet), or 'expert' (the scripted expert's own keyframes)")
     f.add_argument("--horizon", type=int, default=8, help="chunk length of the expert policy")
-    f.add_argument("--policy-spec", default="auto")
+    f.add_argument("--policy-spec", default="auto", help="a server policy's spec (e.g. openpi-libero)")
     f.add_argument("--camera", default="image_1", help="the supervisor's camera: image_1 (wrist) or image_0")
-    f.add_argument("--history", type=int, default=4)
-    f.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"])
-    f.add_argument("--threads", type=int, default=1)
+    f.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
+    f.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"],
+                   help="the loop's answer to a No, as eval's")
+    f.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
     f.add_argument("--small-step", type=float, default=0.01, help="the loop's Small step (m), as eval's")
     f.add_argument("--large-step", type=float, default=0.1, help="the loop's Large step (m)")
     f.add_argument("--settle-steps", type=int, default=0, help="the loop's settle steps after a corrected No")
@@ -1675,24 +2099,52 @@ def main(argv=None):
                    help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",
                    help="the labels' No: pose (the expert's target missed) or outcome (the change tried ahead fails)")
-    f.add_argument("--render", type=int, default=128)
+    f.add_argument("--render", type=int, default=128, help="camera size")
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
-    f.add_argument("--out", required=True)
+    f.add_argument("--out", required=True, help="folder: gen-data's output (fpc_failure.jsonl, images, stats.json)")
     m = sub.add_parser("merge", help="one table from several eval folders (task splits, policy seeds)")
-    m.add_argument("--out", required=True)
+    m.add_argument("--out", required=True, help="folder: results.json, results.md, results.png (not one of the "
+                   "inputs, nor inside one)")
     m.add_argument("--configs", default="", help="only these configurations (comma list; every folder must have "
                    "them); default: all, the same in every folder")
-    m.add_argument("dirs", nargs="+")
+    m.add_argument("dirs", nargs="+", help="eval folders (each with its results.json)")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
-    t.add_argument("dir")
-    args = p.parse_args(argv)
+    t.add_argument("dir", help="an expert run's folder (its expert.json)")
+    return p
+
+
+def table_command(args):
+    """expert.md again from an expert run's expert.json."""
+    d = pathlib.Path(args.dir)
+    path = d / "expert.json"
+    result = check_fields(read_json(path), str(path), {"suite": STRING, "max_steps": INT, "tasks": list_of(OBJECT)})
+    for i, t in enumerate(result["tasks"]):
+        check_fields(t, f"{path}: tasks[{i}]", {"task": COUNT, "language": STRING, "episodes": list_of(OBJECT)})
+        for j, e in enumerate(t["episodes"]):
+            check_fields(e, f"{path}: tasks[{i}].episodes[{j}]", {"init": COUNT, "success": BOOL, "steps": COUNT,
+                                                                   "reason": STRING})
+        if not t["episodes"]:
+            raise LiberoError(f"{path}: tasks[{i}].episodes: expected at least one episode")
+    inits = sorted({e["init"] for t in result["tasks"] for e in t["episodes"]})
+    if not inits:
+        raise LiberoError(f"{path}: no episodes")
+    write_table(result, d, f"{inits[0]}-{inits[-1]}" if inits == list(range(inits[0], inits[-1] + 1)) else
+                ",".join(map(str, inits)))
+    return 0
+
+
+def main(argv=None):
+    args = make_parser().parse_args(argv)
+    try:
+        return run_command(args)
+    except LiberoError as e:
+        print(f"fpc.libero {args.command}: {e}", file=sys.stderr)
+        return 1
+
+
+def run_command(args):
     if args.command == "table":
-        d = pathlib.Path(args.dir)
-        result = json.loads((d / "expert.json").read_text())
-        inits = sorted({e["init"] for t in result["tasks"] for e in t["episodes"]})
-        write_table(result, d, f"{inits[0]}-{inits[-1]}" if inits == list(range(inits[0], inits[-1] + 1)) else
-                    ",".join(map(str, inits)))
-        return 0
+        return table_command(args)
     if args.command == "eval":
         return eval_command(args)
     if args.command == "merge":
