@@ -37,8 +37,8 @@ proto="$build/src/data/proto"
   src/core/json_limits.cc src/data/base64.cc -lcrypto -o "$out/rest_answer"
 "$cxx" "${flags[@]}" fuzz/eval_rows.cc src/runtime/eval_rows.cc src/core/json_limits.cc -o "$out/eval_rows"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/dataset_meta.cc src/data/dataset_spec.cc src/data/rlds.cc \
-  src/data/example.cc "$proto/example.pb.cc" src/supervisor/language.cc src/core/atomic_file.cc -lprotobuf \
-  -o "$out/dataset_meta"
+  src/data/example.cc "$proto/example.pb.cc" src/supervisor/language.cc src/core/atomic_file.cc \
+  src/core/json_limits.cc src/core/paths.cc -lprotobuf -o "$out/dataset_meta"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/lerobot_meta.cc src/data/lerobot.cc src/data/rlds.cc \
   src/data/example.cc "$proto/example.pb.cc" src/data/dataset_spec.cc src/data/image_decode.cc src/data/jpeg.cc \
   src/data/png.cc src/supervisor/language.cc src/core/json_limits.cc src/core/paths.cc src/core/atomic_file.cc \
