@@ -3,6 +3,7 @@
 // NUL bytes. Only a DataError may come out (an error naming the file); any other exception, a
 // crash or a stack overflow aborts the fuzzer, and so does a path template that leaves the dataset.
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <string_view>
 
@@ -25,10 +26,12 @@ const std::string kEpisodes =
     "{\"episode_index\": 0, \"tasks\": [\"pick\"], \"length\": 10}\n"
     "{\"episode_index\": 1, \"tasks\": [\"pick\"], \"length\": 10}\n";
 
+// The file a template names lies under the dataset, however it is spelt ("data/./x" is inside).
 void check_inside(const std::string& path) {
-  if (path.rfind(kDir + "/", 0) != 0 || path.find("/../") != std::string::npos ||
-      path.find("/./") != std::string::npos)
-    __builtin_trap();
+  const std::filesystem::path p = std::filesystem::path(path).lexically_normal();
+  if (p.string().rfind(kDir + "/", 0) != 0) __builtin_trap();
+  for (const auto& part : p)
+    if (part == "..") __builtin_trap();
 }
 
 void parse(std::string_view info, std::string_view tasks, std::string_view episodes) {

@@ -8,7 +8,7 @@
 # Usage: scripts/sanitize.sh [ctest arguments...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh --no-build
+scripts/setup.sh --all --no-build
 dir=build-asan
 # Paths under the checkout hash relative, so a fresh clone reuses the compiler cache.
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1

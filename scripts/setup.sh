@@ -1,11 +1,19 @@
 #!/usr/bin/env bash
-# fpc setup: installs every Debian package the project needs (only those missing), makes the
-# Python virtual environment .venv from requirements.txt (the published peers the tests run
-# against, pinned; remade only when that file changes), then configures and builds. The package
-# list below and requirements.txt are the project's dependency lists; docs/design.md names them.
-# Usage: scripts/setup.sh [--no-build] [--build-dir DIR] [--type TYPE]
+# fpc setup, in three sizes (each installs only what is missing, and may be rerun):
+#   scripts/setup.sh            the main job (`build/fpc demo`, gen-data, train, eval, serve): the
+#                               Debian packages that build fpc, DuckDB's C library (LeRobot), the build
+#   scripts/setup.sh --libero   and `python -m fpc.libero`: .venv with LIBERO (requirements.txt up to
+#                               its lerobot section; no torch) and Mesa's EGL
+#   scripts/setup.sh --all      and everything the tests run against (scripts/test.sh): the test
+#                               packages, all of requirements.txt (the lerobot library and PyPI's torch,
+#                               a CUDA build of 5.5 GB), tests/node's npm packages
+# .venv is made from Debian's /usr/bin/python3 without its site packages, from requirements.txt
+# (pinned; a section is remade only when its lines change). The package lists below and
+# requirements.txt are the project's dependency lists; docs/design.md names them.
+# Usage: scripts/setup.sh [--libero | --all] [--no-build] [--build-dir DIR] [--type TYPE]
 set -euo pipefail
 
+# What builds fpc and runs its main job.
 PACKAGES=(
   # toolchain
   build-essential cmake ninja-build ccache pkg-config clang-format
@@ -13,8 +21,6 @@ PACKAGES=(
   libtorch-dev libopenblas0-openmp
   # physics and headless rendering
   libmujoco-dev libqhull-dev libosmesa6-dev
-  # LIBERO (robosuite in .venv) renders headless through Mesa: EGL, or OSMesa
-  libegl1 libegl-mesa0 libgl1-mesa-dri
   # data: tf.Example protobuf, images, HDF5, video
   libprotobuf-dev protobuf-compiler libjpeg62-turbo-dev libpng-dev libstb-dev libhdf5-dev
   libavformat-dev libavcodec-dev libswscale-dev libavutil-dev
@@ -22,15 +28,19 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   # serving and remote policies
   libcpp-httplib-dev libwebsocketpp-dev libasio-dev libmsgpack-cxx-dev libssl-dev zlib1g-dev
-  # tests and benchmarks; headless Chromium renders the eval report in a test
-  libgtest-dev libgmock-dev libbenchmark-dev chromium
+  # the tests and benchmarks are built with the rest (their frameworks are small)
+  libgtest-dev libgmock-dev libbenchmark-dev
+  # the Python module (import fpc), built with the rest
+  python3 python3-dev pybind11-dev python3-numpy
+)
+# python -m fpc.libero: LIBERO (robosuite, in .venv) renders headless through Mesa: EGL, or OSMesa.
+LIBERO_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri python3-venv)
+# What only the tests use.
+TEST_PACKAGES=(
+  # headless Chromium renders the eval report in a test
+  chromium
   # Debian's python for cross-checks and TorchScript export tests
-  python3 python3-numpy python3-torch python3-h5py python3-protobuf python3-crc32c
-  # images and msgpack for the tests on Debian's python; venv for .venv (requirements.txt: the
-  # published peers, openpi-client, websockets, json-numpy, FastAPI, Flask, the OpenAI SDK)
-  python3-msgpack python3-pil python3-venv
-  # the Python module (import fpc) and its tests
-  pybind11-dev python3-dev python3-pytest
+  python3-torch python3-h5py python3-protobuf python3-crc32c python3-msgpack python3-pil python3-pytest
   # libFuzzer targets (scripts/fuzz.sh): clang with its sanitizer and fuzzer runtimes
   clang libclang-rt-14-dev
   # a one-node Slurm cluster for the tests of scripts/slurm (tests/slurm_test.py starts it)
@@ -40,8 +50,11 @@ PACKAGES=(
 build_dir=build
 build_type=Release
 do_build=1
+size=main
 while [ $# -gt 0 ]; do
   case "$1" in
+    --libero) [ "$size" = all ] || size=libero ;;
+    --all) size=all ;;
     --no-build) do_build=0 ;;
     --build-dir) build_dir="$2"; shift ;;
     --type) build_type="$2"; shift ;;
@@ -50,7 +63,9 @@ while [ $# -gt 0 ]; do
   shift
 done
 
-# Node.js and npm for the OpenAI Node SDK test (tests/node): Debian's, unless a node is there already.
+[ "$size" = main ] || PACKAGES+=("${LIBERO_PACKAGES[@]}")
+[ "$size" != all ] || PACKAGES+=("${TEST_PACKAGES[@]}")
+# Node.js and npm (DuckDB comes from npm; the OpenAI Node SDK test): Debian's, unless there already.
 command -v npm >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
 
 missing=()
@@ -70,23 +85,41 @@ fi
 
 cd "$(dirname "$0")/.."
 # .venv: Debian's python without its site packages, and requirements.txt (pinned), as users install
-# the peers; remade from scratch when requirements.txt changes (its hash is kept in .venv).
-want="$(sha256sum requirements.txt | cut -d' ' -f1)"
-if [ ! -x .venv/bin/python ] || [ "$(cat .venv/requirements.sha256 2>/dev/null)" != "$want" ]; then
-  echo "setup: making .venv from requirements.txt"
-  /usr/bin/python3 -m venv --clear .venv
-  .venv/bin/python -m pip install --disable-pip-version-check --no-input -q -r requirements.txt
-  # Packages installed without their declared dependencies ("# pip-no-deps: NAME==VERSION" lines).
-  no_deps="$(sed -n 's/^# pip-no-deps: *//p' requirements.txt)"
+# the peers: its lines before "# setup.sh --all:" for --libero, all of them for --all. Each part's
+# hash is kept in .venv; a changed first part remakes .venv from scratch, a changed second part is
+# installed on top. Lines "# pip-no-deps: NAME==VERSION" are installed without their dependencies.
+venv_part() {  # venv_part first|second: that part of requirements.txt
+  awk -v want="$1" '/^# setup.sh --all:/ { second = 1 } (want == "second") == (second == 1) { print }' requirements.txt
+}
+venv_install() {  # venv_install FILE
+  .venv/bin/python -m pip install --disable-pip-version-check --no-input -q -r "$1"
+  local no_deps
+  no_deps="$(sed -n 's/^# pip-no-deps: *//p' "$1")"
   if [ -n "$no_deps" ]; then
     # shellcheck disable=SC2086
     .venv/bin/python -m pip install --disable-pip-version-check --no-input -q --no-deps $no_deps
   fi
-  echo "$want" > .venv/requirements.sha256
+}
+if [ "$size" != main ]; then
+  first="$(venv_part first | sha256sum | cut -d' ' -f1)"
+  if [ ! -x .venv/bin/python ] || [ "$(cat .venv/requirements.sha256 2>/dev/null)" != "$first" ]; then
+    echo "setup: making .venv from requirements.txt (LIBERO and the peers: 2.2 GB)"
+    /usr/bin/python3 -m venv --clear .venv
+    venv_part first > .venv/requirements.first.txt
+    venv_install .venv/requirements.first.txt
+    echo "$first" > .venv/requirements.sha256
+  fi
+  second="$(venv_part second | sha256sum | cut -d' ' -f1)"
+  if [ "$size" = all ] && [ "$(cat .venv/requirements-all.sha256 2>/dev/null)" != "$second" ]; then
+    echo "setup: .venv += requirements.txt's --all part (the lerobot library, PyPI's torch: about 5.5 GB)"
+    venv_part second > .venv/requirements.second.txt
+    venv_install .venv/requirements.second.txt
+    echo "$second" > .venv/requirements-all.sha256
+  fi
 fi
 # tests/node: npm's openai package, at the version tests/node/package-lock.json pins.
 want="$(sha256sum tests/node/package-lock.json | cut -d' ' -f1)"
-if [ "$(cat tests/node/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; then
+if [ "$size" = all ] && [ "$(cat tests/node/node_modules/.lock.sha256 2>/dev/null)" != "$want" ]; then
   echo "setup: npm ci in tests/node"
   npm ci --prefix tests/node --no-audit --no-fund --loglevel=error
   echo "$want" > tests/node/node_modules/.lock.sha256

@@ -204,7 +204,7 @@ try:
 
     # The report in headless Chromium.
     chromium = shutil.which("chromium")
-    check("chromium installed (scripts/setup.sh)", chromium is not None)
+    check("chromium installed (scripts/setup.sh --all)", chromium is not None)
     if chromium and os.path.exists(os.path.join(out, "report.html")):
         shot = os.path.join(tmp, "report.png")
         r = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",

@@ -3,7 +3,7 @@ starting fpc's servers, and starting and stopping the peer servers of peer_serve
 started is appended to `procs` for the caller's cleanup.
 
 Two kinds of peers. The published ones (openpi-client, websockets, json-numpy, FastAPI, Flask, the
-OpenAI SDK) come from PyPI through requirements.txt, installed by scripts/setup.sh into .venv, whose
+OpenAI SDK) come from PyPI through requirements.txt, installed by scripts/setup.sh --all into .venv, whose
 python runs these tests. The code that is on no registry (openpi's server module, CogACT's
 ensembler) is looked up in $FPC_PEERS, else ../shared/peers beside the repository. A peer that is
 missing skips what needs it (exit 77 at the end), with a message naming what to install; under CI
@@ -20,7 +20,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 SRC = os.path.dirname(HERE)
 CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
-INSTALL = "run scripts/setup.sh: it installs requirements.txt into .venv, whose python runs this test"
+INSTALL = "run scripts/setup.sh --all: it installs requirements.txt into .venv, whose python runs this test"
 OPENPI_SERVER = os.path.join("openpi", "src", "openpi", "serving", "websocket_policy_server.py")
 skipped = []
 

@@ -33,7 +33,7 @@ if os.geteuid() != 0:
     sys.exit(77)
 for tool in ("munged", "slurmctld", "slurmd", "sbatch", "sinfo"):
     if not shutil.which(tool) and not os.path.exists(f"/usr/sbin/{tool}"):
-        print(f"slurm test: {tool} not found: scripts/setup.sh installs munge, slurmctld, slurmd and slurm-client")
+        print(f"slurm test: {tool} not found: scripts/setup.sh --all installs munge, slurmctld, slurmd and slurm-client")
         sys.exit(1)
 
 
