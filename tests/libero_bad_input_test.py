@@ -315,6 +315,12 @@ try:
           "strict JSON", r.returncode == 0 and "- fpc: -100.0 (one pair: no interval)" in md and
           "- (no episodes)" in md and "- mean: no pairs" in md and "nan" not in md.lower() and strict,
           md + r.stderr[-3000:])
+    # 8. A python without LIBERO (Debian's): one line saying what to install, nothing written.
+    out = os.path.join(tmp, "no_libero")
+    r = subprocess.run(["/usr/bin/python3", "-m", "fpc.libero", "expert", "--suite", "libero_spatial", "--inits", "0",
+                        "--out", out], capture_output=True, text=True, timeout=120)
+    check("a python without LIBERO: one line naming scripts/setup.sh --libero, exit 1, no --out",
+          refused(r, "has no libero", "scripts/setup.sh --libero") and not os.path.exists(out), r.stderr[-2000:])
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
 print(f"libero_bad_input_test: {time.time() - t_start:.0f} s", flush=True)

@@ -14,10 +14,14 @@ target_compile_definitions(fpc_python PRIVATE FPC_SOURCE_DIR="${PROJECT_SOURCE_D
 set(FPC_PYTHON_DIR ${PROJECT_BINARY_DIR}/python/fpc)
 set_target_properties(fpc_python PROPERTIES OUTPUT_NAME _fpc LIBRARY_OUTPUT_DIRECTORY ${FPC_PYTHON_DIR})
 add_dependencies(fpc_python fpc_learn_module)
-file(GLOB FPC_PY_SOURCES LIST_DIRECTORIES false CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/python/fpc/*)
+# python/fpc and its subpackages (fpc/libero/), file by file; CONFIGURE_DEPENDS: a new file is copied at the next
+# build. Python's own caches (__pycache__, left by running the sources in place) are not copied.
+file(GLOB_RECURSE FPC_PY_SOURCES LIST_DIRECTORIES false CONFIGURE_DEPENDS RELATIVE ${PROJECT_SOURCE_DIR}/python/fpc
+     ${PROJECT_SOURCE_DIR}/python/fpc/*)
 foreach(f ${FPC_PY_SOURCES})
-  get_filename_component(name ${f} NAME)
-  configure_file(${f} ${FPC_PYTHON_DIR}/${name} COPYONLY)
+  if(NOT f MATCHES "(^|/)__pycache__/")
+    configure_file(${PROJECT_SOURCE_DIR}/python/fpc/${f} ${FPC_PYTHON_DIR}/${f} COPYONLY)
+  endif()
 endforeach()
 # cmake --install build [--prefix /usr/local]: the package, with the shared objects it loads
 # (found through $ORIGIN) and the shipped models, into Debian python's site directory for that

@@ -1,0 +1,47 @@
+"""What an eval's configurations and settings are: the configurations of the paper's LIBERO table,
+the loop's settings (fpc.Controller's keyword arguments), those only a supervisor reads, their defaults
+(for runs from before they were settings) and how results.md names them, and run.json's types.
+"""
+from .checks import INT, NUMBER, STRING, check_fields, read_json
+
+
+# The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
+# "fpc-oracle" is FPC with the privileged oracle (LiberoOracle) in the supervisor's seat: the ceiling
+# a supervisor could reach with this policy.
+CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False), "latest": ("latest", True),
+           "mean": ("mean", True), "latest-no-supervisor": ("latest", False), "mean-no-supervisor": ("mean", False),
+           "fpc-oracle": ("dual-stream", "oracle")}
+
+
+# How the loop answers a No: fpc.Controller's keyword arguments of the same names (eval, failures).
+LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
+                 "max_retries")
+# What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
+SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
+# Settings a run from before they were settings had.
+SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step": 0.1, "settle_steps": 0,
+                    "oracle_tolerance": 0.01, "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0,
+                    "max_retries": 3}
+# results.md's first line names each setting off its default so (the step sizes together).
+SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
+                   ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
+                   ("max_retries", "at most {} retries"), ("oracle_tolerance", "the oracle's Yes within {:g} m"),
+                   ("oracle_rule", "the oracle's {} rule"))
+
+
+def loop_settings(args):
+    """The LOOP_SETTINGS of a command's arguments."""
+    return {k: getattr(args, k) for k in LOOP_SETTINGS}
+
+
+# The types of run.json's settings (eval_command's `settings`).
+SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "horizon": INT, "supervisor": STRING,
+                 "history": INT, "render": INT, "render_mode": STRING, "max_steps": INT, "oracle_tolerance": NUMBER,
+                 "oracle_rule": STRING, "scenes": STRING, "correction_mode": STRING, "small_step": NUMBER,
+                 "large_step": NUMBER, "settle_steps": INT, "correction_steps": INT, "lift": NUMBER,
+                 "max_retries": INT}
+
+
+def run_settings(run_file):
+    """An eval folder's run.json, with the defaults of settings added since it was written."""
+    return {**SETTING_DEFAULTS, **check_fields(read_json(run_file), str(run_file), {}, SETTING_TYPES)}
