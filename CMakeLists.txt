@@ -16,6 +16,16 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
 endif()
 
+# pip install . (pyproject.toml, scikit-build-core sets SKBUILD) builds the libraries, the CLI and
+# the Python module for the python running pip, and installs them as one package; no tests or
+# benchmarks there. scripts/setup.sh builds them only with --all (the main job needs
+# neither, and they are a third of the build).
+if(SKBUILD)
+  set(FPC_BUILD_TESTS OFF)
+else()
+  option(FPC_BUILD_TESTS "build the tests and benchmarks" ON)
+endif()
+
 # Every dependency of docs/design.md is probed here, so a missing Debian package fails at
 # configure time with its name instead of deep inside a build.
 include(cmake/probes.cmake)
@@ -34,14 +44,6 @@ if(FPC_SANITIZE)
   add_link_options(-fsanitize=${FPC_SANITIZE})
 endif()
 
-# pip install . (pyproject.toml, scikit-build-core sets SKBUILD) builds the libraries, the CLI and
-# the Python module for the python running pip, and installs them as one package; no tests or
-# benchmarks there.
-if(SKBUILD)
-  set(FPC_BUILD_TESTS OFF)
-else()
-  option(FPC_BUILD_TESTS "build the tests and benchmarks" ON)
-endif()
 
 add_subdirectory(src)
 if(FPC_BUILD_TESTS)

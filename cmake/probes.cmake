@@ -40,13 +40,15 @@ endif()
 fpc_probe(libspdlog-dev spdlog::spdlog "#include <spdlog/spdlog.h>\nint main(){spdlog::set_level(spdlog::level::warn);return 0;}")
 
 # tests and benchmarks
-find_package(GTest QUIET)
-if(NOT GTest_FOUND)
-  fpc_missing(libgtest-dev "GTestConfig.cmake not found")
-endif()
-find_package(benchmark QUIET)
-if(NOT benchmark_FOUND)
-  fpc_missing(libbenchmark-dev "benchmarkConfig.cmake not found")
+if(FPC_BUILD_TESTS)
+  find_package(GTest QUIET)
+  if(NOT GTest_FOUND)
+    fpc_missing(libgtest-dev "GTestConfig.cmake not found")
+  endif()
+  find_package(benchmark QUIET)
+  if(NOT benchmark_FOUND)
+    fpc_missing(libbenchmark-dev "benchmarkConfig.cmake not found")
+  endif()
 endif()
 
 # data: protobuf (tf.Example), images, HDF5, video
@@ -153,7 +155,7 @@ endif()
 # Debian's python for cross-checks (tests) and TorchScript exports; not needed to build a wheel
 # (pip install .: the python running pip builds the module, and tests are left out).
 set(FPC_PYTHON /usr/bin/python3 CACHE FILEPATH "Debian python3 with numpy/torch/h5py")
-if(NOT SKBUILD)
+if(FPC_BUILD_TESTS)
   execute_process(COMMAND ${FPC_PYTHON} -c "import numpy, torch, h5py, google.protobuf, crc32c"
     RESULT_VARIABLE py_rc OUTPUT_QUIET ERROR_QUIET)
   if(NOT py_rc EQUAL 0)

@@ -28,15 +28,15 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   # serving and remote policies
   libcpp-httplib-dev libwebsocketpp-dev libasio-dev libmsgpack-cxx-dev libssl-dev zlib1g-dev
-  # the tests and benchmarks are built with the rest (their frameworks are small)
-  libgtest-dev libgmock-dev libbenchmark-dev
   # the Python module (import fpc), built with the rest
   python3 python3-dev pybind11-dev python3-numpy
 )
 # python -m fpc.libero: LIBERO (robosuite, in .venv) renders headless through Mesa: EGL, or OSMesa.
 LIBERO_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri python3-venv)
-# What only the tests use.
+# What only the tests use (--all also builds the tests and benchmarks).
 TEST_PACKAGES=(
+  # their frameworks
+  libgtest-dev libgmock-dev libbenchmark-dev
   # headless Chromium renders the eval report in a test
   chromium
   # Debian's python for cross-checks and TorchScript export tests
@@ -156,7 +156,13 @@ fi
 # Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip_install_test's
 # build-pip-TAG/ (all at build/'s depth) reuse the compiler cache.
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
+# The main job's build leaves the tests and benchmarks out (a third of the build); --all builds
+# them, into a build directory made without them too.
+tests=OFF
+[ "$size" != all ] || tests=ON
 if [ ! -f "$build_dir/build.ninja" ]; then
-  cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type"
+  cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" -DFPC_BUILD_TESTS=$tests
+elif [ "$tests" = ON ] && ! grep -q '^FPC_BUILD_TESTS:BOOL=ON' "$build_dir/CMakeCache.txt"; then
+  cmake -S . -B "$build_dir" -DFPC_BUILD_TESTS=ON
 fi
 cmake --build "$build_dir" -j"$(nproc)"
