@@ -19,7 +19,7 @@ endif()
 # pip install . (pyproject.toml, scikit-build-core sets SKBUILD) builds the libraries, the CLI and
 # the Python module for the python running pip, and installs them as one package; no tests or
 # benchmarks there. scripts/setup.sh builds them only with --all (the main job needs
-# neither, and they are a third of the build).
+# neither).
 if(SKBUILD)
   set(FPC_BUILD_TESTS OFF)
 else()

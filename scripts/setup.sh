@@ -156,7 +156,7 @@ fi
 # Paths under the checkout hash relative, so a fresh clone, build-asan/ and pip_install_test's
 # build-pip-TAG/ (all at build/'s depth) reuse the compiler cache.
 export CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1
-# The main job's build leaves the tests and benchmarks out (a third of the build); --all builds
+# The main job's build leaves the tests and benchmarks out; --all builds
 # them, into a build directory made without them too.
 tests=OFF
 [ "$size" != all ] || tests=ON
