@@ -23,7 +23,8 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    warns when it loads that supervisor.
 6. The knob expert turns libero_goal's stove on and the push expert pushes its plate to the
    front of the stove, by LIBERO's own check, and a drawer goal is refused; the three tasks run
-   in two processes (`--jobs 2`), the table in the tasks' order.
+   in two processes (`--jobs 2`), the table in the tasks' order; `eval --jobs 2` gives the
+   episodes `eval` gives in one process.
 7. An episode's scene (the fixtures' places, drawn at reset from numpy's global RNG) is seeded
    from its task and init state, the same whatever drew from the RNG before.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
@@ -318,6 +319,20 @@ try:
           eps.get(0, {}).get("success") is False and "open" in eps[0].get("reason", ""), r.stdout + r.stderr)
     check(f"expert --jobs 2: the tasks in their order ({[t['task'] for t in res['tasks']]})",
           [t["task"] for t in res["tasks"]] == [0, 5, 7], r.stdout + r.stderr)
+    # eval --jobs 2: the tasks dealt between two processes, the same episodes as one process runs.
+    runs = {}
+    for jobs in (2, 1):
+        out_j = os.path.join(tmp, f"eval_jobs{jobs}")
+        r = libero("eval", "--suite", "libero_spatial", "--tasks", "0,1", "--inits", 0, "--policy", "expert",
+                   "--configs", "fpc,no-supervisor", "--jobs", jobs, "--out", out_j)
+        got = json.load(open(os.path.join(out_j, "results.json"))) if r.returncode == 0 else {"episodes": []}
+        runs[jobs] = {(e["config"], e["task"], e["init"]): (e["success"], e["steps"], e["keyframes"],
+                                                             [c.get("text") for c in e.get("calls", [])])
+                      for e in got["episodes"]}
+        check(f"eval --jobs {jobs}: rc 0, 4 episodes", r.returncode == 0 and len(runs[jobs]) == 4,
+              r.stdout[-1500:] + r.stderr[-3000:])
+    check(f"eval --jobs 2 gives the episodes of one process ({runs[2]})", runs[2] and runs[2] == runs[1],
+          f"{runs[2]} vs {runs[1]}")
     # 7. The scene of an episode: LIBERO's reset draws the fixtures' places from numpy's global RNG,
     #    which the init state does not hold; fpc seeds it per episode, so a task and init state
     #    give one scene whatever drew from the RNG before.

@@ -72,6 +72,9 @@ def make_parser():
                    help="paper: Algorithm 2; hold: keep the gripper on a No, ask again; still: hold, the hand "
                         "moving by the correction alone")
     v.add_argument("--threads", type=int, default=1, help="the embedded policy's threads")
+    v.add_argument("--jobs", type=int, default=1,
+                   help="processes, the tasks dealt among them (each its own env, policy and supervisor; the same "
+                        "episodes as one process, which resume the same)")
     v.add_argument("--small-step", type=float, default=0.01,
                    help="what a Small clause adds to the action (m; the paper's delta_small). Under LIBERO's OSC "
                         "controller one step of +1 cm moves the hand about 2 mm (docs/libero-notes.md)")

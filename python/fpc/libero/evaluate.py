@@ -1,6 +1,7 @@
 """The sweeps over a suite's init states: `expert` (the scripted expert alone, one process a task with
---jobs) and `eval` (fpc.Controller, every configuration on the same init states and scenes), which
-resumes an unfinished run from its folder and shares or reuses the episodes it need not run again.
+--jobs) and `eval` (fpc.Controller, every configuration on the same init states and scenes; its tasks
+dealt among processes with --jobs), which resumes an unfinished run from its folder and shares or
+reuses the episodes it need not run again.
 """
 import json
 import os
@@ -85,8 +86,8 @@ def eval_command(args):
         raise LiberoError(f"--configs {args.configs!r}: expected a comma list of different configurations "
                           f"({', '.join(CONFIGS)})")
     check_numbers(args)
-    # Init states outermost, then tasks, then configurations: a run stopped early has the same
-    # init states of every task, each under every configuration. One env per task stays open.
+    if args.jobs < 1:
+        raise LiberoError(f"--jobs {args.jobs}: expected at least 1")
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
@@ -140,15 +141,55 @@ def eval_command(args):
         if e["task"] in inits_of and e["init"] in inits_of[e["task"]]:
             done.setdefault((e["config"], e["task"], e["init"]), e)
     progress = Progress("eval", sum(len(v) for v in inits_of.values()) * len(configs))
-    envs, controllers, episodes = {}, {}, []
+    episodes = []
     with open(partial, "a") as log:
-        def keep(c, task_id, init, ep):  # an episode of this run: logged at once, and a twin's source
-            log.write(json.dumps(ep) + "\n")
-            log.flush()
+        def keep(c, task_id, init, ep, new=True):  # this run's episode: logged at once, and a twin's source
+            if new:
+                log.write(json.dumps(ep) + "\n")
+                log.flush()
+                done[(c, task_id, init)] = ep
             episodes.append(ep)
-            done[(c, task_id, init)] = ep
             progress.step()
 
+        groups = [tasks[j::args.jobs] for j in range(min(args.jobs, len(tasks)))]
+        if len(groups) > 1:
+            _run_in_processes(args, groups, inits_of, configs, done, max_steps, keep)
+        else:
+            run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_steps, keep)
+    task_rows = [{"task": t, "language": suite.get_task(t).language} for t in tasks]
+    episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
+    inits_all = sorted({e["init"] for e in episodes})
+    result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
+              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, **loop_settings(args),
+              "inits_text": args.inits, "policy": args.policy,
+              "supervisor": args.supervisor if supervisor else "none",
+              "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
+              "history": args.history, "episodes": episodes}
+    write_results(result, out)
+    tmp = out / "episodes.jsonl.tmp"
+    kept = dict(done)  # every episode of the folder, this run's configurations or not
+    kept.update({(e["config"], e["task"], e["init"]): e for e in episodes})
+    tmp.write_text("".join(json.dumps(e) + "\n" for e in kept.values()))
+    os.replace(tmp, out / "episodes.jsonl")
+    partial.unlink()
+    return 0
+
+
+def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_steps, emit):
+    """eval's episodes of these tasks: init states outermost, then tasks, then configurations (a run
+    stopped early has the same init states of every task, each under every configuration), one env
+    per task kept open. emit(config, task, init, episode, new) for each: new False for an episode
+    `done` already holds (kept from an earlier run, or reused), True for one run or shared here, which
+    goes into `done` too (the twin of a later unsupervised configuration)."""
+    envs, controllers = {}, {}
+    states_of = {t: suite.get_task_init_states(t) for t in tasks}
+    import fpc
+
+    def keep(c, task_id, init, ep):
+        done[(c, task_id, init)] = ep
+        emit(c, task_id, init, ep, True)
+
+    try:
         for position in range(max(len(v) for v in inits_of.values())):
             for task_id in tasks:
                 if position >= len(inits_of[task_id]):
@@ -158,8 +199,7 @@ def eval_command(args):
                 # supervised one of its fusion that said Yes at every keyframe (--no-share: run it).
                 for c in sorted(configs, key=lambda c: not CONFIGS[c][1]):
                     if (c, task_id, init) in done:
-                        episodes.append(done[(c, task_id, init)])
-                        progress.step()
+                        emit(c, task_id, init, done[(c, task_id, init)], False)
                         continue
                     twin = None
                     if args.share and not CONFIGS[c][1] and can_share(args.policy):
@@ -212,22 +252,44 @@ def eval_command(args):
                                                          zip(ep["timing_ms"]["controller"], sup_ms,
                                                              ep["timing_ms"]["supervisor"])]
                     keep(c, task_id, init, ep)
-    for env, _ in envs.values():
-        env.close()
-    task_rows = [{"task": t, "language": suite.get_task(t).language} for t in tasks]
-    episodes.sort(key=lambda e: (e["task"], e["init"], configs.index(e["config"])))
-    inits_all = sorted({e["init"] for e in episodes})
-    result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
-              "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, **loop_settings(args),
-              "inits_text": args.inits, "policy": args.policy,
-              "supervisor": args.supervisor if supervisor else "none",
-              "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
-              "history": args.history, "episodes": episodes}
-    write_results(result, out)
-    tmp = out / "episodes.jsonl.tmp"
-    kept = dict(done)  # every episode of the folder, this run's configurations or not
-    kept.update({(e["config"], e["task"], e["init"]): e for e in episodes})
-    tmp.write_text("".join(json.dumps(e) + "\n" for e in kept.values()))
-    os.replace(tmp, out / "episodes.jsonl")
-    partial.unlink()
-    return 0
+    finally:
+        for env, _ in envs.values():
+            env.close()
+
+
+def _eval_job(args, tasks, inits_of, configs, done, max_steps, queue):
+    """A worker process of `eval --jobs N`: its tasks' episodes, each put on `queue` as it ends, then
+    None; the suite, the policy and the supervisor are loaded here."""
+    try:
+        supervisor = None
+        if args.supervisor != "none" and any(CONFIGS[c][1] is True for c in configs):
+            supervisor = load_supervisor(args.supervisor)
+        run_episodes(args, load_suite(args.suite), tasks, inits_of, configs, done, supervisor, max_steps,
+                     lambda *item: queue.put(item))
+    except SystemExit as e:  # a pool's worker that exits leaves its task waiting for ever: an error instead
+        raise RuntimeError(str(e)) from None
+    finally:
+        queue.put(None)
+
+
+def _run_in_processes(args, groups, inits_of, configs, done, max_steps, keep):
+    """eval --jobs N: a process for each group of tasks, each with its own env, policy and supervisor,
+    their episodes logged here as they end. Every episode's seed and scene come from its task and
+    init state, so the episodes are those one process runs, in another order."""
+    import multiprocessing
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Manager() as manager:
+        queue = manager.Queue()
+        with ctx.Pool(len(groups)) as pool:
+            jobs = [pool.apply_async(_eval_job, (args, g, {t: inits_of[t] for t in g}, configs,
+                                                 {k: v for k, v in done.items() if k[1] in g}, max_steps, queue))
+                    for g in groups]
+            running = len(jobs)
+            while running:
+                item = queue.get()
+                if item is None:
+                    running -= 1
+                else:
+                    keep(*item)
+            for job in jobs:
+                job.get()  # a worker's error, after every episode that ended was logged
