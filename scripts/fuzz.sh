@@ -39,10 +39,9 @@ proto="$build/src/data/proto"
 "$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/dataset_meta.cc src/data/dataset_spec.cc src/data/rlds.cc \
   src/data/example.cc "$proto/example.pb.cc" src/supervisor/language.cc src/core/atomic_file.cc \
   src/core/json_limits.cc src/core/paths.cc -lprotobuf -o "$out/dataset_meta"
-"$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/lerobot_meta.cc src/data/lerobot.cc src/data/rlds.cc \
-  src/data/example.cc "$proto/example.pb.cc" src/data/dataset_spec.cc src/data/image_decode.cc src/data/jpeg.cc \
-  src/data/png.cc src/supervisor/language.cc src/core/json_limits.cc src/core/paths.cc src/core/atomic_file.cc \
-  src/core/module.cc -lprotobuf -ljpeg -lpng -ldl -o "$out/lerobot_meta"
+"$cxx" "${flags[@]}" -I"$build/src" -I"$proto/.." fuzz/lerobot_meta.cc src/data/lerobot_meta.cc \
+  src/data/lerobot_query.cc src/core/json_limits.cc src/core/paths.cc src/core/atomic_file.cc src/core/module.cc \
+  -ldl -o "$out/lerobot_meta"
 
 # Seed corpora from real inputs.
 all=(answer_parse msgpack_numpy tf_example tfrecord chat_wire dataset_meta prompt_parse rest_answer eval_rows

@@ -12,6 +12,8 @@ namespace fpc {
 // A single file or folder name: not empty, not "." or "..", at most 255 bytes, without '/', '\'
 // or control characters (NUL among them).
 bool is_path_component(std::string_view name);
+// That rule as an error message says it.
+inline constexpr const char* kPathComponentRule = "no '/', '\\', '..' or control characters, at most 255 bytes";
 
 // A relative path that stays below where it starts: not absolute, not empty, no ".." component.
 bool stays_inside(const std::filesystem::path& relative);

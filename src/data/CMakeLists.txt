@@ -10,7 +10,7 @@ target_link_libraries(fpc_data_proto PUBLIC protobuf::libprotobuf)
 target_compile_options(fpc_data_proto PRIVATE -w)
 
 add_library(fpc_data crc32c.cc tfrecord.cc example.cc rlds.cc dataset_spec.cc failure_labels.cc failure_writer.cc failure_dataset.cc
-                     hdf5_loader.cc lerobot.cc lerobot_writer.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc base64.cc image_decode.cc)
+                     hdf5_loader.cc lerobot.cc lerobot_meta.cc lerobot_query.cc lerobot_writer.cc jpeg.cc inspect.cc preview.cc png.cc rlds_writer.cc base64.cc image_decode.cc)
 target_link_libraries(fpc_data PUBLIC fpc_core fpc_supervisor fpc_data_proto nlohmann_json::nlohmann_json
                       PRIVATE JPEG::JPEG PNG::PNG PkgConfig::FPC_LIBCRYPTO)
 
@@ -22,7 +22,7 @@ target_link_libraries(fpc_hdf5 PRIVATE fpc_supervisor fpc_core nlohmann_json::nl
 set_target_properties(fpc_hdf5 PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
 add_dependencies(fpc_data fpc_hdf5)
 
-# LeRobot datasets: parquet through DuckDB, video through libav, loaded by lerobot.cc on first use
+# LeRobot datasets: parquet through DuckDB, video through libav, loaded by lerobot_query.cc on first use
 # (see lerobot_module.h). libduckdb.so is copied beside the module, which finds it through $ORIGIN.
 if(FPC_HAVE_DUCKDB)
   add_library(fpc_lerobot MODULE lerobot_module.cc)

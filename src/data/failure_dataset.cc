@@ -17,6 +17,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/ordered_parallel.h"
+#include "core/paths.h"
 #include "core/progress.h"
 #include "core/strings.h"
 #include "data/example.h"
@@ -473,26 +474,17 @@ ojson options_json(const GenDataOptions& o) {
 // The output must not be, contain or lie inside an input: writing there would overwrite the
 // dataset (its dataset_info.json) or make the next run read its own records.
 void check_output_apart(const GenDataOptions& o) {
-  const fs::path out = fs::weakly_canonical(fs::absolute(o.out));
-  auto inside = [](const fs::path& a, const fs::path& b) {  // a is b or lies under it
-    auto ia = a.begin(), ib = b.begin();
-    for (; ib != b.end() && !ib->empty(); ++ia, ++ib)
-      if (ia == a.end() || *ia != *ib) return false;
-    return true;
-  };
   std::vector<std::pair<std::string, bool>> inputs;  // path, is a directory
   if (!o.rlds_dir.empty()) inputs.emplace_back(o.rlds_dir, true);
   if (!o.lerobot_dir.empty()) inputs.emplace_back(o.lerobot_dir, true);
   for (const auto& f : o.hdf5_files) inputs.emplace_back(f, false);
   for (const auto& [path, directory] : inputs) {
-    std::error_code ec;
-    const fs::path in = fs::weakly_canonical(fs::absolute(path), ec);
-    if (ec) continue;  // the reader names a missing input
-    if (inside(in, out) || (directory && inside(out, in)) || (!directory && out == in))
+    const bool contains = is_within(path, o.out), inside = is_within(o.out, path);  // a missing input: neither
+    if (contains || (directory && inside))
       throw std::invalid_argument("gen-data: --out '" + o.out + "' " +
-                                  (out == in         ? "is"
-                                   : inside(in, out) ? "contains"
-                                                     : "is inside") +
+                                  (contains && inside ? "is"
+                                   : contains         ? "contains"
+                                                      : "is inside") +
                                   " the input '" + path + "'; write the dataset somewhere else");
   }
 }

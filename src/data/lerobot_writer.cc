@@ -14,6 +14,7 @@
 #include "core/paths.h"
 #include "data/jpeg.h"
 #include "data/lerobot_module.h"
+#include "data/lerobot_query.h"
 
 namespace fpc {
 
@@ -24,22 +25,10 @@ namespace {
 
 constexpr const char* kPartialMarker = ".fpc-partial";
 
-const LeRobotApi& api() {
-  static const LeRobotApi* loaded =
-      reinterpret_cast<const LeRobotApi* (*)()>(load_module_entry("lerobot", "fpc_lerobot_api"))();
-  return *loaded;
-}
-
-std::string sql_literal(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("''") : std::string(1, c);
-  return out + "'";
-}
-
 void run(const std::string& sql, const std::string& what) {
   QueryTable ignored;
   try {
-    api().query(sql, ignored);
+    lerobot_api().query(sql, ignored);
   } catch (const std::exception& e) {
     std::string why = e.what();
     if (const std::size_t cut = why.find('\n'); cut != std::string::npos) why.resize(cut);
@@ -219,16 +208,17 @@ void LeRobotWriter::finish() {
     const auto& frames = images_[c];
     std::vector<std::array<std::uint64_t, 256>> histogram(3);
     for (auto& h : histogram) h.fill(0);
-    api().encode_video((dir / "file-000.mp4").string(), cam.width, cam.height, o_.fps, frames.size(),
-                       [&](std::size_t i) -> const std::uint8_t* {
-                         decoded = decode_image(frames[i], cam.feature + " frame " + std::to_string(i));
-                         if (decoded.width != cam.width || decoded.height != cam.height)
-                           throw std::runtime_error(cam.feature + " frame " + std::to_string(i) + " is " +
-                                                    std::to_string(decoded.width) + "x" +
-                                                    std::to_string(decoded.height));
-                         for (std::size_t p = 0; p < decoded.pixels.size(); ++p) ++histogram[p % 3][decoded.pixels[p]];
-                         return decoded.pixels.data();
-                       });
+    lerobot_api().encode_video((dir / "file-000.mp4").string(), cam.width, cam.height, o_.fps, frames.size(),
+                               [&](std::size_t i) -> const std::uint8_t* {
+                                 decoded = decode_image(frames[i], cam.feature + " frame " + std::to_string(i));
+                                 if (decoded.width != cam.width || decoded.height != cam.height)
+                                   throw std::runtime_error(cam.feature + " frame " + std::to_string(i) + " is " +
+                                                            std::to_string(decoded.width) + "x" +
+                                                            std::to_string(decoded.height));
+                                 for (std::size_t p = 0; p < decoded.pixels.size(); ++p)
+                                   ++histogram[p % 3][decoded.pixels[p]];
+                                 return decoded.pixels.data();
+                               });
     stats[cam.feature] = image_stats(histogram, frames.size());
   }
 

@@ -67,8 +67,7 @@ nlohmann::json parse_json(const std::string& text, const std::string& path) {
 // A name the dataset gives that becomes part of a path (the dataset's, a split's, a shard file's).
 const std::string& path_component(const std::string& name, const std::string& what) {
   if (!is_path_component(name))
-    throw DataError(what + " '" + truncate(name, 200) +
-                    "' is not a single file name (no '/', '\\', '..' or control characters, at most 255 bytes)");
+    throw DataError(what + " '" + truncate(name, 200) + "' is not a single file name (" + kPathComponentRule + ")");
   return name;
 }
 
