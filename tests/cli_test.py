@@ -73,7 +73,14 @@ for args, why in [(["serve-supervisor", "--port", "70000"], "--port: '70000' is 
                   (["eval", "--out", "y", "--trials", "0"], "--trials: '0' is out of range"),
                   (["eval", "--out", "y", "--timeout", "0"], "--timeout: '0' is out of range"),
                   (["fuse", "--eps", "0"], "--eps: '0' is out of range"),
-                  (["fuse", "--lambda", "-inf"], "--lambda: expected a finite number")]:
+                  (["fuse", "--lambda", "-inf"], "--lambda: expected a finite number"),
+                  (["eval", "--out", "y", "--hesitation-steps", "0"], "--hesitation-steps: '0' is out of range"),
+                  (["eval", "--out", "y", "--hesitation-motion", "nan"], "--hesitation-motion: expected a finite"),
+                  (["serve", "--hesitation-agreement", "2"], "--hesitation-agreement: '2' is out of range"),
+                  (["serve", "--after-grasp-steps", "0"], "--after-grasp-steps: '0' is out of range"),
+                  (["eval", "--out", "y", "--triggers", "gripper,bogus"], "--triggers 'gripper,bogus'"),
+                  (["eval", "--out", "y", "--triggers", "hesitation"], "must name gripper"),
+                  (["serve", "--hesitation-rule", "calm"], "--hesitation-rule 'calm'")]:
     r = run(args, "")
     check(f"option check {' '.join(args)}", r.returncode != 0 and why in r.stderr, r.stderr)
 # Finite inputs too large to fuse (1.7e308: their products overflow) are a clear error, never "null".

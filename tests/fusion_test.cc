@@ -147,6 +147,26 @@ TEST(FusionStream, EarlyStepsUseTheShorterHistory) {
   EXPECT_EQ(stream.history().available(), 2);
 }
 
+TEST(FusionStream, AgreementIsTheMeanSimilarityOfTheOlderPredictionsWithTheNewest) {
+  // pose_agreement: the mean of Algorithm 1's sim_k over k >= 1 (eps = 1e-7 is negligible here).
+  // {a0, a1, a2} = {[1,0..], [1,1,0..], [-1,0..]}: sim = 1/sqrt2, -1; mean = -0.1464466.
+  const std::vector<Action> three = {act({1, 0, 0, 0, 0, 0, 1}), act({1, 1, 0, 0, 0, 0, 0}),
+                                     act({-1, 0, 0, 0, 0, 0, 0})};
+  EXPECT_NEAR(pose_agreement(three, 1e-7), -0.1464466, 1e-6);
+  EXPECT_TRUE(std::isnan(pose_agreement(std::span<const Action>(three.data(), 1), 1e-7)));
+  // A stream's agreement is that of the predictions it fused at its last step; it changes nothing.
+  FusionStream stream(config_for(FusionMethod::kDualStream), 16);
+  EXPECT_TRUE(std::isnan(stream.agreement())) << "before a step";
+  std::vector<Action> c0(16, act({1, 0, 0, 0, 0, 0, 0})), c1(16, act({0, 1, 0, 0, 0, 0, 1}));
+  stream.step(c0);
+  EXPECT_TRUE(std::isnan(stream.agreement())) << "one prediction";
+  const Action fused = stream.step(c1);
+  EXPECT_NEAR(stream.agreement(), 0.0, 1e-12) << "orthogonal";
+  expect_near(fused, act({0.4853166, 0.5146834, 0, 0, 0, 0, 0.5024999}));
+  stream.reset();
+  EXPECT_TRUE(std::isnan(stream.agreement()));
+}
+
 TEST(FusionStream, HistoryOneIsTheLatestPrediction) {
   FusionConfig c = config_for(FusionMethod::kDualStream);
   c.history = 1;

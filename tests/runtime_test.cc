@@ -706,6 +706,204 @@ TEST(Controller, CorrectionStepsAndLiftMoveUpAcrossAndDownAtACloseThenAsksAgain)
   EXPECT_THROW(bad.validate(), std::invalid_argument) << "paper mode does not hold";
 }
 
+// An episode's executed actions (recorded) under a config, with the disturbance run_episode applies.
+EpisodeLog run_recorded(SimEnv& env, learn::PolicyBackend& policy, Supervisor* supervisor, ControllerConfig c) {
+  c.record = true;
+  return run_episode(env, policy, supervisor, c);
+}
+
+TEST(Controller, ThePapersTriggerIsTheDefaultKeyframesCallsAndActionsBitForBit) {
+  // Real episodes of fpc's suite (the shipped policy and supervisor; the expert with the oracle
+  // under disturbance): triggers = {gripper} named, and with fpc's two added triggers set so they
+  // never ask, give the default's keyframes, calls and executed actions, bit for bit.
+  ASSERT_TRUE(fs::exists(kPolicy + "/model.pt")) << "the shipped policy";
+  auto shipped = learn::learn_api().load_policy(kPolicy, 1);
+  auto embedded = make_embedded_supervisor(kSupervisor, 1);
+  for (const bool expert : {false, true}) {
+    const std::uint64_t seed = expert ? 0 : 200001;
+    ControllerConfig base = expert ? expert_config() : ControllerConfig{};
+    base.supervisor_camera = "image_1";
+    base.seed = seed;
+    ControllerConfig named = base, added = base;
+    named.trigger.names = {"gripper"};
+    added.trigger.names = {"gripper", "hesitation", "after-grasp"};
+    added.trigger.hesitation.motion = 0;  // nothing is ever that still
+    added.trigger.after_grasp.steps = 100000;
+    std::vector<EpisodeLog> logs;
+    for (const ControllerConfig* c : {&base, &named, &added}) {
+      SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, seed, false,
+                 expert ? sim::PerturbConfig{0.03, 0.06} : sim::PerturbConfig{0, 0});
+      auto policy = expert ? make_expert_policy(env, 16, 0.0, seed) : nullptr;
+      auto oracle = make_oracle_supervisor(env, LanguageConfig{});
+      logs.push_back(run_recorded(env, expert ? *policy : *shipped, expert ? oracle.get() : embedded.get(), *c));
+    }
+    const EpisodeLog& want = logs[0];
+    ASSERT_GE(want.keyframes, 2) << "an episode with gripper changes";
+    ASSERT_GE(want.calls.size(), 2u);
+    EXPECT_EQ(want.by_trigger.size(), 1u);
+    EXPECT_EQ(want.by_trigger.at("gripper").calls, static_cast<int>(want.calls.size()));
+    EXPECT_EQ(want.by_trigger.at("gripper").corrections, want.corrections);
+    for (std::size_t k = 1; k < logs.size(); ++k) {
+      const EpisodeLog& got = logs[k];
+      EXPECT_EQ(got.steps, want.steps) << k;
+      EXPECT_EQ(got.keyframes, want.keyframes) << k;
+      EXPECT_EQ(got.disturbances, want.disturbances) << k;
+      EXPECT_EQ(got.corrections, want.corrections) << k;
+      ASSERT_EQ(got.calls.size(), want.calls.size()) << k;
+      for (std::size_t i = 0; i < want.calls.size(); ++i) {
+        EXPECT_EQ(got.calls[i].step, want.calls[i].step) << k;
+        EXPECT_EQ(got.calls[i].trigger, "gripper") << k;
+        EXPECT_EQ(got.calls[i].event, want.calls[i].event) << k;
+        EXPECT_EQ(got.calls[i].text, want.calls[i].text) << k;
+      }
+      ASSERT_EQ(got.recorded.size(), want.recorded.size()) << k;
+      for (std::size_t t = 0; t < want.recorded.size(); ++t)
+        for (int i = 0; i < kActionDim; ++i)
+          ASSERT_EQ(got.recorded[t].action[i], want.recorded[t].action[i]) << "config " << k << " step " << t;
+    }
+    EXPECT_EQ(logs[2].by_trigger.at("hesitation").calls, 0);
+    EXPECT_EQ(logs[2].by_trigger.at("after-grasp").calls, 0);
+  }
+}
+
+// Moves forward 1 cm a step for its first `moving` calls, then stands still; the gripper open,
+// closed from call `close_at` on (-1: never). One call a step (replan 1).
+class StoppingPolicy final : public learn::PolicyBackend {
+ public:
+  explicit StoppingPolicy(int moving, int close_at = -1) : moving_(moving), close_at_(close_at) {}
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t) override {
+    std::vector<Action> chunk(4);
+    for (auto& a : chunk) {
+      a[kDx] = calls_ < moving_ ? 0.01 : 0.0;
+      a.gripper() = close_at_ >= 0 && calls_ >= close_at_ ? 1.0 : 0.0;
+    }
+    ++calls_;
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+
+ private:
+  int moving_, close_at_, calls_ = 0;
+};
+
+ControllerConfig with_hesitation() {
+  ControllerConfig c = latest_on_image0();
+  c.trigger.names = {"gripper", "hesitation"};
+  c.trigger.hesitation.steps = 4;
+  c.trigger.hesitation.motion = 0.005;
+  c.trigger.hesitation.cooldown = 6;
+  return c;
+}
+
+TEST(Controller, HesitationAsksWhenThePolicyStopsWithTheGripperOpenOncePerCooldown) {
+  // The hand moves at steps 0-4 and stands still from step 5, the gripper open: the window of the
+  // 4 steps before t is first still at t = 9; then every 6 steps (the cooldown). Each asks the
+  // close question; a No moves the hand by its correction (hold mode) and never closes.
+  const LanguageConfig lang;
+  const Answer left = small_left_no();
+  for (const std::string& answer : {std::string("Yes."), render_answer(left, lang)}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+    StoppingPolicy policy(5);
+    SequenceSupervisor supervisor({answer});
+    const ControllerConfig c = with_hesitation();
+    Controller controller(policy, &supervisor, c);
+    const std::vector<StepResult> steps = run_steps(controller, env, 4, 24);
+    const EpisodeLog& log = controller.log();
+    ASSERT_EQ(log.calls.size(), 3u) << answer;
+    for (std::size_t k = 0; k < 3; ++k) {
+      const SupervisorCall& call = log.calls[k];
+      EXPECT_EQ(call.step, 9 + 6 * static_cast<int>(k)) << answer;
+      EXPECT_EQ(call.trigger, "hesitation");
+      EXPECT_EQ(call.event, GripperEvent::kClose);
+      EXPECT_TRUE(log.timing[static_cast<std::size_t>(call.step)].asked);
+      EXPECT_FALSE(log.timing[static_cast<std::size_t>(call.step)].keyframe);
+    }
+    for (const StepResult& r : steps) EXPECT_EQ(r.action.gripper(), 0.0) << "hesitation never closes the gripper";
+    const bool no = answer != "Yes.";
+    const double dy = correction_delta(left, c.steps)[kDy];
+    EXPECT_NEAR(steps[9].action[kDy], no ? dy : 0.0, 1e-12) << answer;
+    EXPECT_NEAR(steps[10].action[kDy], 0.0, 1e-12) << "one step, as Algorithm 2's";
+    EXPECT_EQ(log.keyframes, 0);
+    EXPECT_EQ(log.by_trigger.at("gripper").calls, 0);
+    const TriggerCounts& h = log.by_trigger.at("hesitation");
+    EXPECT_EQ(h.calls, 3);
+    EXPECT_EQ(h.nos, no ? 3 : 0);
+    EXPECT_EQ(h.corrections, no ? 3 : 0);
+    EXPECT_EQ(log.corrections, no ? 3 : 0);
+  }
+}
+
+TEST(Controller, HesitationNeverAsksAtAGripperChange) {
+  // Still from step 6: the window is first still at t = 10, where the policy closes: the paper's
+  // trigger asks (close); hesitation asks next once the gripper has been closed for 4 steps (open).
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  StoppingPolicy policy(6, 10);
+  SequenceSupervisor supervisor({"Yes."});
+  Controller controller(policy, &supervisor, with_hesitation());
+  const std::vector<StepResult> steps = run_steps(controller, env, 4, 16);
+  const EpisodeLog& log = controller.log();
+  ASSERT_EQ(log.calls.size(), 2u);
+  EXPECT_EQ(log.calls[0].step, 10);
+  EXPECT_EQ(log.calls[0].trigger, "gripper");
+  EXPECT_EQ(log.calls[0].event, GripperEvent::kClose);
+  EXPECT_EQ(log.calls[1].step, 14);
+  EXPECT_EQ(log.calls[1].trigger, "hesitation");
+  EXPECT_EQ(log.calls[1].event, GripperEvent::kOpen);
+  EXPECT_EQ(steps[10].action.gripper(), 1.0);
+  EXPECT_EQ(steps[15].action.gripper(), 1.0) << "its Yes opens nothing";
+  EXPECT_EQ(log.keyframes, 1);
+  EXPECT_EQ(log.by_trigger.at("gripper").calls, 1);
+  EXPECT_EQ(log.by_trigger.at("hesitation").calls, 1);
+}
+
+TEST(Controller, AfterGraspAsksTheCloseQuestionKStepsAfterACloseAndKeepsTheGripper) {
+  // Moving forward, the policy closes at step 3 (approved); k = 4: the after-grasp question at
+  // step 7, once. Its No moves the hand as each mode moves it for a held No (still: the policy's
+  // motion waits), the gripper kept closed; no further question.
+  const LanguageConfig lang;
+  const Answer left = small_left_no();
+  for (CorrectionMode mode : {CorrectionMode::kPaper, CorrectionMode::kHold, CorrectionMode::kStill}) {
+    SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+    StoppingPolicy policy(100, 3);
+    SequenceSupervisor supervisor({"Yes.", render_answer(left, lang)});
+    ControllerConfig c = latest_on_image0();
+    c.mode = mode;
+    c.trigger.names = {"gripper", "after-grasp"};
+    c.trigger.after_grasp.steps = 4;
+    Controller controller(policy, &supervisor, c);
+    const std::vector<StepResult> steps = run_steps(controller, env, 4, 16);
+    const EpisodeLog& log = controller.log();
+    ASSERT_EQ(log.calls.size(), 2u) << to_string(mode);
+    EXPECT_EQ(log.calls[0].step, 3);
+    EXPECT_EQ(log.calls[0].trigger, "gripper");
+    EXPECT_EQ(log.calls[1].step, 7);
+    EXPECT_EQ(log.calls[1].trigger, "after-grasp");
+    EXPECT_EQ(log.calls[1].event, GripperEvent::kClose);
+    EXPECT_EQ(log.calls[1].kind, AnswerKind::kNoCorrection);
+    for (int t = 3; t < 16; ++t) EXPECT_EQ(steps[static_cast<std::size_t>(t)].action.gripper(), 1.0) << t;
+    const Action& a = steps[7].action;
+    EXPECT_NEAR(a[kDy], correction_delta(left, c.steps)[kDy], 1e-12) << to_string(mode);
+    EXPECT_NEAR(a[kDx], mode == CorrectionMode::kStill ? 0.0 : 0.01, 1e-9) << to_string(mode);
+    EXPECT_EQ(log.keyframes, 1);
+    EXPECT_EQ(log.corrections, 1);
+    const TriggerCounts& g = log.by_trigger.at("gripper");
+    const TriggerCounts& after = log.by_trigger.at("after-grasp");
+    EXPECT_EQ(g.calls, 1);
+    EXPECT_EQ(g.nos, 0);
+    EXPECT_EQ(after.calls, 1);
+    EXPECT_EQ(after.nos, 1);
+    EXPECT_EQ(after.corrections, 1);
+  }
+  ControllerConfig bad;
+  bad.trigger.names = {"gripper", "after-grasp"};
+  bad.trigger.after_grasp.steps = 0;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad.trigger.after_grasp.steps = 1;
+  bad.trigger.names = {"after-grasp"};
+  EXPECT_THROW(bad.validate(), std::invalid_argument) << "the paper's trigger stays";
+}
+
 // Keeps the image of its first query.
 class ImageKeeper final : public Supervisor {
  public:
@@ -1108,6 +1306,54 @@ TEST(Eval, WritesTablesReportAndRlds) {
   const auto [lo, hi] = wilson_interval(5, 10);
   EXPECT_NEAR(lo, 0.2366, 1e-3);
   EXPECT_NEAR(hi, 0.7634, 1e-3);
+}
+
+TEST(Eval, CountsCallsNosAndCorrectionsPerTrigger) {
+  // fpc (the paper's trigger) beside fpc+after-grasp, the expert with the oracle: each episode row,
+  // each configuration's summary and results.md count the calls per trigger, and they add up.
+  EvalOptions o;
+  o.families = {sim::TaskFamily::kPickPlace};
+  o.trials = 1;
+  o.configs = {"fpc", "fpc+after-grasp"};
+  o.supervisor = "oracle";
+  o.policy = "expert";
+  o.controller.fusion.method = FusionMethod::kLatest;
+  o.controller.trigger.after_grasp.steps = 3;
+  o.out = (work() / "eval_triggers").string();
+  o.sheets = 0;
+  o.progress = false;
+  const nlohmann::json r = run_eval(o);
+  EXPECT_EQ(r["options"]["triggers"], nlohmann::json::array({"gripper"}));
+  EXPECT_EQ(r["options"]["after_grasp"]["steps"], 3);
+  EXPECT_FALSE(r["options"].contains("hesitation")) << "no configuration runs it";
+  EXPECT_EQ(r["configs"]["fpc"]["triggers"], nlohmann::json::array({"gripper"}));
+  EXPECT_EQ(r["configs"]["fpc+after-grasp"]["triggers"], nlohmann::json::array({"gripper", "after-grasp"}));
+  EXPECT_FALSE(r["configs"]["fpc"]["calls_by_trigger"].contains("after-grasp"));
+  const auto& added = r["configs"]["fpc+after-grasp"]["calls_by_trigger"];
+  EXPECT_GE(added["after-grasp"]["calls"].get<int>(), 1) << "the expert closes once at least";
+  EXPECT_DOUBLE_EQ(
+      added["gripper"]["calls_per_episode"].get<double>() + added["after-grasp"]["calls_per_episode"].get<double>(),
+      r["configs"]["fpc+after-grasp"]["supervisor_calls_per_episode"].get<double>());
+  std::ifstream rows(fs::path(o.out) / "episodes.jsonl");
+  int n = 0;
+  for (std::string line; std::getline(rows, line); ++n) {
+    const auto e = nlohmann::json::parse(line);
+    int calls = 0, corrections = 0;
+    for (const auto& [trigger, c] : e["calls_by_trigger"].items()) {
+      calls += c["calls"].get<int>();
+      corrections += c["corrections"].get<int>();
+      int named = 0;
+      for (const auto& call : e["calls"]) named += call["trigger"] == trigger;
+      EXPECT_EQ(named, c["calls"].get<int>()) << trigger;
+    }
+    EXPECT_EQ(calls, e["supervisor_calls"].get<int>()) << line;
+    EXPECT_EQ(corrections, e["corrections"].get<int>()) << line;
+  }
+  EXPECT_EQ(n, 2);
+  EXPECT_NE(read_file((fs::path(o.out) / "results.md").string()).find("Supervisor calls per trigger"),
+            std::string::npos);
+  const EvalConfig both = resolve_config("fpc+hesitation+after-grasp", o);
+  EXPECT_EQ(both.controller.trigger.names, (std::vector<std::string>{"gripper", "hesitation", "after-grasp"}));
 }
 
 }  // namespace

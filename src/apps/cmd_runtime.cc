@@ -71,6 +71,7 @@ struct RuntimeOptions {
   LanguageOptions language;
   std::string tasks = "all", perturb = "0", mode = "hold", on_failure = "fail-open", fusion = "dual-stream";
   std::string on_policy_failure = "fail-safe";
+  std::string triggers = "gripper", hesitation_rule = "still";
   bool force_camera = false;
   bool no_examples = false;
   std::string split = "test", shard = "0/1";
@@ -148,6 +149,29 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--lookahead", c.lookahead, "query the supervisor up to this many steps early (0: off)")
       ->capture_default_str();
+  cmd->add_option("--triggers", r->triggers,
+                  "when the supervisor is asked: gripper (the paper's: a gripper change), plus fpc's hesitation "
+                  "(the hand stalls) and after-grasp (the close question again after a close), comma-separated")
+      ->capture_default_str();
+  cmd->add_option("--hesitation-steps", c.trigger.hesitation.steps,
+                  "hesitation: the window N, steps without a gripper change")
+      ->capture_default_str();
+  cmd->add_option("--hesitation-motion", c.trigger.hesitation.motion,
+                  "hesitation (rule still): asks when the net commanded translation over the window is below this "
+                  "(m)")
+      ->capture_default_str();
+  cmd->add_option("--hesitation-rule", r->hesitation_rule,
+                  "hesitation: still (the hand barely moves), disagree (the fusion's chunks stop agreeing) or either")
+      ->capture_default_str();
+  cmd->add_option("--hesitation-agreement", c.trigger.hesitation.agreement,
+                  "hesitation (rule disagree): asks when the window's mean chunk agreement (a cosine) is below this")
+      ->capture_default_str();
+  cmd->add_option("--hesitation-cooldown", c.trigger.hesitation.cooldown,
+                  "hesitation: at most one question per W steps")
+      ->capture_default_str();
+  cmd->add_option("--after-grasp-steps", c.trigger.after_grasp.steps,
+                  "after-grasp: asks the close question again this many steps after a close")
+      ->capture_default_str();
   cmd->add_option("--replan", c.replan, "query the policy every N steps")->capture_default_str();
   cmd->add_option("--fusion", r->fusion, "fusion method of the base configuration")->capture_default_str();
   cmd->add_option("--alpha", c.fusion.alpha, "fusion alpha")->capture_default_str();
@@ -220,6 +244,9 @@ void resolve(RuntimeOptions* r) {
   o.controller.on_failure = runtime::parse_failure_policy(r->on_failure);
   o.controller.on_policy_failure = runtime::parse_failure_policy(r->on_policy_failure);
   o.controller.fusion.method = parse_fusion_method(r->fusion);
+  o.controller.trigger.names = parse_trigger_names(r->triggers);
+  o.controller.trigger.hesitation.rule = parse_hesitation_rule(r->hesitation_rule);
+  o.controller.trigger.validate();
   r->language.resolve();
   o.controller.language = r->language.language;
   o.controller.supervisor_camera = runtime::resolve_supervisor_camera(o.controller.supervisor_camera, o.supervisor,
@@ -289,8 +316,8 @@ void add_runtime_commands(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand("eval", "closed-loop evaluation: tasks x trials x configurations, report");
     cmd->add_option("--configs", r->eval.configs,
                     "configurations: fpc, no-supervisor, no-correction, no-correction-data, no-examples, latest, mean, "
-                    "no-decay, act, "
-                    "adaptive, each with optional +perturb, +oracle, +paper, +hold, +lookahead")
+                    "no-decay, act, adaptive, each with optional +perturb, +oracle, +paper, +hold, +lookahead, "
+                    "+hesitation, +after-grasp")
         ->delimiter(',')
         ->capture_default_str();
     add_controller_options(cmd, r.get());

@@ -30,4 +30,8 @@ Action fuse_mean(std::span<const Action> predictions);
 Action fuse_act(std::span<const Action> predictions, double k);
 Action fuse_adaptive(std::span<const Action> predictions, double alpha, double eps);
 
+// How much the predictions for this step agree: the mean of dual-stream's sim_k (Algorithm 1: the
+// pose's cosine similarity of a_t^(k) with the newest a_t^(0)) over k >= 1; NaN with fewer than two.
+double pose_agreement(std::span<const Action> predictions, double eps);
+
 }  // namespace fpc

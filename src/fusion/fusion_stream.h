@@ -18,7 +18,13 @@ class FusionStream {
 
   // Adds the chunk predicted at this step (horizon rows) and returns the fused action.
   Action step(std::span<const Action> chunk);
-  void reset() { history_.clear(); }
+  void reset() {
+    history_.clear();
+    fused_ = 0;
+  }
+  // The last step's predictions' agreement (pose_agreement, whatever the method; it does not
+  // change the fused action): NaN before a step, or with one prediction.
+  double agreement() const;
 
   const ChunkHistory& history() const { return history_; }
   const Fuser& fuser() const { return *fuser_; }
@@ -27,6 +33,8 @@ class FusionStream {
   std::unique_ptr<Fuser> fuser_;
   ChunkHistory history_;
   std::vector<Action> scratch_;
+  int fused_ = 0;  // predictions fused at the last step (scratch_'s first rows)
+  double eps_;
 };
 
 }  // namespace fpc

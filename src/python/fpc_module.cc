@@ -215,6 +215,19 @@ std::string models_dir() {
   return "models";
 }
 
+// triggers=: "gripper,hesitation" or ["gripper", "hesitation"].
+std::vector<std::string> trigger_names_of(const py::object& triggers) {
+  if (py::isinstance<py::str>(triggers)) return parse_trigger_names(triggers.cast<std::string>());
+  if (!py::isinstance<py::sequence>(triggers))
+    throw py::value_error("triggers: expected a comma list (\"gripper,hesitation\") or a list of names");
+  std::vector<std::string> names;
+  for (const py::handle& name : triggers.cast<py::sequence>()) {
+    if (!py::isinstance<py::str>(name)) throw py::value_error("triggers: the names must be strings");
+    names.push_back(name.cast<std::string>());
+  }
+  return names;
+}
+
 class PyController {
  public:
   PyController(py::object policy, std::optional<PySupervisor> supervisor, const std::string& fusion, int history,
@@ -222,8 +235,18 @@ class PyController {
                const std::string& on_failure, const std::string& on_policy_failure,
                const std::string& supervisor_camera, std::vector<std::string> policy_cameras, int threads,
                double policy_timeout, int policy_retries, const std::string& policy_spec, double small_step,
-               double large_step, int settle_steps, int correction_steps, double lift) {
+               double large_step, int settle_steps, int correction_steps, double lift, const py::object& triggers,
+               int hesitation_steps, double hesitation_motion, int hesitation_cooldown,
+               const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps) {
     runtime::ControllerConfig c;
+    c.trigger.names = trigger_names_of(triggers);
+    c.trigger.hesitation.steps = hesitation_steps;
+    c.trigger.hesitation.motion = hesitation_motion;
+    c.trigger.hesitation.cooldown = hesitation_cooldown;
+    c.trigger.hesitation.rule = parse_hesitation_rule(hesitation_rule);
+    c.trigger.hesitation.agreement = hesitation_agreement;
+    c.trigger.after_grasp.steps = after_grasp_steps;
+    c.trigger.validate();
     c.settle_steps = settle_steps;
     c.correction_steps = correction_steps;
     c.lift = lift;
@@ -315,7 +338,8 @@ class PyController {
     d["policy_ms"] = 1000 * last_.timing.policy_s;
     d["supervisor_ms"] = 1000 * last_.timing.supervisor_s;
     const auto& calls = controller_->log().calls;
-    if (last_.timing.keyframe && !calls.empty() && calls.back().step == controller_->steps() - 1) {
+    if (last_.timing.asked && !calls.empty() && calls.back().step == controller_->steps() - 1) {
+      d["supervisor_trigger"] = calls.back().trigger;
       d["supervisor_kind"] = runtime::to_string(calls.back().kind);
       d["supervisor_text"] = calls.back().text;
     }
@@ -326,11 +350,14 @@ class PyController {
     const runtime::EpisodeLog& l = controller_->log();
     py::list calls;
     for (const auto& c : l.calls)
-      calls.append(py::dict("step"_a = c.step, "event"_a = std::string(to_string(c.event)),
+      calls.append(py::dict("step"_a = c.step, "trigger"_a = c.trigger, "event"_a = std::string(to_string(c.event)),
                             "kind"_a = runtime::to_string(c.kind), "text"_a = c.text));
+    py::dict by_trigger;
+    for (const auto& [name, n] : l.by_trigger)
+      by_trigger[name.c_str()] = py::dict("calls"_a = n.calls, "nos"_a = n.nos, "corrections"_a = n.corrections);
     return py::dict("steps"_a = l.steps, "keyframes"_a = l.keyframes, "corrections"_a = l.corrections,
                     "supervisor_failures"_a = l.supervisor_failures, "policy_failures"_a = l.policy_failures,
-                    "stopped"_a = l.stopped, "calls"_a = calls);
+                    "stopped"_a = l.stopped, "calls"_a = calls, "by_trigger"_a = by_trigger);
   }
 
   std::vector<std::string> cameras() const { return controller_->cameras(); }
@@ -564,7 +591,9 @@ PYBIND11_MODULE(_fpc, m) {
 
   py::class_<PyTrigger>(m, "Trigger", "The keyframe trigger |g_t - g_{t-1}| > delta_g (paper Eq. g).")
       .def(py::init([](double delta_g) {
-             return PyTrigger{GripperTrigger{}, TriggerConfig{delta_g}};
+             PyTrigger t;
+             t.config.delta_g = delta_g;
+             return t;
            }),
            "delta_g"_a = 0.5)
       .def(
@@ -636,20 +665,28 @@ PYBIND11_MODULE(_fpc, m) {
   py::class_<PyController>(m, "Controller", "FPC's closed loop, step by step, for a harness that owns the environment.")
       .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double,
                     const std::string&, int, int, const std::string&, const std::string&, const std::string&,
-                    std::vector<std::string>, int, double, int, const std::string&, double, double, int, int, double>(),
+                    std::vector<std::string>, int, double, int, const std::string&, double, double, int, int, double,
+                    const py::object&, int, double, int, const std::string&, double, int>(),
            "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
            "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
            "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
            "policy_cameras"_a = std::vector<std::string>{"image_1"}, "threads"_a = 1, "policy_timeout"_a = 10.0,
            "policy_retries"_a = 1, "policy_spec"_a = "auto", "small_step"_a = 0.01, "large_step"_a = 0.1,
-           "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0,
+           "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0, "triggers"_a = "gripper",
+           "hesitation_steps"_a = 8, "hesitation_motion"_a = 0.01, "hesitation_cooldown"_a = 20,
+           "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5,
            "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
            "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
            "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
            "policy's motion waiting. lift > 0: at a close, those steps between as many up (+lift in z each) and "
-           "down. policy: a model directory, TorchScript file, server URL (ws://, http://.../act, "
-           ".../api/inference), or a "
-           "callable observation -> [H, 7] chunk (it sees policy_cameras' images).")
+           "down. triggers: when the supervisor is asked, \"gripper\" (the paper's: a gripper change) plus fpc's "
+           "\"hesitation\" (the hand stalls with the gripper unchanged for hesitation_steps, its net commanded "
+           "motion below hesitation_motion; or, hesitation_rule \"disagree\" / \"either\", the fusion's chunk "
+           "agreement below hesitation_agreement; at most once per hesitation_cooldown steps) and \"after-grasp\" "
+           "(the close question again after_grasp_steps after a close), as \"gripper,hesitation\" or a list; "
+           "log()[\"calls\"] names each call's trigger. policy: a model directory, TorchScript file, server URL "
+           "(ws://, http://.../act, .../api/inference), or a callable observation -> [H, 7] chunk (it sees "
+           "policy_cameras' images).")
       .def("reset", &PyController::reset, "instruction"_a, "seed"_a = 0, "Starts an episode.")
       .def("step", &PyController::step, "observation"_a,
            "observation: {camera: uint8 [H, W, 3], 'state': [7], optional 'commanded_position', 'workspace'} -> the "

@@ -64,6 +64,7 @@ void ControllerConfig::validate() const {
   language.validate();
   steps.validate();
   safety.validate();
+  trigger.validate();
   if (replan < 1) throw std::invalid_argument("controller: replan must be >= 1");
   if (max_retries < 0) throw std::invalid_argument("controller: max_retries must be >= 0");
   if (!(std::isfinite(step_growth) && step_growth >= 1))
@@ -147,6 +148,7 @@ struct Controller::PendingQuery {
 Controller::Controller(learn::PolicyBackend& policy, Supervisor* supervisor, const ControllerConfig& c)
     : policy_(policy), supervisor_(supervisor), config_(c), safety_(c.safety) {
   config_.validate();
+  triggers_ = make_triggers(config_.trigger);
   policy_cameras_ = policy_.cameras();
   cameras_ = policy_cameras_;
   if (supervisor_) {
@@ -167,6 +169,15 @@ const Frame& Controller::supervisor_frame(const Observation& obs) {
   if (supervisor_views_.size() == 1) return obs.images[static_cast<std::size_t>(supervisor_index_)];
   compose_views(obs, supervisor_views_, composite_);
   return composite_;
+}
+
+SupervisorQuery Controller::query(const Observation& obs, GripperEvent event) {
+  SupervisorQuery q;
+  q.image = &supervisor_frame(obs);
+  q.instruction = instruction_;
+  q.event = event;
+  q.prompt = build_prompt(instruction_, event, config_.language, config_.prompt);
+  return q;
 }
 
 Action Controller::grown_correction(const Answer& answer) {
@@ -190,6 +201,13 @@ void Controller::finish_pending() {
   pending_.reset();
 }
 
+EpisodeLog Controller::fresh_log() const {
+  EpisodeLog log;
+  log.cameras = cameras_;
+  for (const auto& trigger : triggers_) log.by_trigger[std::string(trigger->name())];
+  return log;
+}
+
 void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   finish_pending();
   instruction_ = instruction;
@@ -199,117 +217,101 @@ void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   settle_left_ = 0;
   path_.clear();
   fusion_.reset();
+  for (auto& trigger : triggers_) trigger->reset();
+  executed_ = Action{};
   safety_ = SafetyLayer(config_.safety);
   chunk_.clear();
   all_frames_.clear();
-  log_ = EpisodeLog{};
-  log_.cameras = cameras_;
+  log_ = fresh_log();
 }
 
-StepResult Controller::step(Observation& obs, StepContext& ctx) {
-  const ControllerConfig& c = config_;
-  if (obs.images.size() < cameras_.size())
-    throw std::invalid_argument("controller: the observation has " + std::to_string(obs.images.size()) +
-                                " images, the controller needs " + std::to_string(cameras_.size()));
-  const int t = t_;
-  StepResult result;
-  StepTiming& timing = result.timing;
-  auto t1 = Clock::now();
-  bool stop = false;
-
-  auto make_query = [&](GripperEvent event) {
-    SupervisorQuery q;
-    q.image = &supervisor_frame(obs);
-    q.instruction = instruction_;
-    q.event = event;
-    q.prompt = build_prompt(instruction_, event, c.language, c.prompt);
-    return q;
-  };
-
-  // The VLA's chunk: every `replan` steps; in between the last chunk advances one row.
-  auto advance = [&] {
-    if (chunk_.size() > 1) {
-      std::rotate(chunk_.begin(), chunk_.begin() + 1, chunk_.end());
-      chunk_.back() = chunk_[chunk_.size() - 2];
-    }
-  };
-  if (chunk_.empty() || t % c.replan == 0) {
-    learn::PolicyObservation po;
-    for (std::size_t i = 0; i < policy_cameras_.size(); ++i) po.images.push_back(obs.images[i].rgb.data());
-    if (!obs.images.empty()) {
-      po.width = obs.images[0].width;
-      po.height = obs.images[0].height;
-    }
-    po.pose = obs.pose;
-    po.state = obs.state;
-    po.gripper = safety_.gripper();
-    po.instruction = instruction_;
-    try {
-      std::vector<Action> next = policy_.predict(po, c.seed * 1000003ull + static_cast<std::uint64_t>(t));
-      if (next.empty()) throw std::runtime_error("policy returned an empty chunk");
-      // Every backend's answer is bounded before the fusion's chunk history (H chunks of H rows)
-      // takes it: a remote one by its spec's action.max_rows, any other one here.
-      if (next.size() > static_cast<std::size_t>(policy::kMaxChunkRows))
-        throw std::runtime_error("policy returned a chunk of " + std::to_string(next.size()) + " rows (at most " +
-                                 std::to_string(policy::kMaxChunkRows) + ")");
-      chunk_ = std::move(next);
-    } catch (const learn::PolicyUnavailable& e) {
-      ++log_.policy_failures;
-      log_.policy_error = e.what();
-      timing.policy_failed = true;
-      if (c.on_policy_failure == FailurePolicy::kFailSafe) stop = true;
-      advance();  // fail-open: the rows left of the last chunk (none: hold below)
-    }
-  } else {
-    advance();
+void Controller::advance_chunk() {
+  if (chunk_.size() > 1) {
+    std::rotate(chunk_.begin(), chunk_.begin() + 1, chunk_.end());
+    chunk_.back() = chunk_[chunk_.size() - 2];
   }
-  auto t2 = Clock::now();
-  timing.policy_s = seconds(t1, t2);
+}
 
+bool Controller::policy_chunk(const Observation& obs, StepTiming& timing) {
+  const ControllerConfig& c = config_;
+  if (!chunk_.empty() && t_ % c.replan != 0) {
+    advance_chunk();
+    return true;
+  }
+  learn::PolicyObservation po;
+  for (std::size_t i = 0; i < policy_cameras_.size(); ++i) po.images.push_back(obs.images[i].rgb.data());
+  if (!obs.images.empty()) {
+    po.width = obs.images[0].width;
+    po.height = obs.images[0].height;
+  }
+  po.pose = obs.pose;
+  po.state = obs.state;
+  po.gripper = safety_.gripper();
+  po.instruction = instruction_;
+  try {
+    std::vector<Action> next = policy_.predict(po, c.seed * 1000003ull + static_cast<std::uint64_t>(t_));
+    if (next.empty()) throw std::runtime_error("policy returned an empty chunk");
+    // Every backend's answer is bounded before the fusion's chunk history (H chunks of H rows)
+    // takes it: a remote one by its spec's action.max_rows, any other one here.
+    if (next.size() > static_cast<std::size_t>(policy::kMaxChunkRows))
+      throw std::runtime_error("policy returned a chunk of " + std::to_string(next.size()) + " rows (at most " +
+                               std::to_string(policy::kMaxChunkRows) + ")");
+    chunk_ = std::move(next);
+  } catch (const learn::PolicyUnavailable& e) {
+    ++log_.policy_failures;
+    log_.policy_error = e.what();
+    timing.policy_failed = true;
+    advance_chunk();  // fail-open: the rows left of the last chunk (none: hold below)
+    return c.on_policy_failure != FailurePolicy::kFailSafe;
+  }
+  return true;
+}
+
+Action Controller::fuse(bool have_chunk) {
   Action proposed;
   proposed.gripper() = safety_.gripper();
-  const bool have_chunk = !chunk_.empty() && !stop;
   if (have_chunk) {
-    if (!fusion_) fusion_.emplace(c.fusion, static_cast<int>(chunk_.size()));
+    if (!fusion_) fusion_.emplace(config_.fusion, static_cast<int>(chunk_.size()));
     if (static_cast<int>(chunk_.size()) != fusion_->history().horizon())
       throw std::runtime_error("policy changed its chunk length mid-episode (" +
                                std::to_string(fusion_->history().horizon()) + " rows, then " +
                                std::to_string(chunk_.size()) + ")");
     proposed = fusion_->step(chunk_);
   }
-  const double g_exec = safety_.gripper();
   if (std::isfinite(proposed.gripper())) proposed.gripper() = binarize(proposed.gripper());
-  // After a corrected No: the rest of its steps ((up,) across, (down)), then settle_steps of no
-  // motion; the gripper kept, nobody asked.
-  auto next_path_step = [&] {
-    const Action a = no_motion(g_exec) + path_.front();
-    path_.pop_front();
-    return a;
-  };
-  const bool settling = have_chunk && (!path_.empty() || settle_left_ > 0);
-  if (settling && !path_.empty()) {
-    proposed = next_path_step();
-  } else if (settling) {
-    --settle_left_;
-    proposed = no_motion(g_exec);
-  }
-  const bool keyframe =
-      have_chunk && std::isfinite(proposed.gripper()) && is_keyframe(g_exec, proposed.gripper(), c.trigger.delta_g);
-  timing.keyframe = keyframe;
-  double supervisor_wait = 0, disturb_s = 0;
+  return proposed;
+}
 
-  // Lookahead: the newest chunk already changes the gripper a few steps ahead: ask now.
+Action Controller::next_path_step(double g_exec) {
+  const Action a = no_motion(g_exec) + path_.front();
+  path_.pop_front();
+  return a;
+}
+
+bool Controller::settle(double g_exec, Action& proposed) {
+  if (!path_.empty()) {
+    proposed = next_path_step(g_exec);
+    return true;
+  }
+  if (settle_left_ <= 0) return false;
+  --settle_left_;
+  proposed = no_motion(g_exec);
+  return true;
+}
+
+void Controller::lookahead(const Observation& obs, bool have_chunk, bool keyframe, bool settling, double g_exec) {
+  const ControllerConfig& c = config_;
   if (supervisor_ && have_chunk && c.lookahead > 0 && !keyframe && !settling && !pending_) {
     const int reach = std::min<int>(c.lookahead, static_cast<int>(chunk_.size()) - 1);
     for (int k = 1; k <= reach; ++k) {
       const double g = chunk_[static_cast<std::size_t>(k)].gripper();
       if (!std::isfinite(g) || binarize(g) == g_exec) continue;
       const GripperEvent event = binarize(g) > g_exec ? GripperEvent::kClose : GripperEvent::kOpen;
-      SupervisorQuery q = make_query(event);
+      SupervisorQuery q = query(obs, event);
       auto image = std::make_shared<Frame>(*q.image);  // the query outlives this step's observation
       pending_ = std::make_unique<PendingQuery>();
       pending_->event = event;
-      pending_->step = t;
+      pending_->step = t_;
       Supervisor* supervisor = supervisor_;
       pending_->reply = std::async(std::launch::async, [supervisor, q, image]() mutable {
         q.image = image.get();
@@ -317,94 +319,168 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
       });
       break;
     }
-  } else if (pending_ && !keyframe && t - pending_->step > c.lookahead + 2) {
+  } else if (pending_ && !keyframe && t_ - pending_->step > c.lookahead + 2) {
     finish_pending();  // the policy changed its mind
   }
+}
+
+double Controller::ask_supervisor(const Question& question, const Observation& obs, double g_exec, Action& proposed,
+                                  bool& stop) {
+  const ControllerConfig& c = config_;
+  const GripperEvent event = question.event;
+  TriggerCounts& counts = log_.by_trigger[std::string(triggers_[question.trigger]->name())];
+  SupervisorCall call;
+  call.step = t_;
+  call.trigger = std::string(triggers_[question.trigger]->name());
+  call.event = event;
+  Classified answer;
+  auto w0 = Clock::now();
+  if (pending_ && pending_->event == event) {
+    const SupervisorReply reply = pending_->reply.get();
+    pending_.reset();
+    answer = classify(reply, c.language);
+    if (answer.kind == AnswerKind::kYes) {  // an early No is asked again on the current image
+      call.early = true;
+      call.text = reply.text;
+      ++log_.early_used;
+    }
+  } else {
+    finish_pending();
+  }
+  if (!call.early) {
+    const SupervisorReply reply = supervisor_->ask(query(obs, event));
+    answer = classify(reply, c.language);
+    call.text = reply.ok ? reply.text : reply.error;
+  }
+  const double wait = seconds(w0, Clock::now());
+  call.wait_s = wait;
+  call.kind = answer.kind;
+  ++counts.calls;
+  switch (answer.kind) {
+    case AnswerKind::kYes:
+      retries_ = 0;
+      break;
+    case AnswerKind::kNoCorrection:
+    case AnswerKind::kNoBare: {
+      ++counts.nos;
+      // A gripper change is held (hold / still) up to max_retries Nos in a row; the other
+      // triggers' questions hold no change, so their Nos move the hand as a held No does.
+      const bool held = c.mode != CorrectionMode::kPaper && (!question.keyframe || retries_ < c.max_retries);
+      if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
+      const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
+      // Up and down around a move with the fingers open about an object (at a close, or asked
+      // whether to close), never while holding one.
+      const bool lifted = c.lift > 0 && event == GripperEvent::kClose && g_exec < 0.5;
+      if (corrected && held && (lifted || c.correction_steps > 1)) {
+        // (up,) across, (down,): this step is the path's first
+        const auto n = static_cast<std::size_t>(c.correction_steps);
+        Action up, down;
+        up[kDz] = c.lift;
+        down[kDz] = -c.lift;
+        path_.clear();
+        if (lifted) path_.insert(path_.end(), n, up);
+        path_.insert(path_.end(), n, grown_correction(answer.answer));
+        if (lifted) path_.insert(path_.end(), n, down);
+        proposed = next_path_step(g_exec);
+        ++log_.corrections;
+        ++counts.corrections;
+      } else if (corrected) {
+        proposed = proposed + grown_correction(answer.answer);
+        ++log_.corrections;
+        ++counts.corrections;
+      }
+      if (held) {
+        proposed.gripper() = g_exec;
+        if (question.keyframe) ++retries_;
+        if (corrected) settle_left_ = c.settle_steps;
+      } else {
+        retries_ = 0;
+      }
+      break;
+    }
+    case AnswerKind::kMalformed:
+    case AnswerKind::kFailed:
+      ++log_.supervisor_failures;
+      if (c.on_failure == FailurePolicy::kFailSafe) stop = true;  // held by the caller
+      break;
+  }
+  log_.calls.push_back(std::move(call));
+  return wait;
+}
+
+std::optional<Controller::Question> Controller::triggers(const Observation& obs, const Action& proposed,
+                                                         bool have_chunk, bool settling, double g_exec) {
+  TriggerInput in;
+  in.step = t_;
+  in.gripper = g_exec;
+  in.proposed = proposed;
+  in.proposal = have_chunk;
+  in.settling = settling;
+  in.can_ask = supervisor_ && have_chunk && !settling;
+  in.pose = obs.pose;
+  in.executed = executed_;
+  if (have_chunk) in.agreement = fusion_->agreement();
+  // The paper's trigger first: a keyframe is one whether or not a supervisor is there to ask (it
+  // is counted, and disturbed). fpc's triggers ask only when nobody else does: no keyframe, no
+  // lookahead query in flight.
+  std::optional<Question> question;
+  if (const auto event = triggers_.front()->update(in)) question = Question{0, *event, true};
+  lookahead(obs, have_chunk, question.has_value(), settling, g_exec);
+  in.can_ask = in.can_ask && !question && !pending_;
+  for (std::size_t i = 1; i < triggers_.size(); ++i) {
+    const auto event = triggers_[i]->update(in);  // each updates at every step, asking or not
+    if (event && in.can_ask) {
+      question = Question{i, *event, false};
+      in.can_ask = false;  // one question a step
+    }
+  }
+  return question;
+}
+
+Action Controller::safe(const Action& proposed, const StepContext& ctx) {
+  executed_ = safety_.apply(proposed, t_, ctx.commanded, ctx.workspace);
+  return executed_;
+}
+
+StepResult Controller::step(Observation& obs, StepContext& ctx) {
+  const ControllerConfig& c = config_;
+  if (obs.images.size() < cameras_.size())
+    throw std::invalid_argument("controller: the observation has " + std::to_string(obs.images.size()) +
+                                " images, the controller needs " + std::to_string(cameras_.size()));
+  StepResult result;
+  StepTiming& timing = result.timing;
+  auto t1 = Clock::now();
+  bool stop = !policy_chunk(obs, timing);
+  auto t2 = Clock::now();
+  timing.policy_s = seconds(t1, t2);
+
+  const bool have_chunk = !chunk_.empty() && !stop;
+  const double g_exec = safety_.gripper();
+  Action proposed = fuse(have_chunk);
+  const bool settling = have_chunk && settle(g_exec, proposed);
+
+  const std::optional<Question> question = triggers(obs, proposed, have_chunk, settling, g_exec);
+  const bool keyframe = question && question->keyframe;
+  timing.keyframe = keyframe;
+  double supervisor_wait = 0, disturb_s = 0;
 
   if (keyframe) {
     ++log_.keyframes;
-    const GripperEvent event = keyframe_event(g_exec, proposed.gripper());
     auto d0 = Clock::now();
     if (retries_ == 0 && ctx.disturb && ctx.disturb(obs, ctx)) {  // once per gripper change, not on its retries
       ++log_.disturbances;
       finish_pending();  // an early answer saw the undisturbed pose
     }
     disturb_s = seconds(d0, Clock::now());
-    if (supervisor_) {
-      SupervisorCall call;
-      call.step = t;
-      call.event = event;
-      Classified answer;
-      auto w0 = Clock::now();
-      if (pending_ && pending_->event == event) {
-        const SupervisorReply reply = pending_->reply.get();
-        pending_.reset();
-        answer = classify(reply, c.language);
-        if (answer.kind == AnswerKind::kYes) {  // an early No is asked again on the current image
-          call.early = true;
-          call.text = reply.text;
-          ++log_.early_used;
-        }
-      } else {
-        finish_pending();
-      }
-      if (!call.early) {
-        const SupervisorReply reply = supervisor_->ask(make_query(event));
-        answer = classify(reply, c.language);
-        call.text = reply.ok ? reply.text : reply.error;
-      }
-      supervisor_wait = seconds(w0, Clock::now());
-      call.wait_s = supervisor_wait;
-      call.kind = answer.kind;
-      switch (answer.kind) {
-        case AnswerKind::kYes:
-          retries_ = 0;
-          break;
-        case AnswerKind::kNoCorrection:
-        case AnswerKind::kNoBare: {
-          const bool held = c.mode != CorrectionMode::kPaper && retries_ < c.max_retries;
-          if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
-          const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
-          const bool lifted = c.lift > 0 && event == GripperEvent::kClose;
-          if (corrected && held && (lifted || c.correction_steps > 1)) {
-            // (up,) across, (down,): this step is the path's first
-            const auto n = static_cast<std::size_t>(c.correction_steps);
-            Action up, down;
-            up[kDz] = c.lift;
-            down[kDz] = -c.lift;
-            path_.clear();
-            if (lifted) path_.insert(path_.end(), n, up);
-            path_.insert(path_.end(), n, grown_correction(answer.answer));
-            if (lifted) path_.insert(path_.end(), n, down);
-            proposed = next_path_step();
-            ++log_.corrections;
-          } else if (corrected) {
-            proposed = proposed + grown_correction(answer.answer);
-            ++log_.corrections;
-          }
-          if (held) {
-            proposed.gripper() = g_exec;
-            ++retries_;
-            if (corrected) settle_left_ = c.settle_steps;
-          } else {
-            retries_ = 0;
-          }
-          break;
-        }
-        case AnswerKind::kMalformed:
-        case AnswerKind::kFailed:
-          ++log_.supervisor_failures;
-          if (c.on_failure == FailurePolicy::kFailSafe) stop = true;  // held below
-          break;
-      }
-      log_.calls.push_back(std::move(call));
-    }
   } else if (!settling) {
-    retries_ = 0;
+    retries_ = 0;  // no gripper change is held
+  }
+  if (question && supervisor_) {
+    timing.asked = true;
+    supervisor_wait = ask_supervisor(*question, obs, g_exec, proposed, stop);
   }
 
-  if (stop) proposed = no_motion(g_exec);  // hold: the gripper as it is
-  result.action = safety_.apply(proposed, t, ctx.commanded, ctx.workspace);
+  result.action = safe(stop ? no_motion(g_exec) : proposed, ctx);  // a stop holds: the gripper as it is
   result.stop = stop;
   auto t3 = Clock::now();
   timing.supervisor_s = supervisor_wait;
@@ -432,8 +508,7 @@ EpisodeLog Controller::finish() {
     }
   }
   all_frames_.clear();
-  log_ = EpisodeLog{};
-  log_.cameras = cameras_;
+  log_ = fresh_log();
   return out;
 }
 

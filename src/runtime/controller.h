@@ -1,6 +1,7 @@
 // The FPC-VLA closed loop (paper Fig. 2, Algorithm 2), one episode step by step:
-//   observation -> VLA chunk -> chunk history -> dual-stream fusion -> keyframe trigger ->
-//   supervisor (prompt, answer, parser) -> correction -> safety limits -> environment.
+//   observation -> VLA chunk -> chunk history -> dual-stream fusion -> triggers (the paper's:
+//   a gripper change; fpc's opt-in others) -> supervisor (prompt, answer, parser) -> correction
+//   -> safety limits -> environment.
 // The Controller is step-wise (reset / step(observation) -> action), so that whoever owns the
 // environment drives it: run_episode (fpc's MuJoCo suite), `fpc serve` (one controller per
 // connection, a remote harness owns the robot) and the Python module.
@@ -10,6 +11,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -74,6 +76,12 @@ struct ControllerConfig {
   PromptConfig prompt;
   LanguageConfig language;
   CorrectionConfig steps;  // Small / Large step sizes
+  // Which triggers ask (names: gripper, the paper's and the default, plus fpc's opt-in hesitation
+  // and after-grasp) and their parameters (supervisor/trigger.h). A question from hesitation or
+  // after-grasp never changes the gripper: a No with a correction moves the hand as `mode` does
+  // for a held No (hold / still: the gripper kept; settle_steps, correction_steps and lift, the
+  // latter only with the gripper open, as after a gripper change's No), and is no retry:
+  // max_retries bounds how long a gripper change is held, and these hold none.
   TriggerConfig trigger;
   FailurePolicy on_failure = FailurePolicy::kFailOpen;
   // The policy failed to answer (learn::PolicyUnavailable: down, timed out past its retries):
@@ -94,6 +102,7 @@ std::string to_string(AnswerKind kind);
 
 struct SupervisorCall {
   int step = 0;
+  std::string trigger = "gripper";  // which trigger asked
   GripperEvent event = GripperEvent::kClose;
   AnswerKind kind = AnswerKind::kYes;
   std::string text;    // the answer text (or the transport error)
@@ -102,7 +111,8 @@ struct SupervisorCall {
 };
 
 struct StepTiming {
-  bool keyframe = false;
+  bool keyframe = false;       // the paper's trigger fired (a gripper change), asked or not
+  bool asked = false;          // the supervisor was asked at this step (by any trigger)
   bool policy_failed = false;  // the policy did not answer this step (on_policy_failure applied)
   double policy_s = 0, supervisor_s = 0, runtime_s = 0, env_s = 0;
   double latency_s() const { return policy_s + supervisor_s + runtime_s; }  // what a robot waits for
@@ -113,6 +123,13 @@ struct RecordedStep {
   Action action;            // executed
 };
 
+// One trigger's share of an episode's supervisor calls.
+struct TriggerCounts {
+  int calls = 0;
+  int nos = 0;          // answers No (with or without a correction)
+  int corrections = 0;  // corrections carried out
+};
+
 struct EpisodeLog {
   int steps = 0;
   Outcome outcome;
@@ -121,6 +138,7 @@ struct EpisodeLog {
   int policy_failures = 0;
   std::string policy_error;  // the last policy failure's message
   std::vector<SupervisorCall> calls;
+  std::map<std::string, TriggerCounts> by_trigger;  // every configured trigger, zeros included
   std::vector<StepTiming> timing;
   SafetyEvents safety;
   std::vector<std::string> cameras;  // the order of every observation's images
@@ -171,11 +189,44 @@ class Controller {
 
  private:
   struct PendingQuery;
+  // A trigger's question at this step: which trigger (an index into triggers_), what it asks.
+  struct Question {
+    std::size_t trigger = 0;
+    GripperEvent event = GripperEvent::kClose;
+    bool keyframe = false;  // the paper's trigger: about the gripper change proposed now
+  };
+
+  // The stages of one step, in order.
+  // The VLA's chunk, every `replan` steps (in between the last chunk advances a row); false when
+  // the policy failed and fail-safe stops the episode.
+  bool policy_chunk(const Observation& obs, StepTiming& timing);
+  void advance_chunk();
+  // The fused action for this step, its gripper binarised (the executed gripper without a chunk).
+  Action fuse(bool have_chunk);
+  // After a corrected No: the rest of its steps ((up,) across, (down)), then settle_steps of no
+  // motion, the gripper kept, nobody asked. Replaces `proposed`; false when not settling.
+  bool settle(double g_exec, Action& proposed);
+  Action next_path_step(double g_exec);
+  // Every trigger, updated: the question asked at this step, if any (the paper's trigger first,
+  // then the lookahead, then fpc's).
+  std::optional<Question> triggers(const Observation& obs, const Action& proposed, bool have_chunk, bool settling,
+                                   double g_exec);
+  // Lookahead: the newest chunk already changes the gripper a few steps ahead: ask now, in the
+  // background; or drop a query the policy no longer needs.
+  void lookahead(const Observation& obs, bool have_chunk, bool keyframe, bool settling, double g_exec);
+  // Asks the supervisor the question and applies the answer to `proposed` (correction mode,
+  // retries); returns the seconds waited. fail-safe on a failed answer sets `stop`.
+  double ask_supervisor(const Question& question, const Observation& obs, double g_exec, Action& proposed, bool& stop);
+  // The safety layer's action for this step (what executes).
+  Action safe(const Action& proposed, const StepContext& ctx);
+
+  SupervisorQuery query(const Observation& obs, GripperEvent event);
   void finish_pending();
   // The image the supervisor sees: its camera's, or its views side by side.
   const Frame& supervisor_frame(const Observation& obs);
   // The answer's correction [dx, dy, dz, 0, 0, drz, 0], its Small steps grown (step_growth).
   Action grown_correction(const Answer& answer);
+  EpisodeLog fresh_log() const;
 
   learn::PolicyBackend& policy_;
   Supervisor* supervisor_;
@@ -191,6 +242,8 @@ class Controller {
   std::deque<Action> path_;                    // the rest of a correction's (up,) across, (down) steps, in order
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
+  std::vector<std::unique_ptr<Trigger>> triggers_;  // the paper's first
+  Action executed_;                                 // the action executed at the last step
   SafetyLayer safety_;
   std::vector<Action> chunk_;
   std::vector<Frame> all_frames_;

@@ -95,9 +95,11 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
       c.controller.mode = parse_correction_mode(m);
     } else if (m == "lookahead") {
       if (c.controller.lookahead == 0) c.controller.lookahead = 5;
+    } else if (m == "hesitation" || m == "after-grasp") {
+      if (!c.controller.trigger.uses(m)) c.controller.trigger.names.push_back(m);
     } else {
       throw std::invalid_argument("eval config '" + spec + "': unknown modifier '+" + m +
-                                  "' (perturb, oracle, paper, hold, still, lookahead, cross)");
+                                  "' (perturb, oracle, paper, hold, still, lookahead, hesitation, after-grasp, cross)");
     }
   }
   if (c.supervised && c.supervisor != "embedded" && c.supervisor != "oracle" && c.supervisor != "openai")
@@ -385,6 +387,7 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"alpha", c.fusion.alpha},
                             {"lambda", c.fusion.lambda},
                             {"delta_g", c.trigger.delta_g},
+                            {"triggers", c.trigger.names},
                             {"max_translation", c.safety.max_translation},
                             {"debounce", c.safety.debounce_steps},
                             {"image_size", o.image_size},
@@ -393,6 +396,18 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                             {"jobs", o.jobs},
                             {"variant", o.variant}};
   for (auto f : o.families) options["tasks"].push_back(sim::to_string(f));
+  // fpc's added triggers' parameters, where a configuration runs them (a run of the paper's
+  // trigger alone has none to name).
+  for (const auto& cfg : configs) {
+    const TriggerConfig& tc = cfg.controller.trigger;
+    if (tc.uses("hesitation"))
+      options["hesitation"] = {{"steps", tc.hesitation.steps},
+                               {"motion", tc.hesitation.motion},
+                               {"cooldown", tc.hesitation.cooldown},
+                               {"rule", to_string(tc.hesitation.rule)},
+                               {"agreement", tc.hesitation.agreement}};
+    if (tc.uses("after-grasp")) options["after_grasp"] = {{"steps", tc.after_grasp.steps}};
+  }
   nlohmann::json meta = nlohmann::json::array();
   for (const auto& cfg : configs)
     meta.push_back({{"name", cfg.name},
@@ -400,11 +415,14 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                     {"supervisor", cfg.supervised ? cfg.supervisor : "none"},
                     {"perturb", cfg.perturb},
                     {"fusion", to_string(cfg.controller.fusion.method)},
-                    {"correction_mode", to_string(cfg.controller.mode)}});
+                    {"correction_mode", to_string(cfg.controller.mode)},
+                    {"triggers", cfg.controller.trigger.names}});
   return {{"options", options}, {"config_order", names}, {"not_applicable", not_applicable}, {"configs", meta}};
 }
 
 nlohmann::json header_of(const nlohmann::json& results) {
+  // An output written before fpc had triggers other than the paper's ran that one alone.
+  const nlohmann::json paper_trigger = nlohmann::json::array({"gripper"});
   nlohmann::json meta = nlohmann::json::array();
   for (const auto& name : results.at("config_order")) {
     const auto& c = results.at("configs").at(name.get<std::string>());
@@ -413,9 +431,12 @@ nlohmann::json header_of(const nlohmann::json& results) {
                     {"supervisor", c.at("supervisor")},
                     {"perturb", c.at("perturb")},
                     {"fusion", c.at("fusion")},
-                    {"correction_mode", c.at("correction_mode")}});
+                    {"correction_mode", c.at("correction_mode")},
+                    {"triggers", c.value("triggers", paper_trigger)}});
   }
-  return {{"options", results.at("options")},
+  nlohmann::json options = results.at("options");
+  if (options.is_object() && !options.contains("triggers")) options["triggers"] = paper_trigger;
+  return {{"options", options},
           {"config_order", results.at("config_order")},
           {"not_applicable", results.at("not_applicable")},
           {"configs", meta}};
@@ -443,6 +464,9 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     int all_k = 0, all_g = 0, all_n = 0, calls = 0, failures = 0, corrections = 0, disturbances = 0, stopped = 0;
     int policy_failures = 0;
     std::map<std::string, int> kinds;
+    const nlohmann::json triggers = meta.value("triggers", nlohmann::json::array({"gripper"}));
+    std::map<std::string, TriggerCounts> by_trigger;
+    for (const auto& trigger : triggers) by_trigger[trigger.get<std::string>()];
     std::vector<double> keyframe_ms, step_ms;
     double rate_sum = 0, grasp_sum = 0;
     for (const auto& task : tasks) {
@@ -459,6 +483,13 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
         disturbances += e["disturbances"].get<int>();
         stopped += e["stopped"].get<bool>();
         for (const auto& [kind, v] : e["answers"].items()) kinds[kind] += v.get<int>();
+        if (e.contains("calls_by_trigger"))
+          for (const auto& [trigger, v] : e["calls_by_trigger"].items()) {
+            TriggerCounts& n = by_trigger[trigger];
+            n.calls += v.at("calls").get<int>();
+            n.nos += v.at("nos").get<int>();
+            n.corrections += v.at("corrections").get<int>();
+          }
         for (const auto& v : e["keyframe_ms"]) keyframe_ms.push_back(v.get<double>());
         for (const auto& v : e["step_ms"]) step_ms.push_back(v.get<double>());
         success_by_config[name].push_back(e["success"].get<bool>());
@@ -476,6 +507,7 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     cj["average"]["grasp"]["rate"] = grasp_sum / nf;
     cj["episodes"] = all_n;
     for (const char* key : {"supervised", "supervisor", "perturb", "fusion", "correction_mode"}) cj[key] = meta[key];
+    cj["triggers"] = triggers;
     cj["supervisor_calls_per_episode"] = all_n ? static_cast<double>(calls) / all_n : 0.0;
     cj["corrections_per_episode"] = all_n ? static_cast<double>(corrections) / all_n : 0.0;
     cj["supervisor_failures"] = failures;
@@ -483,6 +515,15 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     cj["disturbances"] = disturbances;
     cj["stopped"] = stopped;
     cj["answers"] = kinds;
+    for (const auto& [trigger, n] : by_trigger) {
+      auto per_episode = [&](int k) { return all_n ? static_cast<double>(k) / all_n : 0.0; };
+      cj["calls_by_trigger"][trigger] = {{"calls", n.calls},
+                                         {"nos", n.nos},
+                                         {"corrections", n.corrections},
+                                         {"calls_per_episode", per_episode(n.calls)},
+                                         {"nos_per_episode", per_episode(n.nos)},
+                                         {"corrections_per_episode", per_episode(n.corrections)}};
+    }
     cj["first_close"] = first_close_summary(episodes, name);
     cj["latency"] = {{"non_keyframe", latency_summary(step_ms)}, {"keyframe", latency_summary(keyframe_ms)}};
     results["configs"][name] = cj;
@@ -541,8 +582,16 @@ void write_eval_outputs(const std::string& out, const nlohmann::json& results, c
 }  // namespace
 
 nlohmann::json call_json(const SupervisorCall& call) {
-  return {{"step", call.step},   {"event", to_string(call.event)}, {"kind", to_string(call.kind)}, {"text", call.text},
-          {"early", call.early}, {"wait_ms", 1000 * call.wait_s}};
+  return {
+      {"step", call.step}, {"trigger", call.trigger}, {"event", to_string(call.event)}, {"kind", to_string(call.kind)},
+      {"text", call.text}, {"early", call.early},     {"wait_ms", 1000 * call.wait_s}};
+}
+
+nlohmann::json trigger_counts_json(const EpisodeLog& log) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [trigger, n] : log.by_trigger)
+    out[trigger] = {{"calls", n.calls}, {"nos", n.nos}, {"corrections", n.corrections}};
+  return out;
 }
 
 nlohmann::json run_eval(const EvalOptions& o) {
@@ -677,7 +726,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
         for (const auto& call : log.calls) kinds[to_string(call.kind)]++;
         double policy_s = 0;
         for (const auto& t : log.timing) {
-          (t.keyframe ? out.keyframe_ms : out.step_ms).push_back(1000 * t.latency_s());
+          (t.keyframe || t.asked ? out.keyframe_ms : out.step_ms).push_back(1000 * t.latency_s());
           policy_s += t.policy_s;
         }
         nlohmann::json calls = nlohmann::json::array();
@@ -702,6 +751,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"early_answers_used", log.early_used},
                    {"first_close", first_close(env.metrics())},
                    {"answers", kinds},
+                   {"calls_by_trigger", trigger_counts_json(log)},
                    {"safety",
                     {{"non_finite", log.safety.non_finite},
                      {"clamped", log.safety.clamped},

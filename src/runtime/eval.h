@@ -12,6 +12,7 @@
 //   latest, mean, no-decay, act, adaptive   fpc with another fusion method
 //   +perturb       motion disturbance at keyframes (--perturb); +oracle  the oracle supervisor;
 //   +paper / +hold correction mode;  +lookahead  early supervisor queries;
+//   +hesitation / +after-grasp  fpc's added triggers beside the paper's (supervisor/trigger.h);
 //   +cross         the supervisor in --cross-model (trained on some task families only)
 #pragma once
 
@@ -86,6 +87,8 @@ EvalConfig resolve_config(const std::string& name, const EvalOptions& options); 
 
 // One supervisor call as eval's episodes.jsonl and `fpc serve --log` write it.
 nlohmann::json call_json(const SupervisorCall& call);
+// An episode's calls, Nos and corrections per trigger: {"gripper": {"calls": 3, "nos": 1, ...}}.
+nlohmann::json trigger_counts_json(const EpisodeLog& log);
 
 // Runs the evaluation, writes OUT/results.json, episodes.csv, results.md and report.html, and
 // returns results.json's content.

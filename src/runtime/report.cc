@@ -99,6 +99,24 @@ std::vector<Table> tables(const nlohmann::json& r) {
   }
   out.push_back(sup);
 
+  // Only where a configuration ran one of fpc's added triggers: the paper's alone is the table above.
+  Table by_trigger{"Supervisor calls per trigger (gripper: the paper's; the others are fpc's)",
+                   {"Configuration", "Trigger", "Calls / episode", "Nos / episode", "Corrections / episode"},
+                   {}};
+  bool added = false;
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    if (!c.contains("calls_by_trigger") || !c.contains("triggers")) continue;
+    added = added || c["triggers"].size() > 1;
+    for (const auto& trigger : c["triggers"]) {
+      const auto& n = c["calls_by_trigger"].value(trigger.get<std::string>(), nlohmann::json::object());
+      if (n.empty()) continue;
+      by_trigger.rows.push_back({name, trigger.get<std::string>(), num(n["calls_per_episode"]),
+                                 num(n["nos_per_episode"]), num(n["corrections_per_episode"])});
+    }
+  }
+  if (added) out.push_back(by_trigger);
+
   Table close{"First gripper close in the block tasks (where grasps fail)",
               {"Configuration", "Episodes", "Closed", "On the named block, %", "There: median xy offset cm",
                "There: median z offset cm"},

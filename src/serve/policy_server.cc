@@ -329,7 +329,8 @@ class FpcSession final : public policy::WsSession {
       info.set("stop", Value::boolean(stopped_));
       info.set("policy_failed", Value::boolean(step.timing.policy_failed));
       const auto& calls = controller_->log().calls;
-      if (step.timing.keyframe && !calls.empty() && calls.back().step == controller_->steps() - 1) {
+      if (step.timing.asked && !calls.empty() && calls.back().step == controller_->steps() - 1) {
+        info.set("supervisor_trigger", Value::string(calls.back().trigger));
         info.set("supervisor_kind", Value::string(runtime::to_string(calls.back().kind)));
         info.set("supervisor_text", Value::string(calls.back().text));
       }
@@ -377,7 +378,7 @@ class FpcSession final : public policy::WsSession {
     Mean policy[2], supervisor[2], fpc[2], server[2];
     for (std::size_t t = 0; t < l.timing.size(); ++t) {
       const auto& st = l.timing[t];
-      const int k = st.keyframe ? 1 : 0;
+      const int k = st.keyframe || st.asked ? 1 : 0;
       policy[k].add(1000 * st.policy_s);
       supervisor[k].add(1000 * st.supervisor_s);
       fpc[k].add(1000 * st.runtime_s);
@@ -401,6 +402,7 @@ class FpcSession final : public policy::WsSession {
                                  {"policy_failures", l.policy_failures},
                                  {"stopped", l.stopped},
                                  {"calls", calls},
+                                 {"calls_by_trigger", runtime::trigger_counts_json(l)},
                                  {"ms", {{"other", ms(0)}, {"keyframe", ms(1)}}}};
     std::lock_guard<std::mutex> lock(s_.log_m);
     // A prompt is the client's text: bytes that are not UTF-8 are replaced, not thrown on.
@@ -462,6 +464,7 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
       {"supervisor", supervised ? o.supervisor : "none"},
       {"fusion", o.chunk ? "none" : std::string(to_string(o.controller.fusion.method))},
       {"fusion_history", o.controller.fusion.history},
+      {"triggers", o.chunk || !supervised ? std::vector<std::string>{} : o.controller.trigger.names},
       {"cameras", s.cameras},
       {"policy_spec", s.spec.to_json()},
       {"episodes", "one per connection; a new one on fpc/reset, a new prompt, or the state moving more than " +

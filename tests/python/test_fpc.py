@@ -185,6 +185,46 @@ def test_lifted_correction_at_a_close():
         fpc.Controller(forward_closing, None, correction_steps=0)
 
 
+def test_the_added_triggers_by_keyword():
+    # triggers="gripper,hesitation": a policy standing still with the gripper open is asked the close
+    # question once the window (hesitation_steps) is still, then once per hesitation_cooldown steps;
+    # log()["calls"] names the trigger of each call. A list works too; bad names and parameters are
+    # a ValueError naming the keyword.
+    env = fpc.sim.make("drawer", seed=1)
+    still = lambda obs: np.zeros((4, 7))  # noqa: E731
+    events = []
+    supervisor = fpc.Supervisor.callable(lambda image, instruction, event: events.append(event) or "Yes.")
+    controller = fpc.Controller(still, supervisor, fusion="latest", triggers="gripper,hesitation",
+                                hesitation_steps=3, hesitation_cooldown=5)
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    for _ in range(14):
+        action = controller.step(obs)
+        obs, *_ = env.step(action)
+        assert action[6] == 0
+    log = controller.log()
+    assert [(c["step"], c["trigger"], c["event"]) for c in log["calls"]] == [
+        (3, "hesitation", "close"), (8, "hesitation", "close"), (13, "hesitation", "close")]
+    assert events == ["close"] * 3 and controller.info["supervisor_trigger"] == "hesitation"
+    assert log["by_trigger"] == {"gripper": {"calls": 0, "nos": 0, "corrections": 0},
+                                 "hesitation": {"calls": 3, "nos": 0, "corrections": 0}}
+    paper = fpc.Controller(still, supervisor, fusion="latest", triggers=["gripper"])
+    paper.reset(env.instruction)
+    for _ in range(14):
+        paper.step(obs)
+    assert paper.log()["calls"] == [] and list(paper.log()["by_trigger"]) == ["gripper"]
+    with pytest.raises(ValueError, match="unknown trigger 'bogus'"):
+        fpc.Controller(still, None, triggers="gripper,bogus")
+    with pytest.raises(ValueError, match="must name gripper"):
+        fpc.Controller(still, None, triggers=["after-grasp"])
+    with pytest.raises(ValueError, match="hesitation_steps"):
+        fpc.Controller(still, None, triggers="gripper,hesitation", hesitation_steps=0)
+    with pytest.raises(ValueError, match="after_grasp_steps"):
+        fpc.Controller(still, None, after_grasp_steps=0)
+    with pytest.raises(ValueError, match="hesitation-rule 'calm'"):
+        fpc.Controller(still, None, hesitation_rule="calm")
+
+
 def test_failure_writer_writes_gen_datas_output(tmp_path):
     out = tmp_path / "records"
     w = fpc.FailureWriter(str(out))
