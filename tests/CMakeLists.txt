@@ -121,6 +121,13 @@ fpc_peer_test(libero_eval_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_eval_test.py $
 set_tests_properties(libero_eval_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200
                      ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
 
+# The failure taxonomy of python -m fpc.libero eval on real LIBERO episodes: each class reached in real
+# physics by the scripted expert or a variant of its plan, the records, results.md's table, old logs.
+fpc_peer_test(libero_taxonomy_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_taxonomy_test.py $<TARGET_FILE:fpc>
+              ${PROJECT_BINARY_DIR})
+set_tests_properties(libero_taxonomy_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900
+                     ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
+
 # python -m fpc.libero on bad input (resume files, episode records, merge --out, a model directory,
 # record --lerobot's target, arguments): one line and exit 1, nothing written, no user file removed.
 fpc_peer_test(libero_bad_input_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_bad_input_test.py $<TARGET_FILE:fpc>

@@ -8,7 +8,8 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    (LIBERO's OSC units times 0.05 m), the cameras through the spec's map (image_1 = eye_in_hand).
 3. `eval --policy expert` runs fpc, no-supervisor, latest and mean paired on the same init state:
    the expert succeeds through dual-stream fusion without a supervisor; results.json, results.md,
-   results.png and episodes.jsonl are written, with step costs for keyframe and other steps; a
+   results.png and episodes.jsonl are written, with step costs for keyframe and other steps and
+   no failure class for the expert's successes (the classes: libero_taxonomy_test); a
    rerun into the same folder keeps those episodes and runs only a new configuration; other
    settings into that folder are refused; `merge` makes one table of eval folders. Beside a
    supervised configuration that said Yes at every keyframe, no-supervisor's episode is its twin,
@@ -47,6 +48,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 os.environ["PYTHONPATH"] = os.path.join(BUILD, "python") + os.pathsep + os.environ.get("PYTHONPATH", "")
 sys.path.insert(0, os.path.join(BUILD, "python"))
 failures = []
+# fpc's sim supervisor (the fpc module finds the shipped models/supervisor under that name), for the
+# runs on libero_spatial, which has no shipped LIBERO supervisor
+SIM_SUPERVISOR = "models/supervisor"
 
 
 def check(name, cond, detail=""):
@@ -122,7 +126,7 @@ try:
     out = os.path.join(tmp, "eval")
     t0 = time.time()
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
-               "--configs", "fpc,no-supervisor,latest,mean", "--no-share", "--out", out)
+               "--supervisor", SIM_SUPERVISOR, "--configs", "fpc,no-supervisor,latest,mean", "--no-share", "--out", out)
     took = time.time() - t0
     res = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
     eps = {e["config"]: e for e in res.get("episodes", [])}
@@ -136,9 +140,12 @@ try:
           f"{len(fp.get('calls', []))} calls)", fp.get("keyframes", 0) >= 1 and len(fp.get("calls", [])) >= 1,
           json.dumps(fp)[:1000])
     md = open(os.path.join(out, "results.md")).read() if r.returncode == 0 else ""
-    check("results.md: success, the paired difference and the step costs",
+    check("results.md: success, the paired difference, what failed and the step costs",
           "| all, % [95% CI] |" in md and "Paired difference from no-supervisor" in md and "fpc, keyframe" in md and
-          "no-supervisor, other" in md, md)
+          "no-supervisor, other" in md and "| no-supervisor | 0/1 | 0 |" in md, md)
+    check("each episode's failure class: none for a success, one for a failure (libero_taxonomy_test: the classes)",
+          len(eps) == 4 and all("failure" in e and (e["failure"] is None) == e["success"] for e in eps.values()),
+          {c: e.get("failure", "absent") for c, e in eps.items()})
     check("results.png and episodes.jsonl written, no partial log left",
           all(os.path.isfile(os.path.join(out, f)) for f in ("results.png", "episodes.jsonl")) and
           not os.path.exists(os.path.join(out, "episodes.partial.jsonl")), os.listdir(out) if r.returncode == 0 else "")
@@ -160,7 +167,7 @@ try:
           "1 of 1 no-supervisor episodes are their twins' of fpc-oracle" in md_s, r.stdout + r.stderr + md_s)
     t0 = time.time()
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
-               "--configs", "no-supervisor,latest-no-supervisor", "--out", out)
+               "--supervisor", SIM_SUPERVISOR, "--configs", "no-supervisor,latest-no-supervisor", "--out", out)
     res2 = json.load(open(os.path.join(out, "results.json"))) if r.returncode == 0 else {}
     eps2 = {e["config"]: e for e in res2.get("episodes", [])}
     check(f"a rerun keeps the episodes and runs only the new configuration ({time.time() - t0:.0f} s)",
@@ -324,7 +331,7 @@ try:
     for jobs in (2, 1):
         out_j = os.path.join(tmp, f"eval_jobs{jobs}")
         r = libero("eval", "--suite", "libero_spatial", "--tasks", "0,1", "--inits", 0, "--policy", "expert",
-                   "--configs", "fpc,no-supervisor", "--jobs", jobs, "--out", out_j)
+                   "--supervisor", SIM_SUPERVISOR, "--configs", "fpc,no-supervisor", "--jobs", jobs, "--out", out_j)
         got = json.load(open(os.path.join(out_j, "results.json"))) if r.returncode == 0 else {"episodes": []}
         runs[jobs] = {(e["config"], e["task"], e["init"]): (e["success"], e["steps"], e["keyframes"],
                                                              [c.get("text") for c in e.get("calls", [])])
@@ -353,6 +360,24 @@ try:
     check(f"a seeded scene is the same after other draws ({len(first)} fixtures; an unseeded reset moved them "
           f"{np.abs(unseeded - first).max() * 1000:.1f} mm)", len(first) > 0 and np.array_equal(first, again) and
           not np.array_equal(first, unseeded), (first, again, unseeded))
+    # 8. The shipped LIBERO models: eval with neither --policy nor --supervisor runs the suite's
+    #    models/libero/SUITE (run.json names them), and a suite fpc ships none for is refused,
+    #    naming the suites that have one.
+    shipped = L.shipped_suites()
+    check(f"fpc ships LIBERO models ({shipped})", "libero_object" in shipped, shipped)
+    out_s = os.path.join(tmp, "eval_shipped")
+    r = libero("eval", "--suite", "libero_object", "--tasks", 0, "--inits", 0, "--configs", "fpc", "--max-steps", 20,
+               "--out", out_s)
+    run = json.load(open(os.path.join(out_s, "run.json"))) if r.returncode == 0 else {}
+    check(f"eval's default models are the suite's shipped ones ({run.get('policy')}, {run.get('supervisor')})",
+          r.returncode == 0 and run.get("policy", "").endswith(os.path.join("libero", "libero_object", "policy")) and
+          run.get("supervisor", "").endswith(os.path.join("libero", "libero_object", "supervisor")),
+          r.stdout[-1500:] + r.stderr[-3000:])
+    r = libero("eval", "--suite", "libero_90", "--tasks", 0, "--inits", 0, "--configs", "no-supervisor",
+               "--out", os.path.join(tmp, "eval_unshipped"))
+    check("a suite with no shipped model is refused, naming those that have one",
+          r.returncode == 1 and "ships no LIBERO policy for libero_90" in r.stderr and "libero_object" in r.stderr and
+          not os.path.exists(os.path.join(tmp, "eval_unshipped")), r.stdout + r.stderr)
 finally:
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)

@@ -3,6 +3,7 @@ each command does): its parser, and main, which runs a command and turns a Liber
 on stderr and exit 1.
 """
 import argparse
+import os
 import sys
 
 from .checks import LiberoError
@@ -12,12 +13,30 @@ from .merge import merge_command
 from .oracle import ORACLE_RULES
 from .record import record_command
 from .render import RENDER_MODES
-from .report import table_command
+from .report import summary_command, table_command
 from .settings import CONFIGS
+from .shipped import shipped_command
 
 
 SUITE_HELP = "LIBERO's benchmark suite (libero_spatial, libero_object, libero_goal, libero_10, libero_90)"
 TASKS_HELP = "task ids of the suite: N, N-M or a comma list"
+
+
+def add_trigger_options(p):
+    """The supervisor's triggers, fpc.Controller's keywords of the same names (eval, failures)."""
+    p.add_argument("--triggers", default="gripper",
+                   help="when the supervisor is asked: gripper (the paper's: a gripper change), and fpc's additions "
+                        "hesitation (the hand stalls with the gripper unchanged) and after-grasp (the close question "
+                        "again after a close), a comma list with gripper first")
+    p.add_argument("--hesitation-steps", type=int, default=8, help="hesitation: the window without a gripper change")
+    p.add_argument("--hesitation-motion", type=float, default=0.01,
+                   help="hesitation (still rule): the net commanded translation over the window below this (m)")
+    p.add_argument("--hesitation-cooldown", type=int, default=20, help="hesitation: at most one question in N steps")
+    p.add_argument("--hesitation-rule", choices=["still", "disagree", "either"], default="still",
+                   help="hesitation: the hand still, the policy's chunks disagreeing, or either")
+    p.add_argument("--hesitation-agreement", type=float, default=0.0,
+                   help="hesitation (disagree rule): the fusion's mean agreement over the window below this")
+    p.add_argument("--after-grasp-steps", type=int, default=5, help="after-grasp: asked this many steps after a close")
 
 
 def make_parser():
@@ -61,11 +80,14 @@ def make_parser():
     v.add_argument("--tasks", default="0-9", help=TASKS_HELP)
     v.add_argument("--inits", default="0-9", help="init state ids of each task (N, N-M or a comma list)")
     v.add_argument("--max-steps", type=int, default=0, help="default: the harness's limit for the suite")
-    v.add_argument("--policy", default="expert",
-                   help="a model directory, TorchScript file, server URL, or 'expert' (the scripted expert's chunks)")
+    v.add_argument("--policy", default="shipped",
+                   help="a model directory, TorchScript file, server URL, 'expert' (the scripted expert's chunks), or "
+                   "'shipped' (the default: the suite's models/libero/SUITE/policy)")
     v.add_argument("--policy-spec", default="auto", help="a server policy's spec (e.g. openpi-libero)")
     v.add_argument("--horizon", type=int, default=8, help="chunk length of the expert policy")
-    v.add_argument("--supervisor", default="models/supervisor", help="an embedded supervisor directory, or none")
+    v.add_argument("--supervisor", default="shipped",
+                   help="an embedded supervisor directory, none, or 'shipped' (the default: the suite's "
+                   "models/libero/SUITE/supervisor)")
     v.add_argument("--configs", default="fpc,no-supervisor,latest,mean", help=", ".join(CONFIGS))
     v.add_argument("--history", type=int, default=4, help="fusion history (chunks)")
     v.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"],
@@ -94,6 +116,7 @@ def make_parser():
                         "each) and down, instead of a sideways move with the fingers around the object (0: off)")
     v.add_argument("--max-retries", type=int, default=3,
                    help="hold / still mode: Nos in a row before the gripper change goes ahead anyway")
+    add_trigger_options(v)
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast",
                    help="fast: fpc's drawing of the cameras (default); libero: robosuite's renders")
@@ -107,8 +130,8 @@ def make_parser():
                    help="run every unsupervised episode, even where a supervised configuration of the same "
                         "fusion said Yes at every keyframe (by default such an episode is that one's twin, "
                         "taken from it: the same actions, seeds and scene; an embedded policy or the expert)")
-    v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, episodes.jsonl; "
-                   "an unfinished run resumes from its episodes.partial.jsonl")
+    v.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, failures.png, "
+                   "episodes.jsonl; an unfinished run resumes from its episodes.partial.jsonl")
     f = sub.add_parser("failures", help="supervisor training data: the policy's rollouts, keyframes labelled by "
                        "the oracle (gen-data's format)")
     f.add_argument("--suite", default="libero_spatial", help=SUITE_HELP)
@@ -130,6 +153,7 @@ def make_parser():
     f.add_argument("--correction-steps", type=int, default=1, help="the loop's steps a corrected No moves for")
     f.add_argument("--lift", type=float, default=0.0, help="the loop's lift at a close (m a step)")
     f.add_argument("--max-retries", type=int, default=3, help="the loop's Nos in a row before a change goes ahead")
+    add_trigger_options(f)
     f.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",
@@ -138,11 +162,19 @@ def make_parser():
     f.add_argument("--seed", type=int, default=300000, help="the controller's seeds: SEED + 1000 task + init")
     f.add_argument("--out", required=True, help="folder: gen-data's output (fpc_failure.jsonl, images, stats.json)")
     m = sub.add_parser("merge", help="one table from several eval folders (task splits, policy seeds)")
-    m.add_argument("--out", required=True, help="folder: results.json, results.md, results.png (not one of the "
-                   "inputs, nor inside one)")
+    m.add_argument("--out", required=True, help="folder: results.json, results.md, results.png, failures.png (not "
+                   "one of the inputs, nor inside one)")
     m.add_argument("--configs", default="", help="only these configurations (comma list; every folder must have "
                    "them); default: all, the same in every folder")
     m.add_argument("dirs", nargs="+", help="eval folders (each with its results.json)")
+    s = sub.add_parser("summary", help="the README's LIBERO table: a row an eval or merge folder (success per "
+                       "configuration with 95%% intervals, FPC's paired gain)")
+    s.add_argument("--out", default="", help="also write the table to this file (Markdown)")
+    s.add_argument("dirs", nargs="+", help="eval or merge folders (each with its results.json)")
+    h = sub.add_parser("shipped", help="the suites fpc ships a LIBERO policy and supervisor for (models/libero/)")
+    h.add_argument("--suite", default="", help="only this suite (an error naming those shipped when it is not one)")
+    h.add_argument("--tasks", action="store_true", help="with --suite: print only the tasks its models were "
+                   "trained for")
     t = sub.add_parser("table", help="expert.md again from an expert run's expert.json")
     t.add_argument("dir", help="an expert run's folder (its expert.json)")
     return p
@@ -150,6 +182,10 @@ def make_parser():
 
 def main(argv=None):
     args = make_parser().parse_args(argv)
+    # LIBERO renders headless: EGL unless told otherwise (MUJOCO_GL=osmesa); the worker processes
+    # of --jobs inherit it
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     try:
         return run_command(args)
     except LiberoError as e:
@@ -173,6 +209,10 @@ PEERS = {"libero": _LIBERO, "robosuite": _LIBERO, "mujoco": _LIBERO, "h5py": _LI
 def run_command(args):
     if args.command == "table":
         return table_command(args)
+    if args.command == "summary":
+        return summary_command(args)
+    if args.command == "shipped":
+        return shipped_command(args)
     if args.command == "eval":
         return eval_command(args)
     if args.command == "merge":

@@ -7,6 +7,8 @@ import os
 from .checks import (BOOL, BOOLS, COUNT, NUMBER, NUMBERS, OBJECT, STRING, STRINGS, LiberoError, check_fields,
                      first_line, list_of, parse_json, read_text)
 from .settings import CONFIGS, SUPERVISOR_SETTINGS, run_settings
+from .taxonomy import EPISODE_FIELDS as FAILURE_FIELDS
+from .taxonomy import FACT_FIELDS
 
 
 # What every episode record of an eval has had (run_controller_episode's, and config, task, init),
@@ -14,8 +16,10 @@ from .settings import CONFIGS, SUPERVISOR_SETTINGS, run_settings
 EPISODE_FIELDS = {"config": STRING, "task": COUNT, "init": COUNT, "success": BOOL, "steps": COUNT,
                   "keyframes": COUNT, "corrections": COUNT, "supervisor_failures": COUNT, "policy_failures": COUNT,
                   "stopped": BOOL, "calls": list_of(OBJECT)}
+# (failure and failure_facts: the taxonomy's, in the episodes of runs since it was made; an episode
+# of an older log has neither, and counts as not classified.)
 EPISODE_OPTIONAL = {"policy": STRING, "shared_from": STRING, "reused_from": STRING, "oracle": STRINGS,
-                    "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT}
+                    "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT, **FAILURE_FIELDS}
 CALL_FIELDS = {"kind": STRING, "text": STRING}
 CALL_OPTIONAL = {"step": COUNT, "event": STRING}
 TIMING_FIELDS = {"physics": NUMBERS, "render": NUMBERS, "controller": NUMBERS, "policy": NUMBERS,
@@ -35,6 +39,14 @@ def check_episode(e, where):
         if len(set(lengths.values())) > 1:
             raise LiberoError(f"{where}: timing_ms: expected lists of one length, a value a step "
                               f"(lengths {', '.join(f'{k} {n}' for k, n in lengths.items())})")
+    if ("failure" in e) != ("failure_facts" in e):
+        raise LiberoError(f"{where}: {'failure' if 'failure' in e else 'failure_facts'} without "
+                          f"{'failure_facts' if 'failure' in e else 'failure'} (the taxonomy writes both)")
+    if "failure" in e:
+        check_fields(e["failure_facts"], f"{where}: failure_facts", FACT_FIELDS)
+        if e["success"] != (e["failure"] is None):
+            raise LiberoError(f"{where}: failure: {e['failure']!r} in an episode of success {e['success']} "
+                              "(expected null for a success, a class for a failure)")
     if e.get("oracle"):  # the answers judge_summary reads: the oracle's, and the supervisor's beside them
         import fpc
         texts = [(f"oracle[{i}]", t) for i, t in enumerate(e["oracle"])]

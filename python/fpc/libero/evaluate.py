@@ -16,6 +16,8 @@ from .loop import (ExpertPolicy, check_loop, draw_only_what_it_reads, load_super
 from .oracle import JudgedSupervisor, LiberoOracle
 from .report import Progress, write_results, write_table
 from .settings import CONFIGS, loop_settings, run_settings
+from .shipped import resolve_shipped
+from .taxonomy import FailureTaxonomy
 
 
 def expert_task(suite, task_id, inits, max_steps, render=0, grasp_offset=None, step=None):
@@ -91,6 +93,7 @@ def eval_command(args):
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
     inits_of = {t: parse_range(args.inits, len(states_of[t]), "inits") for t in tasks}
     max_steps = args.max_steps or MAX_STEPS.get(args.suite, 300)
+    resolve_shipped(args, supervised=any(CONFIGS[c][1] is True for c in configs))
     check_loop(args, sorted({CONFIGS[c][0] for c in configs}), args.policy)
     import fpc
     out = pathlib.Path(args.out)
@@ -231,7 +234,8 @@ def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_st
                     controller, readers = controllers[c]
                     draw_only_what_it_reads(env, controller)
                     ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
-                                                language, init, readers, scene_seed(task_id, init))
+                                                language, init, readers, scene_seed(task_id, init),
+                                                taxonomy=FailureTaxonomy())
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
                     judge = readers[1]
                     if isinstance(judge, JudgedSupervisor):

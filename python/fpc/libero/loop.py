@@ -78,16 +78,19 @@ def draw_only_what_it_reads(env, controller):
                        if v in need]
 
 
-def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None, scene=None):
+def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None, scene=None,
+                           taxonomy=None):
     """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
     done at LIBERO's success) with fpc.Controller choosing every action, the scene seeded with
     `scene` (scene_seed). Returns the episode's record: success, steps, keyframes, corrections,
-    supervisor calls and per-step timings (ms)."""
+    supervisor calls and per-step timings (ms); with a `taxonomy` (taxonomy.FailureTaxonomy), which
+    sees every step, also why it failed (failure, None for a success) and the facts the class rests on."""
     reset_scene(env, scene)
     obs = env.set_init_state(init_state)
     for _ in range(WAIT_STEPS):
         obs, _, _, _ = env.step(DUMMY_ACTION)
-    for part in (expert if isinstance(expert, (list, tuple)) else [expert]):  # those that read the sim
+    readers = list(expert) if isinstance(expert, (list, tuple)) else [expert]
+    for part in readers + [taxonomy]:  # those that read the sim
         if part is not None:
             part.start(env)
     controller.reset(instruction, seed=seed)
@@ -102,8 +105,11 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
         c1 = time.perf_counter()
         info = controller.info
         r0 = getattr(env, "render_s", 0.0)
-        obs, _, done, _ = env.step(to_libero_action(action).tolist())
+        sent = to_libero_action(action).tolist()
+        obs, _, done, _ = env.step(sent)
         p1 = time.perf_counter()
+        if taxonomy is not None:  # after the step's timings: its own cost is kept apart (observe_ms)
+            taxonomy.observe(sent)
         render = getattr(env, "render_s", 0.0) - r0
         timing["controller"].append(1000 * (c1 - c0))
         timing["policy"].append(info["policy_ms"])
@@ -117,10 +123,13 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
         if info["stop"]:
             break
     log = controller.log()
-    return {"success": success, "steps": t + 1, "keyframes": log["keyframes"], "corrections": log["corrections"],
-            "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
-            "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
-            "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}
+    record = {"success": success, "steps": t + 1, "keyframes": log["keyframes"], "corrections": log["corrections"],
+              "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
+              "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
+              "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}
+    if taxonomy is not None:
+        record["failure"], record["failure_facts"] = taxonomy.classify(success, t + 1, max_steps, log["stopped"])
+    return record
 
 
 def is_remote(policy):

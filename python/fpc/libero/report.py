@@ -1,6 +1,7 @@
 """What fpc.libero shows and writes of its results: progress on a terminal, expert.md (and `table`,
-which writes it again), an eval's results.md, results.png and results.json, and the statistics in them
-(Wilson intervals, paired differences, the supervisor against the oracle, the step costs).
+which writes it again), an eval's results.md, results.png, failures.png (taxonomy's) and results.json, and
+the statistics in them (Wilson intervals, paired differences, the supervisor against the oracle, the step
+costs).
 """
 import json
 import os
@@ -12,6 +13,7 @@ import numpy as np
 
 from .checks import BOOL, COUNT, INT, OBJECT, STRING, LiberoError, check_fields, list_of, read_json
 from .settings import SETTING_DEFAULTS, SETTING_PHRASES
+from .taxonomy import failure_picture, failure_table
 
 
 class Progress:
@@ -141,7 +143,8 @@ def settings_text(result):
 
 def eval_tables(result):
     """results.md: success per configuration and task with Wilson 95% intervals, each
-    configuration's paired difference from no-supervisor, and the step costs."""
+    configuration's paired difference from no-supervisor, what failed (taxonomy.failure_table), and the
+    step costs."""
     configs, tasks = result["configs"], result["tasks"]
     eps = result["episodes"]
     lines = [f"fpc on {result['suite']} ({len(result['inits'])} init states a task: {result['inits_text']}; "
@@ -178,6 +181,9 @@ def eval_tables(result):
                 lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval)")
             else:
                 lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+    lines += failure_table(result)
+    lines += ["", "Pictures: results.png (success per configuration, 95% intervals), failures.png (what failed, a "
+              "stacked bar per configuration)."]
     for c in configs:
         n = sum(e["config"] == c for e in eps)
         reused = [e for e in eps if e["config"] == c and e.get("reused_from")]
@@ -272,11 +278,66 @@ def judge_summary(episodes):
 
 
 def write_results(result, out):
-    """results.json, results.md and results.png of an eval (or a merge), the JSON last."""
+    """results.json, results.md, results.png and failures.png of an eval (or a merge), the JSON last."""
     table = eval_tables(result)
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(result))
     (out / "results.md").write_text(table)
     eval_picture(result, out / "results.png")
+    failure_picture(result, out / "failures.png")
     os.replace(tmp, out / "results.json")
     print(table)
+
+
+# LIBERO's suites and their tasks, for the summary's "6 of 10".
+SUITE_TASKS = {"libero_spatial": 10, "libero_object": 10, "libero_goal": 10, "libero_10": 10, "libero_90": 90}
+SUMMARY_CONFIGS = ("no-supervisor", "fpc", "latest", "mean")
+
+
+def summary_rows(results):
+    """The README's LIBERO table, one row an eval folder's results (dicts of results.json): the
+    suite, its tasks, the policies (training seeds), each of SUMMARY_CONFIGS' success in % with its
+    Wilson 95% interval (empty where the run has not that configuration) and FPC's paired difference
+    from no-supervisor, in points, over its pairs."""
+    lines = ["| suite | tasks | policies | init states | no supervisor | FPC | latest | mean | FPC's gain, points |",
+             "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
+    for r in results:
+        eps = r["episodes"]
+        cells = []
+        for c in SUMMARY_CONFIGS:
+            s = [e["success"] for e in eps if e["config"] == c]
+            lo, hi = wilson(sum(s), len(s))
+            cells.append(f"{100 * sum(s) / len(s):.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" if s else "")
+        def pair(e):
+            return e.get("policy", r["policy"]), e["task"], e["init"]
+        base = {pair(e): e["success"] for e in eps if e["config"] == "no-supervisor"}
+        pairs = [(e["success"], base[pair(e)]) for e in eps if e["config"] == "fpc" and pair(e) in base]
+        m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+        gain = ("" if m is None else f"{100 * m:+.1f} (one pair: no interval)" if lo is None else
+                f"{100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] ({len(pairs)} pairs)")
+        n_tasks, of = len(r["tasks"]), SUITE_TASKS.get(r["suite"])
+        tasks = f"{n_tasks}" if of in (None, n_tasks) else f"{n_tasks} of {of}"
+        policies = len({e.get("policy", r["policy"]) for e in eps})
+        inits = r.get("inits_text") or ",".join(map(str, sorted({e["init"] for e in eps})))
+        lines.append(f"| {r['suite']} | {tasks} | {policies} | {inits} | " + " | ".join(cells) +
+                     f" | {gain} |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_command(args):
+    """The README's LIBERO table from eval (or merge) folders, on stdout and in --out when given."""
+    from .merge import read_results
+    results = []
+    for d in args.dirs:
+        path = pathlib.Path(d) / "results.json"
+        if not path.is_file():
+            raise LiberoError(f"{path}: no such file (an unfinished eval?)")
+        results.append(read_results(path))
+    table = summary_rows(results)
+    if args.out:
+        out = pathlib.Path(args.out)
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(table)
+        os.replace(tmp, out)
+    print(table, end="")
+    return 0

@@ -14,19 +14,28 @@ CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False)
 
 
 # How the loop answers a No: fpc.Controller's keyword arguments of the same names (eval, failures).
+# The triggers (the paper's gripper change, and fpc's hesitation and after-grasp: docs/paper-notes.md)
+# are among them.
 LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
-                 "max_retries")
+                 "max_retries", "triggers", "hesitation_steps", "hesitation_motion", "hesitation_cooldown",
+                 "hesitation_rule", "hesitation_agreement", "after_grasp_steps")
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
 # Settings a run from before they were settings had.
 SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step": 0.1, "settle_steps": 0,
                     "oracle_tolerance": 0.01, "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0,
-                    "max_retries": 3}
+                    "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
+                    "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
+                    "after_grasp_steps": 5}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
                    ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
                    ("max_retries", "at most {} retries"), ("oracle_tolerance", "the oracle's Yes within {:g} m"),
-                   ("oracle_rule", "the oracle's {} rule"))
+                   ("oracle_rule", "the oracle's {} rule"), ("triggers", "triggers {}"),
+                   ("hesitation_steps", "hesitation over {} steps"), ("hesitation_motion", "hesitation below {:g} m"),
+                   ("hesitation_cooldown", "hesitation at most once in {} steps"),
+                   ("hesitation_rule", "hesitation rule {}"), ("hesitation_agreement", "hesitation below agreement {:g}"),
+                   ("after_grasp_steps", "after-grasp {} steps after a close"))
 
 
 def loop_settings(args):
@@ -39,7 +48,9 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "history": INT, "render": INT, "render_mode": STRING, "max_steps": INT, "oracle_tolerance": NUMBER,
                  "oracle_rule": STRING, "scenes": STRING, "correction_mode": STRING, "small_step": NUMBER,
                  "large_step": NUMBER, "settle_steps": INT, "correction_steps": INT, "lift": NUMBER,
-                 "max_retries": INT}
+                 "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
+                 "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
+                 "after_grasp_steps": INT}
 
 
 def run_settings(run_file):
