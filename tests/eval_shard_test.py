@@ -39,8 +39,9 @@ def rows(d):
     out = []
     for line in open(os.path.join(d, "episodes.jsonl")):
         e = json.loads(line)
-        for k in ("policy_ms_per_step", "keyframe_ms", "step_ms"):
+        for k in ("policy_ms_per_step", "env_ms_per_step", "keyframe_ms", "step_ms"):
             e.pop(k)
+        e["failure_facts"].pop("observe_ms")
         for c in e["calls"]:
             c.pop("wait_ms")
         out.append(e)

@@ -1356,5 +1356,90 @@ TEST(Eval, CountsCallsNosAndCorrectionsPerTrigger) {
   EXPECT_EQ(both.controller.trigger.names, (std::vector<std::string>{"gripper", "hesitation", "after-grasp"}));
 }
 
+TEST(Taxonomy, RunEpisodeClassifiesTheEpisodeAtItsEnd) {
+  // The expert's success has no class; a policy the safety layer holds never closes. Both read
+  // from the sim's state by the environment the loop steps (SimEnv's observer).
+  SimEnv good(worker().scene, worker().renderer, sim::TaskFamily::kStack, 11);
+  auto expert = make_expert_policy(good, 16, 0.0, 11);
+  const EpisodeLog ok = run_episode(good, *expert, nullptr, expert_config());
+  ASSERT_TRUE(ok.outcome.success);
+  ASSERT_TRUE(ok.outcome.reading);
+  EXPECT_FALSE(ok.outcome.reading->failure);
+  EXPECT_GE(ok.outcome.reading->facts.held_steps, sim::kHoldSteps);
+  SimEnv held(worker().scene, worker().renderer, sim::TaskFamily::kPutIn, 11);
+  NanPolicy nan;
+  const EpisodeLog bad = run_episode(held, nan, nullptr, ControllerConfig{});
+  ASSERT_TRUE(bad.outcome.reading);
+  ASSERT_TRUE(bad.outcome.reading->failure);
+  EXPECT_EQ(sim::to_string(*bad.outcome.reading->failure), "never closed");
+  EXPECT_EQ(bad.outcome.reading->facts.first_close_step, -1);
+}
+
+TEST(Eval, WhatFailedTableAndOldRowsThatMergeAsNotClassified) {
+  EvalOptions o;
+  o.families = {sim::TaskFamily::kPickPlace};
+  o.trials = 3;
+  o.configs = {"no-supervisor"};
+  o.policy = "expert";
+  o.controller.fusion.method = FusionMethod::kLatest;
+  o.out = (work() / "eval_taxonomy").string();
+  o.sheets = 0;
+  o.progress = false;
+  const nlohmann::json r = run_eval(o);
+  EXPECT_EQ(r["configs"]["no-supervisor"]["failures"]["failed"], 0);
+  const std::string md = read_file((fs::path(o.out) / "results.md").string());
+  EXPECT_NE(
+      md.find("| Configuration | Failed | never closed | closed on nothing | wrong object | dropped | wrong place "
+              "| knocked over | out of time, nearly met | other |"),
+      std::string::npos)
+      << md;
+  EXPECT_NE(md.find("| no-supervisor | 0/3 | 0 | 0 | 0 | 0 | 0 | 0 | 0 | 0 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("the failure taxonomy's observer took"), std::string::npos) << md;
+  std::vector<nlohmann::json> rows;
+  {
+    std::ifstream f(fs::path(o.out) / "episodes.jsonl");
+    for (std::string line; std::getline(f, line);) rows.push_back(nlohmann::json::parse(line));
+  }
+  ASSERT_EQ(rows.size(), 3u);
+  for (const auto& e : rows) {
+    EXPECT_TRUE(e["failure"].is_null()) << e.dump();
+    EXPECT_TRUE(e["failure_facts"]["first_close_step"].is_number_integer()) << e.dump();
+  }
+  // A failure of the taxonomy, and two rows of a log from before it (no failure fields), one failed.
+  rows[0]["success"] = false;
+  rows[0]["failure"] = "wrong place";
+  for (int i : {1, 2}) {
+    rows[i].erase("failure");
+    rows[i].erase("failure_facts");
+    rows[i].erase("env_ms_per_step");
+  }
+  rows[1]["success"] = false;
+  auto write_rows = [&](const std::vector<nlohmann::json>& v) {
+    std::string text;
+    for (const auto& e : v) text += e.dump() + "\n";
+    write_file_atomic((fs::path(o.out) / "episodes.jsonl").string(), text);
+  };
+  write_rows(rows);
+  const std::string merged = (work() / "eval_taxonomy_merged").string();
+  const nlohmann::json m = merge_eval({o.out}, merged);
+  EXPECT_EQ(m["configs"]["no-supervisor"]["failures"]["failed"], 2);
+  EXPECT_EQ(m["configs"]["no-supervisor"]["failures"]["classes"]["not classified"], 1);
+  const std::string mmd = read_file((fs::path(merged) / "results.md").string());
+  EXPECT_NE(mmd.find("| other | not classified |"), std::string::npos) << mmd;
+  EXPECT_NE(mmd.find("| no-supervisor | 2/3 | 0 | 0 | 0 | 0 | 1 (50%) | 0 | 0 | 0 | 1 (50%) |"), std::string::npos)
+      << mmd;
+  const std::string html = read_file((fs::path(merged) / "report.html").string());
+  EXPECT_NE(html.find("What failed (failed episodes, by class)"), std::string::npos);
+  // A class the taxonomy does not have is refused, naming the line and the field.
+  rows[0]["failure"] = "gremlins";
+  write_rows(rows);
+  try {
+    merge_eval({o.out}, merged);
+    ADD_FAILURE() << "merged a row of an unknown class";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("line 1: field 'failure'"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace fpc::runtime

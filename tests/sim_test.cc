@@ -1,6 +1,6 @@
 // The MuJoCo tabletop suite: determinism, expert success, grasp stability, perturbation bounds,
-// recording read back through fpc's RLDS reader and by an independent Python parser, and the
-// annotated failure data.
+// recording read back through fpc's RLDS reader and by an independent Python parser, the
+// annotated failure data, and the failure taxonomy's classes reached in physics.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -19,6 +19,7 @@
 #include "sim/failures.h"
 #include "sim/oracle.h"
 #include "sim/recorder.h"
+#include "sim/taxonomy.h"
 
 namespace fpc::sim {
 namespace {
@@ -190,6 +191,169 @@ TEST(Sim, DisturbanceBeforeTheGraspMakesItFail) {
     failed += !r.metrics.success;
   }
   EXPECT_GE(failed, 5);  // a 6-10 cm offset at the grasp usually misses
+}
+
+// One episode of (family, seed) under the failure taxonomy's observer, driven step by step by the
+// test (the expert, or variants of it), to the step limit or the task's success.
+class TaxonomyRun {
+ public:
+  TaxonomyRun(TaskFamily family, std::uint64_t seed, ExpertConfig config = {})
+      : task(setup_task(scene, family, seed)), expert(task, config, seed), observer(scene, task) {}
+  void step(const Action& a) {
+    scene.step(a);
+    update_metrics(scene, task, t++, metrics);
+    observer.observe(scene);
+  }
+  bool over() const { return metrics.success || t >= task.max_steps; }
+  // A move of the commanded hand target by (dx, dy, dz), at most 1.5 cm a step, the gripper at g.
+  void move(double dx, double dy, double dz, double g) {
+    const int n = std::max(1, static_cast<int>(std::ceil(std::hypot(dx, dy, dz) / 0.015)));
+    for (int k = 0; k < n && !over(); ++k) {
+      Action a;
+      a[kDx] = dx / n, a[kDy] = dy / n, a[kDz] = dz / n;
+      a.gripper() = g;
+      step(a);
+    }
+  }
+  void hold_to_the_end(double g) {
+    while (!over()) move(0, 0, 0, g);
+  }
+  FailureReading classify() const { return observer.classify(scene, metrics.success, t, task.max_steps, false); }
+
+  Scene scene{world()};
+  TaskInstance task;
+  Expert expert;
+  FailureObserver observer;
+  TaskMetrics metrics;
+  int t = 0;
+};
+
+std::string class_of(const FailureReading& r) { return r.failure ? to_string(*r.failure) : "none"; }
+
+TEST(Taxonomy, TheExpertsSuccessesHaveNoClass) {
+  for (TaskFamily f : all_task_families()) {
+    TaxonomyRun run(f, 1);
+    while (!run.over()) run.step(run.expert.act(run.scene));
+    ASSERT_TRUE(run.metrics.success) << to_string(f);
+    const FailureReading r = run.classify();
+    EXPECT_FALSE(r.failure) << to_string(f) << ": " << class_of(r);
+    EXPECT_GE(r.facts.first_close_step, 0) << to_string(f);
+    EXPECT_GE(r.facts.held_steps, kHoldSteps) << to_string(f);
+    EXPECT_EQ(r.facts.held_other, "") << to_string(f);
+    EXPECT_EQ(r.facts.slip_step, -1) << to_string(f);
+    EXPECT_EQ(r.facts.object, f == TaskFamily::kDrawer ? "drawer handle"
+                                                       : block_color_name(run.scene, run.task.target_block) + " block");
+    std::printf("%-10s observer %.5f ms a step over %d steps\n", to_string(f).c_str(), r.facts.observe_ms, run.t);
+  }
+}
+
+TEST(Taxonomy, NeverClosedTheGripperForcedOpenOrTheEpisodeCutShort) {
+  for (TaskFamily f : {TaskFamily::kPickPlace, TaskFamily::kDrawer}) {
+    TaxonomyRun run(f, 2);
+    while (!run.over()) {
+      Action a = run.expert.act(run.scene);
+      a.gripper() = 0;
+      run.step(a);
+    }
+    const FailureReading r = run.classify();
+    EXPECT_EQ(class_of(r), "never closed") << to_string(f);
+    EXPECT_EQ(r.facts.first_close_step, -1);
+  }
+  TaxonomyRun cut(TaskFamily::kStack, 2);
+  for (int t = 0; t < 5; ++t) cut.step(cut.expert.act(cut.scene));
+  EXPECT_EQ(class_of(cut.observer.classify(cut.scene, false, cut.t, cut.task.max_steps, true)), "never closed");
+}
+
+TEST(Taxonomy, AClose10CmOverTheBlockClosesOnNothing) {
+  ExpertConfig high;
+  high.hover = 0.1;
+  TaxonomyRun run(TaskFamily::kPickPlace, 3, high);
+  while (run.expert.phase() == ExpertPhase::kApproach && !run.over()) run.step(run.expert.act(run.scene));
+  run.hold_to_the_end(1.0);  // closes there, over the block
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "closed on nothing");
+  EXPECT_GE(r.facts.first_close_step, 0);
+  EXPECT_EQ(r.facts.held_steps, 0);
+}
+
+TEST(Taxonomy, ThePlanForAnotherBlockIsTheWrongObject) {
+  TaxonomyRun run(TaskFamily::kPickPlace, 4);
+  ASSERT_FALSE(run.task.distractor_blocks.empty());
+  TaskInstance other = run.task;
+  other.target_block = run.task.distractor_blocks.front();
+  Expert wrong(other, ExpertConfig{}, 4);
+  while (!run.over()) run.step(wrong.act(run.scene));
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "wrong object");
+  EXPECT_EQ(r.facts.held_other, block_color_name(run.scene, other.target_block) + " block");
+  EXPECT_EQ(r.facts.held_steps, 0);
+}
+
+TEST(Taxonomy, OpeningInMidAirIsTheWrongPlace) {
+  // A scene whose plate lies 15 cm or more from the block: the block falls off the plate.
+  std::uint64_t seed = 5;
+  for (;; ++seed) {
+    Scene probe(world());
+    const TaskInstance task = setup_task(probe, TaskFamily::kPickPlace, seed);
+    const GoalRegion g = goal_region(probe, task);
+    const auto p = probe.body_pos(probe.world().block_body[task.target_block]);
+    if (std::hypot(p[0] - g.x, p[1] - g.y) > 0.15) break;
+  }
+  TaxonomyRun run(TaskFamily::kPickPlace, seed);
+  while (run.expert.phase() != ExpertPhase::kCarry && !run.over()) run.step(run.expert.act(run.scene));
+  for (int k = 0; k < 3; ++k) run.step(run.expert.act(run.scene));  // carried a little way
+  run.hold_to_the_end(0.0);
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "wrong place") << "gap " << r.facts.goal_gap_m;
+  EXPECT_GE(r.facts.placed_step, 0);
+  EXPECT_EQ(r.facts.slip_step, -1);
+  EXPECT_FALSE(r.facts.held_at_end);
+}
+
+TEST(Taxonomy, HeldOverThePlateAtTheStepLimitIsOutOfTimeNearlyMet) {
+  TaxonomyRun run(TaskFamily::kPickPlace, 8);
+  while (run.expert.phase() != ExpertPhase::kLower && !run.over()) run.step(run.expert.act(run.scene));
+  run.hold_to_the_end(1.0);  // over the plate, never let go
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "out of time, nearly met") << "gap " << r.facts.goal_gap_m;
+  EXPECT_TRUE(r.facts.held_at_end);
+  EXPECT_TRUE(r.facts.nearly_met);
+  EXPECT_EQ(run.observer.classify(run.scene, false, run.t, run.task.max_steps, true).failure, FailureClass::kOther)
+      << "stopped by the controller: not out of time";
+}
+
+TEST(Taxonomy, ASlipperyBlockLostFromTheClosedHandIsDropped) {
+  TaxonomyRun run(TaskFamily::kPickPlace, 6);
+  // The block's own friction rules its contacts (a higher priority), and it is nearly frictionless.
+  const int geom = run.scene.world().block_geom[run.task.target_block];
+  run.scene.model()->geom_priority[geom] = 5;
+  run.scene.model()->geom_friction[3 * geom] = 0.02;
+  while (!run.over()) run.step(run.expert.act(run.scene));
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "dropped") << "held " << r.facts.held_steps;
+  EXPECT_GE(r.facts.slip_step, 0);
+}
+
+TEST(Taxonomy, ABlockPushedAfterItsGraspIsKnockedOver) {
+  // The expert grasps and opens where it stands; the open hand then goes up, 10 cm aside along its
+  // fingers' travel, down, and back: one finger pushes the block (one finger: never a hold).
+  TaxonomyRun run(TaskFamily::kPickPlace, 7);
+  for (Action a = run.expert.act(run.scene); run.expert.phase() != ExpertPhase::kLift && !run.over();
+       a = run.expert.act(run.scene))
+    run.step(a);  // up to the lift, not into it: the block is held, not carried
+  const double yaw = run.scene.hand().yaw;
+  auto aside = [&](double d) { run.move(-std::sin(yaw) * d, std::cos(yaw) * d, 0, 0.0); };
+  for (int k = 0; k < 3; ++k) run.move(0, 0, 0, 0.0);
+  run.move(0, 0, 0.06, 0.0);
+  aside(-0.1);
+  run.move(0, 0, -0.06, 0.0);
+  aside(0.1);
+  run.move(0, 0, 0.06, 0.0);
+  run.hold_to_the_end(0.0);
+  const FailureReading r = run.classify();
+  EXPECT_EQ(class_of(r), "knocked over") << "placed " << r.facts.placed_step << " slip " << r.facts.slip_step;
+  EXPECT_EQ(r.facts.knocked, r.facts.object);
+  EXPECT_GE(r.facts.held_steps, kHoldSteps);
 }
 
 TEST(Sim, RecordedDatasetReadsBackThroughFpcAndPython) {

@@ -540,6 +540,7 @@ EpisodeLog run_episode(Env& env, learn::PolicyBackend& policy, Supervisor* super
   }
   EpisodeLog log = controller.finish();
   for (std::size_t i = 0; i < log.timing.size() && i < env_s.size(); ++i) log.timing[i].env_s = env_s[i];
+  env.end_episode(log.stopped);
   log.outcome = env.outcome();
   return log;
 }

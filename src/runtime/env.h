@@ -5,10 +5,12 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "core/action.h"
+#include "sim/taxonomy_classes.h"
 
 namespace fpc::runtime {
 
@@ -31,6 +33,9 @@ struct Workspace {
 struct Outcome {
   bool grasped = false;  // the paper's Grasp success
   bool success = false;  // Task success
+  // Why a failed episode failed (the failure taxonomy, from privileged state: docs/manual/eval.md),
+  // once the episode has ended; none where the environment has no taxonomy (a robot).
+  std::optional<sim::FailureReading> reading;
 };
 
 class Env {
@@ -42,6 +47,9 @@ class Env {
   virtual void observe(const std::vector<std::string>& cameras, Observation& out) = 0;
   virtual void step(const Action& action) = 0;
   virtual Outcome outcome() const = 0;
+  // The episode has ended after its last step; `stopped`: the controller ended it (fail-safe)
+  // before its step limit. An environment that classifies failures does it here.
+  virtual void end_episode(bool stopped) { (void)stopped; }
   virtual bool done() const { return outcome().success; }
   virtual Workspace workspace() const { return {}; }
   // The commanded position the next delta is added to (for the workspace bound).

@@ -143,6 +143,71 @@ nlohmann::json first_close(const sim::TaskMetrics& m) {
   return j;
 }
 
+// The failure taxonomy's reading of an episode (sim/taxonomy.h): its class (null for a success)
+// and the facts it rests on, as episodes.jsonl holds them.
+void add_failure(const Outcome& outcome, nlohmann::json& row) {
+  if (!outcome.reading) return;  // no taxonomy: the row is "not classified"
+  const sim::FailureReading& r = *outcome.reading;
+  const sim::FailureFacts& f = r.facts;
+  auto step = [](int s) { return s < 0 ? nlohmann::json(nullptr) : nlohmann::json(s); };
+  auto name = [](const std::string& n) { return n.empty() ? nlohmann::json(nullptr) : nlohmann::json(n); };
+  row["failure"] = r.failure ? nlohmann::json(sim::to_string(*r.failure)) : nlohmann::json(nullptr);
+  row["failure_facts"] = {{"object", f.object},
+                          {"first_close_step", step(f.first_close_step)},
+                          {"held_steps", f.held_steps},
+                          {"held_other", name(f.held_other)},
+                          {"slip_step", step(f.slip_step)},
+                          {"placed_step", step(f.placed_step)},
+                          {"held_at_end", f.held_at_end},
+                          {"knocked", name(f.knocked)},
+                          {"goal_gap_m", f.goal_gap_m},
+                          {"nearly_met", f.nearly_met},
+                          {"observe_ms", std::round(f.observe_ms * 1e5) / 1e5}};
+}
+
+// Of one configuration's rows: how many failed, and how many of those fell in each class (then
+// "not classified": a row of a log from before the taxonomy).
+nlohmann::json failure_counts(const nlohmann::json& episodes, const std::string& config) {
+  int failed = 0;
+  std::map<std::string, int> counts;
+  for (const auto& name : sim::failure_class_names()) counts[name] = 0;
+  counts[sim::kNotClassified] = 0;
+  for (const auto& e : episodes) {
+    if (e["config"] != config || e["success"].get<bool>()) continue;
+    ++failed;
+    const auto it = e.find("failure");
+    ++counts[it != e.end() && it->is_string() ? it->get<std::string>() : std::string(sim::kNotClassified)];
+  }
+  return {{"failed", failed}, {"classes", counts}};
+}
+
+// The taxonomy's own cost a step, over a configuration's rows that timed it: its mean, and its
+// share of a whole step (the controller's latency, rendering and physics). A timing: results.json
+// has it under the configuration's latency.
+nlohmann::json taxonomy_cost(const nlohmann::json& episodes, const std::string& config) {
+  double observe = 0, step = 0, most = 0;
+  int n = 0;
+  for (const auto& e : episodes) {
+    if (e["config"] != config || !e.contains("failure_facts") || !e.contains("env_ms_per_step") ||
+        e["steps"].get<int>() == 0)
+      continue;
+    const double o = e["failure_facts"].value("observe_ms", 0.0);
+    double latency = 0;
+    for (const char* key : {"step_ms", "keyframe_ms"})
+      for (const auto& v : e[key]) latency += v.get<double>();
+    observe += o;
+    most = std::max(most, o);
+    step += latency / e["steps"].get<int>() + e["env_ms_per_step"].get<double>();
+    ++n;
+  }
+  if (n == 0) return nullptr;
+  return {{"episodes", n},
+          {"observe_ms", observe / n},
+          {"observe_ms_max", most},
+          {"step_ms", step / n},
+          {"share", step > 0 ? observe / step : 0.0}};
+}
+
 sim::EpisodeResult to_episode_result(const SimEnv& env, const EpisodeLog& log, bool png) {
   sim::EpisodeResult r;
   r.task = env.task();
@@ -525,7 +590,10 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
                                          {"corrections_per_episode", per_episode(n.corrections)}};
     }
     cj["first_close"] = first_close_summary(episodes, name);
-    cj["latency"] = {{"non_keyframe", latency_summary(step_ms)}, {"keyframe", latency_summary(keyframe_ms)}};
+    cj["failures"] = failure_counts(episodes, name);
+    cj["latency"] = {{"non_keyframe", latency_summary(step_ms)},
+                     {"keyframe", latency_summary(keyframe_ms)},
+                     {"failure_taxonomy", taxonomy_cost(episodes, name)}};
     results["configs"][name] = cj;
   }
   const std::vector<std::string> names = header["config_order"];
@@ -724,10 +792,11 @@ nlohmann::json run_eval(const EvalOptions& o) {
         EpisodeOut out;
         std::map<std::string, int> kinds;
         for (const auto& call : log.calls) kinds[to_string(call.kind)]++;
-        double policy_s = 0;
+        double policy_s = 0, env_s = 0;
         for (const auto& t : log.timing) {
           (t.keyframe || t.asked ? out.keyframe_ms : out.step_ms).push_back(1000 * t.latency_s());
           policy_s += t.policy_s;
+          env_s += t.env_s;
         }
         nlohmann::json calls = nlohmann::json::array();
         for (const auto& call : log.calls) calls.push_back(call_json(call));
@@ -758,9 +827,11 @@ nlohmann::json run_eval(const EvalOptions& o) {
                      {"workspace", log.safety.workspace},
                      {"debounced", log.safety.debounced}}},
                    {"policy_ms_per_step", log.steps ? 1000 * policy_s / log.steps : 0.0},
+                   {"env_ms_per_step", log.steps ? 1000 * env_s / log.steps : 0.0},
                    {"keyframe_ms", rounded(out.keyframe_ms)},
                    {"step_ms", rounded(out.step_ms)},
                    {"calls", calls}};
+        add_failure(log.outcome, out.row);
         out.frames = std::move(log.frames);
         if (o.record)
           out.example = sim::serialize_episode(to_episode_result(env, log, o.record_format == "png"), job.trial);

@@ -6,6 +6,7 @@
 
 #include "core/json_limits.h"
 #include "core/strings.h"
+#include "sim/taxonomy_classes.h"
 
 namespace fpc::runtime {
 
@@ -48,6 +49,19 @@ void check_episode_row(const nlohmann::json& row, const nlohmann::json& header, 
   if (!trial.is_number_integer() || trial.get<std::int64_t>() < 0 || trial.get<std::int64_t>() >= trials)
     throw std::runtime_error(where + ": field 'trial' " + json_brief(trial) + " is not a trial of the run (0 to " +
                              std::to_string(trials - 1) + ")");
+  // The failure taxonomy's fields become columns of the tables: a known class or null, and facts
+  // as an object. A row of a log from before the taxonomy has neither ("not classified").
+  if (row.contains("failure")) {
+    const nlohmann::json& failure = row["failure"];
+    const auto& names = sim::failure_class_names();
+    if (!failure.is_null() &&
+        (!failure.is_string() || std::find(names.begin(), names.end(), failure.get<std::string>()) == names.end()))
+      throw std::runtime_error(where + ": field 'failure' " + json_brief(failure) +
+                               " is not a class of the failure taxonomy (never closed, ..., other) nor null");
+  }
+  if (row.contains("failure_facts") && !row["failure_facts"].is_object())
+    throw std::runtime_error(where + ": field 'failure_facts' " + json_brief(row["failure_facts"]) +
+                             " is not an object");
   const nlohmann::json& job = field("job");
   if (!job.is_number_integer() || job.get<std::int64_t>() < 0 || job.get<std::int64_t>() > (1 << 30))
     throw std::runtime_error(where + ": field 'job' " + json_brief(job) + " is not an episode's index in the grid");

@@ -17,7 +17,8 @@ bool file_safe_name(const std::string& name);
 std::string sheet_file(const nlohmann::json& row);
 
 // A row of a shard's episodes.jsonl against its run's header (results.json: config_order,
-// options.tasks, options.trials): config, task and trial must be the run's, job an index.
+// options.tasks, options.trials): config, task and trial must be the run's, job an index; failure,
+// where present, a class of the failure taxonomy or null, and failure_facts an object.
 // std::runtime_error naming `where` (file and line) and the field.
 void check_episode_row(const nlohmann::json& row, const nlohmann::json& header, const std::string& where);
 

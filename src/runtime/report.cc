@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "runtime/eval.h"
+#include "sim/taxonomy_classes.h"
 
 namespace fpc::runtime {
 
@@ -43,6 +44,45 @@ std::vector<std::string> config_order(const nlohmann::json& r) {
   return order;
 }
 
+// The failure taxonomy's columns: every class, then "not classified" where some configuration has
+// rows from before the taxonomy. Empty where no configuration counted failures (an older
+// results.json).
+std::vector<std::string> failure_columns(const nlohmann::json& r) {
+  bool counted = false, unknown = false;
+  for (const auto& name : config_order(r)) {
+    const auto& c = r["configs"][name];
+    if (!c.contains("failures")) continue;
+    counted = true;
+    unknown = unknown || c["failures"]["classes"].value(sim::kNotClassified, 0) > 0;
+  }
+  if (!counted) return {};
+  std::vector<std::string> columns = sim::failure_class_names();
+  if (unknown) columns.push_back(sim::kNotClassified);
+  return columns;
+}
+
+Table failure_table(const nlohmann::json& r) {
+  Table t{
+      "What failed: each failed episode's class, from the sim's state (the first rule that holds, in this order: "
+      "docs/manual/eval.md), failures and % of the configuration's failures",
+      {"Configuration", "Failed"},
+      {}};
+  const std::vector<std::string> columns = failure_columns(r);
+  t.header.insert(t.header.end(), columns.begin(), columns.end());
+  for (const auto& name : config_order(r)) {
+    const auto& c = r["configs"][name];
+    if (!c.contains("failures")) continue;
+    const int failed = c["failures"]["failed"].get<int>();
+    std::vector<std::string> row{name, std::to_string(failed) + "/" + std::to_string(c["episodes"].get<int>())};
+    for (const auto& k : columns) {
+      const int n = c["failures"]["classes"].value(k, 0);
+      row.push_back(n ? std::to_string(n) + " (" + num(100.0 * n / failed, "%.0f") + "%)" : "0");
+    }
+    t.rows.push_back(row);
+  }
+  return t;
+}
+
 std::vector<Table> tables(const nlohmann::json& r) {
   std::vector<Table> out;
   const auto order = config_order(r);
@@ -64,6 +104,7 @@ std::vector<Table> tables(const nlohmann::json& r) {
     t3.rows.push_back(row);
   }
   out.push_back(t3);
+  if (!failure_columns(r).empty()) out.push_back(failure_table(r));
 
   Table t6{"Ablations: average task success, % (paper Table 7 form)",
            {"Configuration", "Task success [95% CI]", "Grasp success", "Paired difference vs fpc [95% CI]"},
@@ -170,6 +211,22 @@ std::vector<std::string> findings(const nlohmann::json& r) {
                         signed_points(d["difference"]) + " points [95% CI " + signed_points(d["ci95"][0]) + ", " +
                         signed_points(d["ci95"][1]) + "] over " + std::to_string(d["pairs"].get<int>()) +
                         " paired trials");
+  double observe = 0, most = 0, step = 0;
+  int timed = 0;
+  for (const auto& name : config_order(r)) {
+    const auto& cost = r["configs"][name]["latency"].value("failure_taxonomy", nlohmann::json());
+    if (!cost.is_object()) continue;
+    const int n = cost["episodes"].get<int>();
+    observe += n * cost["observe_ms"].get<double>();
+    step += n * cost["step_ms"].get<double>();
+    most = std::max(most, cost["observe_ms_max"].get<double>());
+    timed += n;
+  }
+  if (timed > 0)
+    lines.push_back("the failure taxonomy's observer took " + num(observe / timed, "%.4f") + " ms a step on average (" +
+                    num(step > 0 ? 100 * observe / step : 0.0, "%.3f") + "% of a step's " + num(step / timed, "%.1f") +
+                    " ms; at most " + num(most, "%.4f") + " in an episode; " + std::to_string(timed) +
+                    " episodes timed)");
   if (r.contains("disturbance_drop"))
     lines.push_back("drop under motion disturbance: " + pct(r["disturbance_drop"]["no-supervisor"]) +
                     " points without the supervisor, " + pct(r["disturbance_drop"]["fpc"]) + " points with FPC");
@@ -232,6 +289,65 @@ std::string bar_chart(const std::string& title, const std::vector<std::string>& 
       << (percent ? pct(v) : num(v, "%.1f")) << "</text>";
     s << "<text x='" << x + bar / 2.0 << "' y='" << top + height + 14 << "' text-anchor='end' transform='rotate(-35 "
       << x + bar / 2.0 << " " << top + height + 14 << ")'>" << escape(labels[i]) << "</text>";
+  }
+  s << "</svg>";
+  return s.str();
+}
+
+// Each configuration's failed episodes as a stacked bar, a colour a class (the "What failed"
+// table's picture), in bar_chart's frame.
+std::string failure_chart(const nlohmann::json& r) {
+  const std::vector<std::string> columns = failure_columns(r), order = config_order(r);
+  static const char* colours[] = {"#2b6cb0", "#dd6b20", "#38a169", "#e53e3e",
+                                  "#805ad5", "#d69e2e", "#319795", "#718096"};
+  const int bar = 46, gap = 22, left = 50, top = 30, height = 220, legend = 170;
+  std::vector<std::string> labels;
+  int most = 0;
+  for (const auto& name : order)
+    if (r["configs"][name].contains("failures")) {
+      labels.push_back(name);
+      most = std::max(most, r["configs"][name]["failures"]["failed"].get<int>());
+    }
+  const double max_value = std::max(4, (most + 3) / 4 * 4);
+  const std::string title = "What failed (failed episodes, by class)";
+  const int bars_width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
+  const int width = std::max(bars_width + legend, 8 + static_cast<int>(title.size() * 7.6) + 8);
+  std::ostringstream s;
+  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
+    << "' font-family='sans-serif' font-size='11'>";
+  s << "<text x='8' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  auto y = [&](double v) { return top + height - v / max_value * height; };
+  for (int i = 0; i <= 4; ++i) {
+    const double v = max_value * i / 4;
+    s << "<line x1='" << left << "' x2='" << bars_width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
+      << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>" << num(v, "%.0f")
+      << "</text>";
+  }
+  s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
+    << ")' text-anchor='middle'>failed episodes</text>";
+  auto fill = [&](std::size_t k) {
+    return columns[k] == sim::kNotClassified ? std::string("#e2e8f0") : std::string(colours[k % 8]);
+  };
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    const auto& f = r["configs"][labels[i]]["failures"];
+    const double x = left + gap / 2.0 + static_cast<double>(i) * (bar + gap);
+    double base = 0;
+    for (std::size_t k = 0; k < columns.size(); ++k) {
+      const int n = f["classes"].value(columns[k], 0);
+      if (n == 0) continue;
+      s << "<rect x='" << x << "' y='" << y(base + n) << "' width='" << bar << "' height='" << y(base) - y(base + n)
+        << "' fill='" << fill(k) << "' stroke='#fff'><title>" << escape(labels[i] + ", " + columns[k] + ": ") << n
+        << "</title></rect>";
+      base += n;
+    }
+    s << "<text x='" << x + bar / 2.0 << "' y='" << y(base) - 4 << "' text-anchor='middle'>" << base << "</text>";
+    s << "<text x='" << x + bar / 2.0 << "' y='" << top + height + 14 << "' text-anchor='end' transform='rotate(-35 "
+      << x + bar / 2.0 << " " << top + height + 14 << ")'>" << escape(labels[i]) << "</text>";
+  }
+  for (std::size_t k = 0; k < columns.size(); ++k) {
+    const double ly = top + 8 + 16.0 * static_cast<double>(columns.size() - 1 - k);  // stacked as the bars are
+    s << "<rect x='" << bars_width << "' y='" << ly - 9 << "' width='10' height='10' fill='" << fill(k)
+      << "'/><text x='" << bars_width + 14 << "' y='" << ly << "'>" << escape(columns[k]) << "</text>";
   }
   s << "</svg>";
   return s.str();
@@ -336,6 +452,7 @@ std::string results_html(const nlohmann::json& r) {
   for (double v : lat_step) max_lat = std::max(max_lat, v);
   for (double v : lat_key) max_lat = std::max(max_lat, v);
   max_lat = std::ceil(max_lat / 10) * 10;
+  if (!failure_columns(r).empty()) s << failure_chart(r);
   s << bar_chart("Mean step latency, non-keyframe steps (ms)", order, lat_step, {}, max_lat, "ms", false);
   s << bar_chart("Mean step latency, keyframe steps (ms)", order, lat_key, {}, max_lat, "ms", false);
   s << "</div>";

@@ -9,9 +9,11 @@ namespace fpc::runtime {
 
 SimEnv::SimEnv(sim::Scene& scene, sim::Renderer& renderer, sim::TaskFamily family, std::uint64_t seed, bool variant,
                sim::PerturbConfig perturb)
-    : scene_(scene), renderer_(renderer), perturber_(perturb, seed) {
-  task_ = sim::setup_task(scene_, family, seed, variant);
-}
+    : scene_(scene),
+      renderer_(renderer),
+      task_(sim::setup_task(scene_, family, seed, variant)),
+      observer_(scene_, task_),
+      perturber_(perturb, seed) {}
 
 void SimEnv::observe(const std::vector<std::string>& cameras, Observation& out) {
   const sim::World& w = scene_.world();
@@ -38,6 +40,12 @@ void SimEnv::observe(const std::vector<std::string>& cameras, Observation& out) 
 void SimEnv::step(const Action& action) {
   scene_.step(action);
   sim::update_metrics(scene_, task_, t_++, metrics_);
+  observer_.observe(scene_);
+  reading_.reset();  // a step after the end: read again at the next end
+}
+
+void SimEnv::end_episode(bool stopped) {
+  reading_ = observer_.classify(scene_, metrics_.success, t_, task_.max_steps, stopped);
 }
 
 Workspace SimEnv::workspace() const {

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 
 #include "learn/learn_api.h"
 #include "runtime/env.h"
@@ -13,6 +14,7 @@
 #include "sim/perturbation.h"
 #include "sim/renderer.h"
 #include "sim/tasks.h"
+#include "sim/taxonomy.h"
 #include "supervisor/language.h"
 
 namespace fpc::runtime {
@@ -26,7 +28,10 @@ class SimEnv final : public Env {
   int max_steps() const override { return task_.max_steps; }
   void observe(const std::vector<std::string>& cameras, Observation& out) override;
   void step(const Action& action) override;
-  Outcome outcome() const override { return {metrics_.grasped, metrics_.success}; }
+  bool done() const override { return metrics_.success; }
+  Outcome outcome() const override { return {metrics_.grasped, metrics_.success, reading_}; }
+  // Classifies the episode (the failure taxonomy): outcome() carries the reading from then on.
+  void end_episode(bool stopped) override;
   Workspace workspace() const override;
   std::array<double, 3> commanded_position() const override;
   bool disturb() override;
@@ -34,6 +39,7 @@ class SimEnv final : public Env {
   const sim::Scene& scene() const { return scene_; }
   const sim::TaskInstance& task() const { return task_; }
   const sim::TaskMetrics& metrics() const { return metrics_; }
+  const sim::FailureObserver& failure_observer() const { return observer_; }
   int steps() const { return t_; }  // steps taken so far
 
  private:
@@ -41,6 +47,8 @@ class SimEnv final : public Env {
   sim::Renderer& renderer_;
   sim::TaskInstance task_;
   sim::TaskMetrics metrics_;
+  sim::FailureObserver observer_;  // every step, for the failure taxonomy
+  std::optional<sim::FailureReading> reading_;
   sim::Perturber perturber_;
   int t_ = 0;
   sim::Image image_;

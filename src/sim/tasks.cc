@@ -20,7 +20,6 @@ const Color kPlateColors[] = {
     {"black", {0.12f, 0.12f, 0.12f, 1}},
 };
 constexpr double kPlateTop = 0.008, kPlateRadius = 0.065, kBasketHalf = 0.067, kBasketWall = 0.07;
-constexpr double kDrawerOpen = 0.08;  // task success threshold (of 0.16 travel)
 
 using Rng = std::mt19937_64;
 double uniform(Rng& rng, double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); }
@@ -46,14 +45,6 @@ bool sample_spot(Rng& rng, std::vector<Spot>& used, double r, double x0, double 
 }
 
 void set_geom_color(mjModel* m, int geom, const float* rgba) { std::copy(rgba, rgba + 4, m->geom_rgba + 4 * geom); }
-
-// The name of the palette colour a block was painted with this episode.
-std::string block_color_name(const Scene& scene, int block) {
-  const float* rgba = scene.model()->geom_rgba + 4 * scene.world().block_geom[block];
-  for (const Color& c : kBlockColors)
-    if (std::equal(c.rgba, c.rgba + 4, rgba)) return c.name;
-  return "?";
-}
 
 void apply_variant(Scene& scene, Rng& rng) {
   mjModel* m = scene.model();
@@ -233,6 +224,35 @@ bool task_done(const Scene& scene, const TaskInstance& task) {
       break;
   }
   return false;
+}
+
+std::string block_color_name(const Scene& scene, int block) {
+  const float* rgba = scene.model()->geom_rgba + 4 * scene.world().block_geom[block];
+  for (const Color& c : kBlockColors)
+    if (std::equal(c.rgba, c.rgba + 4, rgba)) return c.name;
+  return "?";
+}
+
+GoalRegion goal_region(const Scene& scene, const TaskInstance& task) {
+  const World& w = scene.world();
+  switch (task.family) {
+    case TaskFamily::kPickPlace: {
+      const auto p = scene.body_pos(w.plate_body[task.goal_plate]);
+      return {p[0], p[1], 0.0, kPlateTop};
+    }
+    case TaskFamily::kStack: {
+      const auto g = scene.body_pos(w.block_body[task.goal_block]);
+      const double gh = w.block_half[task.goal_block];
+      return {g[0], g[1], g[2] - gh, g[2] + gh};
+    }
+    case TaskFamily::kPutIn: {
+      const auto b = scene.body_pos(w.basket_body);
+      return {b[0], b[1], 0.0, kBasketWall};
+    }
+    case TaskFamily::kDrawer:
+      break;
+  }
+  return {};
 }
 
 int nearest_block(const Scene& scene) {

@@ -57,6 +57,18 @@ struct TaskMetrics {
 
 // The block nearest the hand in the table plane (the one a close there grasps).
 int nearest_block(const Scene& scene);
+// The name of the palette colour a block was painted with this episode ("red"; "?": none).
+std::string block_color_name(const Scene& scene, int block);
+
+inline constexpr double kDrawerOpen = 0.08;  // m: the drawer task's success threshold (of 0.16 travel)
+
+// Where the target must go (pick_place: the plate, stack: the block below, put_in: the basket):
+// the goal's middle in the table plane, and its bottom and top heights (m). The failure taxonomy
+// reads it; the drawer has none (its goal is kDrawerOpen).
+struct GoalRegion {
+  double x = 0, y = 0, bottom = 0, top = 0;
+};
+GoalRegion goal_region(const Scene& scene, const TaskInstance& task);
 
 // Updates the metrics from the state after a step.
 void update_metrics(const Scene& scene, const TaskInstance& task, int step, TaskMetrics& metrics);
