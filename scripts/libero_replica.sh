@@ -30,6 +30,19 @@ py=.venv/bin/python
 v=${VARIANT:+_$VARIANT}
 mkdir -p "$work"
 
+# Waits for every background process of a step; a step one of whose processes failed (a crash, an
+# error) stops the script before its "done" mark, naming the process's log, so a rerun runs it again.
+wait_all() {  # wait_all STEP LOG_PATTERN
+  local failed=0 pid
+  for pid in $(jobs -p); do
+    wait "$pid" || failed=1
+  done
+  if [ "$failed" = 1 ]; then
+    echo "scripts/libero_replica.sh: a process of the $1 step failed (see $2); rerun to run the step again" >&2
+    exit 1
+  fi
+}
+
 # The task list split into JOBS comma lists, one process each.
 split_tasks() {
   $py - "$tasks" "$jobs" <<'EOF'
@@ -51,7 +64,7 @@ if [ ! -f "$work/demos/done" ]; then
       --render-mode fast --out "$work/demos/part$i" > "$work/demos_part$i.log" 2>&1 &
     i=$((i + 1))
   done
-  wait
+  wait_all demos "$work/demos_part*.log"
   touch "$work/demos/done"
 fi
 demos=$(ls "$work"/demos/part*/*_demo.hdf5)
@@ -82,7 +95,7 @@ if [ "$fail_inits" != none ] && [ ! -f "$work/failures$v/done" ]; then
       > "$work/failures${v}_part$i.log" 2>&1 &
     i=$((i + 1))
   done
-  wait
+  wait_all failures "$work/failures${v}_part*.log"
   touch "$work/failures$v/done"
 fi
 if [ "$fail_inits" != none ]; then failures=("$work"/failures$v/part*); fi
@@ -135,7 +148,7 @@ for seed in ${SEEDS:-0 1 2}; do
         --out "$work/eval_s$seed$v/part$i" > "$work/eval_s${seed}${v}_part$i.log" 2>&1 &
       i=$((i + 1))
     done
-    wait
+    wait_all eval "$work/eval_s${seed}${v}_part*.log"
     $py -m fpc.libero merge --out "$work/eval_s$seed$v" "$work"/eval_s$seed$v/part*
   fi
 done

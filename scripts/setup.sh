@@ -116,6 +116,11 @@ if [ "$size" != main ]; then
     venv_install .venv/requirements.second.txt
     echo "$second" > .venv/requirements-all.sha256
   fi
+  # .venv's python finds fpc's package in the build without PYTHONPATH (.venv/bin/python -m
+  # fpc.libero): a .pth file naming BUILD_DIR/python. PYTHONPATH still comes first, so a test's
+  # own build (build-asan/python) wins.
+  site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  realpath -m "$build_dir/python" > "$site/fpc-build.pth"
 fi
 # tests/node: npm's openai package, at the version tests/node/package-lock.json pins.
 want="$(sha256sum tests/node/package-lock.json | cut -d' ' -f1)"

@@ -55,6 +55,11 @@ try:
     r = run([py, "-c", code], cwd=away, env=env)
     check("the embedded supervisor from the models the package carries", r.returncode == 0 and
           r.stdout.startswith(("Yes.", "No.")), r.stdout + r.stderr)
+    # the shipped LIBERO models (models/libero/) in the package too (fpc.libero imports no LIBERO)
+    r = run([py, "-c", "from fpc.libero import shipped_model; print(shipped_model('libero_object', 'supervisor'))"],
+            cwd=away, env=env)
+    check("the shipped LIBERO models from the package", r.returncode == 0 and
+          r.stdout.strip().startswith(os.path.join(venv, "lib")), r.stdout + r.stderr)
     fpc = os.path.join(venv, "bin", "fpc")
     out = os.path.join(away, "eval")
     r = run([fpc, "eval", "--tasks", "drawer", "--trials", "1", "--configs", "fpc", "--out", out], cwd=away,

@@ -42,7 +42,7 @@ set_target_properties(${FPC_PY_TARGETS} PROPERTIES INSTALL_RPATH "$ORIGIN")
 install(TARGETS ${FPC_PY_TARGETS} LIBRARY DESTINATION ${FPC_PY_SITE}/fpc)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/python/fpc/ DESTINATION ${FPC_PY_SITE}/fpc PATTERN "__pycache__" EXCLUDE)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/policy ${PROJECT_SOURCE_DIR}/models/supervisor
-        DESTINATION ${FPC_PY_SITE}/fpc/models)
+                  ${PROJECT_SOURCE_DIR}/models/libero DESTINATION ${FPC_PY_SITE}/fpc/models)
 if(SKBUILD)
   set_target_properties(fpc PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS fpc RUNTIME DESTINATION ${FPC_PY_SITE}/fpc/bin)

@@ -21,7 +21,7 @@ def shipped_roots():
 def shipped_suites():
     """The suites that have a shipped policy, from the first root that has any."""
     for root in shipped_roots():
-        suites = sorted(p.parent.name for p in root.glob("*/policy/config.json"))
+        suites = sorted(p.parent.parent.name for p in root.glob("*/policy/config.json"))
         if suites:
             return suites
     return []
