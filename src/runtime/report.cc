@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -250,6 +251,24 @@ std::string escape(const std::string& s) {
   return o;
 }
 
+// A chart's frame: the SVG element, its title, four grid lines from 0 to max_value with their
+// ticks (tick(v)) and the vertical axis's unit; bars then go between x = left and bars_width.
+void chart_frame(std::ostringstream& s, const std::string& title, const std::string& unit, int width, int bars_width,
+                 int left, int top, int height, double max_value, const std::function<std::string(double)>& tick) {
+  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
+    << "' font-family='sans-serif' font-size='11'>";
+  s << "<text x='8' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  auto y = [&](double v) { return top + height - v / max_value * height; };
+  for (int i = 0; i <= 4; ++i) {
+    const double v = max_value * i / 4;
+    s << "<line x1='" << left << "' x2='" << bars_width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
+      << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>" << tick(v)
+      << "</text>";
+  }
+  s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
+    << ")' text-anchor='middle'>" << escape(unit) << "</text>";
+}
+
 // Bars with 95% error bars, one per configuration (value and interval in [0, 1]).
 std::string bar_chart(const std::string& title, const std::vector<std::string>& labels,
                       const std::vector<double>& values, const std::vector<std::pair<double, double>>& ci,
@@ -260,18 +279,9 @@ std::string bar_chart(const std::string& title, const std::vector<std::string>& 
   const int bars_width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
   const int width = std::max(bars_width, 8 + static_cast<int>(title.size() * 7.6) + 8);
   std::ostringstream s;
-  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
-    << "' font-family='sans-serif' font-size='11'>";
-  s << "<text x='8' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  chart_frame(s, title, unit, width, bars_width, left, top, height, max_value,
+              [&](double v) { return percent ? pct(v) : num(v, "%.3g"); });
   auto y = [&](double v) { return top + height - v / max_value * height; };
-  for (int i = 0; i <= 4; ++i) {
-    const double v = max_value * i / 4;
-    s << "<line x1='" << left << "' x2='" << bars_width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
-      << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>"
-      << (percent ? pct(v) : num(v, "%.3g")) << "</text>";
-  }
-  s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
-    << ")' text-anchor='middle'>" << escape(unit) << "</text>";
   for (std::size_t i = 0; i < labels.size(); ++i) {
     const double x = left + gap / 2.0 + static_cast<double>(i) * (bar + gap);
     const double v = std::isfinite(values[i]) ? values[i] : 0;
@@ -313,18 +323,9 @@ std::string failure_chart(const nlohmann::json& r) {
   const int bars_width = left + static_cast<int>(labels.size()) * (bar + gap) + 20;
   const int width = std::max(bars_width + legend, 8 + static_cast<int>(title.size() * 7.6) + 8);
   std::ostringstream s;
-  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << top + height + 90
-    << "' font-family='sans-serif' font-size='11'>";
-  s << "<text x='8' y='16' font-size='13' font-weight='bold'>" << escape(title) << "</text>";
+  chart_frame(s, title, "failed episodes", width, bars_width, left, top, height, max_value,
+              [](double v) { return num(v, "%.0f"); });
   auto y = [&](double v) { return top + height - v / max_value * height; };
-  for (int i = 0; i <= 4; ++i) {
-    const double v = max_value * i / 4;
-    s << "<line x1='" << left << "' x2='" << bars_width - 10 << "' y1='" << y(v) << "' y2='" << y(v)
-      << "' stroke='#ddd'/><text x='" << left - 6 << "' y='" << y(v) + 4 << "' text-anchor='end'>" << num(v, "%.0f")
-      << "</text>";
-  }
-  s << "<text x='12' y='" << top + height / 2 << "' transform='rotate(-90 12 " << top + height / 2
-    << ")' text-anchor='middle'>failed episodes</text>";
   auto fill = [&](std::size_t k) {
     return columns[k] == sim::kNotClassified ? std::string("#e2e8f0") : std::string(colours[k % 8]);
   };
