@@ -16,7 +16,8 @@ the option and what was expected, no Python traceback, nothing written, no user 
    before anything is recorded, a run with no successful demo (a 5-step limit) writes nothing and
    removes fpc's own unfinished OUT.partial (its marker file), saying so; the lerobot writer leaves
    no marker in a finished dataset.
-6. --inits 5-2, x or 50, and --lift nan: refused before --out is made.
+6. --inits 5-2, x or 50, --lift nan, --regrasp-open-steps 0 and --commit in paper mode: refused before
+   --out is made.
 7. Every option of every subcommand has a help text; merge of a run of one pair says "one pair: no
    interval" (no nan in results.md), a configuration without episodes says so, results.json is
    strict JSON.
@@ -253,6 +254,13 @@ try:
         refusal(f"eval --inits {inits}: refused, no --out", EVAL[:6] + [inits] + EVAL[7:] + [out], case, *words)
     fresh(case)
     refusal("eval --lift nan: refused, no --out", EVAL + [out, "--lift", "nan"], case, "--lift nan", "finite")
+    fresh(case)
+    refusal("eval --regrasp-open-steps 0: refused, no --out", EVAL + [out, "--regrasp-open-steps", 0], case,
+            "--regrasp-open-steps 0", "an integer >= 1")
+    fresh(case)
+    refusal("eval --commit in paper mode: refused by the loop's settings, no --out",
+            EVAL + [out, "--commit", "--correction-mode", "paper"], case, "the loop's settings", "commit (--commit)",
+            "hold or still")
     fresh(case)
     refusal("record --inits 60: refused, no --out", ["record", "--suite", "libero_spatial", "--tasks", 0, "--inits",
                                                      60, "--out", out], case, "--inits '60'")

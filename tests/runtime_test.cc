@@ -904,6 +904,290 @@ TEST(Controller, AfterGraspAsksTheCloseQuestionKStepsAfterACloseAndKeepsTheGripp
   EXPECT_THROW(bad.validate(), std::invalid_argument) << "the paper's trigger stays";
 }
 
+// One chunk of 4 rows a call, every row dx = 1 mm x (the step + 1), so that an action says which
+// call it came from; the gripper closed from step `close_at` on. Remembers the steps it was called
+// at (with the controller's seed 0 the noise seed is the step).
+class StepStampedClosePolicy final : public learn::PolicyBackend {
+ public:
+  explicit StepStampedClosePolicy(int close_at) : close_at_(close_at) {}
+  std::vector<Action> predict(const learn::PolicyObservation&, std::uint64_t seed) override {
+    const int t = static_cast<int>(seed);
+    called.push_back(t);
+    std::vector<Action> chunk(4);
+    for (int k = 0; k < 4; ++k) {
+      chunk[static_cast<std::size_t>(k)][kDx] = 0.001 * (t + 1);
+      chunk[static_cast<std::size_t>(k)].gripper() = t + k >= close_at_ ? 1.0 : 0.0;
+    }
+    return chunk;
+  }
+  int horizon() const override { return 4; }
+  std::vector<std::string> cameras() const override { return {"image_0"}; }
+  std::vector<int> called;
+
+ private:
+  int close_at_;
+};
+
+// Regrasp on: mean fusion, the policy asked once every 100 steps (only a cleared chunk asks it
+// sooner), after-grasp 4 steps after a close; 2 steps open, 2 of +2 cm lift, 2 across, 1 settle.
+ControllerConfig regrasp_config() {
+  ControllerConfig c = latest_on_image0();
+  c.fusion.method = FusionMethod::kMean;
+  c.replan = 100;
+  c.trigger.names = {"gripper", "after-grasp"};
+  c.trigger.after_grasp.steps = 4;
+  c.regrasp = true;
+  c.regrasp_open_steps = 2;
+  c.regrasp_lift = 0.02;
+  c.regrasp_lift_steps = 2;
+  c.correction_steps = 2;
+  c.settle_steps = 1;
+  c.max_regrasps = 2;
+  return c;
+}
+
+TEST(Controller, RegraspOpensLiftsMovesAcrossThenThePolicyResumesAfreshAtMostMaxRegraspsTimes) {
+  // The policy closes at step 3 (approved); after-grasp asks at 7 and says No (left and up): the
+  // gripper opens in place (7, 8), lifts 2 cm a step open (9, 10), moves across by the correction
+  // without its z (11, 12), settles (13); at 14 the policy is asked afresh (a cleared chunk, so
+  // before its replan) and the fusion has only that chunk: its row, its close, asked (Yes). The
+  // after-grasp trigger asks again 4 steps after that close (18): a second regrasp, the policy
+  // again at 25; the third No (29) finds max_regrasps spent and moves the hand as today, the
+  // gripper kept closed. The recovery's opens are no keyframe.
+  const LanguageConfig lang;
+  Answer left_up = small_left_no();
+  left_up.axes[kDz] = {+1, Magnitude::kSmall};
+  const std::string no = render_answer(left_up, lang);
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  StepStampedClosePolicy policy(3);
+  SequenceSupervisor supervisor({"Yes.", no, "Yes.", no, "Yes.", no, "Yes."});
+  const ControllerConfig c = regrasp_config();
+  Controller controller(policy, &supervisor, c);
+  const std::vector<StepResult> steps = run_steps(controller, env, 0, 34);
+  const EpisodeLog& log = controller.log();
+  const AxisDelta d = correction_delta(left_up, c.steps);
+  ASSERT_NE(d[kDy], 0.0);
+  ASSERT_NE(d[kDz], 0.0);
+  auto at = [&](int t) -> const Action& { return steps[static_cast<std::size_t>(t)].action; };
+
+  ASSERT_EQ(log.calls.size(), 6u);
+  const std::vector<int> call_steps = {3, 7, 14, 18, 25, 29};
+  for (std::size_t k = 0; k < 6; ++k) {
+    EXPECT_EQ(log.calls[k].step, call_steps[k]) << k;
+    EXPECT_EQ(log.calls[k].trigger, k % 2 ? "after-grasp" : "gripper") << k;
+    EXPECT_EQ(log.calls[k].event, GripperEvent::kClose) << k;
+  }
+  EXPECT_EQ(policy.called, (std::vector<int>{0, 14, 25})) << "asked afresh after each regrasp only";
+  for (int base : {7, 18}) {
+    for (int t = base; t < base + 7; ++t) {
+      const Action& a = at(t);
+      const int phase = t - base;  // 0-1 open, 2-3 lift, 4-5 across, 6 settle
+      EXPECT_EQ(a.gripper(), 0.0) << "open, step " << t;
+      EXPECT_NEAR(a[kDx], 0.0, 1e-12) << "step " << t;
+      EXPECT_NEAR(a[kDy], phase == 4 || phase == 5 ? d[kDy] : 0.0, 1e-12) << "step " << t;
+      EXPECT_NEAR(a[kDz], phase == 2 || phase == 3 ? 0.02 : 0.0, 1e-12) << "the across move has no z: step " << t;
+      EXPECT_FALSE(log.timing[static_cast<std::size_t>(t)].keyframe) << "the recovery's open is no keyframe: " << t;
+      EXPECT_EQ(log.timing[static_cast<std::size_t>(t)].asked, t == base) << "nobody asked while settling: " << t;
+    }
+  }
+  // The policy's action again, from its new chunk alone (the mean of an uncleared history would
+  // mix in the step-0 chunk's 1 mm).
+  EXPECT_NEAR(at(14)[kDx], 0.015, 1e-12);
+  EXPECT_EQ(at(14).gripper(), 1.0) << "its close, approved";
+  EXPECT_NEAR(at(25)[kDx], 0.026, 1e-12);
+  EXPECT_EQ(at(25).gripper(), 1.0);
+  // max_regrasps spent: the No moves the hand by the whole correction, the gripper kept closed.
+  for (int t = 29; t <= 30; ++t) {
+    EXPECT_EQ(at(t).gripper(), 1.0) << t;
+    EXPECT_NEAR(at(t)[kDy], d[kDy], 1e-12) << t;
+    EXPECT_NEAR(at(t)[kDz], d[kDz], 1e-12) << t;
+  }
+  for (int t = 31; t < 34; ++t) EXPECT_EQ(at(t).gripper(), 1.0) << t;
+  EXPECT_EQ(log.keyframes, 3) << "the closes at 3, 14 and 25";
+  EXPECT_EQ(log.regrasps, 2);
+  EXPECT_EQ(log.commits, 0);
+  EXPECT_EQ(log.corrections, 3);
+  const TriggerCounts& after = log.by_trigger.at("after-grasp");
+  EXPECT_EQ(after.calls, 3);
+  EXPECT_EQ(after.nos, 3);
+  EXPECT_EQ(after.corrections, 3);
+
+  // A bare No: open, lift, settle, no across and no correction counted; the policy at 12.
+  StepStampedClosePolicy bare_policy(3);
+  SequenceSupervisor bare_no({"Yes.", "No.", "Yes."});
+  Controller bare(bare_policy, &bare_no, c);
+  const std::vector<StepResult> b = run_steps(bare, env, 0, 14);
+  for (int t = 7; t < 12; ++t) {
+    EXPECT_EQ(b[static_cast<std::size_t>(t)].action.gripper(), 0.0) << t;
+    EXPECT_NEAR(b[static_cast<std::size_t>(t)].action[kDy], 0.0, 1e-12) << t;
+    EXPECT_NEAR(b[static_cast<std::size_t>(t)].action[kDz], t == 9 || t == 10 ? 0.02 : 0.0, 1e-12) << t;
+  }
+  EXPECT_EQ(bare_policy.called, (std::vector<int>{0, 12}));
+  EXPECT_NEAR(b[12].action[kDx], 0.013, 1e-12);
+  EXPECT_EQ(b[12].action.gripper(), 1.0);
+  EXPECT_EQ(bare.log().regrasps, 1);
+  EXPECT_EQ(bare.log().corrections, 0);
+
+  // Regrasp off: the after-grasp No keeps the gripper closed (as before regrasp existed).
+  ControllerConfig off = c;
+  off.regrasp = false;
+  StepStampedClosePolicy off_policy(3);
+  SequenceSupervisor off_no({"Yes.", no});
+  Controller without(off_policy, &off_no, off);
+  const std::vector<StepResult> w = run_steps(without, env, 0, 14);
+  for (std::size_t t = 3; t < w.size(); ++t) EXPECT_EQ(w[t].action.gripper(), 1.0) << t;
+  EXPECT_EQ(without.log().regrasps, 0);
+  EXPECT_EQ(off_policy.called, (std::vector<int>{0}));
+
+  ControllerConfig bad = c;
+  bad.mode = CorrectionMode::kPaper;
+  bad.correction_steps = 1;
+  bad.settle_steps = 0;
+  try {
+    bad.validate();
+    ADD_FAILURE() << "paper mode does not hold";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("regrasp"), std::string::npos) << e.what();
+  }
+  bad = c;
+  bad.trigger.names = {"gripper"};
+  EXPECT_THROW(bad.validate(), std::invalid_argument) << "regrasp answers the after-grasp trigger";
+  bad = c;
+  bad.regrasp_open_steps = 0;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad = c;
+  bad.regrasp_lift_steps = -1;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad = c;
+  bad.regrasp_lift = std::nan("");
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  bad = c;
+  bad.max_regrasps = -1;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+}
+
+TEST(Controller, RegraspsOpenWaitsOutTheDebounceWithoutAKeyframe) {
+  // after-grasp 1 step after the close: the safety layer's debounce (2 steps) holds the
+  // recovery's open one step; the gripper trigger sees no proposal in the path's open (no
+  // keyframe, nobody asked), and the gripper opens as soon as the debounce lets it.
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  StepStampedClosePolicy policy(3);
+  SequenceSupervisor supervisor({"Yes.", "No.", "Yes."});
+  ControllerConfig c = regrasp_config();
+  c.trigger.after_grasp.steps = 1;
+  Controller controller(policy, &supervisor, c);
+  const std::vector<StepResult> steps = run_steps(controller, env, 0, 9);
+  const EpisodeLog& log = controller.log();
+  ASSERT_GE(log.calls.size(), 2u);
+  EXPECT_EQ(log.calls[1].step, 4);
+  EXPECT_EQ(log.calls[1].trigger, "after-grasp");
+  EXPECT_EQ(steps[4].action.gripper(), 1.0) << "debounced: the close stands 2 steps";
+  EXPECT_EQ(steps[5].action.gripper(), 0.0) << "then the path's open";
+  for (int t = 5; t < 9; ++t) EXPECT_FALSE(log.timing[static_cast<std::size_t>(t)].asked) << t;
+  EXPECT_EQ(log.keyframes, 1);
+  EXPECT_EQ(log.safety.debounced, 1);
+}
+
+TEST(Controller, CommitExecutesTheHeldChangeOnceItsCorrectionIsCarriedOut) {
+  // hold mode, correction_steps 2, settle 1, commit: a corrected No at an open keeps the gripper
+  // closed while the hand moves across (1, 2) and settles (3), then the open executes in place (4)
+  // without a second question; the policy's motion from 5, no further call.
+  const LanguageConfig lang;
+  const Answer left = small_left_no();
+  const double dy = correction_delta(left, ControllerConfig{}.steps)[kDy];
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  ControllerConfig c = latest_on_image0();
+  c.correction_steps = 2;
+  c.settle_steps = 1;
+  c.commit = true;
+  {
+    CloseThenOpenPolicy policy;
+    SequenceSupervisor supervisor({"Yes.", render_answer(left, lang)});
+    Controller controller(policy, &supervisor, c);
+    const std::vector<StepResult> s = run_steps(controller, env, 4, 8);
+    const EpisodeLog& log = controller.log();
+    EXPECT_EQ(s[0].action.gripper(), 1.0) << "the close, approved";
+    for (int t = 1; t <= 3; ++t) {
+      EXPECT_EQ(s[static_cast<std::size_t>(t)].action.gripper(), 1.0) << "held: step " << t;
+      EXPECT_NEAR(s[static_cast<std::size_t>(t)].action[kDx], 0.0, 1e-12) << t;
+      EXPECT_NEAR(s[static_cast<std::size_t>(t)].action[kDy], t < 3 ? dy : 0.0, 1e-12) << t;
+    }
+    EXPECT_EQ(s[4].action.gripper(), 0.0) << "committed";
+    EXPECT_NEAR(s[4].action[kDx], 0.0, 1e-12) << "in place";
+    EXPECT_NEAR(s[4].action[kDy], 0.0, 1e-12);
+    EXPECT_FALSE(log.timing[4].keyframe) << "the controller's change is no question";
+    EXPECT_FALSE(log.timing[4].asked);
+    for (int t = 5; t < 8; ++t) {
+      EXPECT_EQ(s[static_cast<std::size_t>(t)].action.gripper(), 0.0) << t;
+      EXPECT_NEAR(s[static_cast<std::size_t>(t)].action[kDx], 0.02, 1e-12) << "the policy's motion: " << t;
+    }
+    ASSERT_EQ(log.calls.size(), 2u);
+    EXPECT_EQ(log.calls[1].step, 1);
+    EXPECT_EQ(log.keyframes, 2);
+    EXPECT_EQ(log.commits, 1);
+    EXPECT_EQ(log.corrections, 1);
+  }
+  // At a close: still mode with lift (up, across, down, then the close), hold mode's one step
+  // (the policy's motion with the correction, then the close).
+  for (CorrectionMode mode : {CorrectionMode::kStill, CorrectionMode::kHold}) {
+    ControllerConfig at_close = latest_on_image0();
+    at_close.mode = mode;
+    at_close.commit = true;
+    if (mode == CorrectionMode::kStill) at_close.lift = 0.02;
+    const int path = mode == CorrectionMode::kStill ? 3 : 1;
+    ForwardClosePolicy policy;
+    SequenceSupervisor supervisor({render_answer(left, lang)});
+    Controller controller(policy, &supervisor, at_close);
+    const std::vector<StepResult> s = run_steps(controller, env, 4, path + 3);
+    for (int t = 0; t < path; ++t) EXPECT_EQ(s[static_cast<std::size_t>(t)].action.gripper(), 0.0) << t;
+    if (mode == CorrectionMode::kStill) {
+      EXPECT_NEAR(s[0].action[kDz], 0.02, 1e-12);
+      EXPECT_NEAR(s[1].action[kDy], dy, 1e-12);
+      EXPECT_NEAR(s[2].action[kDz], -0.02, 1e-12);
+    } else {
+      EXPECT_NEAR(s[0].action[kDx], 0.02, 1e-12);
+      EXPECT_NEAR(s[0].action[kDy], dy, 1e-12);
+    }
+    const Action& commit = s[static_cast<std::size_t>(path)].action;
+    EXPECT_EQ(commit.gripper(), 1.0) << to_string(mode);
+    EXPECT_NEAR(commit[kDx], 0.0, 1e-12) << to_string(mode);
+    EXPECT_NEAR(commit[kDy], 0.0, 1e-12) << to_string(mode);
+    EXPECT_EQ(s[static_cast<std::size_t>(path) + 1].action.gripper(), 1.0);
+    EXPECT_NEAR(s[static_cast<std::size_t>(path) + 1].action[kDx], 0.02, 1e-12) << "the policy again";
+    EXPECT_EQ(controller.log().calls.size(), 1u) << to_string(mode);
+    EXPECT_EQ(controller.log().commits, 1);
+    EXPECT_EQ(controller.log().keyframes, 1);
+  }
+  // A bare No holds and asks again as without commit, action for action.
+  std::vector<std::vector<Action>> runs;
+  std::vector<std::vector<int>> call_steps;
+  for (bool commit : {false, true}) {
+    ControllerConfig b = c;
+    b.commit = commit;
+    CloseThenOpenPolicy policy;
+    SequenceSupervisor supervisor({"Yes.", "No."});
+    Controller controller(policy, &supervisor, b);
+    runs.emplace_back();
+    for (const StepResult& r : run_steps(controller, env, 4, 8)) runs.back().push_back(r.action);
+    call_steps.emplace_back();
+    for (const SupervisorCall& call : controller.log().calls) call_steps.back().push_back(call.step);
+    EXPECT_EQ(controller.log().commits, 0);
+  }
+  EXPECT_EQ(runs[0], runs[1]);
+  EXPECT_EQ(call_steps[0], call_steps[1]);
+  EXPECT_EQ(call_steps[0], (std::vector<int>{0, 1, 2, 3, 4})) << "the bare Nos asked again, the 4th let it go";
+
+  ControllerConfig bad = c;
+  bad.mode = CorrectionMode::kPaper;
+  bad.correction_steps = 1;
+  try {
+    bad.validate();
+    ADD_FAILURE() << "paper mode does not hold";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("commit"), std::string::npos) << e.what();
+  }
+}
+
 // Keeps the image of its first query.
 class ImageKeeper final : public Supervisor {
  public:
@@ -1354,6 +1638,70 @@ TEST(Eval, CountsCallsNosAndCorrectionsPerTrigger) {
             std::string::npos);
   const EvalConfig both = resolve_config("fpc+hesitation+after-grasp", o);
   EXPECT_EQ(both.controller.trigger.names, (std::vector<std::string>{"gripper", "hesitation", "after-grasp"}));
+}
+
+TEST(Eval, RegraspsAndCommitsInRowsSummariesAndResultsMd) {
+  // fpc+regrasp+perturb and fpc+commit+perturb, the expert with the oracle in real MuJoCo (the
+  // disturbance gives the oracle Nos): each row counts regrasps and commits, each configuration's
+  // summary averages them, the header names them where a configuration carries them out, and
+  // results.md's per-trigger table gets their column. +regrasp adds the after-grasp trigger.
+  EvalOptions o;
+  o.families = {sim::TaskFamily::kPickPlace, sim::TaskFamily::kStack};
+  o.trials = 3;
+  o.configs = {"fpc+regrasp+perturb", "fpc+commit+perturb"};
+  o.perturb = {0.03, 0.06};
+  o.supervisor = "oracle";
+  o.policy = "expert";
+  o.controller.fusion.method = FusionMethod::kLatest;
+  o.out = (work() / "eval_lasting").string();
+  o.sheets = 0;
+  o.progress = false;
+  const nlohmann::json r = run_eval(o);
+  EXPECT_EQ(r["options"]["regrasp"],
+            nlohmann::json({{"open_steps", 5}, {"lift", 0.02}, {"lift_steps", 5}, {"max_regrasps", 2}}));
+  EXPECT_EQ(r["options"]["commit"], true);
+  const auto& regrasp = r["configs"]["fpc+regrasp+perturb"];
+  const auto& commit = r["configs"]["fpc+commit+perturb"];
+  EXPECT_EQ(regrasp["triggers"], nlohmann::json::array({"gripper", "after-grasp"}));
+  EXPECT_EQ(regrasp["regrasp"], true);
+  EXPECT_FALSE(regrasp.contains("commit"));
+  EXPECT_EQ(commit["commit"], true);
+  EXPECT_EQ(commit["triggers"], nlohmann::json::array({"gripper"}));
+  EXPECT_FALSE(r["configs"]["fpc+perturb"].contains("regrasp")) << "named only where on";
+  std::map<std::string, int> regrasps, commits, after_nos, gripper_corrections;
+  std::ifstream rows(fs::path(o.out) / "episodes.jsonl");
+  int n = 0;
+  for (std::string line; std::getline(rows, line); ++n) {
+    const auto e = nlohmann::json::parse(line);
+    ASSERT_TRUE(e.contains("regrasps") && e.contains("commits")) << line;
+    const std::string config = e["config"];
+    regrasps[config] += e["regrasps"].get<int>();
+    commits[config] += e["commits"].get<int>();
+    EXPECT_LE(e["regrasps"].get<int>(), 2) << "max_regrasps";
+    if (e["calls_by_trigger"].contains("after-grasp"))
+      after_nos[config] += e["calls_by_trigger"]["after-grasp"]["nos"].get<int>();
+    gripper_corrections[config] += e["calls_by_trigger"]["gripper"]["corrections"].get<int>();
+  }
+  EXPECT_EQ(n, 24) << "the two configurations and the two perturb ones it adds, 6 episodes each";
+  // These seeds regrasp and commit (a fixed grid: the expert, the oracle, seeded disturbances).
+  EXPECT_GE(regrasps["fpc+regrasp+perturb"], 1);
+  EXPECT_LE(regrasps["fpc+regrasp+perturb"], after_nos["fpc+regrasp+perturb"]);
+  EXPECT_GE(commits["fpc+commit+perturb"], 1);
+  EXPECT_LE(commits["fpc+commit+perturb"], gripper_corrections["fpc+commit+perturb"]);
+  for (const char* other : {"fpc+perturb", "no-supervisor+perturb"}) EXPECT_EQ(regrasps[other] + commits[other], 0);
+  EXPECT_EQ(commits["fpc+regrasp+perturb"], 0);
+  EXPECT_EQ(regrasps["fpc+commit+perturb"], 0);
+  EXPECT_DOUBLE_EQ(regrasp["regrasps_per_episode"].get<double>(), regrasps["fpc+regrasp+perturb"] / 6.0);
+  EXPECT_DOUBLE_EQ(commit["commits_per_episode"].get<double>(), commits["fpc+commit+perturb"] / 6.0);
+  const std::string md = read_file((fs::path(o.out) / "results.md").string());
+  EXPECT_NE(md.find("| Regrasps or commits / episode |"), std::string::npos) << md;
+  // The header round trip: the same run is found done.
+  o.skip_done = true;
+  EXPECT_TRUE(run_eval(o).value("skipped", false));
+  EXPECT_THROW(resolve_config("fpc+paper+regrasp", o), std::invalid_argument);
+  EXPECT_THROW(resolve_config("fpc+commit+paper", o), std::invalid_argument);
+  EXPECT_EQ(resolve_config("fpc+after-grasp+regrasp", o).controller.trigger.names,
+            (std::vector<std::string>{"gripper", "after-grasp"}));
 }
 
 TEST(Taxonomy, RunEpisodeClassifiesTheEpisodeAtItsEnd) {

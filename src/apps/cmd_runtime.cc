@@ -143,6 +143,23 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
                   "hold / still mode, at a close: the correction's steps between as many up (+LIFT in z each) and "
                   "down (0: off)")
       ->capture_default_str();
+  cmd->add_flag("--regrasp", c.regrasp,
+                "fpc's, hold / still mode: an after-grasp No (the grasp failed) opens the gripper in place, backs "
+                "off up with it open, moves across by the correction, and the policy resumes afresh (adds the "
+                "after-grasp trigger in eval; +regrasp per configuration)");
+  cmd->add_option("--regrasp-open-steps", c.regrasp_open_steps,
+                  "regrasp: steps with the gripper commanded open and no motion (the fingers release)")
+      ->capture_default_str();
+  cmd->add_option("--regrasp-lift", c.regrasp_lift, "regrasp: the back-off, m in z a step with the gripper open")
+      ->capture_default_str();
+  cmd->add_option("--regrasp-lift-steps", c.regrasp_lift_steps, "regrasp: steps of the back-off (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--max-regrasps", c.max_regrasps,
+                  "regrasp: at most this many an episode (then an after-grasp No moves the hand, the gripper kept)")
+      ->capture_default_str();
+  cmd->add_flag("--commit", c.commit,
+                "fpc's, hold / still mode: a gripper change's No with a correction executes the change once the "
+                "correction is carried out, not asked again (+commit per configuration)");
   cmd->add_option("--step-growth", c.step_growth,
                   "hold mode: a further No in the same direction multiplies that axis's Small step by this "
                   "(capped at --large-step; 1: the fixed step)")
@@ -317,7 +334,7 @@ void add_runtime_commands(CLI::App& app) {
     cmd->add_option("--configs", r->eval.configs,
                     "configurations: fpc, no-supervisor, no-correction, no-correction-data, no-examples, latest, mean, "
                     "no-decay, act, adaptive, each with optional +perturb, +oracle, +paper, +hold, +lookahead, "
-                    "+hesitation, +after-grasp")
+                    "+hesitation, +after-grasp, +regrasp, +commit")
         ->delimiter(',')
         ->capture_default_str();
     add_controller_options(cmd, r.get());

@@ -237,7 +237,8 @@ class PyController {
                double policy_timeout, int policy_retries, const std::string& policy_spec, double small_step,
                double large_step, int settle_steps, int correction_steps, double lift, const py::object& triggers,
                int hesitation_steps, double hesitation_motion, int hesitation_cooldown,
-               const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps) {
+               const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps, bool regrasp,
+               int regrasp_open_steps, double regrasp_lift, int regrasp_lift_steps, int max_regrasps, bool commit) {
     runtime::ControllerConfig c;
     c.trigger.names = trigger_names_of(triggers);
     c.trigger.hesitation.steps = hesitation_steps;
@@ -250,6 +251,12 @@ class PyController {
     c.settle_steps = settle_steps;
     c.correction_steps = correction_steps;
     c.lift = lift;
+    c.regrasp = regrasp;
+    c.regrasp_open_steps = regrasp_open_steps;
+    c.regrasp_lift = regrasp_lift;
+    c.regrasp_lift_steps = regrasp_lift_steps;
+    c.max_regrasps = max_regrasps;
+    c.commit = commit;
     c.steps.small_step = small_step;
     c.steps.large_step = large_step;
     c.steps.validate();
@@ -356,8 +363,9 @@ class PyController {
     for (const auto& [name, n] : l.by_trigger)
       by_trigger[name.c_str()] = py::dict("calls"_a = n.calls, "nos"_a = n.nos, "corrections"_a = n.corrections);
     return py::dict("steps"_a = l.steps, "keyframes"_a = l.keyframes, "corrections"_a = l.corrections,
-                    "supervisor_failures"_a = l.supervisor_failures, "policy_failures"_a = l.policy_failures,
-                    "stopped"_a = l.stopped, "calls"_a = calls, "by_trigger"_a = by_trigger);
+                    "regrasps"_a = l.regrasps, "commits"_a = l.commits, "supervisor_failures"_a = l.supervisor_failures,
+                    "policy_failures"_a = l.policy_failures, "stopped"_a = l.stopped, "calls"_a = calls,
+                    "by_trigger"_a = by_trigger);
   }
 
   std::vector<std::string> cameras() const { return controller_->cameras(); }
@@ -663,30 +671,39 @@ PYBIND11_MODULE(_fpc, m) {
       .def_property_readonly("records", &PyFailureWriter::records);
 
   py::class_<PyController>(m, "Controller", "FPC's closed loop, step by step, for a harness that owns the environment.")
-      .def(py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double,
-                    const std::string&, int, int, const std::string&, const std::string&, const std::string&,
-                    std::vector<std::string>, int, double, int, const std::string&, double, double, int, int, double,
-                    const py::object&, int, double, int, const std::string&, double, int>(),
-           "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
-           "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
-           "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
-           "policy_cameras"_a = std::vector<std::string>{"image_1"}, "threads"_a = 1, "policy_timeout"_a = 10.0,
-           "policy_retries"_a = 1, "policy_spec"_a = "auto", "small_step"_a = 0.01, "large_step"_a = 0.1,
-           "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0, "triggers"_a = "gripper",
-           "hesitation_steps"_a = 8, "hesitation_motion"_a = 0.01, "hesitation_cooldown"_a = 20,
-           "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5,
-           "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
-           "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
-           "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
-           "policy's motion waiting. lift > 0: at a close, those steps between as many up (+lift in z each) and "
-           "down. triggers: when the supervisor is asked, \"gripper\" (the paper's: a gripper change) plus fpc's "
-           "\"hesitation\" (the hand stalls with the gripper unchanged for hesitation_steps, its net commanded "
-           "motion below hesitation_motion; or, hesitation_rule \"disagree\" / \"either\", the fusion's chunk "
-           "agreement below hesitation_agreement; at most once per hesitation_cooldown steps) and \"after-grasp\" "
-           "(the close question again after_grasp_steps after a close), as \"gripper,hesitation\" or a list; "
-           "log()[\"calls\"] names each call's trigger. policy: a model directory, TorchScript file, server URL "
-           "(ws://, http://.../act, .../api/inference), or a callable observation -> [H, 7] chunk (it sees "
-           "policy_cameras' images).")
+      .def(
+          py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double, const std::string&,
+                   int, int, const std::string&, const std::string&, const std::string&, std::vector<std::string>, int,
+                   double, int, const std::string&, double, double, int, int, double, const py::object&, int, double,
+                   int, const std::string&, double, int, bool, int, double, int, int, bool>(),
+          "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
+          "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
+          "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
+          "policy_cameras"_a = std::vector<std::string>{"image_1"}, "threads"_a = 1, "policy_timeout"_a = 10.0,
+          "policy_retries"_a = 1, "policy_spec"_a = "auto", "small_step"_a = 0.01, "large_step"_a = 0.1,
+          "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0, "triggers"_a = "gripper",
+          "hesitation_steps"_a = 8, "hesitation_motion"_a = 0.01, "hesitation_cooldown"_a = 20,
+          "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5, "regrasp"_a = false,
+          "regrasp_open_steps"_a = 5, "regrasp_lift"_a = 0.02, "regrasp_lift_steps"_a = 5, "max_regrasps"_a = 2,
+          "commit"_a = false,
+          "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
+          "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
+          "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
+          "policy's motion waiting. lift > 0: at a close, those steps between as many up (+lift in z each) and "
+          "down. triggers: when the supervisor is asked, \"gripper\" (the paper's: a gripper change) plus fpc's "
+          "\"hesitation\" (the hand stalls with the gripper unchanged for hesitation_steps, its net commanded "
+          "motion below hesitation_motion; or, hesitation_rule \"disagree\" / \"either\", the fusion's chunk "
+          "agreement below hesitation_agreement; at most once per hesitation_cooldown steps) and \"after-grasp\" "
+          "(the close question again after_grasp_steps after a close), as \"gripper,hesitation\" or a list; "
+          "log()[\"calls\"] names each call's trigger. fpc's corrections that last (hold / still mode, off by "
+          "default): regrasp=True (with the after-grasp trigger), at most max_regrasps times an episode, answers "
+          "its No by opening in place for regrasp_open_steps, backing off regrasp_lift_steps of +regrasp_lift (m) "
+          "in z, open, then (a corrected No) across by the correction for correction_steps, and the policy "
+          "resumes with its chunk history cleared; commit=True makes a gripper change's corrected No execute the "
+          "change once the correction is carried out, not asked again; log()[\"regrasps\"], "
+          "log()[\"commits\"] count them. policy: a model directory, TorchScript file, server URL "
+          "(ws://, http://.../act, .../api/inference), or a callable observation -> [H, 7] chunk (it sees "
+          "policy_cameras' images).")
       .def("reset", &PyController::reset, "instruction"_a, "seed"_a = 0, "Starts an episode.")
       .def("step", &PyController::step, "observation"_a,
            "observation: {camera: uint8 [H, W, 3], 'state': [7], optional 'commanded_position', 'workspace'} -> the "

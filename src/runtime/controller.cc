@@ -76,6 +76,21 @@ void ControllerConfig::validate() const {
   if ((lift > 0 || correction_steps > 1) && mode == CorrectionMode::kPaper)
     throw std::invalid_argument(
         "controller: lift and correction_steps need correction mode hold or still (paper mode does not hold)");
+  if (regrasp_open_steps < 1)
+    throw std::invalid_argument("controller: regrasp_open_steps (--regrasp-open-steps) must be >= 1");
+  if (regrasp_lift_steps < 0)
+    throw std::invalid_argument("controller: regrasp_lift_steps (--regrasp-lift-steps) must be >= 0");
+  if (!(std::isfinite(regrasp_lift) && regrasp_lift >= 0))
+    throw std::invalid_argument("controller: regrasp_lift (--regrasp-lift) must be a finite number >= 0");
+  if (max_regrasps < 0) throw std::invalid_argument("controller: max_regrasps (--max-regrasps) must be >= 0");
+  for (const auto& [on, name] : {std::pair{regrasp, "regrasp (--regrasp)"}, std::pair{commit, "commit (--commit)"}})
+    if (on && mode == CorrectionMode::kPaper)
+      throw std::invalid_argument(std::string("controller: ") + name +
+                                  " needs correction mode hold or still (paper mode does not hold)");
+  if (regrasp && !trigger.uses("after-grasp"))
+    throw std::invalid_argument(
+        "controller: regrasp (--regrasp) answers the after-grasp trigger's No: add after-grasp to the triggers "
+        "(--triggers gripper,after-grasp)");
 }
 
 namespace {
@@ -216,6 +231,8 @@ void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   retries_ = 0;
   settle_left_ = 0;
   path_.clear();
+  commit_.reset();
+  fresh_policy_ = false;
   fusion_.reset();
   for (auto& trigger : triggers_) trigger->reset();
   executed_ = Action{};
@@ -283,9 +300,9 @@ Action Controller::fuse(bool have_chunk) {
 }
 
 Action Controller::next_path_step(double g_exec) {
-  const Action a = no_motion(g_exec) + path_.front();
+  const PathStep s = path_.front();
   path_.pop_front();
-  return a;
+  return no_motion(s.gripper.value_or(g_exec)) + s.delta;
 }
 
 bool Controller::settle(double g_exec, Action& proposed) {
@@ -293,10 +310,55 @@ bool Controller::settle(double g_exec, Action& proposed) {
     proposed = next_path_step(g_exec);
     return true;
   }
-  if (settle_left_ <= 0) return false;
-  --settle_left_;
-  proposed = no_motion(g_exec);
+  if (settle_left_ > 0) {
+    --settle_left_;
+    proposed = no_motion(g_exec);
+    return true;
+  }
+  if (!commit_) return false;
+  proposed = commit_change();
   return true;
+}
+
+Action Controller::commit_change() {
+  const Action a = no_motion(*commit_);  // in place: where the correction took the hand
+  commit_.reset();
+  retries_ = 0;  // the change is done
+  ++log_.commits;
+  return a;
+}
+
+bool Controller::regrasp_due(const Question& question) const {
+  return config_.regrasp && triggers_[question.trigger]->name() == "after-grasp" &&
+         log_.regrasps < config_.max_regrasps;
+}
+
+Action Controller::start_regrasp(const Answer* correction, double g_exec) {
+  const ControllerConfig& c = config_;
+  const PathStep open{Action{}, 0.0};
+  PathStep lift{Action{}, 0.0};
+  lift.delta[kDz] = c.regrasp_lift;
+  path_.clear();
+  path_.insert(path_.end(), static_cast<std::size_t>(c.regrasp_open_steps), open);
+  path_.insert(path_.end(), static_cast<std::size_t>(c.regrasp_lift_steps), lift);
+  if (correction) {
+    PathStep across{grown_correction(*correction), 0.0};
+    across.delta[kDz] = 0;  // the lift backed off: across in x, y and yaw
+    path_.insert(path_.end(), static_cast<std::size_t>(c.correction_steps), across);
+  }
+  settle_left_ = c.settle_steps;
+  commit_.reset();
+  fresh_policy_ = true;
+  ++log_.regrasps;
+  return next_path_step(g_exec);  // this step opens
+}
+
+void Controller::resume_policy() {
+  if (!fresh_policy_ || !path_.empty() || settle_left_ > 0) return;
+  fresh_policy_ = false;
+  finish_pending();
+  chunk_.clear();   // the policy is asked at this step, whatever `replan`
+  fusion_.reset();  // a fresh chunk history: the chunks that proposed the failed close are gone
 }
 
 void Controller::lookahead(const Observation& obs, bool have_chunk, bool keyframe, bool settling, double g_exec) {
@@ -361,43 +423,9 @@ double Controller::ask_supervisor(const Question& question, const Observation& o
       retries_ = 0;
       break;
     case AnswerKind::kNoCorrection:
-    case AnswerKind::kNoBare: {
-      ++counts.nos;
-      // A gripper change is held (hold / still) up to max_retries Nos in a row; the other
-      // triggers' questions hold no change, so their Nos move the hand as a held No does.
-      const bool held = c.mode != CorrectionMode::kPaper && (!question.keyframe || retries_ < c.max_retries);
-      if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
-      const bool corrected = c.correction && answer.kind == AnswerKind::kNoCorrection;
-      // Up and down around a move with the fingers open about an object (at a close, or asked
-      // whether to close), never while holding one.
-      const bool lifted = c.lift > 0 && event == GripperEvent::kClose && g_exec < 0.5;
-      if (corrected && held && (lifted || c.correction_steps > 1)) {
-        // (up,) across, (down,): this step is the path's first
-        const auto n = static_cast<std::size_t>(c.correction_steps);
-        Action up, down;
-        up[kDz] = c.lift;
-        down[kDz] = -c.lift;
-        path_.clear();
-        if (lifted) path_.insert(path_.end(), n, up);
-        path_.insert(path_.end(), n, grown_correction(answer.answer));
-        if (lifted) path_.insert(path_.end(), n, down);
-        proposed = next_path_step(g_exec);
-        ++log_.corrections;
-        ++counts.corrections;
-      } else if (corrected) {
-        proposed = proposed + grown_correction(answer.answer);
-        ++log_.corrections;
-        ++counts.corrections;
-      }
-      if (held) {
-        proposed.gripper() = g_exec;
-        if (question.keyframe) ++retries_;
-        if (corrected) settle_left_ = c.settle_steps;
-      } else {
-        retries_ = 0;
-      }
+    case AnswerKind::kNoBare:
+      answer_no(question, answer.kind, answer.answer, g_exec, proposed, counts);
       break;
-    }
     case AnswerKind::kMalformed:
     case AnswerKind::kFailed:
       ++log_.supervisor_failures;
@@ -408,12 +436,63 @@ double Controller::ask_supervisor(const Question& question, const Observation& o
   return wait;
 }
 
+void Controller::answer_no(const Question& question, AnswerKind kind, const Answer& answer, double g_exec,
+                           Action& proposed, TriggerCounts& counts) {
+  const ControllerConfig& c = config_;
+  ++counts.nos;
+  const bool corrected = c.correction && kind == AnswerKind::kNoCorrection;
+  auto count_correction = [&] {
+    ++log_.corrections;
+    ++counts.corrections;
+  };
+  if (regrasp_due(question)) {
+    proposed = start_regrasp(corrected ? &answer : nullptr, g_exec);
+    if (corrected) count_correction();
+    return;
+  }
+  // A gripper change is held (hold / still) up to max_retries Nos in a row; the other
+  // triggers' questions hold no change, so their Nos move the hand as a held No does.
+  const bool held = c.mode != CorrectionMode::kPaper && (!question.keyframe || retries_ < c.max_retries);
+  if (held && c.mode == CorrectionMode::kStill) proposed = no_motion(g_exec);  // the policy's motion waits
+  // Up and down around a move with the fingers open about an object (at a close, or asked
+  // whether to close), never while holding one.
+  const bool lifted = c.lift > 0 && question.event == GripperEvent::kClose && g_exec < 0.5;
+  if (corrected && held && (lifted || c.correction_steps > 1)) {
+    // (up,) across, (down,): this step is the path's first
+    const auto n = static_cast<std::size_t>(c.correction_steps);
+    PathStep up, down;
+    up.delta[kDz] = c.lift;
+    down.delta[kDz] = -c.lift;
+    path_.clear();
+    if (lifted) path_.insert(path_.end(), n, up);
+    path_.insert(path_.end(), n, PathStep{grown_correction(answer), std::nullopt});
+    if (lifted) path_.insert(path_.end(), n, down);
+    proposed = next_path_step(g_exec);
+    count_correction();
+  } else if (corrected) {
+    proposed = proposed + grown_correction(answer);
+    count_correction();
+  }
+  if (held) {
+    proposed.gripper() = g_exec;
+    if (question.keyframe) ++retries_;
+    if (corrected) settle_left_ = c.settle_steps;
+    // commit: the change itself once the correction is carried out, not asked about again
+    if (corrected && question.keyframe && c.commit) commit_ = question.event == GripperEvent::kClose ? 1.0 : 0.0;
+  } else {
+    retries_ = 0;
+  }
+}
+
 std::optional<Controller::Question> Controller::triggers(const Observation& obs, const Action& proposed,
                                                          bool have_chunk, bool settling, double g_exec) {
   TriggerInput in;
   in.step = t_;
   in.gripper = g_exec;
   in.proposed = proposed;
+  // While settling the step is the controller's, not the policy's: a gripper its path commands (a
+  // regrasp's open, a committed change) is no proposal, and the paper's trigger asks nothing of it.
+  if (settling) in.proposed.gripper() = g_exec;
   in.proposal = have_chunk;
   in.settling = settling;
   in.can_ask = supervisor_ && have_chunk && !settling;
@@ -449,6 +528,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
                                 " images, the controller needs " + std::to_string(cameras_.size()));
   StepResult result;
   StepTiming& timing = result.timing;
+  resume_policy();
   auto t1 = Clock::now();
   bool stop = !policy_chunk(obs, timing);
   auto t2 = Clock::now();

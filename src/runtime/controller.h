@@ -73,15 +73,32 @@ struct ControllerConfig {
   // in z each) and followed by as many down (-lift each), instead of a sideways move with the
   // fingers around the object (which pushes it). lift (m, as the step sizes): 0 is off.
   double lift = 0;
+  // fpc's corrections that last (not the paper's; docs/paper-notes.md "Corrections that last"),
+  // hold / still mode, off by default. regrasp (CycleVLA's backtrack): the after-grasp trigger's No
+  // (the grasp failed), at most max_regrasps times an episode, opens the gripper in place for
+  // regrasp_open_steps steps (the fingers release), backs off regrasp_lift_steps steps of
+  // +regrasp_lift in z (m a step, as the step sizes) with it open and, after a corrected No, moves
+  // across by the correction (x, y, yaw) for correction_steps steps; then settle_steps, nobody asked,
+  // and the policy resumes with the gripper open, asked afresh (its chunk and the fusion's history
+  // cleared: the chunks that proposed the failed close do not outvote its new view).
+  bool regrasp = false;
+  int regrasp_open_steps = 5;
+  double regrasp_lift = 0.02;
+  int regrasp_lift_steps = 5;
+  int max_regrasps = 2;
+  // commit: the gripper trigger's No with a correction holds the change while the correction is
+  // carried out (its steps, then settle_steps), and then the change executes, in place, not asked
+  // again. A bare No holds and asks again as without it.
+  bool commit = false;
   PromptConfig prompt;
   LanguageConfig language;
   CorrectionConfig steps;  // Small / Large step sizes
   // Which triggers ask (names: gripper, the paper's and the default, plus fpc's opt-in hesitation
   // and after-grasp) and their parameters (supervisor/trigger.h). A question from hesitation or
-  // after-grasp never changes the gripper: a No with a correction moves the hand as `mode` does
-  // for a held No (hold / still: the gripper kept; settle_steps, correction_steps and lift, the
-  // latter only with the gripper open, as after a gripper change's No), and is no retry:
-  // max_retries bounds how long a gripper change is held, and these hold none.
+  // after-grasp never changes the gripper (regrasp aside): a No with a correction moves the hand
+  // as `mode` does for a held No (hold / still: the gripper kept; settle_steps, correction_steps
+  // and lift, the latter only with the gripper open, as after a gripper change's No), and is no
+  // retry: max_retries bounds how long a gripper change is held, and these hold none.
   TriggerConfig trigger;
   FailurePolicy on_failure = FailurePolicy::kFailOpen;
   // The policy failed to answer (learn::PolicyUnavailable: down, timed out past its retries):
@@ -136,7 +153,8 @@ struct EpisodeLog {
   bool stopped = false;  // fail-safe ended it
   int keyframes = 0, disturbances = 0, corrections = 0, supervisor_failures = 0, early_used = 0;
   int policy_failures = 0;
-  std::string policy_error;  // the last policy failure's message
+  int regrasps = 0, commits = 0;  // fpc's corrections that last carried out (ControllerConfig::regrasp, commit)
+  std::string policy_error;       // the last policy failure's message
   std::vector<SupervisorCall> calls;
   std::map<std::string, TriggerCounts> by_trigger;  // every configured trigger, zeros included
   std::vector<StepTiming> timing;
@@ -203,8 +221,9 @@ class Controller {
   void advance_chunk();
   // The fused action for this step, its gripper binarised (the executed gripper without a chunk).
   Action fuse(bool have_chunk);
-  // After a corrected No: the rest of its steps ((up,) across, (down)), then settle_steps of no
-  // motion, the gripper kept, nobody asked. Replaces `proposed`; false when not settling.
+  // After a corrected No: the rest of its steps ((up,) across, (down); a regrasp's open, lift,
+  // across), then settle_steps of no motion, the gripper kept, nobody asked; then a committed
+  // change. Replaces `proposed`; false when not settling.
   bool settle(double g_exec, Action& proposed);
   Action next_path_step(double g_exec);
   // Every trigger, updated: the question asked at this step, if any (the paper's trigger first,
@@ -217,6 +236,18 @@ class Controller {
   // Asks the supervisor the question and applies the answer to `proposed` (correction mode,
   // retries); returns the seconds waited. fail-safe on a failed answer sets `stop`.
   double ask_supervisor(const Question& question, const Observation& obs, double g_exec, Action& proposed, bool& stop);
+  // A No (with a correction or bare): the correction as the mode carries it out, the change held
+  // (hold / still), or a regrasp.
+  void answer_no(const Question& question, AnswerKind kind, const Answer& answer, double g_exec, Action& proposed,
+                 TriggerCounts& counts);
+  // regrasp: this No starts one (the after-grasp trigger's, max_regrasps not reached).
+  bool regrasp_due(const Question& question) const;
+  // regrasp: the recovery's path (open, lift, then across when `correction`); returns its first step.
+  Action start_regrasp(const Answer* correction, double g_exec);
+  // commit: the step that executes the held change, its correction carried out.
+  Action commit_change();
+  // regrasp: once its path and settle steps are done, the policy is asked afresh.
+  void resume_policy();
   // The safety layer's action for this step (what executes).
   Action safe(const Action& proposed, const StepContext& ctx);
 
@@ -239,7 +270,15 @@ class Controller {
   Frame composite_;
   std::string instruction_;
   int t_ = 0, retries_ = 0, settle_left_ = 0;
-  std::deque<Action> path_;                    // the rest of a correction's (up,) across, (down) steps, in order
+  // One step of a correction's path: a delta on no motion, the executed gripper kept or (a
+  // regrasp's) commanded.
+  struct PathStep {
+    Action delta;
+    std::optional<double> gripper;  // none: the executed gripper kept
+  };
+  std::deque<PathStep> path_;     // the rest of a correction's (up,) across, (down) steps, in order
+  std::optional<double> commit_;  // commit: the held change's gripper, executed once the path and settle end
+  bool fresh_policy_ = false;     // regrasp: the policy is asked afresh after its path and settle steps
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   std::vector<std::unique_ptr<Trigger>> triggers_;  // the paper's first

@@ -97,11 +97,25 @@ EvalConfig resolve_config(const std::string& spec, const EvalOptions& o) {
       if (c.controller.lookahead == 0) c.controller.lookahead = 5;
     } else if (m == "hesitation" || m == "after-grasp") {
       if (!c.controller.trigger.uses(m)) c.controller.trigger.names.push_back(m);
+    } else if (m == "regrasp") {
+      c.controller.regrasp = true;
+    } else if (m == "commit") {
+      c.controller.commit = true;
     } else {
       throw std::invalid_argument("eval config '" + spec + "': unknown modifier '+" + m +
-                                  "' (perturb, oracle, paper, hold, still, lookahead, hesitation, after-grasp, cross)");
+                                  "' (perturb, oracle, paper, hold, still, lookahead, hesitation, after-grasp, "
+                                  "regrasp, commit, cross)");
     }
   }
+  // fpc's corrections that last: regrasp answers the after-grasp trigger's No (added when not
+  // named); both hold, which paper mode does not.
+  if (c.controller.regrasp && !c.controller.trigger.uses("after-grasp"))
+    c.controller.trigger.names.push_back("after-grasp");
+  for (const auto& [on, name] : {std::pair{c.controller.regrasp, "regrasp (+regrasp, --regrasp)"},
+                                 std::pair{c.controller.commit, "commit (+commit, --commit)"}})
+    if (on && c.controller.mode == CorrectionMode::kPaper)
+      throw std::invalid_argument("eval config '" + spec + "': " + name +
+                                  " needs correction mode hold or still (--correction-mode, +hold, +still), not paper");
   if (c.supervised && c.supervisor != "embedded" && c.supervisor != "oracle" && c.supervisor != "openai")
     throw std::invalid_argument("--supervisor '" + c.supervisor + "': expected embedded, oracle or openai");
   return c;
@@ -472,9 +486,17 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                                {"rule", to_string(tc.hesitation.rule)},
                                {"agreement", tc.hesitation.agreement}};
     if (tc.uses("after-grasp")) options["after_grasp"] = {{"steps", tc.after_grasp.steps}};
+    // fpc's corrections that last, where a configuration carries them out
+    const ControllerConfig& cc = cfg.controller;
+    if (cc.regrasp)
+      options["regrasp"] = {{"open_steps", cc.regrasp_open_steps},
+                            {"lift", cc.regrasp_lift},
+                            {"lift_steps", cc.regrasp_lift_steps},
+                            {"max_regrasps", cc.max_regrasps}};
+    if (cc.commit) options["commit"] = true;
   }
   nlohmann::json meta = nlohmann::json::array();
-  for (const auto& cfg : configs)
+  for (const auto& cfg : configs) {
     meta.push_back({{"name", cfg.name},
                     {"supervised", cfg.supervised},
                     {"supervisor", cfg.supervised ? cfg.supervisor : "none"},
@@ -482,6 +504,10 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                     {"fusion", to_string(cfg.controller.fusion.method)},
                     {"correction_mode", to_string(cfg.controller.mode)},
                     {"triggers", cfg.controller.trigger.names}});
+    for (const auto& [key, on] :
+         {std::pair{"regrasp", cfg.controller.regrasp}, std::pair{"commit", cfg.controller.commit}})
+      if (on) meta.back()[key] = true;  // named only when on: a run from before them had neither
+  }
   return {{"options", options}, {"config_order", names}, {"not_applicable", not_applicable}, {"configs", meta}};
 }
 
@@ -498,6 +524,8 @@ nlohmann::json header_of(const nlohmann::json& results) {
                     {"fusion", c.at("fusion")},
                     {"correction_mode", c.at("correction_mode")},
                     {"triggers", c.value("triggers", paper_trigger)}});
+    for (const char* key : {"regrasp", "commit"})
+      if (c.contains(key)) meta.back()[key] = c.at(key);
   }
   nlohmann::json options = results.at("options");
   if (options.is_object() && !options.contains("triggers")) options["triggers"] = paper_trigger;
@@ -527,7 +555,7 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     const std::string name = meta["name"];
     nlohmann::json cj;
     int all_k = 0, all_g = 0, all_n = 0, calls = 0, failures = 0, corrections = 0, disturbances = 0, stopped = 0;
-    int policy_failures = 0;
+    int policy_failures = 0, regrasps = 0, commits = 0;
     std::map<std::string, int> kinds;
     const nlohmann::json triggers = meta.value("triggers", nlohmann::json::array({"gripper"}));
     std::map<std::string, TriggerCounts> by_trigger;
@@ -545,6 +573,8 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
         failures += e["supervisor_failures"].get<int>();
         policy_failures += e["policy_failures"].get<int>();
         corrections += e["corrections"].get<int>();
+        regrasps += e.value("regrasps", 0);  // rows from before them have none
+        commits += e.value("commits", 0);
         disturbances += e["disturbances"].get<int>();
         stopped += e["stopped"].get<bool>();
         for (const auto& [kind, v] : e["answers"].items()) kinds[kind] += v.get<int>();
@@ -573,8 +603,12 @@ nlohmann::json summarize_eval(const nlohmann::json& header, const nlohmann::json
     cj["episodes"] = all_n;
     for (const char* key : {"supervised", "supervisor", "perturb", "fusion", "correction_mode"}) cj[key] = meta[key];
     cj["triggers"] = triggers;
+    for (const char* key : {"regrasp", "commit"})
+      if (meta.contains(key)) cj[key] = meta[key];
     cj["supervisor_calls_per_episode"] = all_n ? static_cast<double>(calls) / all_n : 0.0;
     cj["corrections_per_episode"] = all_n ? static_cast<double>(corrections) / all_n : 0.0;
+    cj["regrasps_per_episode"] = all_n ? static_cast<double>(regrasps) / all_n : 0.0;
+    cj["commits_per_episode"] = all_n ? static_cast<double>(commits) / all_n : 0.0;
     cj["supervisor_failures"] = failures;
     cj["policy_failures"] = policy_failures;
     cj["disturbances"] = disturbances;
@@ -814,6 +848,8 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"disturbances", log.disturbances},
                    {"supervisor_calls", log.calls.size()},
                    {"corrections", log.corrections},
+                   {"regrasps", log.regrasps},
+                   {"commits", log.commits},
                    {"supervisor_failures", log.supervisor_failures},
                    {"policy_failures", log.policy_failures},
                    {"policy_error", log.policy_error},

@@ -141,20 +141,33 @@ std::vector<Table> tables(const nlohmann::json& r) {
   }
   out.push_back(sup);
 
-  // Only where a configuration ran one of fpc's added triggers: the paper's alone is the table above.
+  // Only where a configuration ran one of fpc's added triggers, or a correction that lasts (its
+  // column then: the gripper trigger's Nos committed, the after-grasp trigger's regrasped): the
+  // paper's alone is the table above.
   Table by_trigger{"Supervisor calls per trigger (gripper: the paper's; the others are fpc's)",
                    {"Configuration", "Trigger", "Calls / episode", "Nos / episode", "Corrections / episode"},
                    {}};
-  bool added = false;
+  bool added = false, lasting = false;
+  for (const auto& name : order) {
+    const auto& c = r["configs"][name];
+    lasting = lasting || c.value("regrasp", false) || c.value("commit", false);
+  }
+  if (lasting) by_trigger.header.push_back("Regrasps or commits / episode");
   for (const auto& name : order) {
     const auto& c = r["configs"][name];
     if (!c.contains("calls_by_trigger") || !c.contains("triggers")) continue;
-    added = added || c["triggers"].size() > 1;
+    added = added || c["triggers"].size() > 1 || lasting;
     for (const auto& trigger : c["triggers"]) {
-      const auto& n = c["calls_by_trigger"].value(trigger.get<std::string>(), nlohmann::json::object());
+      const std::string t = trigger.get<std::string>();
+      const auto& n = c["calls_by_trigger"].value(t, nlohmann::json::object());
       if (n.empty()) continue;
-      by_trigger.rows.push_back({name, trigger.get<std::string>(), num(n["calls_per_episode"]),
-                                 num(n["nos_per_episode"]), num(n["corrections_per_episode"])});
+      by_trigger.rows.push_back(
+          {name, t, num(n["calls_per_episode"]), num(n["nos_per_episode"]), num(n["corrections_per_episode"])});
+      if (!lasting) continue;
+      const char* key = t == "gripper" && c.value("commit", false)        ? "commits_per_episode"
+                        : t == "after-grasp" && c.value("regrasp", false) ? "regrasps_per_episode"
+                                                                          : nullptr;
+      by_trigger.rows.back().push_back(key ? num(c[key]) : "-");
     }
   }
   if (added) out.push_back(by_trigger);

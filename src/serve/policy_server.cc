@@ -398,6 +398,8 @@ class FpcSession final : public policy::WsSession {
                                  {"steps", l.steps},
                                  {"keyframes", l.keyframes},
                                  {"corrections", l.corrections},
+                                 {"regrasps", l.regrasps},
+                                 {"commits", l.commits},
                                  {"supervisor_failures", l.supervisor_failures},
                                  {"policy_failures", l.policy_failures},
                                  {"stopped", l.stopped},
@@ -418,6 +420,7 @@ void serve_policy(const PolicyServeOptions& o, const std::function<void(int)>& o
   auto shared = std::make_unique<Shared>();
   Shared& s = *shared;
   s.o = o;
+  if (!o.chunk) o.controller.validate();  // the loop's settings refused at start, not at each connection
   s.spec = policy::load_policy_spec(o.spec);
   // fpc serve always speaks openpi's protocol; of another protocol's spec it takes the keys and
   // the conventions (a SIMPLER loop sending CogACT's "images" and "task_description").

@@ -76,7 +76,8 @@ struct TriggerInput {
   int step = 0;
   double gripper = 0;            // g_{t-1}: the gripper command executed last (0 or 1, 1 = closed)
   Action proposed;               // this step's proposal: the fused action, its gripper binarised (a correction's
-                                 // own step while settling)
+                                 // own step while settling, its gripper the executed one: a path's own gripper,
+                                 // a regrasp's open or a committed change, is no proposal)
   bool proposal = false;         // there is one (the policy answered, or its last chunk has rows left)
   bool settling = false;         // the controller is carrying out a correction, or settling after one
   bool can_ask = false;          // a supervisor is there and free: not settling, no other trigger asking at this

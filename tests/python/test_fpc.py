@@ -225,6 +225,51 @@ def test_the_added_triggers_by_keyword():
         fpc.Controller(still, None, hesitation_rule="calm")
 
 
+def test_corrections_that_last_by_keyword():
+    # regrasp=True: the policy closes at once (approved); after_grasp_steps=2 later the after-grasp
+    # No opens the gripper in place (regrasp_open_steps), lifts it open (regrasp_lift_steps of
+    # regrasp_lift), moves across by the correction, and the policy closes again (a keyframe,
+    # asked). commit=True: a corrected No at the close moves across, then closes, not asked again.
+    # log() counts both; paper mode, or regrasp without the after-grasp trigger, is a ValueError
+    # naming the keyword.
+    env = fpc.sim.make("drawer", seed=1)
+    closing = lambda obs: np.tile([0.0, 0, 0, 0, 0, 0, 1.0], (4, 1))  # noqa: E731
+    answers = iter(["Yes.", "No. Move left. Small.", "Yes."])
+    supervisor = fpc.Supervisor.callable(lambda image, instruction, event: next(answers, "Yes."))
+    controller = fpc.Controller(closing, supervisor, fusion="latest", triggers="gripper,after-grasp",
+                                after_grasp_steps=2, regrasp=True, regrasp_open_steps=2, regrasp_lift=0.03,
+                                regrasp_lift_steps=1)
+    controller.reset(env.instruction)
+    obs, _ = env.reset()
+    actions = []
+    for _ in range(8):
+        actions.append(controller.step(obs))
+        obs, *_ = env.step(actions[-1])
+    log = controller.log()
+    assert [a[6] for a in actions] == [1, 1, 0, 0, 0, 0, 1, 1]
+    assert actions[4][2] == pytest.approx(0.03) and actions[5][1] != 0 and actions[5][2] == 0
+    assert [(c["step"], c["trigger"]) for c in log["calls"]] == [(0, "gripper"), (2, "after-grasp"), (6, "gripper")]
+    assert log["regrasps"] == 1 and log["commits"] == 0 and log["keyframes"] == 2
+    committing = fpc.Controller(closing, fpc.Supervisor.callable(lambda image, instruction, event: "No. Move left. "
+                                                                 "Small."), fusion="latest", commit=True)
+    committing.reset(env.instruction)
+    obs, _ = env.reset()
+    first, second = committing.step(obs), committing.step(obs)
+    assert first[6] == 0 and first[1] != 0 and second[6] == 1 and np.allclose(second[:6], 0)
+    assert committing.log()["commits"] == 1 and len(committing.log()["calls"]) == 1
+    assert fpc.Controller(closing, None).log()["regrasps"] == 0
+    with pytest.raises(ValueError, match="regrasp"):
+        fpc.Controller(closing, None, correction_mode="paper", triggers="gripper,after-grasp", regrasp=True)
+    with pytest.raises(ValueError, match="commit"):
+        fpc.Controller(closing, None, correction_mode="paper", commit=True)
+    with pytest.raises(ValueError, match="after-grasp"):
+        fpc.Controller(closing, None, regrasp=True)
+    with pytest.raises(ValueError, match="regrasp_open_steps"):
+        fpc.Controller(closing, None, triggers="gripper,after-grasp", regrasp=True, regrasp_open_steps=0)
+    with pytest.raises(ValueError, match="max_regrasps"):
+        fpc.Controller(closing, None, max_regrasps=-1)
+
+
 def test_failure_writer_writes_gen_datas_output(tmp_path):
     out = tmp_path / "records"
     w = fpc.FailureWriter(str(out))

@@ -39,6 +39,26 @@ def add_trigger_options(p):
     p.add_argument("--after-grasp-steps", type=int, default=5, help="after-grasp: asked this many steps after a close")
 
 
+def add_lasting_options(p):
+    """fpc's corrections that last, fpc.Controller's keywords of the same names (eval, failures)."""
+    p.add_argument("--regrasp", action="store_true",
+                   help="fpc's, hold / still mode, with the after-grasp trigger: its No (the grasp failed) opens the "
+                        "gripper in place, backs off up with it open, moves across by the correction, and the "
+                        "policy resumes with its chunk history cleared")
+    p.add_argument("--regrasp-open-steps", type=int, default=5,
+                   help="regrasp: steps with the gripper commanded open and no motion (the fingers release)")
+    p.add_argument("--regrasp-lift", type=float, default=0.02,
+                   help="regrasp: the back-off, m in z a step with the gripper open (fpc's metres, as --lift; "
+                        "LIBERO's OSC takes 0.05 m a unit and reaches a step's delta over several)")
+    p.add_argument("--regrasp-lift-steps", type=int, default=5, help="regrasp: steps of the back-off (0: none)")
+    p.add_argument("--max-regrasps", type=int, default=2,
+                   help="regrasp: at most this many an episode (then an after-grasp No moves the hand as without "
+                        "--regrasp)")
+    p.add_argument("--commit", action="store_true",
+                   help="fpc's, hold / still mode: a gripper change's No with a correction executes the change once "
+                        "the correction is carried out, not asked again")
+
+
 def make_parser():
     """The command line of python -m fpc.libero."""
     # the description: the first paragraph of the package's docstring (what fpc.libero is)
@@ -117,6 +137,7 @@ def make_parser():
     v.add_argument("--max-retries", type=int, default=3,
                    help="hold / still mode: Nos in a row before the gripper change goes ahead anyway")
     add_trigger_options(v)
+    add_lasting_options(v)
     v.add_argument("--render", type=int, default=128, help="camera size")
     v.add_argument("--render-mode", choices=RENDER_MODES, default="fast",
                    help="fast: fpc's drawing of the cameras (default); libero: robosuite's renders")
@@ -125,7 +146,8 @@ def make_parser():
                         "latest-no-supervisor, mean-no-supervisor) from another eval folder instead of running "
                         "them again; its settings may differ only in what a supervisor alone reads (--supervisor, "
                         "the step sizes, --correction-mode, --settle-steps, --oracle-tolerance, --oracle-rule, "
-                        "--correction-steps, --lift, --max-retries; repeatable)")
+                        "--correction-steps, --lift, --max-retries, the triggers, --regrasp, --commit; "
+                        "repeatable)")
     v.add_argument("--no-share", dest="share", action="store_false",
                    help="run every unsupervised episode, even where a supervised configuration of the same "
                         "fusion said Yes at every keyframe (by default such an episode is that one's twin, "
@@ -154,6 +176,7 @@ def make_parser():
     f.add_argument("--lift", type=float, default=0.0, help="the loop's lift at a close (m a step)")
     f.add_argument("--max-retries", type=int, default=3, help="the loop's Nos in a row before a change goes ahead")
     add_trigger_options(f)
+    add_lasting_options(f)
     f.add_argument("--oracle-tolerance", type=float, default=0.01,
                    help="the oracle's Yes: within this on every axis (m)")
     f.add_argument("--oracle-rule", choices=ORACLE_RULES, default="pose",

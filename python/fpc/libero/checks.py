@@ -135,8 +135,10 @@ def check_fields(obj, where, required, optional=None, others_ok=True):
 ARG_RANGES = {"max_steps": (0, "an integer >= 0 (0: the harness's limit)"), "render": (0, "an integer >= 0"),
               "horizon": (1, "an integer >= 1"), "history": (1, "an integer >= 1"), "threads": (1, "an integer >= 1"),
               "jobs": (1, "an integer >= 1"), "settle_steps": (0, "an integer >= 0"),
-              "correction_steps": (1, "an integer >= 1"), "max_retries": (0, "an integer >= 0")}
-FINITE_ARGS = ("grasp_offset", "small_step", "large_step", "lift", "oracle_tolerance")
+              "correction_steps": (1, "an integer >= 1"), "max_retries": (0, "an integer >= 0"),
+              "regrasp_open_steps": (1, "an integer >= 1"), "regrasp_lift_steps": (0, "an integer >= 0"),
+              "max_regrasps": (0, "an integer >= 0")}
+FINITE_ARGS = ("grasp_offset", "small_step", "large_step", "lift", "oracle_tolerance", "regrasp_lift")
 
 
 def check_numbers(args):

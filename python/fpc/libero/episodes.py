@@ -19,7 +19,8 @@ EPISODE_FIELDS = {"config": STRING, "task": COUNT, "init": COUNT, "success": BOO
 # (failure and failure_facts: the taxonomy's, in the episodes of runs since it was made; an episode
 # of an older log has neither, and counts as not classified.)
 EPISODE_OPTIONAL = {"policy": STRING, "shared_from": STRING, "reused_from": STRING, "oracle": STRINGS,
-                    "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT, **FAILURE_FIELDS}
+                    "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT, "regrasps": COUNT,
+                    "commits": COUNT, **FAILURE_FIELDS}
 CALL_FIELDS = {"kind": STRING, "text": STRING}
 CALL_OPTIONAL = {"step": COUNT, "event": STRING}
 TIMING_FIELDS = {"physics": NUMBERS, "render": NUMBERS, "controller": NUMBERS, "policy": NUMBERS,

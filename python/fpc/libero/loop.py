@@ -83,8 +83,9 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
     """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
     done at LIBERO's success) with fpc.Controller choosing every action, the scene seeded with
     `scene` (scene_seed). Returns the episode's record: success, steps, keyframes, corrections,
-    supervisor calls and per-step timings (ms); with a `taxonomy` (taxonomy.FailureTaxonomy), which
-    sees every step, also why it failed (failure, None for a success) and the facts the class rests on."""
+    regrasps, commits, supervisor calls and per-step timings (ms); with a `taxonomy`
+    (taxonomy.FailureTaxonomy), which sees every step, also why it failed (failure, None for a
+    success) and the facts the class rests on."""
     reset_scene(env, scene)
     obs = env.set_init_state(init_state)
     for _ in range(WAIT_STEPS):
@@ -124,6 +125,7 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
             break
     log = controller.log()
     record = {"success": success, "steps": t + 1, "keyframes": log["keyframes"], "corrections": log["corrections"],
+              "regrasps": log["regrasps"], "commits": log["commits"],
               "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
               "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
               "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}

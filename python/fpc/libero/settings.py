@@ -2,7 +2,7 @@
 the loop's settings (fpc.Controller's keyword arguments), those only a supervisor reads, their defaults
 (for runs from before they were settings) and how results.md names them, and run.json's types.
 """
-from .checks import INT, NUMBER, STRING, check_fields, read_json
+from .checks import BOOL, INT, NUMBER, STRING, check_fields, read_json
 
 
 # The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
@@ -15,10 +15,11 @@ CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False)
 
 # How the loop answers a No: fpc.Controller's keyword arguments of the same names (eval, failures).
 # The triggers (the paper's gripper change, and fpc's hesitation and after-grasp: docs/paper-notes.md)
-# are among them.
+# are among them, and so are fpc's corrections that last (regrasp, commit; off by default).
 LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
                  "max_retries", "triggers", "hesitation_steps", "hesitation_motion", "hesitation_cooldown",
-                 "hesitation_rule", "hesitation_agreement", "after_grasp_steps")
+                 "hesitation_rule", "hesitation_agreement", "after_grasp_steps", "regrasp", "regrasp_open_steps",
+                 "regrasp_lift", "regrasp_lift_steps", "max_regrasps", "commit")
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
 # Settings a run from before they were settings had.
@@ -26,7 +27,8 @@ SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step":
                     "oracle_tolerance": 0.01, "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0,
                     "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
                     "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
-                    "after_grasp_steps": 5}
+                    "after_grasp_steps": 5, "regrasp": False, "regrasp_open_steps": 5, "regrasp_lift": 0.02,
+                    "regrasp_lift_steps": 5, "max_regrasps": 2, "commit": False}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
                    ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
@@ -35,7 +37,10 @@ SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "
                    ("hesitation_steps", "hesitation over {} steps"), ("hesitation_motion", "hesitation below {:g} m"),
                    ("hesitation_cooldown", "hesitation at most once in {} steps"),
                    ("hesitation_rule", "hesitation rule {}"), ("hesitation_agreement", "hesitation below agreement {:g}"),
-                   ("after_grasp_steps", "after-grasp {} steps after a close"))
+                   ("after_grasp_steps", "after-grasp {} steps after a close"),
+                   ("regrasp", "a regrasp at an after-grasp No"), ("regrasp_open_steps", "regrasps open {} steps"),
+                   ("regrasp_lift", "regrasps lift {:g} m a step"), ("regrasp_lift_steps", "regrasps lift {} steps"),
+                   ("max_regrasps", "at most {} regrasps"), ("commit", "a corrected change committed"))
 
 
 def loop_settings(args):
@@ -50,7 +55,8 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "large_step": NUMBER, "settle_steps": INT, "correction_steps": INT, "lift": NUMBER,
                  "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
                  "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
-                 "after_grasp_steps": INT}
+                 "after_grasp_steps": INT, "regrasp": BOOL, "regrasp_open_steps": INT, "regrasp_lift": NUMBER,
+                 "regrasp_lift_steps": INT, "max_regrasps": INT, "commit": BOOL}
 
 
 def run_settings(run_file):
