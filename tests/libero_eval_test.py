@@ -22,10 +22,12 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    other settings than those only a supervisor reads); `failures` writes gen-data's output from the keyframes (a record each), refuses a finished output, and
    `fpc train supervisor` reads it, and says that records of one answer taught it nothing, as eval
    warns when it loads that supervisor.
-6. The knob expert turns libero_goal's stove on and the push expert pushes its plate to the
-   front of the stove, by LIBERO's own check, and a drawer goal is refused; the three tasks run
-   in two processes (`--jobs 2`), the table in the tasks' order; `eval --jobs 2` gives the
-   episodes `eval` gives in one process.
+6. The knob expert turns libero_goal's stove on, the push expert pushes its plate to the front of
+   the stove and the drawer expert opens its middle drawer, by LIBERO's own check; the three tasks
+   run in two processes (`--jobs 2`), the table in the tasks' order; on libero_10 (520 steps) a
+   chain puts the bowl in the bottom drawer and closes it, and opening a hinged door (which the
+   expert does not do; it closes them) is refused by name; `eval --jobs 2` gives the episodes
+   `eval` gives in one process.
 7. An episode's scene (the fixtures' places, drawn at reset from numpy's global RNG) is seeded
    from its task and init state, the same whatever drew from the RNG before.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
@@ -313,19 +315,38 @@ try:
     check("eval warns of a supervisor that has not learned", r.returncode == 0 and
           "has not learned" in r.stderr and sup in r.stderr, r.stdout + r.stderr)
 
-    # 6. The knob and push experts: libero_goal's "turn on the stove" and "push the plate to the
-    #    front of the stove" by LIBERO's own success check; a goal the expert has no plan for (open
-    #    a drawer) is refused by name.
+    # 6. The knob, push and drawer experts: libero_goal's "turn on the stove", "push the plate to the
+    #    front of the stove" and "open the middle drawer of the cabinet" by LIBERO's own success check.
     exp = os.path.join(tmp, "expert_goal")
     r = libero("expert", "--suite", "libero_goal", "--tasks", "0,5,7", "--inits", 0, "--jobs", 2, "--out", exp)
     res = json.load(open(os.path.join(exp, "expert.json"))) if r.returncode == 0 else {"tasks": []}
     eps = {t["task"]: t["episodes"][0] for t in res["tasks"]}
     check(f"expert: the stove knob turned on ({eps.get(7, {}).get('steps')} steps), the plate pushed "
-          f"({eps.get(5, {}).get('steps')} steps), the drawer refused by name ({eps.get(0, {}).get('reason')})",
-          r.returncode == 0 and eps.get(7, {}).get("success") is True and eps.get(5, {}).get("success") is True and
-          eps.get(0, {}).get("success") is False and "open" in eps[0].get("reason", ""), r.stdout + r.stderr)
+          f"({eps.get(5, {}).get('steps')} steps), the middle drawer opened ({eps.get(0, {}).get('steps')} steps)",
+          r.returncode == 0 and all(eps.get(t, {}).get("success") is True for t in (0, 5, 7)), r.stdout + r.stderr)
     check(f"expert --jobs 2: the tasks in their order ({[t['task'] for t in res['tasks']]})",
           [t["task"] for t in res["tasks"]] == [0, 5, 7], r.stdout + r.stderr)
+    # A long task (libero_10, at its 520 steps): "put the black bowl in the bottom drawer of the cabinet
+    # and close it" is a chain (the bowl into the open part of the drawer, then the drawer pushed
+    # shut) that LIBERO's check passes.
+    t0 = time.time()
+    exp10 = os.path.join(tmp, "expert_libero_10")
+    r = libero("expert", "--suite", "libero_10", "--tasks", 3, "--inits", 0, "--out", exp10)
+    res = json.load(open(os.path.join(exp10, "expert.json"))) if r.returncode == 0 else {"tasks": []}
+    eps = {t["task"]: t["episodes"][0] for t in res["tasks"]}
+    check(f"expert on libero_10 ({time.time() - t0:.0f} s): the bowl in the drawer and the drawer closed "
+          f"({eps.get(3, {}).get('steps')} of {res.get('max_steps')} steps)",
+          r.returncode == 0 and res.get("max_steps") == 520 and eps.get(3, {}).get("success") is True,
+          r.stdout + r.stderr)
+    # A part of a goal the expert has no plan for (opening the microwave's hinged door: it closes
+    # doors, it does not open them) is refused by name.
+    from fpc.libero.articulated import articulation_expert
+    env10, _ = L.make_env(L.load_suite("libero_10"), 9, 0)
+    expert, why = articulation_expert(env10, ["open", "microwave_1"])
+    closer, _ = articulation_expert(env10, ["close", "microwave_1"])
+    env10.close()
+    check(f"a hinged door: opening it refused by name ({why}), closing it planned ({type(closer).__name__})",
+          expert is None and "hinged door" in why and closer is not None, why)
     # eval --jobs 2: the tasks dealt between two processes, the same episodes as one process runs.
     runs = {}
     for jobs in (2, 1):

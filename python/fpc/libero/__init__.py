@@ -33,21 +33,28 @@ supervisor's answers (results.md);
 writes the supervisor's training data in gen-data's format: the policy's own rollouts, each keyframe
 labelled by the oracle (`fpc train supervisor --data out/libero_failures`).
 
-The package, a module a concern: experts (the scripted experts and an expert's episode), render
-(the fast renderer), env (LIBERO's suites and envs as the harness runs them, each episode's scene
-seed), loop (fpc.Controller in a LIBERO episode, and what it needs checked first), oracle (the
-privileged supervisor, and judge of another's answers), record (demos), evaluate (the expert and eval
-sweeps), episodes (an eval's episode records: resume, --reuse, twins), taxonomy (why each failed episode
+The package, a module a concern: experts (the scripted experts and an expert's episode), grasps (the
+expert's grasp, and where the hand has no room for it, another), reach (the scene's geometry and the
+hand's room at a pose), articulated (drawers opened and closed, hinged doors closed), chains (a goal
+of several predicates, one expert each, in an order the goal allows), render (the fast renderer),
+env (LIBERO's suites and envs as the harness runs them, each episode's scene seed), loop
+(fpc.Controller in a LIBERO episode, and what it needs checked first), oracle (the privileged
+supervisor, and judge of another's answers), record (demos), evaluate (the expert and eval sweeps),
+episodes (an eval's episode records: resume, --reuse, twins), taxonomy (why each failed episode
 failed, from the sim's state, and the table and picture that count it), merge, failures, report
-(tables, the picture, statistics, progress), settings (the configurations and a run's settings), shipped
-(models/libero/SUITE, eval's default policy and supervisor) and checks (LiberoError, the checks of files and options); __main__ is the command line only. The names
-below are those the tests, scripts and benchmarks use, and the experts', from the module that holds
-each. Importing the package imports neither LIBERO nor robosuite: the commands do, when they run.
+(tables, the picture, statistics, progress), settings (the configurations and a run's settings),
+shipped (models/libero/SUITE, eval's default policy and supervisor) and checks (LiberoError, the
+checks of files and options); __main__ is the command line only. The names below are those the
+tests, scripts and benchmarks use, and the experts', from the module that holds each. Importing the
+package imports neither LIBERO nor robosuite: the commands do, when they run.
 """
 from .checks import LiberoError, parse_range
 from .env import DUMMY_ACTION, MAX_STEPS, WAIT_STEPS, load_suite, make_env, reset_scene, scene_seed
+from .articulated import DoorCloseExpert, DrawerExpert
+from .chains import ChainExpert, chain_order
 from .experts import (PickPlaceExpert, PushExpert, TurnOnExpert, WaypointExpert, extent, make_expert, pick_place_goal,
                       run_episode)
+from .grasps import choose_grasp
 from .loop import ExpertPolicy, draw_only_what_it_reads, run_controller_episode
 from .oracle import ORACLE_RULES, JudgedSupervisor, LiberoOracle, SimSnapshot, branch_outcome, oracle_delta
 from .record import write_openpi_lerobot
@@ -58,7 +65,8 @@ from .taxonomy import FAILURE_CLASSES, FailureTaxonomy
 
 __all__ = ["LiberoError", "parse_range", "DUMMY_ACTION", "MAX_STEPS", "WAIT_STEPS", "load_suite", "make_env",
            "reset_scene", "scene_seed", "PickPlaceExpert", "PushExpert", "TurnOnExpert", "WaypointExpert", "extent",
-           "make_expert", "pick_place_goal", "run_episode", "ExpertPolicy", "draw_only_what_it_reads",
+           "make_expert", "pick_place_goal", "run_episode", "DoorCloseExpert", "DrawerExpert", "ChainExpert", "chain_order",
+           "choose_grasp", "ExpertPolicy", "draw_only_what_it_reads",
            "run_controller_episode", "ORACLE_RULES", "JudgedSupervisor", "LiberoOracle", "SimSnapshot",
            "branch_outcome", "oracle_delta", "write_openpi_lerobot", "CAMERAS", "RENDER_MODES", "FastRenderEnv",
            "CONFIGS", "FAILURE_CLASSES", "FailureTaxonomy", "resolve_shipped", "shipped_model", "shipped_suites",
