@@ -19,7 +19,7 @@ import numpy as np
 
 from .experts import WaypointExpert
 from .grasps import hold_opening
-from .reach import Hand, Obstacles, _subtree, geom_box, path_clearance
+from .reach import Hand, Obstacles, _subtree, colliding, geom_box, path_clearance, yaw
 
 
 def region_joints(env, name):
@@ -78,9 +78,7 @@ def yaw_to(rot, direction, axis_now):
     """rot turned about the vertical so that the hand's axis `axis_now` (world, horizontal) lies along
     `direction` either way (the hand is symmetric under a half turn): the smaller turn."""
     a = np.arctan2(direction[1], direction[0]) - np.arctan2(axis_now[1], axis_now[0])
-    a = (a + np.pi / 2) % np.pi - np.pi / 2
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return yaw(rot, (a + np.pi / 2) % np.pi - np.pi / 2)
 
 
 def nearer(rot, reference):
@@ -133,9 +131,9 @@ class DrawerExpert(WaypointExpert):
         q_open = far - sign * self.OPEN_DEPTH * (opened.max() - opened.min())
         q_shut = (closed.min() if sign > 0 else closed.max()) - sign * self.PUSH_PAST
         motion = ((q_open if self.kind == "open" else q_shut) - q) * axis  # the drawer's, and the hand's
-        body = model.jnt_bodyid[j]
+        drawer = set(_subtree(model, model.jnt_bodyid[j]))
         boxes = [geom_box(model, data, g) for g in range(model.ngeom)
-                 if model.geom_bodyid[g] in set(_subtree(model, body)) and model.geom_contype[g] + model.geom_conaffinity[g] > 0]
+                 if model.geom_bodyid[g] in drawer and colliding(model, g)]
 
         def reach_along(b, s):  # a box's furthest extent along s
             c, r, h = b
