@@ -147,6 +147,61 @@ try:
     check("failures --steer without --policy", r.returncode != 0 and "--steer" in r.stderr, r.stderr)
     r = fpc("sim", "failures", "--task", "drawer", "--label", "pose", "--large", "keep", "--out", outs[0])
     check("failures --large without --policy", r.returncode != 0 and "--large" in r.stderr, r.stderr)
+    # fpc's triggers in the rollouts: records at hesitation and after-grasp questions beside the
+    # paper's keyframes, named in meta.trigger; after-grasp's labelled by physics (whether the grasp
+    # holds) under --label pose too; regrasp steers the rollouts on.
+    rt = os.path.join(tmp, "rollouts_triggers")
+    r = fpc("sim", "failures", "--policy", policy, "--label", "pose", "--triggers", "gripper,hesitation,after-grasp",
+            "--regrasp", "--task", "pick_place", "--episodes", "4", "--camera", "wrist", "--out", rt, "--quiet")
+    tstats = json.load(open(os.path.join(rt, "stats.json"))) if r.returncode == 0 else {}
+    trecs = [json.loads(x) for x in open(os.path.join(rt, "fpc_failure.jsonl"))] if r.returncode == 0 else []
+    by = {}
+    for q in trecs:
+        by.setdefault(q["meta"].get("trigger", "gripper"), []).append(q["messages"][1]["content"])
+    counted = {t: {"yes": sum(a == "Yes." for a in v), "no": sum(a != "Yes." for a in v)} for t, v in by.items()}
+    check("rollout failures --triggers: records per trigger, counted in stats.json",
+          stats_ok(tstats, trecs) and tstats.get("triggers") == ["gripper", "hesitation", "after-grasp"] and
+          tstats.get("regrasp") is True and "after-grasp" in by and "gripper" in by and
+          tstats.get("records_by_trigger") == counted and
+          all(q["meta"]["event"] == "close" for q in trecs if q["meta"].get("trigger") == "after-grasp"),
+          r.stderr + str(tstats))
+    check("rollout failures --triggers: the paper's keyframes under the pose rule",
+          all(pose_ok(q) for q in trecs if "trigger" not in q["meta"]), by.get("gripper"))
+    r = fpc("sim", "failures", "--policy", policy, "--triggers", "gripper", "--regrasp", "--task", "pick_place",
+            "--episodes", "1", "--out", os.path.join(tmp, "bad"))
+    check("rollout failures --regrasp without after-grasp", r.returncode != 0 and "after-grasp" in r.stderr, r.stderr)
+    r = fpc("sim", "failures", "--triggers", "gripper,after-grasp", "--task", "drawer", "--out", os.path.join(tmp, "bad"))
+    check("failures --triggers without --policy", r.returncode != 0 and "--policy" in r.stderr, r.stderr)
+    # eval-supervisor on them: balanced accuracy and ROC-AUC (from the embedded supervisor's
+    # p_no, recomputed here from the answers file), per trigger, always-Yes at one half.
+    ej = os.path.join(tmp, "eval_triggers.json")
+    r = fpc("eval-supervisor", "--data", rt, "--out", ej)
+    ev = json.load(open(ej)) if r.returncode == 0 else {}
+    rows = [json.loads(x) for x in open(ej[:-5] + ".jsonl")] if r.returncode == 0 else []
+    def auc(rows):
+        no = [x["p_no"] for x in rows if x["reference"] != "Yes."]
+        yes = [x["p_no"] for x in rows if x["reference"] == "Yes."]
+        if not no or not yes:
+            return None
+        return sum((a > b) + 0.5 * (a == b) for a in no for b in yes) / (len(no) * len(yes))
+    def bal(rows):
+        no = [x for x in rows if x["reference"] != "Yes."]
+        yes = [x for x in rows if x["reference"] == "Yes."]
+        if not no or not yes:
+            return None
+        return (sum(x["yes_no_correct"] for x in no) / len(no) + sum(x["yes_no_correct"] for x in yes) / len(yes)) / 2
+    def close(a, b):
+        return (a is None and b is None) or (a is not None and b is not None and abs(a - b) < 1e-9)
+    sup = ev.get("supervisor", {})
+    per = ev.get("by_trigger", {})
+    check("eval-supervisor: balanced accuracy and ROC-AUC, over all records and per trigger",
+          r.returncode == 0 and len(rows) == len(trecs) and all(0 <= x["p_no"] <= 1 for x in rows) and
+          close(sup.get("roc_auc"), auc(rows)) and close(sup.get("balanced_accuracy"), bal(rows)) and
+          ev["always_yes"]["balanced_accuracy"] == 0.5 and sorted(per) == sorted(by) and
+          all(per[t]["records"] == len(by[t]) and
+              close(per[t]["supervisor"]["roc_auc"], auc([x for x in rows if x["trigger"] == t])) for t in per) and
+          "balanced" in r.stdout and "roc-auc" in r.stdout and "after-grasp (" in r.stdout,
+          r.stdout + r.stderr + str(ev.get("by_trigger")))
     r = fpc("sim", "failures", "--label", "outcome", "--task", "drawer", "--out", outs[0])
     check("failures: an unknown --label", r.returncode != 0 and "--label" in r.stderr, r.stderr)
     fp = os.path.join(tmp, "fail_pose")

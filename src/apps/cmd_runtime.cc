@@ -498,13 +498,29 @@ void add_runtime_commands(CLI::App& app) {
       language->resolve();
       e->language = language->language;
       const auto r = runtime::run_supervisor_eval(*e);
-      std::printf("%-16s %8s %8s %10s %10s %11s\n", "", "yes/no", "exact", "direction", "magnitude", "unparsable");
-      for (const char* k : {"supervisor", "always_yes", "majority_answer"}) {
-        const auto& m = r[k];
-        std::printf("%-16s %7.1f%% %7.1f%% %9.1f%% %9.1f%% %11d\n", k, 100 * m["yes_no_accuracy"].get<double>(),
-                    100 * m["exact_match"].get<double>(), 100 * m["direction_accuracy"].get<double>(),
-                    100 * m["magnitude_accuracy"].get<double>(), m["unparsable"].get<int>());
-      }
+      // A percentage, or "-" where the measure is undefined (one class only; no p_no from the backend).
+      auto percent = [](const nlohmann::json& x, bool fraction = false) {
+        char buf[16];
+        if (x.is_number())
+          std::snprintf(buf, sizeof buf, fraction ? "%.3f" : "%.1f%%", (fraction ? 1 : 100) * x.get<double>());
+        return x.is_number() ? std::string(buf) : std::string("-");
+      };
+      auto row = [&](const std::string& name, const nlohmann::json& m) {
+        std::printf("%-28s %8s %9s %8s %8s %10s %10s %11d\n", name.c_str(), percent(m["yes_no_accuracy"]).c_str(),
+                    percent(m["balanced_accuracy"]).c_str(),
+                    percent(m.value("roc_auc", nlohmann::json()), true).c_str(), percent(m["exact_match"]).c_str(),
+                    percent(m["direction_accuracy"]).c_str(), percent(m["magnitude_accuracy"]).c_str(),
+                    m["unparsable"].get<int>());
+      };
+      std::printf("%-28s %8s %9s %8s %8s %10s %10s %11s\n", "", "yes/no", "balanced", "roc-auc", "exact", "direction",
+                  "magnitude", "unparsable");
+      for (const char* k : {"supervisor", "always_yes", "majority_answer"}) row(k, r[k]);
+      if (r.contains("by_trigger"))
+        for (const auto& [trigger, t] : r["by_trigger"].items()) {
+          const std::string n = " (" + std::to_string(t["records"].get<int>()) + ")";
+          row(trigger + n, t["supervisor"]);
+          row(trigger + " always_yes" + n, t["always_yes"]);
+        }
       std::cout << r["records"] << " records (" << r["camera"]["records"].get<std::string>() << "), "
                 << r["failed_requests"] << " failed requests, " << static_cast<int>(r["records_per_s"].get<double>())
                 << " records/s; written to " << r["written_to"].get<std::string>() << ", answers in "

@@ -107,6 +107,8 @@ void add_sim_command(CLI::App& app) {
   struct FailureArgs {
     sim::FailureOptions o;
     std::string task = "all", perturb = "0.01:0.1", policy, label = "physics", large = "drop", steer;
+    std::string triggers = "gripper";
+    bool regrasp = false;
     bool no_examples = false, quiet = false;
     CLI::Option* seed = nullptr;
   };
@@ -140,6 +142,15 @@ void add_sim_command(CLI::App& app) {
                        "with --policy: the rollouts go on with this supervisor model's answers (its own FPC "
                        "loop's keyframes, DAgger's next iteration) instead of the labels'");
   failures
+      ->add_option("--triggers", f->triggers,
+                   "with --policy: the triggers that ask, as fpc eval's --triggers (gripper, the paper's keyframes; "
+                   "fpc's hesitation and after-grasp add records at their questions, named in meta.trigger; "
+                   "after-grasp's labelled by physics, whether the grasp holds, under --label pose too)")
+      ->capture_default_str();
+  failures->add_flag("--regrasp", f->regrasp,
+                     "with --policy and the after-grasp trigger: a No (the grasp failed) regrasps, as fpc eval "
+                     "+regrasp, so later records are the states such a loop reaches");
+  failures
       ->add_option("--wrong-block", f->o.wrong_block_fraction,
                    "expert keyframes: the fraction of grasps that get one more record, the hand over another "
                    "block than the named one (labelled like the rest; the correction points back)")
@@ -162,6 +173,8 @@ void add_sim_command(CLI::App& app) {
     if (f->large != "drop" && (f->policy.empty() || f->o.label != sim::FailureLabel::kPose))
       throw std::invalid_argument("--large: only with --policy and --label pose");
     if (!f->steer.empty() && f->policy.empty()) throw std::invalid_argument("--steer: only with --policy");
+    if ((f->triggers != "gripper" || f->regrasp) && f->policy.empty())
+      throw std::invalid_argument("--triggers, --regrasp: only with --policy (the policy's own questions)");
     if (f->o.wrong_block_fraction != 0 && !f->policy.empty())
       throw std::invalid_argument("--wrong-block: only for the expert's keyframes (without --policy)");
     if (!f->policy.empty()) {
@@ -181,6 +194,8 @@ void add_sim_command(CLI::App& app) {
       r.image_size = f->o.image_size;
       r.variant = f->o.variant;
       r.corrections = f->o.corrections;
+      r.controller.trigger.names = parse_trigger_names(f->triggers);
+      r.controller.regrasp = f->regrasp;
       const auto s = runtime::generate_rollout_failures(r);
       if (f->quiet) return;
       std::cout << "sim failures: " << s["retained_frames"] << " records (" << s["answers_yes"] << " Yes, "

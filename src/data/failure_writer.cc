@@ -78,6 +78,7 @@ PreparedRecord FailureWriter::prepare(const FailureRecord& record, PromptCache& 
                 {"episode", r.episode},        {"step", r.step},   {"keyframe", r.keyframe},
                 {"event", to_string(r.event)}, {"delta", r.delta}};
   if (!r.variant.empty()) meta["variant"] = r.variant;
+  if (!r.trigger.empty()) meta["trigger"] = r.trigger;
   const std::string& prompt = escaped_prompt(r, cache);
   std::string& line = out.line;
   if (format_ == OutputFormat::kShareGpt) {

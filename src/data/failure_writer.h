@@ -35,6 +35,9 @@ struct FailureRecord {
   // Another record of the same keyframe (sim failures' "wrong_block"): named in the image's file
   // name and in meta.variant, so the two do not collide. Empty for the usual one record per keyframe.
   std::string_view variant;
+  // The trigger that asked, for records of policy rollouts with fpc's triggers (sim failures
+  // --policy --triggers): in meta.trigger. Empty (not written) for the paper's keyframes.
+  std::string_view trigger;
 };
 
 // A record ready to append: its image already written, its JSONL line and what the answer

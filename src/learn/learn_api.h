@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
@@ -109,11 +110,21 @@ class PolicyBackend {
   virtual std::vector<std::string> cameras() const = 0;  // image_0 (third person), image_1 (wrist)
 };
 
+// An answer with the supervisor's confidence in it: p_no, the probability its Yes/No head gives
+// "No" (what eval-supervisor ranks records by for ROC-AUC); NaN where the backend has none.
+struct ScoredAnswer {
+  std::string text;
+  double p_no = std::numeric_limits<double>::quiet_NaN();
+};
+
 // A trained embedded supervisor: the answer text for (image, prompt).
 class SupervisorBackend {
  public:
   virtual ~SupervisorBackend() = default;
-  virtual std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) = 0;
+  virtual ScoredAnswer scored_answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) = 0;
+  std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) {
+    return scored_answer(rgb, width, height, prompt).text;
+  }
 };
 
 struct LearnApi {

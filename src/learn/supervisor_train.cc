@@ -168,14 +168,14 @@ class EmbeddedSupervisor final : public SupervisorBackend {
     torch::load(net_, (fs::path(dir) / "model.pt").string());
     net_->eval();
   }
-  std::string answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) override {
+  ScoredAnswer scored_answer(const std::uint8_t* rgb, int width, int height, const std::string& prompt) override {
     Prompt p;
     if (!read_prompt(prompt, p)) p.instruction = prompt;  // a foreign prompt: use its words
     return decode(torch::stack({image_tensor(rgb, width, height, kImage, kImage * views_)}), {p.instruction},
                   {p.close ? 1 : 0})[0];
   }
-  std::vector<std::string> decode(const torch::Tensor& images, const std::vector<std::string>& instructions,
-                                  const std::vector<int>& events) {
+  std::vector<ScoredAnswer> decode(const torch::Tensor& images, const std::vector<std::string>& instructions,
+                                   const std::vector<int>& events) {
     torch::NoGradGuard no_grad;
     auto gen = at::detail::createCPUGenerator(0);
     std::vector<torch::Tensor> ws;
@@ -183,15 +183,16 @@ class EmbeddedSupervisor final : public SupervisorBackend {
     auto [yes, axes] = net_->forward(prepare_images(images, false, gen), torch::stack(ws),
                                      torch::tensor(std::vector<int64_t>(events.begin(), events.end())));
     auto approve = yes.argmax(1);
+    auto p_no = torch::softmax(yes, 1).select(1, 0);  // class 0 is No, 1 Yes
     auto classes = axes.argmax(2);
-    std::vector<std::string> out;
+    std::vector<ScoredAnswer> out;
     const LanguageConfig& lang = lang_;
     for (int64_t b = 0; b < images.size(0); ++b) {
       Answer a;
       a.approve = approve[b].item<int64_t>() == 1;
       if (!a.approve)
         for (int i = 0; i < 4; ++i) a.axes[i] = clause_of(static_cast<int>(classes[b][i].item<int64_t>()));
-      out.push_back(render_answer(a, lang));
+      out.push_back({render_answer(a, lang), p_no[b].item<double>()});
     }
     return out;
   }

@@ -186,11 +186,12 @@ const Frame& Controller::supervisor_frame(const Observation& obs) {
   return composite_;
 }
 
-SupervisorQuery Controller::query(const Observation& obs, GripperEvent event) {
+SupervisorQuery Controller::query(const Observation& obs, GripperEvent event, std::string_view trigger) {
   SupervisorQuery q;
   q.image = &supervisor_frame(obs);
   q.instruction = instruction_;
   q.event = event;
+  q.trigger = trigger;
   q.prompt = build_prompt(instruction_, event, config_.language, config_.prompt);
   return q;
 }
@@ -410,7 +411,7 @@ double Controller::ask_supervisor(const Question& question, const Observation& o
     finish_pending();
   }
   if (!call.early) {
-    const SupervisorReply reply = supervisor_->ask(query(obs, event));
+    const SupervisorReply reply = supervisor_->ask(query(obs, event, call.trigger));
     answer = classify(reply, c.language);
     call.text = reply.ok ? reply.text : reply.error;
   }

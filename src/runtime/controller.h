@@ -15,6 +15,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fusion/fusion_config.h"
@@ -251,7 +252,7 @@ class Controller {
   // The safety layer's action for this step (what executes).
   Action safe(const Action& proposed, const StepContext& ctx);
 
-  SupervisorQuery query(const Observation& obs, GripperEvent event);
+  SupervisorQuery query(const Observation& obs, GripperEvent event, std::string_view trigger = "gripper");
   void finish_pending();
   // The image the supervisor sees: its camera's, or its views side by side.
   const Frame& supervisor_frame(const Observation& obs);

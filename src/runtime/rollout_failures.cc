@@ -1,7 +1,9 @@
 #include "runtime/rollout_failures.h"
 
+#include <array>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 
 #include "core/ordered_parallel.h"
@@ -29,6 +31,7 @@ struct Keyframe {
   AxisDelta correction{};
   Answer answer;             // the label: Yes, or No with the oracle's correction
   std::string image;         // JPEG
+  std::string trigger;       // which trigger asked (gripper: the paper's keyframe)
   bool dropped = false;      // pose labels: a Large correction, not recorded
   bool wrong_block = false;  // a close over a block other than the named one
 };
@@ -51,6 +54,7 @@ class LabellingSupervisor final : public Supervisor {
     Keyframe k;
     k.step = env_.steps();
     k.event = q.event;
+    k.trigger = q.trigger;
     sim::Scene probe(env_.scene());
     k.correction = sim::oracle_correction(env_.scene(), env_.task(), q.event);
     k.wrong_block = q.event == GripperEvent::kClose && env_.task().family != sim::TaskFamily::kDrawer &&
@@ -61,7 +65,16 @@ class LabellingSupervisor final : public Supervisor {
     }
     if (q.image) k.image = encode_jpeg(q.image->rgb.data(), q.image->width, q.image->height, 90);
     SupervisorReply reply = steer_ ? steer_->ask(q) : SupervisorReply{true, render_answer(k.answer, language_), {}};
-    if (label_ == sim::FailureLabel::kPose) {
+    if (label_ == sim::FailureLabel::kPose && q.trigger == "after-grasp") {
+      // Whether a grasp holds is physics' to say (the pose rule would call an off-centre grasp
+      // that holds a failure): the probe's Yes or No, a No's correction in x, y and z as below.
+      if (!k.answer.approve) {
+        AxisDelta translation = k.correction;
+        translation[static_cast<int>(Axis::kRz)] = 0;
+        k.answer = classify_delta(translation, language_);
+        k.answer.approve = false;
+      }
+    } else if (label_ == sim::FailureLabel::kPose) {
       AxisDelta translation = k.correction;
       translation[static_cast<int>(Axis::kRz)] = 0;
       k.answer = classify_delta(translation, language_);
@@ -113,6 +126,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
                                   "': expected image_0 or wrist, or views joined by + (wrist+image_0)");
   if (o.policy.empty() || o.policy == "expert")
     throw std::invalid_argument("sim failures --policy: a model directory or TorchScript file");
+  o.controller.validate();       // the triggers and regrasp, named by their options
   load_policy(o.policy, 1, {});  // a clear error, once, before the workers start
   if (!o.steer_supervisor.empty()) {
     make_embedded_supervisor(o.steer_supervisor, 1);
@@ -134,6 +148,7 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   FailureWriter writer(o.out, OutputFormat::kShareGpt, o.controller.prompt, o.controller.language, o.corrections);
   Progress progress("sim failures (policy rollouts)", "episodes", n);
   std::int64_t keyframes = 0, rollouts_succeeded = 0, dropped = 0, wrong_block = 0, wrong_block_no = 0;
+  std::map<std::string, std::array<std::int64_t, 2>> by_trigger;  // records: Yes, No
   const std::string camera = o.controller.supervisor_camera == "image_1" ? "wrist" : o.controller.supervisor_camera;
   ordered_parallel(
       n, o.jobs,
@@ -178,8 +193,10 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
           r.delta = l.correction;
           r.answer = l.answer;
           r.image = l.image;
+          if (l.trigger != "gripper") r.trigger = l.trigger;  // the paper's keyframes as before
           writer.add(r);
           ++keyframes;
+          ++by_trigger[l.trigger][l.answer.approve ? 0 : 1];
         }
         rollouts_succeeded += e.success;
         progress.update(k + 1);
@@ -204,6 +221,12 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
   stats["wrong_block_keyframes"] = wrong_block;      // closes over another block, kept or not
   stats["wrong_block_no_records"] = wrong_block_no;  // of them, recorded with a No
   stats["rollouts_succeeded"] = rollouts_succeeded;
+  const TriggerConfig& tc = o.controller.trigger;
+  stats["triggers"] = tc.names;
+  stats["regrasp"] = o.controller.regrasp;
+  nlohmann::ordered_json per_trigger = nlohmann::ordered_json::object();
+  for (const auto& [name, yes_no] : by_trigger) per_trigger[name] = {{"yes", yes_no[0]}, {"no", yes_no[1]}};
+  stats["records_by_trigger"] = per_trigger;
   stats.update(writer.answer_stats());
   writer.finish(stats);
   write_failure_preview(o.out);

@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -26,12 +27,18 @@ struct SupervisorQuery {
   std::string prompt;
   std::string instruction;
   GripperEvent event = GripperEvent::kClose;
+  // Which trigger asked (supervisor/trigger.h: gripper, the paper's, or fpc's hesitation and
+  // after-grasp); the question is the same, but a labeller records it (sim failures --policy).
+  std::string trigger = "gripper";
 };
 
 struct SupervisorReply {
   bool ok = false;    // transport worked and text came back
   std::string text;   // the answer text (parsed by the caller)
   std::string error;  // why not, when !ok (timeout, connection refused, HTTP status, ...)
+  // The supervisor's probability that the answer is No, where its backend gives one (the embedded
+  // supervisor's Yes/No head); NaN otherwise. eval-supervisor ranks records by it (ROC-AUC).
+  double p_no = std::numeric_limits<double>::quiet_NaN();
 };
 
 class Supervisor {

@@ -1,10 +1,14 @@
 #include "runtime/supervisor_eval.h"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -29,6 +33,7 @@ namespace {
 
 struct Record {
   std::string dir, image, prompt, answer, instruction;
+  std::string trigger = "gripper";  // meta.trigger (sim failures --policy --triggers), else the paper's keyframe
   GripperEvent event = GripperEvent::kClose;
   Answer reference;
 };
@@ -52,6 +57,8 @@ std::vector<Record> load_records(const std::vector<std::string>& dirs, const Lan
         r.prompt = turns.at(0).at(text).get<std::string>();
         r.answer = turns.at(1).at(text).get<std::string>();
         r.image = sharegpt ? j.at("images").at(0).get<std::string>() : j.at("image").get<std::string>();
+        if (j.contains("meta") && j["meta"].is_object() && j["meta"].contains("trigger"))
+          r.trigger = j["meta"]["trigger"].get<std::string>();
       } catch (const nlohmann::json::exception& e) {
         throw DataError(where + ": " + e.what());
       }
@@ -68,11 +75,46 @@ std::vector<Record> load_records(const std::vector<std::string>& dirs, const Lan
   return out;
 }
 
-// Scores of answer texts against the references (unparsable answers count as wrong).
-nlohmann::json score(const std::vector<Record>& records, const std::function<std::string(std::size_t)>& answer_of,
-                     const LanguageConfig& lang) {
+// The area under the ROC curve of `p_no` as a score for the records whose reference is No (the
+// Mann-Whitney statistic, ties counted a half): the chance that a No record outranks a Yes record.
+// NaN when a score is missing or either class is absent.
+double roc_auc(const std::vector<const Record*>& records, const std::vector<double>& p_no) {
+  std::vector<std::pair<double, bool>> scored;  // (score, reference is No)
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    if (!std::isfinite(p_no[i])) return std::numeric_limits<double>::quiet_NaN();
+    scored.push_back({p_no[i], !records[i]->reference.approve});
+  }
+  std::sort(scored.begin(), scored.end());
+  double no = 0, yes = 0, rank_sum = 0;  // the No records' mid-ranks, 1-based
+  for (std::size_t i = 0; i < scored.size();) {
+    std::size_t j = i;
+    while (j < scored.size() && scored[j].first == scored[i].first) ++j;
+    const double mid = (static_cast<double>(i + 1) + static_cast<double>(j)) / 2;
+    for (std::size_t k = i; k < j; ++k) {
+      if (scored[k].second) {
+        ++no;
+        rank_sum += mid;
+      } else {
+        ++yes;
+      }
+    }
+    i = j;
+  }
+  if (no == 0 || yes == 0) return std::numeric_limits<double>::quiet_NaN();
+  return (rank_sum - no * (no + 1) / 2) / (no * yes);
+}
+
+nlohmann::json number_or_null(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+// Scores of answer texts against the references (unparsable answers count as wrong). Balanced
+// accuracy: the mean of the Yes records' and the No records' Yes/No accuracy (SAFE's and the
+// failure-prediction literature's measure; always-Yes scores 0.5), null when a class is absent.
+nlohmann::json score(const std::vector<const Record*>& records,
+                     const std::function<std::string(std::size_t)>& answer_of, const LanguageConfig& lang) {
   const std::size_t N = records.size();
   int yes_no = 0, exact = 0, dir_total = 0, dir_ok = 0, mag_total = 0, mag_ok = 0, unparsable = 0;
+  std::array<int, 2> right{}, total{};  // per reference class: 0 No, 1 Yes
+  for (std::size_t i = 0; i < N; ++i) ++total[records[i]->reference.approve ? 1 : 0];
   for (std::size_t i = 0; i < N; ++i) {
     const std::string text = answer_of(i);
     const ParseResult p = parse_answer(text, lang);
@@ -80,9 +122,10 @@ nlohmann::json score(const std::vector<Record>& records, const std::function<std
       ++unparsable;
       continue;
     }
-    const Answer& ref = records[i].reference;
+    const Answer& ref = records[i]->reference;
     yes_no += p.answer.approve == ref.approve;
-    exact += text == records[i].answer;
+    right[ref.approve ? 1 : 0] += p.answer.approve == ref.approve;
+    exact += text == records[i]->answer;
     if (ref.approve) continue;  // direction and magnitude are judged on "No" records
     for (int a = 0; a < kAxes; ++a) {
       ++dir_total;
@@ -96,7 +139,13 @@ nlohmann::json score(const std::vector<Record>& records, const std::function<std
     }
   }
   const double n = static_cast<double>(N);
+  const double balanced =
+      total[0] && total[1] ? (static_cast<double>(right[0]) / total[0] + static_cast<double>(right[1]) / total[1]) / 2
+                           : std::numeric_limits<double>::quiet_NaN();
   return {{"yes_no_accuracy", yes_no / n},
+          {"balanced_accuracy", number_or_null(balanced)},
+          {"no_records", total[0]},
+          {"no_recall", total[0] ? nlohmann::json(static_cast<double>(right[0]) / total[0]) : nlohmann::json(nullptr)},
           {"exact_match", exact / n},
           {"direction_accuracy", dir_total ? static_cast<double>(dir_ok) / dir_total : 0.0},
           {"magnitude_accuracy", mag_total ? static_cast<double>(mag_ok) / mag_total : 0.0},
@@ -205,24 +254,53 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
   int best = -1;
   for (const auto& [a, n] : counts)
     if (n > best) best = n, majority = a;
-  nlohmann::json result = {
-      {"backend", o.backend},
-      {"model", o.backend == "embedded" ? o.model : o.openai.model},
-      {"data", o.data},
-      {"records", N},
-      {"camera", {{"records", data_camera}, {"supervisor", model_camera}}},
-      {"supervisor", score(
-                         records, [&](std::size_t i) { return outcomes[i].ok ? outcomes[i].text : ""; }, o.language)},
-      {"always_yes", score(
-                         records, [](std::size_t) { return std::string("Yes."); }, o.language)},
-      {"majority_answer", score(
-                              records, [&](std::size_t) { return majority; }, o.language)},
-      {"majority_answer_text", majority},
-      {"failed_requests", failed},
-      {"concurrency", o.concurrency},
-      {"seconds", seconds},
-      {"records_per_s", N / seconds}};
+  // The scores of a subset of the records (all, or one trigger's): the supervisor's (with its
+  // ROC-AUC where the backend gave p_no), always-Yes's and the majority answer's.
+  auto scores = [&](const std::vector<std::size_t>& index) {
+    std::vector<const Record*> subset;
+    std::vector<double> p_no;
+    for (std::size_t i : index) {
+      subset.push_back(&records[i]);
+      p_no.push_back(outcomes[i].ok ? outcomes[i].p_no : std::numeric_limits<double>::quiet_NaN());
+    }
+    nlohmann::json sup = score(
+        subset, [&](std::size_t k) { return outcomes[index[k]].ok ? outcomes[index[k]].text : ""; }, o.language);
+    sup["roc_auc"] = number_or_null(roc_auc(subset, p_no));
+    return std::array<nlohmann::json, 3>{sup,
+                                         score(
+                                             subset, [](std::size_t) { return std::string("Yes."); }, o.language),
+                                         score(
+                                             subset, [&](std::size_t) { return majority; }, o.language)};
+  };
+  std::vector<std::size_t> all(N);
+  std::map<std::string, std::vector<std::size_t>> per_trigger;
+  for (std::size_t i = 0; i < N; ++i) {
+    all[i] = i;
+    per_trigger[records[i].trigger].push_back(i);
+  }
+  const auto [sup, always_yes, majority_score] = scores(all);
+  nlohmann::json result = {{"backend", o.backend},
+                           {"model", o.backend == "embedded" ? o.model : o.openai.model},
+                           {"data", o.data},
+                           {"records", N},
+                           {"camera", {{"records", data_camera}, {"supervisor", model_camera}}},
+                           {"supervisor", sup},
+                           {"always_yes", always_yes},
+                           {"majority_answer", majority_score},
+                           {"majority_answer_text", majority},
+                           {"failed_requests", failed},
+                           {"concurrency", o.concurrency},
+                           {"seconds", seconds},
+                           {"records_per_s", N / seconds}};
   if (o.backend == "openai") result["url"] = o.openai.base_url;
+  if (per_trigger.size() > 1 || !per_trigger.count("gripper")) {  // records of fpc's triggers: each apart
+    nlohmann::json by = nlohmann::json::object();
+    for (const auto& [trigger, index] : per_trigger) {
+      const auto [t_sup, t_yes, t_majority] = scores(index);
+      by[trigger] = {{"records", index.size()}, {"supervisor", t_sup}, {"always_yes", t_yes}};
+    }
+    result["by_trigger"] = by;
+  }
 
   std::string out = o.out;
   if (out.empty())
@@ -238,6 +316,8 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
                           {"image", r.image},
                           {"instruction", r.instruction},
                           {"event", std::string(to_string(r.event))},
+                          {"trigger", r.trigger},
+                          {"p_no", outcomes[i].ok ? number_or_null(outcomes[i].p_no) : nlohmann::json(nullptr)},
                           {"reference", r.answer},
                           {"answer", outcomes[i].ok ? nlohmann::json(outcomes[i].text) : nlohmann::json(nullptr)},
                           {"parsed", outcomes[i].ok && p.ok},

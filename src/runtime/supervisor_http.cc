@@ -208,7 +208,9 @@ class EmbeddedSupervisor final : public Supervisor {
       r.error = "no image";
       return r;
     }
-    r.text = backend_->answer(q.image->rgb.data(), q.image->width, q.image->height, q.prompt);
+    learn::ScoredAnswer a = backend_->scored_answer(q.image->rgb.data(), q.image->width, q.image->height, q.prompt);
+    r.text = std::move(a.text);
+    r.p_no = a.p_no;
     r.ok = true;
     return r;
   }
