@@ -1066,6 +1066,36 @@ TEST(Controller, RegraspOpensLiftsMovesAcrossThenThePolicyResumesAfreshAtMostMax
   EXPECT_THROW(bad.validate(), std::invalid_argument);
 }
 
+TEST(Controller, RegraspCloseUnaskedGoesAheadAndTheAfterGraspQuestionJudgesIt) {
+  // As above with regrasp_close_unasked: each regrasp's close (the policy's at 14 and 25) executes
+  // without the gripper trigger's question, still a keyframe; after-grasp asks 4 steps after each
+  // (18: No, a second regrasp; 29: Yes). Four calls where asking every close makes six.
+  const LanguageConfig lang;
+  const std::string no = render_answer(small_left_no(), lang);
+  SimEnv env(worker().scene, worker().renderer, sim::TaskFamily::kPickPlace, 4);
+  StepStampedClosePolicy policy(3);
+  SequenceSupervisor supervisor({"Yes.", no, no, "Yes."});
+  ControllerConfig c = regrasp_config();
+  c.regrasp_close_unasked = true;
+  Controller controller(policy, &supervisor, c);
+  const std::vector<StepResult> steps = run_steps(controller, env, 0, 34);
+  const EpisodeLog& log = controller.log();
+  ASSERT_EQ(log.calls.size(), 4u);
+  const std::vector<int> call_steps = {3, 7, 18, 29};
+  for (std::size_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(log.calls[k].step, call_steps[k]) << k;
+    EXPECT_EQ(log.calls[k].trigger, k == 0 ? "gripper" : "after-grasp") << k;
+  }
+  for (int t : {14, 25}) {
+    EXPECT_TRUE(log.timing[static_cast<std::size_t>(t)].keyframe) << t;
+    EXPECT_FALSE(log.timing[static_cast<std::size_t>(t)].asked) << t;
+    EXPECT_EQ(steps[static_cast<std::size_t>(t)].action.gripper(), 1.0) << "the close goes ahead: " << t;
+  }
+  EXPECT_EQ(log.keyframes, 3);
+  EXPECT_EQ(log.regrasps, 2);
+  EXPECT_EQ(log.unasked_closes, 2);
+}
+
 TEST(Controller, RegraspsOpenWaitsOutTheDebounceWithoutAKeyframe) {
   // after-grasp 1 step after the close: the safety layer's debounce (2 steps) holds the
   // recovery's open one step; the gripper trigger sees no proposal in the path's open (no
@@ -1658,7 +1688,8 @@ TEST(Eval, RegraspsAndCommitsInRowsSummariesAndResultsMd) {
   o.progress = false;
   const nlohmann::json r = run_eval(o);
   EXPECT_EQ(r["options"]["regrasp"],
-            nlohmann::json({{"open_steps", 5}, {"lift", 0.02}, {"lift_steps", 5}, {"max_regrasps", 2}}));
+            nlohmann::json(
+                {{"open_steps", 5}, {"lift", 0.02}, {"lift_steps", 5}, {"max_regrasps", 2}, {"close_unasked", false}}));
   EXPECT_EQ(r["options"]["commit"], true);
   const auto& regrasp = r["configs"]["fpc+regrasp+perturb"];
   const auto& commit = r["configs"]["fpc+commit+perturb"];

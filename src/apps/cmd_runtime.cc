@@ -157,6 +157,9 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--max-regrasps", c.max_regrasps,
                   "regrasp: at most this many an episode (then an after-grasp No moves the hand, the gripper kept)")
       ->capture_default_str();
+  cmd->add_flag("--regrasp-close-unasked", c.regrasp_close_unasked,
+                "regrasp: the policy's first close after a regrasp executes without the gripper trigger's question "
+                "(still a keyframe); the after-grasp question judges it (fewer calls)");
   cmd->add_flag("--commit", c.commit,
                 "fpc's, hold / still mode: a gripper change's No with a correction executes the change once the "
                 "correction is carried out, not asked again (+commit per configuration)");

@@ -238,7 +238,8 @@ class PyController {
                double large_step, int settle_steps, int correction_steps, double lift, const py::object& triggers,
                int hesitation_steps, double hesitation_motion, int hesitation_cooldown,
                const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps, bool regrasp,
-               int regrasp_open_steps, double regrasp_lift, int regrasp_lift_steps, int max_regrasps, bool commit) {
+               int regrasp_open_steps, double regrasp_lift, int regrasp_lift_steps, int max_regrasps,
+               bool regrasp_close_unasked, bool commit) {
     runtime::ControllerConfig c;
     c.trigger.names = trigger_names_of(triggers);
     c.trigger.hesitation.steps = hesitation_steps;
@@ -256,6 +257,7 @@ class PyController {
     c.regrasp_lift = regrasp_lift;
     c.regrasp_lift_steps = regrasp_lift_steps;
     c.max_regrasps = max_regrasps;
+    c.regrasp_close_unasked = regrasp_close_unasked;
     c.commit = commit;
     c.steps.small_step = small_step;
     c.steps.large_step = large_step;
@@ -363,9 +365,9 @@ class PyController {
     for (const auto& [name, n] : l.by_trigger)
       by_trigger[name.c_str()] = py::dict("calls"_a = n.calls, "nos"_a = n.nos, "corrections"_a = n.corrections);
     return py::dict("steps"_a = l.steps, "keyframes"_a = l.keyframes, "corrections"_a = l.corrections,
-                    "regrasps"_a = l.regrasps, "commits"_a = l.commits, "supervisor_failures"_a = l.supervisor_failures,
-                    "policy_failures"_a = l.policy_failures, "stopped"_a = l.stopped, "calls"_a = calls,
-                    "by_trigger"_a = by_trigger);
+                    "regrasps"_a = l.regrasps, "unasked_closes"_a = l.unasked_closes, "commits"_a = l.commits,
+                    "supervisor_failures"_a = l.supervisor_failures, "policy_failures"_a = l.policy_failures,
+                    "stopped"_a = l.stopped, "calls"_a = calls, "by_trigger"_a = by_trigger);
   }
 
   std::vector<std::string> cameras() const { return controller_->cameras(); }
@@ -675,7 +677,7 @@ PYBIND11_MODULE(_fpc, m) {
           py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double, const std::string&,
                    int, int, const std::string&, const std::string&, const std::string&, std::vector<std::string>, int,
                    double, int, const std::string&, double, double, int, int, double, const py::object&, int, double,
-                   int, const std::string&, double, int, bool, int, double, int, int, bool>(),
+                   int, const std::string&, double, int, bool, int, double, int, int, bool, bool>(),
           "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
           "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
           "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
@@ -685,7 +687,7 @@ PYBIND11_MODULE(_fpc, m) {
           "hesitation_steps"_a = 8, "hesitation_motion"_a = 0.01, "hesitation_cooldown"_a = 20,
           "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5, "regrasp"_a = false,
           "regrasp_open_steps"_a = 5, "regrasp_lift"_a = 0.02, "regrasp_lift_steps"_a = 5, "max_regrasps"_a = 2,
-          "commit"_a = false,
+          "regrasp_close_unasked"_a = false, "commit"_a = false,
           "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
           "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
           "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
@@ -699,7 +701,8 @@ PYBIND11_MODULE(_fpc, m) {
           "default): regrasp=True (with the after-grasp trigger), at most max_regrasps times an episode, answers "
           "its No by opening in place for regrasp_open_steps, backing off regrasp_lift_steps of +regrasp_lift (m) "
           "in z, open, then (a corrected No) across by the correction for correction_steps, and the policy "
-          "resumes with its chunk history cleared; commit=True makes a gripper change's corrected No execute the "
+          "resumes with its chunk history cleared (regrasp_close_unasked=True: its next close goes ahead unasked, "
+          "the after-grasp question judging it); commit=True makes a gripper change's corrected No execute the "
           "change once the correction is carried out, not asked again; log()[\"regrasps\"], "
           "log()[\"commits\"] count them. policy: a model directory, TorchScript file, server URL "
           "(ws://, http://.../act, .../api/inference), or a callable observation -> [H, 7] chunk (it sees "

@@ -234,6 +234,7 @@ void Controller::reset(const std::string& instruction, std::uint64_t seed) {
   path_.clear();
   commit_.reset();
   fresh_policy_ = false;
+  regrasp_close_due_ = false;
   fusion_.reset();
   for (auto& trigger : triggers_) trigger->reset();
   executed_ = Action{};
@@ -350,6 +351,7 @@ Action Controller::start_regrasp(const Answer* correction, double g_exec) {
   settle_left_ = c.settle_steps;
   commit_.reset();
   fresh_policy_ = true;
+  regrasp_close_due_ = true;
   ++log_.regrasps;
   return next_path_step(g_exec);  // this step opens
 }
@@ -556,7 +558,14 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
   } else if (!settling) {
     retries_ = 0;  // no gripper change is held
   }
-  if (question && supervisor_) {
+  // regrasp_close_unasked: the regrasp's own close goes ahead; the after-grasp question judges it.
+  bool unasked = false;
+  if (keyframe && question->event == GripperEvent::kClose && regrasp_close_due_) {
+    regrasp_close_due_ = false;
+    unasked = c.regrasp_close_unasked;
+    log_.unasked_closes += unasked;
+  }
+  if (question && supervisor_ && !unasked) {
     timing.asked = true;
     supervisor_wait = ask_supervisor(*question, obs, g_exec, proposed, stop);
   }

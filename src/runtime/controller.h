@@ -87,6 +87,10 @@ struct ControllerConfig {
   double regrasp_lift = 0.02;
   int regrasp_lift_steps = 5;
   int max_regrasps = 2;
+  // regrasp_close_unasked: the policy's first close after a regrasp executes without the gripper
+  // trigger's question (it is still a keyframe: counted, disturbed); the after-grasp question,
+  // k steps later, judges it. Off (the default): asked as every gripper change is.
+  bool regrasp_close_unasked = false;
   // commit: the gripper trigger's No with a correction holds the change while the correction is
   // carried out (its steps, then settle_steps), and then the change executes, in place, not asked
   // again. A bare No holds and asks again as without it.
@@ -155,6 +159,7 @@ struct EpisodeLog {
   int keyframes = 0, disturbances = 0, corrections = 0, supervisor_failures = 0, early_used = 0;
   int policy_failures = 0;
   int regrasps = 0, commits = 0;  // fpc's corrections that last carried out (ControllerConfig::regrasp, commit)
+  int unasked_closes = 0;         // regrasp_close_unasked: closes after a regrasp that executed unasked
   std::string policy_error;       // the last policy failure's message
   std::vector<SupervisorCall> calls;
   std::map<std::string, TriggerCounts> by_trigger;  // every configured trigger, zeros included
@@ -277,9 +282,10 @@ class Controller {
     Action delta;
     std::optional<double> gripper;  // none: the executed gripper kept
   };
-  std::deque<PathStep> path_;     // the rest of a correction's (up,) across, (down) steps, in order
-  std::optional<double> commit_;  // commit: the held change's gripper, executed once the path and settle end
-  bool fresh_policy_ = false;     // regrasp: the policy is asked afresh after its path and settle steps
+  std::deque<PathStep> path_;       // the rest of a correction's (up,) across, (down) steps, in order
+  std::optional<double> commit_;    // commit: the held change's gripper, executed once the path and settle end
+  bool fresh_policy_ = false;       // regrasp: the policy is asked afresh after its path and settle steps
+  bool regrasp_close_due_ = false;  // regrasp: the policy's next close is the regrasp's
   std::array<int, 4> streak_{}, last_sign_{};  // step growth: Small steps in a row per axis, and their sign
   std::optional<FusionStream> fusion_;
   std::vector<std::unique_ptr<Trigger>> triggers_;  // the paper's first

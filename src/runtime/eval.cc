@@ -492,7 +492,8 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
       options["regrasp"] = {{"open_steps", cc.regrasp_open_steps},
                             {"lift", cc.regrasp_lift},
                             {"lift_steps", cc.regrasp_lift_steps},
-                            {"max_regrasps", cc.max_regrasps}};
+                            {"max_regrasps", cc.max_regrasps},
+                            {"close_unasked", cc.regrasp_close_unasked}};
     if (cc.commit) options["commit"] = true;
   }
   nlohmann::json meta = nlohmann::json::array();
@@ -849,6 +850,7 @@ nlohmann::json run_eval(const EvalOptions& o) {
                    {"supervisor_calls", log.calls.size()},
                    {"corrections", log.corrections},
                    {"regrasps", log.regrasps},
+                   {"unasked_closes", log.unasked_closes},
                    {"commits", log.commits},
                    {"supervisor_failures", log.supervisor_failures},
                    {"policy_failures", log.policy_failures},

@@ -54,6 +54,9 @@ def add_lasting_options(p):
     p.add_argument("--max-regrasps", type=int, default=2,
                    help="regrasp: at most this many an episode (then an after-grasp No moves the hand as without "
                         "--regrasp)")
+    p.add_argument("--regrasp-close-unasked", action="store_true",
+                   help="regrasp: the policy's first close after a regrasp goes ahead without the gripper trigger's "
+                        "question (still a keyframe); the after-grasp question judges it (fewer calls)")
     p.add_argument("--commit", action="store_true",
                    help="fpc's, hold / still mode: a gripper change's No with a correction executes the change once "
                         "the correction is carried out, not asked again")

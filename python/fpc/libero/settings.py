@@ -19,7 +19,7 @@ CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False)
 LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
                  "max_retries", "triggers", "hesitation_steps", "hesitation_motion", "hesitation_cooldown",
                  "hesitation_rule", "hesitation_agreement", "after_grasp_steps", "regrasp", "regrasp_open_steps",
-                 "regrasp_lift", "regrasp_lift_steps", "max_regrasps", "commit")
+                 "regrasp_lift", "regrasp_lift_steps", "max_regrasps", "regrasp_close_unasked", "commit")
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
 # Settings a run from before they were settings had.
@@ -28,7 +28,7 @@ SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step":
                     "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
                     "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
                     "after_grasp_steps": 5, "regrasp": False, "regrasp_open_steps": 5, "regrasp_lift": 0.02,
-                    "regrasp_lift_steps": 5, "max_regrasps": 2, "commit": False}
+                    "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
                    ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
@@ -40,7 +40,8 @@ SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "
                    ("after_grasp_steps", "after-grasp {} steps after a close"),
                    ("regrasp", "a regrasp at an after-grasp No"), ("regrasp_open_steps", "regrasps open {} steps"),
                    ("regrasp_lift", "regrasps lift {:g} m a step"), ("regrasp_lift_steps", "regrasps lift {} steps"),
-                   ("max_regrasps", "at most {} regrasps"), ("commit", "a corrected change committed"))
+                   ("max_regrasps", "at most {} regrasps"),
+                   ("regrasp_close_unasked", "a regrasp's close unasked"), ("commit", "a corrected change committed"))
 
 
 def loop_settings(args):
@@ -56,7 +57,7 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
                  "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
                  "after_grasp_steps": INT, "regrasp": BOOL, "regrasp_open_steps": INT, "regrasp_lift": NUMBER,
-                 "regrasp_lift_steps": INT, "max_regrasps": INT, "commit": BOOL}
+                 "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL}
 
 
 def run_settings(run_file):
