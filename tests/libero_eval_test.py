@@ -32,6 +32,7 @@ action of openpi's harness's episode), the demos it trains on, and the policy tr
    from its task and init state, the same whatever drew from the RNG before.
 Usage: libero_eval_test.py PATH_TO_FPC BUILD_DIR. Exit 77 (skipped) without LIBERO, 1 under CI."""
 import json
+import math
 import os
 import subprocess
 import sys
@@ -167,6 +168,35 @@ try:
           twin.get("shared_from") == "fpc-oracle" and len(eps_s.get("fpc-oracle", {}).get("calls", [])) >= 2 and
           all(twin.get(k) == ran.get(k) for k in fields) and "timing_ms" not in twin and
           "1 of 1 no-supervisor episodes are their twins' of fpc-oracle" in md_s, r.stdout + r.stderr + md_s)
+    # The paper's motion disturbance (+perturb): at each gripper change, before the supervisor looks,
+    # LIBERO's controller carries the hand 5 cm away in a random horizontal direction; the offsets
+    # are the episode's own, the same under every configuration; the oracle, looking after the
+    # disturbance, says No at the first close; results.md gives the drop.
+    pt = os.path.join(tmp, "eval_perturb")
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "no-supervisor,no-supervisor+perturb,fpc-oracle+perturb", "--perturb", "0.05:0.05",
+               "--out", pt)
+    res_p = json.load(open(os.path.join(pt, "results.json"))) if r.returncode == 0 else {}
+    eps_p = {e["config"]: e for e in res_p.get("episodes", [])}
+    nd, od = eps_p.get("no-supervisor+perturb", {}), eps_p.get("fpc-oracle+perturb", {})
+    offsets = nd.get("disturbance_offsets", [])
+    n = min(len(offsets), len(od.get("disturbance_offsets", [])))
+    md_p = open(os.path.join(pt, "results.md")).read() if r.returncode == 0 else ""
+    check("eval +perturb: a disturbance at each gripper change, 5 cm, the same offsets under each configuration, "
+          "the oracle shown the displaced hand",
+          r.returncode == 0 and nd.get("disturbances", 0) >= 1 and nd["disturbances"] == nd["keyframes"] and
+          len(offsets) == nd["disturbances"] and all(abs(math.hypot(*o) - 0.05) < 2e-4 for o in offsets) and
+          n >= 1 and od["disturbance_offsets"][:n] == offsets[:n] and
+          nd.get("disturbance_steps", 0) > 3 * nd["disturbances"] and "disturbances" not in eps_p["no-supervisor"] and
+          od["calls"] and od["calls"][0]["kind"] == "no_correction" and res_p.get("perturb") == "0.05:0.05" and
+          "Drop under the motion disturbance" in md_p and "(from no-supervisor+perturb)" in md_p,
+          r.stdout + r.stderr + str({k: (e.get("disturbances"), e.get("disturbance_offsets"), e["keyframes"])
+                                     for k, e in eps_p.items()}))
+    r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
+               "--configs", "no-supervisor+perturb", "--perturb", "0.2:0.1", "--out", os.path.join(tmp, "bad_perturb"))
+    check("eval --perturb out of range: refused before anything is written",
+          r.returncode != 0 and "--perturb" in r.stderr and not os.path.exists(os.path.join(tmp, "bad_perturb")),
+          r.stderr)
     t0 = time.time()
     r = libero("eval", "--suite", "libero_spatial", "--tasks", 0, "--inits", 0, "--policy", "expert",
                "--supervisor", SIM_SUPERVISOR, "--configs", "no-supervisor,latest-no-supervisor", "--out", out)

@@ -295,8 +295,9 @@ class PyController {
 
   void reset(const std::string& instruction, std::uint64_t seed) { controller_->reset(instruction, seed); }
 
-  py::array_t<double> step(const py::dict& obs) {
-    runtime::Observation o;
+  // An observation dict into the controller's observation and step context (the commanded position,
+  // the workspace), checked.
+  void read_observation(const py::dict& obs, runtime::Observation& o, runtime::StepContext& ctx) const {
     for (const std::string& cam : controller_->cameras()) {
       if (!obs.contains(cam.c_str()))
         throw py::value_error("observation: no '" + cam + "' image (the controller needs " +
@@ -310,7 +311,6 @@ class PyController {
       for (int i = 0; i < 7; ++i) o.state[static_cast<std::size_t>(i)] = s.at(i);
       o.pose = {o.state[0], o.state[1], o.state[2], o.state[5]};
     }
-    runtime::StepContext ctx;
     ctx.commanded = {o.state[0], o.state[1], o.state[2]};
     if (obs.contains("commanded_position")) {
       Array c = as_array(obs["commanded_position"], "observation['commanded_position']");
@@ -327,6 +327,29 @@ class PyController {
       if (!runtime::valid_workspace(ctx.workspace))
         throw py::value_error("observation['workspace']: not a box (NaN, or a lower bound above its upper bound)");
     }
+  }
+
+  py::array_t<double> step(const py::dict& obs, const py::object& disturb) {
+    runtime::Observation o;
+    runtime::StepContext ctx;
+    read_observation(obs, o, ctx);
+    py::object disturbed;  // the displaced observation, alive until the step ends
+    if (!disturb.is_none()) {
+      // At a keyframe (once per gripper change, not on its retries), before the supervisor looks:
+      // disturb() displaces the hand and returns the observation then, or None for no disturbance.
+      ctx.disturb = [&](runtime::Observation& out, runtime::StepContext& x) {
+        py::gil_scoped_acquire gil;
+        py::object r = disturb();
+        if (r.is_none()) return false;
+        if (!py::isinstance<py::dict>(r))
+          throw py::type_error("disturb(): expected the displaced observation (a dict) or None");
+        disturbed = r;
+        runtime::Observation o2;
+        read_observation(disturbed.cast<py::dict>(), o2, x);
+        out = std::move(o2);
+        return true;
+      };
+    }
     if (callable_) callable_->set_observation(&obs);
     runtime::StepResult r;
     {
@@ -334,6 +357,7 @@ class PyController {
       r = controller_->step(o, ctx);
     }
     if (callable_) callable_->set_observation(nullptr);
+    disturbed_ = !disturbed.is_none();
     last_ = r;
     return to_array(r.action);
   }
@@ -346,6 +370,7 @@ class PyController {
     d["policy_failed"] = last_.timing.policy_failed;
     d["policy_ms"] = 1000 * last_.timing.policy_s;
     d["supervisor_ms"] = 1000 * last_.timing.supervisor_s;
+    d["disturbed"] = disturbed_;
     const auto& calls = controller_->log().calls;
     if (last_.timing.asked && !calls.empty() && calls.back().step == controller_->steps() - 1) {
       d["supervisor_trigger"] = calls.back().trigger;
@@ -366,8 +391,9 @@ class PyController {
       by_trigger[name.c_str()] = py::dict("calls"_a = n.calls, "nos"_a = n.nos, "corrections"_a = n.corrections);
     return py::dict("steps"_a = l.steps, "keyframes"_a = l.keyframes, "corrections"_a = l.corrections,
                     "regrasps"_a = l.regrasps, "unasked_closes"_a = l.unasked_closes, "commits"_a = l.commits,
-                    "supervisor_failures"_a = l.supervisor_failures, "policy_failures"_a = l.policy_failures,
-                    "stopped"_a = l.stopped, "calls"_a = calls, "by_trigger"_a = by_trigger);
+                    "disturbances"_a = l.disturbances, "supervisor_failures"_a = l.supervisor_failures,
+                    "policy_failures"_a = l.policy_failures, "stopped"_a = l.stopped, "calls"_a = calls,
+                    "by_trigger"_a = by_trigger);
   }
 
   std::vector<std::string> cameras() const { return controller_->cameras(); }
@@ -375,6 +401,7 @@ class PyController {
  private:
   std::unique_ptr<learn::PolicyBackend> policy_;
   CallablePolicy* callable_ = nullptr;
+  bool disturbed_ = false;  // the last step's disturb() displaced the hand
   std::shared_ptr<runtime::Supervisor> supervisor_;
   std::unique_ptr<runtime::Controller> controller_;
   runtime::StepResult last_;
@@ -708,9 +735,11 @@ PYBIND11_MODULE(_fpc, m) {
           "(ws://, http://.../act, .../api/inference), or a callable observation -> [H, 7] chunk (it sees "
           "policy_cameras' images).")
       .def("reset", &PyController::reset, "instruction"_a, "seed"_a = 0, "Starts an episode.")
-      .def("step", &PyController::step, "observation"_a,
+      .def("step", &PyController::step, "observation"_a, "disturb"_a = py::none(),
            "observation: {camera: uint8 [H, W, 3], 'state': [7], optional 'commanded_position', 'workspace'} -> the "
-           "[7] action to execute.")
+           "[7] action to execute. disturb: a callable the controller calls at a keyframe (once per gripper "
+           "change, before the supervisor looks: the paper's motion disturbance); it displaces the hand and "
+           "returns the observation then, or None for none (info['disturbed'], log()['disturbances']).")
       .def_property_readonly("info", &PyController::info, "what the last step did")
       .def_property_readonly("cameras", &PyController::cameras, "the images each observation must hold")
       .def("log", &PyController::log, "the episode so far");

@@ -8,6 +8,7 @@ import os
 import pathlib
 
 from .checks import LiberoError, check_numbers, make_out_dir, parse_range, read_text
+from .disturb import Disturbance, parse_perturb
 from .env import MAX_STEPS, load_suite, make_env, scene_seed
 from .episodes import all_yes, can_share, read_episode_log, reused_episodes, shared_episode
 from .experts import run_episode
@@ -88,6 +89,7 @@ def eval_command(args):
         raise LiberoError(f"--configs {args.configs!r}: expected a comma list of different configurations "
                           f"({', '.join(CONFIGS)})")
     check_numbers(args)
+    parse_perturb(args.perturb)  # a clear error before anything is written
     if args.jobs < 1:
         raise LiberoError(f"--jobs {args.jobs}: expected at least 1")
     states_of = {t: suite.get_task_init_states(t) for t in tasks}
@@ -108,7 +110,8 @@ def eval_command(args):
     settings = {"suite": args.suite, "policy": args.policy, "policy_spec": args.policy_spec, "horizon": args.horizon,
                 "supervisor": args.supervisor, "history": args.history, "render": args.render,
                 "render_mode": args.render_mode, "max_steps": max_steps, "oracle_tolerance": args.oracle_tolerance,
-                "oracle_rule": args.oracle_rule, "scenes": "seeded per episode", **loop_settings(args)}
+                "oracle_rule": args.oracle_rule, "scenes": "seeded per episode", **loop_settings(args),
+                "perturb": args.perturb}
     run_file = out / "run.json"
     if os.path.lexists(run_file):
         before = run_settings(run_file)
@@ -164,6 +167,7 @@ def eval_command(args):
     inits_all = sorted({e["init"] for e in episodes})
     result = {"suite": args.suite, "configs": configs, "tasks": task_rows, "inits": inits_all,
               "oracle_tolerance": args.oracle_tolerance, "oracle_rule": args.oracle_rule, **loop_settings(args),
+              "perturb": args.perturb,
               "inits_text": args.inits, "policy": args.policy,
               "supervisor": args.supervisor if supervisor else "none",
               "render_mode": args.render_mode, "render": args.render, "max_steps": max_steps,
@@ -207,6 +211,7 @@ def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_st
                     twin = None
                     if args.share and not CONFIGS[c][1] and can_share(args.policy):
                         twin = next((s for s in configs if CONFIGS[s][1] and CONFIGS[s][0] == CONFIGS[c][0] and
+                                     CONFIGS[s][2] == CONFIGS[c][2] and
                                      (s, task_id, init) in done and all_yes(done[(s, task_id, init)])), None)
                     if twin is not None:
                         keep(c, task_id, init, shared_episode(c, twin, done[(twin, task_id, init)]))
@@ -215,7 +220,7 @@ def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_st
                         envs[task_id] = make_env(suite, task_id, args.render, args.render_mode, cameras=[])
                     env, language = envs[task_id]
                     if c not in controllers:
-                        fusion, supervised = CONFIGS[c]
+                        fusion, supervised, disturbed = CONFIGS[c]
                         expert = ExpertPolicy(args.horizon) if args.policy == "expert" else None
                         oracle = None
                         if supervised == "oracle":
@@ -230,12 +235,13 @@ def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_st
                                                          policy_cameras=[] if expert else ["image_1"],
                                                          threads=args.threads, policy_spec=args.policy_spec,
                                                          **loop_settings(args)),
-                                          [expert, oracle])
-                    controller, readers = controllers[c]
+                                          [expert, oracle],
+                                          Disturbance(*parse_perturb(args.perturb)) if disturbed else None)
+                    controller, readers, disturbance = controllers[c]
                     draw_only_what_it_reads(env, controller)
                     ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
                                                 language, init, readers, scene_seed(task_id, init),
-                                                taxonomy=FailureTaxonomy())
+                                                taxonomy=FailureTaxonomy(), disturbance=disturbance)
                     ep.update({"config": c, "task": task_id, "init": init, "policy": args.policy})
                     judge = readers[1]
                     if isinstance(judge, JudgedSupervisor):

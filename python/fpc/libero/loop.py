@@ -79,13 +79,15 @@ def draw_only_what_it_reads(env, controller):
 
 
 def run_controller_episode(env, init_state, max_steps, controller, instruction, seed, expert=None, scene=None,
-                           taxonomy=None):
+                           taxonomy=None, disturbance=None):
     """One episode of openpi's harness (reset, init state, 10 warm-up steps, at most max_steps,
     done at LIBERO's success) with fpc.Controller choosing every action, the scene seeded with
     `scene` (scene_seed). Returns the episode's record: success, steps, keyframes, corrections,
     regrasps, commits, supervisor calls and per-step timings (ms); with a `taxonomy`
     (taxonomy.FailureTaxonomy), which sees every step, also why it failed (failure, None for a
-    success) and the facts the class rests on."""
+    success) and the facts the class rests on; with a `disturbance` (disturb.Disturbance), the
+    paper's motion disturbance at each gripper change, its offsets in the record, its steps' time
+    under physics."""
     reset_scene(env, scene)
     obs = env.set_init_state(init_state)
     for _ in range(WAIT_STEPS):
@@ -96,28 +98,34 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
             part.start(env)
     controller.reset(instruction, seed=seed)
     cameras = controller.cameras
+    if disturbance is not None:
+        disturbance.start(env, seed if scene is None else scene, cameras, obs)
     render0 = getattr(env, "render_s", 0.0)
     timing = {"physics": [], "render": [], "controller": [], "policy": [], "supervisor": [], "keyframe": []}
     success, t = False, 0
     for t in range(max_steps):
         o = fpc_observation(obs, cameras)
+        d0 = disturbance.seconds if disturbance is not None else 0.0
         c0 = time.perf_counter()
-        action = controller.step(o)
+        action = controller.step(o, disturbance) if disturbance is not None else controller.step(o)
         c1 = time.perf_counter()
+        disturbed_s = disturbance.seconds - d0 if disturbance is not None else 0.0
         info = controller.info
         r0 = getattr(env, "render_s", 0.0)
         sent = to_libero_action(action).tolist()
         obs, _, done, _ = env.step(sent)
         p1 = time.perf_counter()
+        if disturbance is not None:
+            disturbance.sent(sent, obs)
         if taxonomy is not None:  # after the step's timings: its own cost is kept apart (observe_ms)
             taxonomy.observe(sent)
         render = getattr(env, "render_s", 0.0) - r0
-        timing["controller"].append(1000 * (c1 - c0))
+        timing["controller"].append(1000 * (c1 - c0 - disturbed_s))
         timing["policy"].append(info["policy_ms"])
         timing["supervisor"].append(info["supervisor_ms"])
         timing["keyframe"].append(bool(info["keyframe"]))
         timing["render"].append(1000 * render)
-        timing["physics"].append(1000 * (p1 - c1 - render))
+        timing["physics"].append(1000 * (p1 - c1 - render + disturbed_s))
         if done:
             success = True
             break
@@ -129,6 +137,8 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
               "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
               "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
               "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}
+    if disturbance is not None:
+        record.update(disturbance.record())
     if taxonomy is not None:
         record["failure"], record["failure_facts"] = taxonomy.classify(success, t + 1, max_steps, log["stopped"])
     return record

@@ -72,7 +72,7 @@ def merge_command(args):
         results = [(path, dict(r, configs=configs, episodes=[e for e in r["episodes"] if e["config"] in configs]))
                    for path, r in results]
         first = results[0][1]
-    same = ("suite", "configs", "render_mode", "render", "max_steps", "history") + SUPERVISOR_SETTINGS
+    same = ("suite", "configs", "render_mode", "render", "max_steps", "history", "perturb") + SUPERVISOR_SETTINGS
     def setting(r, k):
         return r.get(k, SETTING_DEFAULTS.get(k))
     for path, r in results[1:]:

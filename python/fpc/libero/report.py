@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from .checks import BOOL, COUNT, INT, OBJECT, STRING, LiberoError, check_fields, list_of, read_json
-from .settings import SETTING_DEFAULTS, SETTING_PHRASES
+from .settings import CONFIGS, SETTING_DEFAULTS, SETTING_PHRASES
 from .taxonomy import failure_picture, failure_table
 
 
@@ -165,18 +165,43 @@ def eval_tables(result):
         cells.append(f"{100 * sum(s) / len(s):.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" if s else "- (no episodes)")
     lines.append("| all, % [95% CI] | " + " | ".join(cells) + " |")
     base = "no-supervisor"
+
+    def pair(e):  # the same policy (a merge's several seeds), task and init state
+        return e.get("policy"), e["task"], e["init"]
+
+    def base_of(c):  # a disturbed configuration is paired with the disturbed no-supervisor, when there is one
+        disturbed = CONFIGS.get(c, (None, None, False))[2]
+        return base + "+perturb" if disturbed and base + "+perturb" in configs else base
+
     if base in configs:
-        lines += ["", f"Paired difference from {base} (same task and init state), points [95% CI]:", ""]
-        def pair(e):  # the same policy (a merge's several seeds), task and init state
-            return e.get("policy"), e["task"], e["init"]
-        key = {pair(e): e["success"] for e in eps if e["config"] == base}
+        lines += ["", f"Paired difference from {base} (same task and init state; a +perturb configuration from "
+                  f"{base}+perturb where it ran), points [95% CI]:", ""]
+        keys = {b: {pair(e): e["success"] for e in eps if e["config"] == b} for b in (base, base + "+perturb")}
         for c in configs:
-            if c == base:
+            if c == base_of(c):
                 continue
+            key = keys[base_of(c)]
+            pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
+            m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+            of = "" if base_of(c) == base else f" (from {base_of(c)})"
+            if m is None:
+                lines.append(f"- {c}: no pairs (no episode of both on the same task and init state){of}")
+            elif lo is None:
+                lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval){of}")
+            else:
+                lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs{of}")
+    drops = [c for c in ("no-supervisor", "fpc", "fpc-oracle") if c in configs and c + "+perturb" in configs]
+    if drops:  # the paper's disturbance experiment: how much the disturbance costs each
+        lines += ["", "Drop under the motion disturbance (+perturb, "
+                  f"{result.get('perturb', SETTING_DEFAULTS['perturb'])} m at each gripper change), the undisturbed "
+                  "configuration's success minus the disturbed one's on the same task and init state, points [95% CI]:",
+                  ""]
+        for c in drops:
+            key = {pair(e): e["success"] for e in eps if e["config"] == c + "+perturb"}
             pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
             m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
             if m is None:
-                lines.append(f"- {c}: no pairs (no episode of both on the same task and init state)")
+                lines.append(f"- {c}: no pairs")
             elif lo is None:
                 lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval)")
             else:

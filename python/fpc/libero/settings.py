@@ -8,9 +8,13 @@ from .checks import BOOL, INT, NUMBER, STRING, check_fields, read_json
 # The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
 # "fpc-oracle" is FPC with the privileged oracle (LiberoOracle) in the supervisor's seat: the ceiling
 # a supervisor could reach with this policy.
-CONFIGS = {"fpc": ("dual-stream", True), "no-supervisor": ("dual-stream", False), "latest": ("latest", True),
-           "mean": ("mean", True), "latest-no-supervisor": ("latest", False), "mean-no-supervisor": ("mean", False),
-           "fpc-oracle": ("dual-stream", "oracle")}
+# Each configuration: (fusion, supervised: True / False / "oracle", disturbed: the paper's motion
+# disturbance at each gripper change, disturb.py, its range --perturb).
+CONFIGS = {"fpc": ("dual-stream", True, False), "no-supervisor": ("dual-stream", False, False),
+           "latest": ("latest", True, False), "mean": ("mean", True, False),
+           "latest-no-supervisor": ("latest", False, False), "mean-no-supervisor": ("mean", False, False),
+           "fpc-oracle": ("dual-stream", "oracle", False), "fpc+perturb": ("dual-stream", True, True),
+           "no-supervisor+perturb": ("dual-stream", False, True), "fpc-oracle+perturb": ("dual-stream", "oracle", True)}
 
 
 # How the loop answers a No: fpc.Controller's keyword arguments of the same names (eval, failures).
@@ -28,7 +32,8 @@ SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step":
                     "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
                     "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
                     "after_grasp_steps": 5, "regrasp": False, "regrasp_open_steps": 5, "regrasp_lift": 0.02,
-                    "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False}
+                    "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False,
+                    "perturb": "0.01:0.1"}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
                    ("correction_steps", "corrections over {} steps"), ("lift", "lifted {:g} m a step at a close"),
@@ -57,7 +62,8 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
                  "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
                  "after_grasp_steps": INT, "regrasp": BOOL, "regrasp_open_steps": INT, "regrasp_lift": NUMBER,
-                 "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL}
+                 "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL,
+                 "perturb": STRING}
 
 
 def run_settings(run_file):
