@@ -173,39 +173,28 @@ def eval_tables(result):
         disturbed = CONFIGS.get(c, (None, None, False))[2]
         return base + "+perturb" if disturbed and base + "+perturb" in configs else base
 
+    def paired_line(c, against, of=""):  # c's success minus `against`'s, paired, as a line
+        key = {pair(e): e["success"] for e in eps if e["config"] == against}
+        pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
+        m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
+        if m is None:
+            return f"- {c}: no pairs (no episode of both on the same task and init state){of}"
+        if lo is None:
+            return f"- {c}: {100 * m:+.1f} (one pair: no interval){of}"
+        return f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs{of}"
+
     if base in configs:
         lines += ["", f"Paired difference from {base} (same task and init state; a +perturb configuration from "
                   f"{base}+perturb where it ran), points [95% CI]:", ""]
-        keys = {b: {pair(e): e["success"] for e in eps if e["config"] == b} for b in (base, base + "+perturb")}
-        for c in configs:
-            if c == base_of(c):
-                continue
-            key = keys[base_of(c)]
-            pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
-            m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
-            of = "" if base_of(c) == base else f" (from {base_of(c)})"
-            if m is None:
-                lines.append(f"- {c}: no pairs (no episode of both on the same task and init state){of}")
-            elif lo is None:
-                lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval){of}")
-            else:
-                lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs{of}")
+        lines += [paired_line(c, base_of(c), "" if base_of(c) == base else f" (from {base_of(c)})")
+                  for c in configs if c != base_of(c)]
     drops = [c for c in ("no-supervisor", "fpc", "fpc-oracle") if c in configs and c + "+perturb" in configs]
     if drops:  # the paper's disturbance experiment: how much the disturbance costs each
         lines += ["", "Drop under the motion disturbance (+perturb, "
                   f"{result.get('perturb', SETTING_DEFAULTS['perturb'])} m at each gripper change), the undisturbed "
                   "configuration's success minus the disturbed one's on the same task and init state, points [95% CI]:",
                   ""]
-        for c in drops:
-            key = {pair(e): e["success"] for e in eps if e["config"] == c + "+perturb"}
-            pairs = [(e["success"], key[pair(e)]) for e in eps if e["config"] == c and pair(e) in key]
-            m, lo, hi = paired_difference([p[0] for p in pairs], [p[1] for p in pairs])
-            if m is None:
-                lines.append(f"- {c}: no pairs")
-            elif lo is None:
-                lines.append(f"- {c}: {100 * m:+.1f} (one pair: no interval)")
-            else:
-                lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+        lines += [paired_line(c, c + "+perturb") for c in drops]
     lines += failure_table(result)
     lines += ["", "Pictures: results.png (success per configuration, 95% intervals), failures.png (what failed, a "
               "stacked bar per configuration)."]
