@@ -105,7 +105,9 @@ class ChainExpert:
 
     def where(self):
         if self.done:
-            return "every sub-goal done" + (f" ({'; '.join(self.skipped)})" if self.skipped else "")
+            unmet = [p for p in self.steps if not holds(self.env, p)]  # as the scene is now
+            return ("every sub-goal run" + (f", not met: {'; '.join(map(str, unmet))}" if unmet else "") +
+                    (f" ({'; '.join(self.skipped)})" if self.skipped else ""))
         sub = self.current.where() if self.current is not None else "not started"
         return f"sub-goal {self.k + 1} of {len(self.steps)} {self.steps[self.k]}: {sub}"
 
