@@ -5,7 +5,9 @@
 # whether the grasp holds, the rest by the pose rule, as the shipped supervisor's), the expert's
 # displaced keyframes beside them as the shipped recipe has, the supervisor trained on both, and
 # scored against the shipped one on held-out rollouts (seeds 400000-400024: balanced accuracy and
-# ROC-AUC per trigger, always-Yes beside); then the closed loop on the test seeds, paired.
+# ROC-AUC per trigger, always-Yes beside); then the closed loop on the test seeds, paired. A second
+# recipe (supervisor_added) keeps the shipped supervisor's data whole (its rollouts asked by the
+# paper's trigger alone, seeds 300000...) and adds the rollouts above.
 # Every step is skipped when its output exists, so a rerun continues.
 # Usage: scripts/trigger_supervisor.sh [WORK_DIR=out/trigger_supervisor] [FPC=build/fpc]
 #   env: EPISODES (100 training rollouts a family), TRIALS (24 test trials a family), SEED (0: the
@@ -46,4 +48,13 @@ log "closed loop, test seeds: the shipped supervisor and this one, paired with n
   --out "$work/test_shipped"
 "$fpc" eval --split test --trials "${TRIALS:-24}" --skip-done --supervisor-model "$work/supervisor" \
   --configs no-supervisor,fpc,fpc+hesitation+regrasp --out "$work/test_trained"
+log "the second recipe: the shipped supervisor's data whole (its rollouts asked by the paper's trigger alone) and the rollouts above"
+step "$work/rollouts_paper/fpc_failure.jsonl" "$fpc" sim failures --policy models/policy --label pose --task all \
+  --episodes "${EPISODES:-100}" --seed 300000 --camera wrist --out "$work/rollouts_paper" --jobs 2 --quiet
+step "$work/supervisor_added/model.pt" "$fpc" train supervisor --data "$work/expert_train" "$work/rollouts_paper" \
+  "$work/rollouts_train" --out "$work/supervisor_added" --steps 3000 --batch 64 --seed "${SEED:-0}"
+step "$work/heldout_added.json" "$fpc" eval-supervisor --model "$work/supervisor_added" \
+  --data "$work/rollouts_heldout" --out "$work/heldout_added.json"
+"$fpc" eval --split test --trials "${TRIALS:-24}" --skip-done --supervisor-model "$work/supervisor_added" \
+  --configs no-supervisor,fpc,fpc+hesitation+regrasp --out "$work/test_added"
 log "done"
