@@ -52,7 +52,7 @@ os.environ["PYTHONPATH"] = os.path.join(BUILD, "python") + os.pathsep + os.envir
 sys.path.insert(0, os.path.join(BUILD, "python"))
 failures = []
 # fpc's sim supervisor (the fpc module finds the shipped models/supervisor under that name), for the
-# runs on libero_spatial, which has no shipped LIBERO supervisor
+# runs on libero_spatial that must not depend on a shipped LIBERO supervisor (the sim one is in every checkout)
 SIM_SUPERVISOR = "models/supervisor"
 
 
