@@ -189,7 +189,13 @@ try:
     check("eval-supervisor embedded and openai", emb.returncode == 0 and rem.returncode == 0, emb.stderr + rem.stderr)
     if emb.returncode == 0 and rem.returncode == 0:
         a, b = json.load(open(os.path.join(tmp, "embedded.json"))), json.load(open(os.path.join(tmp, "openai.json")))
-        check("the same scores", a["supervisor"] == b["supervisor"] and b["failed_requests"] == 0 and
+        # the same scores; ROC-AUC only where the backend gives a probability of No (the embedded
+        # supervisor's head), not from a served model's text
+        sa, sb = dict(a["supervisor"]), dict(b["supervisor"])
+        auc_a, auc_b = sa.pop("roc_auc", "missing"), sb.pop("roc_auc", "missing")
+        check("ROC-AUC from the embedded supervisor's p(No), none from the served text",
+              isinstance(auc_a, float) and 0 <= auc_a <= 1 and auc_b is None, (auc_a, auc_b))
+        check("the same scores", sa == sb and b["failed_requests"] == 0 and
               b["model"] == "fpc-supervisor", (a["supervisor"], b["supervisor"], b["model"]))
         aa = [json.loads(x)["answer"] for x in open(os.path.join(tmp, "embedded.jsonl"))]
         bb = [json.loads(x)["answer"] for x in open(os.path.join(tmp, "openai.jsonl"))]
