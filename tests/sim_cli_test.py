@@ -166,6 +166,7 @@ try:
           all(q["meta"]["event"] == "close" for q in trecs if q["meta"].get("trigger") == "after-grasp"),
           r.stderr + str(tstats))
     check("rollout failures --triggers: the paper's keyframes under the pose rule",
+          r.returncode == 0 and any("trigger" not in q["meta"] for q in trecs) and
           all(pose_ok(q) for q in trecs if "trigger" not in q["meta"]), by.get("gripper"))
     r = fpc("sim", "failures", "--policy", policy, "--triggers", "gripper", "--regrasp", "--task", "pick_place",
             "--episodes", "1", "--out", os.path.join(tmp, "bad"))

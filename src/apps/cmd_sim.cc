@@ -135,7 +135,8 @@ void add_sim_command(CLI::App& app) {
   failures
       ->add_option("--large", f->large,
                    "with --policy and --label pose, the keyframes with a Large correction kept: drop (none), "
-                   "wrong-block (closes over a block other than the named one) or keep (all)")
+                   "wrong-block (closes over a block other than the named one) or keep (all); after-grasp "
+                   "records (physics labels) are kept whatever their correction")
       ->check(CLI::IsMember({"drop", "wrong-block", "keep"}))
       ->capture_default_str();
   failures->add_option("--steer", f->steer,

@@ -564,6 +564,7 @@ StepResult Controller::step(Observation& obs, StepContext& ctx) {
     regrasp_close_due_ = false;
     unasked = c.regrasp_close_unasked;
     log_.unasked_closes += unasked;
+    if (unasked) finish_pending();  // a lookahead query for this close is not needed
   }
   if (question && supervisor_ && !unasked) {
     timing.asked = true;

@@ -175,12 +175,12 @@ nlohmann::json generate_rollout_failures(const RolloutFailureOptions& o) {
         const std::string file =
             "fpc rollout " + sim::to_string(e.task.family) + " seed " + std::to_string(e.task.seed);
         for (const Keyframe& l : e.keyframes) {
-          if (l.wrong_block) ++wrong_block;
+          if (l.wrong_block && l.trigger == "gripper") ++wrong_block;  // the paper's closes
           if (l.dropped) {
             ++dropped;
             continue;
           }
-          if (l.wrong_block && !l.answer.approve) ++wrong_block_no;
+          if (l.wrong_block && l.trigger == "gripper" && !l.answer.approve) ++wrong_block_no;
           FailureRecord r;
           r.dataset = "fpc_rollout";
           r.split = "train";

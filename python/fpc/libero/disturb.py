@@ -45,10 +45,11 @@ class Disturbance:
         self.count, self.offsets, self.steps = 0, [], 0
         self.seconds = 0.0  # spent displacing the hand (physics and drawing): the loop's, not fpc's
 
-    def start(self, env, seed, cameras, obs):
+    def start(self, env, seed, cameras, obs, slack=10 ** 9):
         """A new episode, at LIBERO's observation `obs`: its generator from `seed` (the episode's
-        scene seed)."""
-        self.env, self.cameras, self.obs = env, cameras, obs
+        scene seed); at most `slack` control steps of disturbance in all (robosuite ends an episode
+        at its horizon, which the warm-up and the step limit already use part of)."""
+        self.env, self.cameras, self.obs, self.slack = env, cameras, obs, slack
         self.rng = np.random.default_rng([int(seed), 31])
         self.gripper, self.count, self.offsets, self.steps = -1.0, 0, [], 0
 
@@ -57,7 +58,10 @@ class Disturbance:
         self.gripper, self.obs = float(action[6]), obs
 
     def __call__(self):
-        """fpc.Controller's disturb(): displaces the hand, returns the observation then."""
+        """fpc.Controller's disturb(): displaces the hand, returns the observation then (None, no
+        disturbance, once the episode's slack is spent)."""
+        if self.slack - self.steps < self.MAX_STEPS + self.SETTLE_STEPS:
+            return None
         t0 = time.perf_counter()
         u = self.rng.uniform(size=2)
         magnitude, phi = self.low + (self.high - self.low) * u[0], 2 * np.pi * u[1]

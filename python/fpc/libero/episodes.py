@@ -20,7 +20,7 @@ EPISODE_FIELDS = {"config": STRING, "task": COUNT, "init": COUNT, "success": BOO
 # of an older log has neither, and counts as not classified.)
 EPISODE_OPTIONAL = {"policy": STRING, "shared_from": STRING, "reused_from": STRING, "oracle": STRINGS,
                     "oracle_ms": NUMBER, "render_ms_reset": NUMBER, "timing_ms": OBJECT, "regrasps": COUNT,
-                    "commits": COUNT, "disturbances": COUNT, "disturbance_offsets": list_of(NUMBERS),
+                    "commits": COUNT, "unasked_closes": COUNT, "disturbances": COUNT, "disturbance_offsets": list_of(NUMBERS),
                     "disturbance_steps": COUNT, **FAILURE_FIELDS}
 CALL_FIELDS = {"kind": STRING, "text": STRING}
 CALL_OPTIONAL = {"step": COUNT, "event": STRING}

@@ -99,7 +99,9 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
     controller.reset(instruction, seed=seed)
     cameras = controller.cameras
     if disturbance is not None:
-        disturbance.start(env, seed if scene is None else scene, cameras, obs)
+        # its steps come out of what robosuite's horizon leaves over the warm-up and the step limit
+        slack = getattr(env.env, "horizon", 1000) - WAIT_STEPS - max_steps - 1
+        disturbance.start(env, seed if scene is None else scene, cameras, obs, slack)
     render0 = getattr(env, "render_s", 0.0)
     timing = {"physics": [], "render": [], "controller": [], "policy": [], "supervisor": [], "keyframe": []}
     success, t = False, 0
@@ -133,7 +135,7 @@ def run_controller_episode(env, init_state, max_steps, controller, instruction, 
             break
     log = controller.log()
     record = {"success": success, "steps": t + 1, "keyframes": log["keyframes"], "corrections": log["corrections"],
-              "regrasps": log["regrasps"], "commits": log["commits"],
+              "regrasps": log["regrasps"], "unasked_closes": log["unasked_closes"], "commits": log["commits"],
               "supervisor_failures": log["supervisor_failures"], "policy_failures": log["policy_failures"],
               "stopped": log["stopped"], "calls": log["calls"], "timing_ms": timing,
               "render_ms_reset": 1000 * (getattr(env, "render_s", 0.0) - render0)}

@@ -5,7 +5,7 @@ the loop's settings (fpc.Controller's keyword arguments), those only a superviso
 from .checks import BOOL, INT, NUMBER, STRING, check_fields, read_json
 
 
-# The configurations of the paper's LIBERO table, as fpc eval names them: (fusion, supervisor on).
+# The configurations of the paper's LIBERO table, as fpc eval names them.
 # "fpc-oracle" is FPC with the privileged oracle (LiberoOracle) in the supervisor's seat: the ceiling
 # a supervisor could reach with this policy.
 # Each configuration: (fusion, supervised: True / False / "oracle", disturbed: the paper's motion
