@@ -8,8 +8,10 @@ where KIND is openpi-replay, openpi-slow, openpi-raise, openpi-shape, openpi-nan
 cogact or cogact-chunk, or one of the hostile answers of attack_test.py: openpi-rows (1,000,000 x 7
 float64, 56 MB), openpi-unicode (a '<U1' actions array), openvla-deep and cogact-deep (a 2 MB JSON
 answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON), openvla-big (a 70 MB answer); and
-openpi-libero-replay (LiberoReplay: the LIBERO expert's recorded actions). Every request received is
-appended to LOG as one JSON line."""
+openpi-libero-replay (LiberoReplay: the LIBERO expert's recorded actions); openpi-keepalive: the replay
+policy behind openpi's server with its websockets keepalive at 0.2 s (ping_interval and ping_timeout,
+20 s each by default), which closes a connection whose client has not answered a ping, and logs
+each connection. Every request received is appended to LOG as one JSON line."""
 import importlib.util
 import json
 import math
@@ -108,7 +110,24 @@ def openpi():
     server_module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(server_module)
     policy = LiberoReplay() if KIND == "openpi-libero-replay" else Policy()
-    server = server_module.WebsocketPolicyServer(policy, host="127.0.0.1", port=PORT, metadata={"model": KIND})
+    server_class = server_module.WebsocketPolicyServer
+    if KIND == "openpi-keepalive":
+        import functools
+        import types
+
+        # openpi leaves websockets' keepalive at its defaults; the same server, its timers shorter.
+        real = server_module._server
+        server_module._server = types.SimpleNamespace(
+            **{k: getattr(real, k) for k in dir(real) if not k.startswith("__")})
+        server_module._server.serve = functools.partial(real.serve, ping_interval=0.2, ping_timeout=0.2)
+
+        class Logged(server_class):
+            async def _handler(self, websocket):
+                log({"connection": True})
+                await super()._handler(websocket)
+
+        server_class = Logged
+    server = server_class(policy, host="127.0.0.1", port=PORT, metadata={"model": KIND})
     server.serve_forever()
 
 

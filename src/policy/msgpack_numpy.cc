@@ -138,17 +138,25 @@ Value from_object(const msgpack::object& o, int depth) {
   }
 }
 
-void pack_text(msgpack::packer<msgpack::sbuffer>& pk, const std::string& s) {
+// msgpack-cxx's packer writes to anything with write(data, size): here straight into the string
+// that goes on the wire (no sbuffer grown by doubling and copied out).
+struct StringSink {
+  std::string* out;
+  void write(const char* p, std::size_t n) { out->append(p, n); }
+};
+using Packer = msgpack::packer<StringSink>;
+
+void pack_text(Packer& pk, const std::string& s) {
   pk.pack_str(static_cast<std::uint32_t>(s.size()));
   pk.pack_str_body(s.data(), static_cast<std::uint32_t>(s.size()));
 }
 
-void pack_bin(msgpack::packer<msgpack::sbuffer>& pk, const std::string& s) {
+void pack_bin(Packer& pk, const std::string& s) {
   pk.pack_bin(static_cast<std::uint32_t>(s.size()));
   pk.pack_bin_body(s.data(), static_cast<std::uint32_t>(s.size()));
 }
 
-void pack_value(msgpack::packer<msgpack::sbuffer>& pk, const Value& v) {
+void pack_value(Packer& pk, const Value& v) {
   switch (v.kind) {
     case Value::Kind::kNil:
       pk.pack_nil();
@@ -356,11 +364,30 @@ std::string Value::kind_name() const {
   return "?";
 }
 
-std::string pack(const Value& v) {
-  msgpack::sbuffer buffer;
-  msgpack::packer<msgpack::sbuffer> pk(buffer);
+namespace {
+
+// The bytes of the arrays and strings in `v`: what the packed message holds besides its headers.
+std::size_t payload_bytes(const Value& v) {
+  std::size_t n = v.s.size() + v.array.data.size();
+  for (const Value& x : v.items) n += payload_bytes(x);
+  for (const auto& [k, x] : v.map) n += k.size() + payload_bytes(x);
+  return n;
+}
+
+}  // namespace
+
+void pack(const Value& v, std::string& out) {
+  out.clear();
+  out.reserve(payload_bytes(v) + 1024);
+  StringSink sink{&out};
+  Packer pk(sink);
   pack_value(pk, v);
-  return std::string(buffer.data(), buffer.size());
+}
+
+std::string pack(const Value& v) {
+  std::string out;
+  pack(v, out);
+  return out;
 }
 
 Value unpack(const std::string& bytes, const std::string& what) {

@@ -55,6 +55,9 @@ std::size_t dtype_width(const std::string& dtype);
 std::string shape_text(const std::vector<std::int64_t>& shape);  // "[16, 7]"
 
 std::string pack(const Value& v);
+// The same bytes into `out` (replacing what it held, keeping its capacity: a caller that packs
+// every step reuses one buffer).
+void pack(const Value& v, std::string& out);
 // Throws std::runtime_error naming `what` when the bytes are not one msgpack object.
 Value unpack(const std::string& bytes, const std::string& what);
 

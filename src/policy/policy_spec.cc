@@ -400,14 +400,13 @@ Image resize_image(const Image& in, const ImageSpec& spec) {
                   out.rgb.data() + (static_cast<std::size_t>(y + oy) * w + ox) * 3);
     return out;
   };
+  if (keeps_size(spec, in.width, in.height)) return in;
   switch (spec.resize) {
     case ImageResize::kNone:
       return in;
     case ImageResize::kResize:
-      if (in.width == spec.width && in.height == spec.height) return in;
       return bilinear(in, spec.width, spec.height);
     case ImageResize::kPad: {
-      if (in.width == spec.width && in.height == spec.height) return in;
       const double ratio =
           std::max(static_cast<double>(in.width) / spec.width, static_cast<double>(in.height) / spec.height);
       const int w = std::max(1, static_cast<int>(in.width / ratio)),
@@ -415,10 +414,22 @@ Image resize_image(const Image& in, const ImageSpec& spec) {
       return paste(bilinear(in, w, h), spec.width, spec.height);
     }
     case ImageResize::kPadWidth:
-      if (in.width > in.height) return in;
       return paste(in, in.height + 2, in.height);  // the centre square is the image itself
   }
   return in;
+}
+
+bool keeps_size(const ImageSpec& spec, int width, int height) {
+  switch (spec.resize) {
+    case ImageResize::kNone:
+      return true;
+    case ImageResize::kResize:
+    case ImageResize::kPad:
+      return width == spec.width && height == spec.height;
+    case ImageResize::kPadWidth:
+      return width > height;
+  }
+  return true;
 }
 
 std::array<double, 3> rpy_from_rotvec(const std::array<double, 3>& r) {

@@ -96,6 +96,8 @@ struct Image {
   std::vector<std::uint8_t> rgb;
 };
 Image resize_image(const Image& in, const ImageSpec& spec);
+// True when resize_image leaves a width x height image as it is.
+bool keeps_size(const ImageSpec& spec, int width, int height);
 
 // The state vector the spec's layout makes of fpc's state [x, y, z, roll, pitch, yaw, closure].
 std::vector<double> encode_state(const StateSpec& spec, const std::array<double, 7>& state);

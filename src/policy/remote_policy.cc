@@ -85,12 +85,13 @@ class OpenpiPolicy final : public learn::PolicyBackend {
   }
 
   std::vector<Action> predict(const learn::PolicyObservation& po, std::uint64_t seed) override {
-    const std::string bytes = pack(encode_openpi_observation(spec_, po, seed));
+    pack(encode_openpi_observation(spec_, po, seed), request_);
     const std::string what = "policy " + url_;
     auto [text, reply] = with_retries(options_, url_, [&](Clock::time_point d) {
+      ws_.poll();                   // a connection the server closed while we were away
       if (!ws_.is_open()) open(d);  // reconnect (the metadata frame comes again)
       try {
-        return ws_.request(bytes, d);
+        return ws_.request(request_, d);
       } catch (const WsUnavailable& e) {
         throw learn::PolicyUnavailable(e.what());
       }
@@ -139,6 +140,9 @@ class OpenpiPolicy final : public learn::PolicyBackend {
   std::string url_;
   RemoteOptions options_;
   WsClient ws_;
+  // The packed request, one buffer for every step: a fresh ~100 KB a step was given back to the
+  // system and faulted in again each time (a third of the client's time).
+  std::string request_;
   Value metadata_;
   PolicySpec spec_;
   std::vector<Action> chunk_;
@@ -250,9 +254,21 @@ std::unique_ptr<learn::PolicyBackend> make_remote_policy(const std::string& url,
 
 Value encode_openpi_observation(const PolicySpec& spec, const learn::PolicyObservation& po, std::uint64_t seed) {
   Value v = from_json(spec.extra);
-  const std::vector<Image> images = spec_images(spec, po);
-  for (std::size_t i = 0; i < images.size(); ++i) {
-    const Image& im = images[i];
+  if (po.images.size() < spec.images.size())
+    throw std::invalid_argument("policy spec '" + spec.name + "': " + std::to_string(spec.images.size()) +
+                                " images, the observation has " + std::to_string(po.images.size()));
+  for (std::size_t i = 0; i < spec.images.size(); ++i) {
+    const auto* rgb = reinterpret_cast<const char*>(po.images[i]);
+    if (keeps_size(spec.images[i], po.width, po.height)) {  // the camera's bytes, one copy
+      const std::size_t n = static_cast<std::size_t>(po.width) * po.height * 3;
+      v.set(spec.images[i].key, Value::ndarray(NdArray::from_bytes(std::string(rgb, n), {po.height, po.width, 3})));
+      continue;
+    }
+    Image im;
+    im.width = po.width;
+    im.height = po.height;
+    im.rgb.assign(po.images[i], po.images[i] + static_cast<std::size_t>(po.width) * po.height * 3);
+    im = resize_image(im, spec.images[i]);
     v.set(spec.images[i].key,
           Value::ndarray(NdArray::from_bytes(std::string(im.rgb.begin(), im.rgb.end()), {im.height, im.width, 3})));
   }

@@ -4,7 +4,8 @@
 #define ASIO_STANDALONE
 #include <algorithm>
 #include <cctype>
-#include <condition_variable>
+#include <cstdint>
+#include <cstring>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -20,51 +21,102 @@
 namespace fpc::policy {
 
 // ---------------------------------------------------------------------------------------------
+// The client's own websocketpp configuration: asio_client's, as a type of its own, so that the
+// masking of what it sends can be fpc's (below).
+struct ClientConfig : websocketpp::config::asio_client {
+  typedef ClientConfig type;
+};
+
+}  // namespace fpc::policy
+
+// A client masks every byte it sends (RFC 6455 5.3), and websocketpp 0.8 does it a byte at a time
+// with a modulo ("TODO: SIMD masking" in hybi13.hpp): 15% of the client's time on a 98 KB
+// observation. This specialises that member for fpc's client configuration alone, eight bytes at a
+// time; the bytes on the wire are the same.
+template <>
+void websocketpp::processor::hybi13<fpc::policy::ClientConfig>::masked_copy(std::string const& in, std::string& out,
+                                                                            frame::masking_key_type key) const {
+  std::uint64_t word;
+  for (int k = 0; k < 8; ++k) reinterpret_cast<unsigned char*>(&word)[k] = key.c[k % 4];
+  const std::size_t n = in.size();
+  const char* src = in.data();
+  char* dst = &out[0];
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    std::uint64_t w;
+    std::memcpy(&w, src + i, 8);
+    w ^= word;
+    std::memcpy(dst + i, &w, 8);
+  }
+  for (; i < n; ++i) dst[i] = static_cast<char>(src[i] ^ key.c[i % 4]);
+}
+
+namespace fpc::policy {
+
+// The client runs its I/O on the caller's thread, inside open() and request(): no I/O thread, so
+// a request costs no hand-over between threads (one to send, one to wake the caller on the answer
+// cost more than the server's whole reply on a busy 2-core machine). While no call is in
+// progress nothing reads the socket: a server's ping is answered at the next call, and a
+// connection the server closed meanwhile is seen then (poll()).
 struct WsClient::Impl {
-  using Client = websocketpp::client<websocketpp::config::asio_client>;
+  using Client = websocketpp::client<ClientConfig>;
   enum class State { kConnecting, kOpen, kClosed };
 
   std::string uri;
   std::vector<std::pair<std::string, std::string>> headers;
   Client client;
-  std::thread io;
   Client::connection_ptr con;
-  std::mutex m;
-  std::condition_variable cv;
   State state = State::kClosed;
   int generation = 0;
   std::deque<std::pair<bool, std::string>> inbox;
   std::string failure;
 
   void event(int gen, State s, const std::string& why) {
-    std::lock_guard<std::mutex> lock(m);
     if (gen != generation) return;
     state = s;
     if (!why.empty()) failure = why;
-    cv.notify_all();
   }
 
-  void close() {
-    Client::connection_ptr c = std::move(con);
-    {
-      std::lock_guard<std::mutex> lock(m);
-      ++generation;  // events of the old connection are ignored from now on
-      state = State::kClosed;
-      inbox.clear();
+  // Runs the I/O until `done` holds or the deadline passes; false when it passed (or nothing is
+  // left to run).
+  template <typename Done>
+  bool run_until(Clock::time_point deadline, Done done) {
+    asio::io_context& io = client.get_io_service();
+    while (!done()) {
+      if (Clock::now() >= deadline) return false;
+      io.restart();
+      if (io.run_one_until(deadline) == 0 && io.stopped() && !done()) return false;
     }
+    return true;
+  }
+
+  // Handlers that are ready (a ping to answer, a close frame), without waiting.
+  void poll() {
+    asio::io_context& io = client.get_io_service();
+    io.restart();
+    io.poll();
+  }
+
+  // Drops the connection: at once when `graceful` is false (a timed-out request: no late answer
+  // is ever taken for the next request's), else after a close handshake of at most 100 ms.
+  void close(bool graceful) {
+    Client::connection_ptr c = std::move(con);
+    ++generation;  // events of the old connection are ignored from now on
+    state = State::kClosed;
+    inbox.clear();
     if (!c) return;
-    asio::post(client.get_io_service(), [c] {
-      websocketpp::lib::error_code ec;
-      if (c->get_state() == websocketpp::session::state::open)
-        c->close(websocketpp::close::status::going_away, "", ec);
-      else
-        c->terminate(ec);
-    });
+    websocketpp::lib::error_code ec;
+    if (graceful && c->get_state() == websocketpp::session::state::open) {
+      c->close(websocketpp::close::status::going_away, "", ec);
+      run_until(Clock::now() + std::chrono::milliseconds(100),
+                [&] { return c->get_state() == websocketpp::session::state::closed; });
+    }
+    if (c->get_state() != websocketpp::session::state::closed) c->terminate(ec);
+    poll();  // the terminated connection's handlers
   }
 
   std::pair<bool, std::string> receive(Clock::time_point deadline, const std::string& what) {
-    std::unique_lock<std::mutex> lock(m);
-    cv.wait_until(lock, deadline, [&] { return !inbox.empty() || state == State::kClosed; });
+    run_until(deadline, [&] { return !inbox.empty() || state == State::kClosed; });
     if (!inbox.empty()) {
       auto msg = std::move(inbox.front());
       inbox.pop_front();
@@ -72,8 +124,7 @@ struct WsClient::Impl {
     }
     const std::string why = state == State::kClosed ? (failure.empty() ? "connection closed" : failure)
                                                     : "no " + what + " within the deadline";
-    lock.unlock();
-    close();
+    close(false);
     throw WsUnavailable(why);
   }
 };
@@ -87,42 +138,34 @@ WsClient::WsClient(std::string uri, std::vector<std::pair<std::string, std::stri
   c.clear_access_channels(websocketpp::log::alevel::all);
   c.clear_error_channels(websocketpp::log::elevel::all);
   c.init_asio();
-  c.start_perpetual();
   c.set_max_message_size(max_message_bytes);
-  impl_->io = std::thread([this] { impl_->client.run(); });
+  c.set_tcp_pre_init_handler([this](websocketpp::connection_hdl h) {
+    asio::error_code ec;  // the observation goes out whole, no Nagle wait for the server's ACK
+    impl_->client.get_con_from_hdl(h)->get_raw_socket().set_option(asio::ip::tcp::no_delay(true), ec);
+  });
 }
 
-WsClient::~WsClient() {
-  impl_->close();
-  impl_->client.stop_perpetual();
-  impl_->client.stop();
-  impl_->io.join();
-}
+WsClient::~WsClient() { impl_->close(true); }
 
-bool WsClient::is_open() const {
-  std::lock_guard<std::mutex> lock(impl_->m);
-  return impl_->state == Impl::State::kOpen;
-}
+bool WsClient::is_open() const { return impl_->state == Impl::State::kOpen; }
 
-void WsClient::close() { impl_->close(); }
+void WsClient::poll() { impl_->poll(); }
+
+void WsClient::close() { impl_->close(true); }
 
 std::string WsClient::open(Clock::time_point deadline) {
   Impl& d = *impl_;
-  d.close();
+  d.close(false);
   websocketpp::lib::error_code ec;
   Impl::Client::connection_ptr con = d.client.get_connection(d.uri, ec);
   if (ec) throw std::invalid_argument("'" + d.uri + "': " + ec.message());
   for (const auto& [k, v] : d.headers) con->append_header(k, v);
   const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
   con->set_open_handshake_timeout(std::max<long>(1, static_cast<long>(ms)));
-  int gen;
-  {
-    std::lock_guard<std::mutex> lock(d.m);
-    gen = ++d.generation;
-    d.state = Impl::State::kConnecting;
-    d.inbox.clear();
-    d.failure.clear();
-  }
+  const int gen = ++d.generation;
+  d.state = Impl::State::kConnecting;
+  d.inbox.clear();
+  d.failure.clear();
   con->set_open_handler([&d, gen](websocketpp::connection_hdl) { d.event(gen, Impl::State::kOpen, ""); });
   con->set_fail_handler([&d, gen](websocketpp::connection_hdl h) {
     auto c = d.client.get_con_from_hdl(h);
@@ -139,36 +182,36 @@ std::string WsClient::open(Clock::time_point deadline) {
     d.event(gen, Impl::State::kClosed, why + ")");
   });
   con->set_message_handler([&d, gen](websocketpp::connection_hdl, Impl::Client::message_ptr msg) {
-    std::lock_guard<std::mutex> lock(d.m);
     if (gen != d.generation) return;
-    d.inbox.push_back({msg->get_opcode() == websocketpp::frame::opcode::text, msg->get_payload()});
-    d.cv.notify_all();
+    d.inbox.push_back({msg->get_opcode() == websocketpp::frame::opcode::text, std::move(msg->get_raw_payload())});
   });
   d.con = con;
-  asio::post(d.client.get_io_service(), [&d, con] { d.client.connect(con); });
-  std::unique_lock<std::mutex> lock(d.m);
-  d.cv.wait_until(lock, deadline, [&] { return d.state != Impl::State::kConnecting; });
+  d.client.connect(con);
+  d.run_until(deadline, [&] { return d.state != Impl::State::kConnecting; });
   if (d.state != Impl::State::kOpen) {
     const std::string why = d.state == Impl::State::kConnecting ? "no connection within the deadline"
                             : d.failure.empty()                 ? "connection failed"
                                                                 : d.failure;
-    lock.unlock();
-    d.close();
+    d.close(false);
     throw WsUnavailable(why);
   }
-  lock.unlock();
   auto [text, bytes] = d.receive(deadline, "metadata frame");
   if (text) throw std::runtime_error("the server sent text instead of its metadata: " + truncate(bytes, 2000));
   return bytes;
 }
 
-std::pair<bool, std::string> WsClient::request(const std::string& bytes, Clock::time_point deadline) {
+std::pair<bool, std::string> WsClient::request(std::string& bytes, Clock::time_point deadline) {
   Impl& d = *impl_;
   Impl::Client::connection_ptr con = d.con;
   if (!con || !is_open()) throw WsUnavailable("not connected");
-  const websocketpp::lib::error_code ec = con->send(bytes.data(), bytes.size(), websocketpp::frame::opcode::binary);
+  // send(msg) masks the payload into a frame of its own before it returns, so the bytes are
+  // lent to the message and taken back at once (con->send(data, size) would copy them first).
+  Impl::Client::message_ptr msg = con->get_message(websocketpp::frame::opcode::binary, 0);
+  msg->get_raw_payload().swap(bytes);
+  const websocketpp::lib::error_code ec = con->send(msg);
+  msg->get_raw_payload().swap(bytes);
   if (ec) {
-    d.close();
+    d.close(false);
     throw WsUnavailable("send: " + ec.message());
   }
   return d.receive(deadline, "answer");

@@ -26,13 +26,19 @@ class WsClient {
   using Clock = std::chrono::steady_clock;
   WsClient(std::string uri, std::vector<std::pair<std::string, std::string>> headers, std::size_t max_message_bytes);
   ~WsClient();
+  // The I/O runs on the caller's thread, inside open() and request() (one thread calls them):
+  // between calls nothing reads the socket, so poll() first handles what came meanwhile (a ping
+  // is answered; a connection the server closed is no longer open).
   bool is_open() const;
+  void poll();
   // Connects and returns the first message (openpi's metadata frame). Throws WsUnavailable.
   std::string open(Clock::time_point deadline);
   // Sends one binary message and waits for the reply: (true, text) when the peer answered with
   // a text frame (openpi's error message). A timeout drops the connection (no late answer is
   // ever taken for the next request's). Throws WsUnavailable.
-  std::pair<bool, std::string> request(const std::string& bytes, Clock::time_point deadline);
+  // `bytes` is lent, not copied (websocketpp masks it into its own frame), and holds the same
+  // bytes again on return, for a retry.
+  std::pair<bool, std::string> request(std::string& bytes, Clock::time_point deadline);
   void close();
 
  private:

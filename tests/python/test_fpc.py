@@ -384,6 +384,47 @@ def test_openpi_client_drives_fpc_serve_in_closed_loop(tmp_path):
         server.wait()
 
 
+def test_a_remote_policy_survives_the_servers_keepalive_closing_an_idle_connection(tmp_path):
+    """fpc's openpi client runs its I/O only inside a call, so while a program does something
+    else for longer than the server's keepalive no ping is answered and openpi's server closes the
+    connection: the next call opens another one, without a failed attempt (retries 0 here)."""
+    server_py = os.path.join(SRC, "tests", "peer_servers.py")
+    if not os.path.isfile(os.path.join(PEERS, "openpi", "src", "openpi", "serving", "websocket_policy_server.py")):
+        missing_peer(f"no openpi server module under {PEERS} (it is on no registry: set FPC_PEERS)")
+    sock = __import__("socket").socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    log = tmp_path / "server.jsonl"
+    server = subprocess.Popen([sys.executable, server_py, "openpi-keepalive", str(port), str(log)],
+                              env={**os.environ, "FPC_PEERS": PEERS}, stderr=subprocess.DEVNULL)
+    try:
+        import time
+        for _ in range(200):
+            try:
+                __import__("socket").create_connection(("127.0.0.1", port), 0.2).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        c = fpc.Controller(f"ws://127.0.0.1:{port}", policy_spec="fpc", fusion="latest", policy_retries=0,
+                           policy_timeout=5.0)
+        c.reset("pick up the red block")
+        rng = np.random.default_rng(0)
+        obs = {cam: rng.integers(0, 255, (64, 64, 3), dtype=np.uint8) for cam in c.cameras}
+        obs["state"] = np.zeros(7)
+        c.step(obs)
+        time.sleep(1.5)  # several keepalive periods: the server gives up on the connection
+        for _ in range(3):
+            c.step(obs)
+        lines = [json.loads(x) for x in log.read_text().splitlines()]
+        assert sum("connection" in x for x in lines) == 2, lines
+        assert sum("obs" in x for x in lines) == 4
+        assert c.log()["policy_failures"] == 0
+    finally:
+        server.kill()
+        server.wait()
+
+
 def test_bad_arguments_raise_value_error():
     e = fpc.DualStreamEnsembler(4)
     with pytest.raises(ValueError, match="cur_action"):
