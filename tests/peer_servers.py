@@ -11,10 +11,10 @@ answer nested 1,000,000 deep), openvla-rows (200,000 rows of JSON), openvla-big 
 openpi-libero-replay (LiberoReplay: the LIBERO expert's recorded actions); openpi-keepalive: the replay
 policy behind openpi's server with its websockets keepalive at 0.2 s (ping_interval and ping_timeout,
 20 s each by default), which closes a connection whose client has not answered a ping, and logs
-each connection. Every request received is appended to LOG as one JSON line."""
+each connection; openpi-busy: the replay policy keeping the CPU busy $FPC_BUSY_MS (15) a call, as a
+model would. Every request received is appended to LOG as one JSON line."""
 import importlib.util
 import json
-import math
 import os
 import sys
 import time
@@ -63,6 +63,10 @@ class Policy:
         log({"call": call, "obs": summary(obs)})
         if KIND == "openpi-slow":
             time.sleep(3.0)
+        if KIND == "openpi-busy":  # a model's step: the CPU busy for FPC_BUSY_MS (bench/policy_latency.py)
+            end = time.perf_counter() + float(os.environ.get("FPC_BUSY_MS", "15")) / 1000
+            while time.perf_counter() < end:
+                pass
         if KIND == "openpi-raise":
             raise RuntimeError("boom: the model ran out of memory")
         if KIND == "openpi-shape":

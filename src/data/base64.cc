@@ -6,11 +6,17 @@
 
 namespace fpc {
 
+void base64_append(const void* bytes, std::size_t size, std::string& out) {
+  const std::size_t at = out.size();
+  out.resize(at + 4 * ((size + 2) / 3) + 1);
+  const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data() + at),
+                                static_cast<const unsigned char*>(bytes), static_cast<int>(size));
+  out.resize(at + static_cast<std::size_t>(n));
+}
+
 std::string base64_encode(const std::string& bytes) {
-  std::string out(4 * ((bytes.size() + 2) / 3) + 1, '\0');
-  const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data()),
-                                reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<int>(bytes.size()));
-  out.resize(static_cast<std::size_t>(n));
+  std::string out;
+  base64_append(bytes.data(), bytes.size(), out);
   return out;
 }
 

@@ -23,6 +23,9 @@ std::string encode_png(const std::uint8_t* rgb, int width, int height, int level
     png_set_IHDR(png, info, static_cast<png_uint_32>(width), static_cast<png_uint_32>(height), 8, PNG_COLOR_TYPE_RGB,
                  PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     png_set_compression_level(png, level);
+    // At the fastest levels, one filter (Sub) instead of libpng's adaptive choice among five per
+    // row, which costs as much as zlib itself there.
+    if (level <= 1) png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
     std::vector<png_bytep> rows(static_cast<std::size_t>(height));
     for (int y = 0; y < height; ++y) rows[y] = const_cast<png_bytep>(rgb + static_cast<std::size_t>(y) * width * 3);
     png_write_info(png, info);

@@ -6,6 +6,7 @@
 
 namespace fpc {
 
-std::string encode_png(const std::uint8_t* rgb, int width, int height, int level = 6);  // zlib level 0-9
+// zlib level 0-9; at 0 and 1 the rows are filtered by Sub alone (fast), else libpng's adaptive choice.
+std::string encode_png(const std::uint8_t* rgb, int width, int height, int level = 6);
 
 }  // namespace fpc

@@ -151,15 +151,20 @@ class OpenpiPolicy final : public learn::PolicyBackend {
 // ---------------------------------------------------------------------------------------------
 // REST (OpenVLA, CogACT): one POST per step with a total deadline and a size cap.
 
-// POST with a deadline and a size cap. Returns (status, body); PolicyUnavailable on transport
-// failures and on 429 / 5xx (worth retrying).
-std::pair<int, std::string> post(const UrlParts& u, httplib::Request req, Clock::time_point deadline,
-                                 std::size_t max_bytes) {
-  httplib::Client client(u.host);
-  client.set_tcp_nodelay(true);
+// POST with a deadline and a size cap on `client` (kept between steps: keep-alive; made afresh
+// after an exchange that failed). Returns (status, body); PolicyUnavailable on transport failures
+// and on 429 / 5xx (worth retrying).
+std::pair<int, std::string> post(const UrlParts& u, std::unique_ptr<httplib::Client>& client, httplib::Request req,
+                                 Clock::time_point deadline, std::size_t max_bytes) {
+  if (!client) {
+    client = std::make_unique<httplib::Client>(u.host);
+    client->set_tcp_nodelay(true);  // headers and body go out as two writes: Nagle would hold the second
+    client->set_keep_alive(true);
+  }
   req.method = "POST";
   req.path = u.path;
-  const HttpResult r = send_with_deadline(client, std::move(req), deadline, max_bytes);
+  const HttpResult r = send_with_deadline(*client, std::move(req), deadline, max_bytes);
+  if (!r.ok) client.reset();  // a stopped or broken connection is not kept
   if (r.too_big) throw std::runtime_error("policy " + u.host + u.path + ": " + r.error);
   if (!r.ok) throw learn::PolicyUnavailable(r.error);
   if (r.status >= 500 || r.status == 429)
@@ -186,30 +191,44 @@ class RestPolicy final : public learn::PolicyBackend {
     if (!key_.empty()) req.headers.emplace("Authorization", "Bearer " + key_);
     if (spec_.protocol == Protocol::kOpenvla) {
       nlohmann::json body = spec_.extra;
-      body[spec_.images[0].key] = {{"__numpy__", base64_encode(std::string(im.rgb.begin(), im.rgb.end()))},
-                                   {"dtype", "|u1"},
-                                   {"shape", {im.height, im.width, 3}}};
+      body.erase(spec_.images[0].key);
       body[spec_.prompt_key] = po.instruction;
       if (!options_.unnorm_key.empty()) body["unnorm_key"] = options_.unnorm_key;
-      req.body = body.dump();
+      // json_numpy's array, written around its base64 text: base64 needs no JSON escaping, and
+      // nlohmann's escaping of a 350 KB string was a third of the client's time.
+      const std::string rest = body.dump();
+      std::string& out = req.body;
+      out.reserve(rest.size() + 4 * (im.rgb.size() + 2) / 3 + 256);
+      out += "{" + nlohmann::json(spec_.images[0].key).dump() + R"(:{"__numpy__":")";
+      base64_append(im.rgb.data(), im.rgb.size(), out);
+      out += R"(","dtype":"|u1","shape":[)" + std::to_string(im.height) + "," + std::to_string(im.width) + ",3]}";
+      out += rest == "{}" ? "}" : "," + rest.substr(1);
       req.headers.emplace("Content-Type", "application/json");
     } else {
       nlohmann::json query = spec_.extra;
       query[spec_.prompt_key] = po.instruction;
       const std::string boundary = "fpc-" + std::to_string(reinterpret_cast<std::uintptr_t>(this)) + "-boundary";
-      const std::string png = encode_png(im.rgb.data(), im.width, im.height);
+      // zlib's fastest level: the same pixels (PNG is lossless) in a fraction of level 6's time
+      // (a 256 x 258 camera image: 11 ms a step at level 6 on the development VM).
+      const std::string png = encode_png(im.rgb.data(), im.width, im.height, 1);
+      const std::string json = query.dump();
+      req.body.reserve(png.size() + json.size() + 512);
       auto part = [&](const std::string& name, const std::string& file, const std::string& type,
                       const std::string& content) {
-        return "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name + "\"; filename=\"" + file +
-               "\"\r\nContent-Type: " + type + "\r\n\r\n" + content + "\r\n";
+        req.body += "--" + boundary + "\r\nContent-Disposition: form-data; name=\"" + name + "\"; filename=\"" + file +
+                    "\"\r\nContent-Type: " + type + "\r\n\r\n";
+        req.body += content;
+        req.body += "\r\n";
       };
-      req.body = part(spec_.images[0].key, "image.png", "image/png", png) +
-                 part("json", "data.json", "application/json", query.dump()) + "--" + boundary + "--\r\n";
+      part(spec_.images[0].key, "image.png", "image/png", png);
+      part("json", "data.json", "application/json", json);
+      req.body += "--" + boundary + "--\r\n";
       req.headers.emplace("Content-Type", "multipart/form-data; boundary=" + boundary);
     }
     const std::string what = "policy " + url_;
-    auto [status, body] = with_retries(
-        options_, url_, [&](Clock::time_point d) { return post(split_, req, d, options_.max_response_bytes); });
+    auto [status, body] = with_retries(options_, url_, [&](Clock::time_point d) {
+      return post(split_, client_, req, d, options_.max_response_bytes);
+    });
     if (status != 200) throw std::runtime_error(what + ": HTTP " + std::to_string(status) + " " + truncate(body, 500));
     const ActionValues a = rest_actions(body, static_cast<std::size_t>(spec_.action.max_rows), what);
     chunk_ = decode_actions(spec_, a.values, a.rows, a.cols, po.state, what);
@@ -225,6 +244,7 @@ class RestPolicy final : public learn::PolicyBackend {
   std::string key_;
   PolicySpec spec_;
   std::vector<Action> chunk_;
+  std::unique_ptr<httplib::Client> client_;
 };
 
 }  // namespace

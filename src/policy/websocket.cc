@@ -220,8 +220,15 @@ std::pair<bool, std::string> WsClient::request(std::string& bytes, Clock::time_p
 // ---------------------------------------------------------------------------------------------
 const char* const kFullBody = R"({"error":{"message":"connection limit reached","type":"server_error","code":503}})";
 
+// The server's: asio's, reading up to 256 KB a time (asio's 16 KB took an observation of two
+// 128 x 128 images in seven reads).
+struct ServerConfig : websocketpp::config::asio {
+  typedef ServerConfig type;
+  static const std::size_t connection_read_buffer_size = 256 * 1024;
+};
+
 struct WsServer::Impl {
-  using Server = websocketpp::server<websocketpp::config::asio>;
+  using Server = websocketpp::server<ServerConfig>;
   WsServerOptions options;
   std::function<std::unique_ptr<WsSession>()> factory;
   Server server;
