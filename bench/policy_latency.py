@@ -59,6 +59,40 @@ def paired(a, b):
     return d.mean(), d.mean() - half, d.mean() + half
 
 
+def timed(call):
+    """A block of n calls of `call`: their latencies, ms."""
+    def block(n):
+        out = []
+        for _ in range(n):
+            t = time.perf_counter()
+            call()
+            out.append(1000 * (time.perf_counter() - t))
+        return out
+    return block
+
+
+def side_by_side_blocks(title, fpc_block, py_block, fpc_name, py_name):
+    """fpc's client and the Python one in alternating blocks of 20 calls (who goes first alternates
+    too): p50 and p99 of each, the paired difference of the blocks' medians."""
+    fpc_block(20), py_block(20)  # warm-up
+    fp, py, fp_med, py_med = [], [], [], []
+    for r in range(ROUNDS):
+        if r % 2 == 0:
+            f, p = fpc_block(20), py_block(20)
+        else:
+            p, f = py_block(20), fpc_block(20)
+        fp += f
+        py += p
+        fp_med.append(np.median(f))
+        py_med.append(np.median(p))
+    d = paired(fp_med, py_med)
+    print(f"client, {title}, {len(fp)} calls each:\n"
+          f"  {fpc_name:<38} p50 {pct(fp, 50):.3f} ms, p99 {pct(fp, 99):.3f} ms\n"
+          f"  {py_name:<38} p50 {pct(py, 50):.3f} ms, p99 {pct(py, 99):.3f} ms\n"
+          f"  fpc - Python, per block of 20: {d[0]:+.3f} ms [{d[1]:+.3f}, {d[2]:+.3f}]  "
+          f"(Python / fpc at p50: {pct(py, 50) / pct(fp, 50):.2f}x)", flush=True)
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -104,37 +138,14 @@ try:
         client = subprocess.Popen([CLIENT, url, spec, str(size), raw], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                   text=True)
         procs.append(client)
-        py_call = py_call(url)
+        py_block = timed(py_call(url))
 
         def fpc_block(n):
             client.stdin.write(f"{n}\n")
             client.stdin.flush()
             return [float(x) for x in client.stdout.readline().split()]
 
-        def py_block(n):
-            out = []
-            for _ in range(n):
-                t = time.perf_counter()
-                py_call()
-                out.append(1000 * (time.perf_counter() - t))
-            return out
-
-        fpc_block(20), py_block(20)  # warm-up
-        py, fp, py_med, fp_med = [], [], [], []
-        for r in range(ROUNDS):
-            first, second = (fpc_block, py_block) if r % 2 == 0 else (py_block, fpc_block)
-            a, b = first(20), second(20)
-            f, p = (a, b) if first is fpc_block else (b, a)
-            fp += f
-            py += p
-            fp_med.append(np.median(f))
-            py_med.append(np.median(p))
-        d = paired(fp_med, py_med)
-        print(f"client, {title}, {len(fp)} calls each:\n"
-              f"  fpc's client       p50 {pct(fp, 50):.3f} ms, p99 {pct(fp, 99):.3f} ms\n"
-              f"  the Python one     p50 {pct(py, 50):.3f} ms, p99 {pct(py, 99):.3f} ms\n"
-              f"  fpc - Python, per block of 20: {d[0]:+.3f} ms [{d[1]:+.3f}, {d[2]:+.3f}]  "
-              f"(Python / fpc at p50: {pct(py, 50) / pct(fp, 50):.2f}x)", flush=True)
+        side_by_side_blocks(title, fpc_block, py_block, "fpc's client", "the Python one")
         client.stdin.close()
         srv.kill()
 
@@ -207,32 +218,10 @@ try:
         def fpc_call():
             return ours.ask_text(scene128, instruction, "close")
 
-        def block(call, n):
-            out = []
-            for _ in range(n):
-                t = time.perf_counter()
-                call()
-                out.append(1000 * (time.perf_counter() - t))
-            return out
-
         assert fpc_call() == sdk_call(), "the two clients got different answers"
-        block(fpc_call, 10), block(sdk_call, 10)
-        fp, py, fp_med, py_med = [], [], [], []
-        for r in range(ROUNDS):
-            a = block(fpc_call if r % 2 == 0 else sdk_call, 20)
-            b = block(sdk_call if r % 2 == 0 else fpc_call, 20)
-            f, p = (a, b) if r % 2 == 0 else (b, a)
-            fp += f
-            py += p
-            fp_med.append(np.median(f))
-            py_med.append(np.median(p))
-        d = paired(fp_med, py_med)
-        print(f"client, fpc serve-supervisor (embedded supervisor, --threads 1), one 128x128 image as a JPEG data URL, "
-              f"{len(fp)} calls each:\n"
-              f"  fpc's client (fpc.Supervisor.openai)  p50 {pct(fp, 50):.3f} ms, p99 {pct(fp, 99):.3f} ms\n"
-              f"  the OpenAI Python SDK                 p50 {pct(py, 50):.3f} ms, p99 {pct(py, 99):.3f} ms\n"
-              f"  fpc - SDK, per block of 20: {d[0]:+.3f} ms [{d[1]:+.3f}, {d[2]:+.3f}]  "
-              f"(SDK / fpc at p50: {pct(py, 50) / pct(fp, 50):.2f}x)", flush=True)
+        side_by_side_blocks("fpc serve-supervisor (embedded supervisor, --threads 1), one 128x128 image as a JPEG "
+                            "data URL", timed(fpc_call), timed(sdk_call), "fpc's client (fpc.Supervisor.openai)",
+                            "the OpenAI Python SDK")
     finally:
         sup.kill()
 
