@@ -306,6 +306,10 @@ try:
             for name, sub in a.choices.items():
                 missing += [f"{name} {'/'.join(b.option_strings) or b.dest}" for b in sub._actions if not b.help]
     check(f"every option of every subcommand has a help text (missing: {missing})", parser and not missing, missing)
+    from fpc.libero.disturb import parse_perturb
+    check("--perturb 0 and none: no disturbance, as fpc eval reads them; one number for both ends",
+          parse_perturb("0") == (0.0, 0.0) and parse_perturb("none") == (0.0, 0.0) and
+          parse_perturb("0.05") == (0.05, 0.05), [parse_perturb(x) for x in ("0", "none", "0.05")])
     r = libero("eval", "--help")
     check("eval --help names --inits with its help", r.returncode == 0 and "init state ids" in r.stdout, r.stdout)
     run = os.path.join(tmp, "one_pair")

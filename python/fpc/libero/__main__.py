@@ -116,7 +116,7 @@ def make_parser():
     v.add_argument("--perturb", default="0.01:0.1",
                    help="the +perturb configurations' motion disturbance: MIN:MAX m, the hand carried that far in a "
                         "random horizontal direction at each gripper change before the supervisor looks (the paper's "
-                        "0.01:0.1)")
+                        "0.01:0.1; 0 or none: no disturbance)")
     v.add_argument("--correction-mode", default="hold", choices=["hold", "paper", "still"],
                    help="paper: Algorithm 2; hold: keep the gripper on a No, ask again; still: hold, the hand "
                         "moving by the correction alone")

@@ -20,7 +20,10 @@ from .loop import OSC_TRANSLATION, fpc_observation
 
 
 def parse_perturb(text):
-    """--perturb MIN:MAX (metres; one number for both) -> (MIN, MAX)."""
+    """--perturb MIN:MAX (metres; one number for both) -> (MIN, MAX); 0, none or "" -> (0, 0): no
+    disturbance at all, as `fpc eval --perturb` reads them."""
+    if str(text) in ("0", "none", ""):
+        return 0.0, 0.0
     try:
         parts = [float(v) for v in str(text).split(":")]
     except ValueError:

@@ -236,7 +236,9 @@ def run_episodes(args, suite, tasks, inits_of, configs, done, supervisor, max_st
                                                          threads=args.threads, policy_spec=args.policy_spec,
                                                          **loop_settings(args)),
                                           [expert, oracle],
-                                          Disturbance(*parse_perturb(args.perturb)) if disturbed else None)
+                                          # --perturb 0: +perturb runs as its base configuration
+                                          Disturbance(*parse_perturb(args.perturb))
+                                          if disturbed and parse_perturb(args.perturb)[1] > 0 else None)
                     controller, readers, disturbance = controllers[c]
                     draw_only_what_it_reads(env, controller)
                     ep = run_controller_episode(env, states_of[task_id][init], max_steps, controller,
