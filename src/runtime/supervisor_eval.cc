@@ -13,6 +13,7 @@
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -255,7 +256,7 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
   for (const auto& [a, n] : counts)
     if (n > best) best = n, majority = a;
   // The scores of a subset of the records (all, or one trigger's): the supervisor's (with its
-  // ROC-AUC where the backend gave p_no), always-Yes's and the majority answer's.
+  // ROC-AUC where the backend gave p_no) and always-Yes's.
   auto scores = [&](const std::vector<std::size_t>& index) {
     std::vector<const Record*> subset;
     std::vector<double> p_no;
@@ -266,11 +267,9 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
     nlohmann::json sup = score(
         subset, [&](std::size_t k) { return outcomes[index[k]].ok ? outcomes[index[k]].text : ""; }, o.language);
     sup["roc_auc"] = number_or_null(roc_auc(subset, p_no));
-    return std::array<nlohmann::json, 3>{sup,
-                                         score(
-                                             subset, [](std::size_t) { return std::string("Yes."); }, o.language),
-                                         score(
-                                             subset, [&](std::size_t) { return majority; }, o.language)};
+    return std::pair<nlohmann::json, nlohmann::json>{
+        sup, score(
+                 subset, [](std::size_t) { return std::string("Yes."); }, o.language)};
   };
   std::vector<std::size_t> all(N);
   std::map<std::string, std::vector<std::size_t>> per_trigger;
@@ -278,7 +277,11 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
     all[i] = i;
     per_trigger[records[i].trigger].push_back(i);
   }
-  const auto [sup, always_yes, majority_score] = scores(all);
+  const auto [sup, always_yes] = scores(all);
+  std::vector<const Record*> every;
+  for (const Record& r : records) every.push_back(&r);
+  const nlohmann::json majority_score = score(
+      every, [&](std::size_t) { return majority; }, o.language);
   nlohmann::json result = {{"backend", o.backend},
                            {"model", o.backend == "embedded" ? o.model : o.openai.model},
                            {"data", o.data},
@@ -296,7 +299,7 @@ nlohmann::json run_supervisor_eval(const SupervisorEvalOptions& options) {
   if (per_trigger.size() > 1 || !per_trigger.count("gripper")) {  // records of fpc's triggers: each apart
     nlohmann::json by = nlohmann::json::object();
     for (const auto& [trigger, index] : per_trigger) {
-      const auto [t_sup, t_yes, t_majority] = scores(index);
+      const auto [t_sup, t_yes] = scores(index);
       by[trigger] = {{"records", index.size()}, {"supervisor", t_sup}, {"always_yes", t_yes}};
     }
     result["by_trigger"] = by;
