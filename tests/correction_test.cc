@@ -183,6 +183,39 @@ TEST(Trigger, AfterGraspAsksTheCloseQuestionKStepsAfterAnExecutedClose) {
   }
 }
 
+TEST(Trigger, AfterGraspsClosureGateAsksOnlyWhenTheFingersShut) {
+  AfterGraspConfig c;
+  c.steps = 3;
+  c.min_closure = 0.9;
+  AfterGraspTrigger trigger(c);
+  // Closed at step 2; at step 5 the fingers stopped at 0.6 (something between them): not asked.
+  auto asked_at = [&](double closure) {
+    trigger.reset();
+    std::vector<int> asked;
+    for (int t = 0; t < 12; ++t) {
+      const double g = t >= 3 ? 1.0 : 0.0;
+      TriggerInput in = step_input(t, g, g, 0);
+      in.closure = closure;
+      if (trigger.update(in)) asked.push_back(t);
+    }
+    return asked;
+  };
+  EXPECT_EQ(asked_at(0.6), (std::vector<int>{})) << "a grasp that holds something is not asked about";
+  EXPECT_EQ(asked_at(1.0), (std::vector<int>{5})) << "fingers shut on nothing: asked";
+  EXPECT_EQ(asked_at(0.9), (std::vector<int>{5})) << "at the gate: asked";
+  EXPECT_EQ(asked_at(std::numeric_limits<double>::quiet_NaN()), (std::vector<int>{5})) << "unknown: asked";
+  c.min_closure = 0;  // the default: always asked
+  AfterGraspTrigger ungated(c);
+  int n = 0;
+  for (int t = 0; t < 12; ++t) {
+    const double g = t >= 3 ? 1.0 : 0.0;
+    TriggerInput in = step_input(t, g, g, 0);
+    in.closure = 0.6;
+    n += ungated.update(in).has_value();
+  }
+  EXPECT_EQ(n, 1);
+}
+
 TEST(Trigger, TheConfigurationIsCheckedWithTheOptionsName) {
   auto message = [](const TriggerConfig& c) {
     try {
@@ -222,6 +255,7 @@ TEST(Trigger, TheConfigurationIsCheckedWithTheOptionsName) {
   bad([](TriggerConfig& b) { b.hesitation.cooldown = 0; }, "--hesitation-cooldown");
   bad([](TriggerConfig& b) { b.hesitation.agreement = 1.5; }, "--hesitation-agreement");
   bad([](TriggerConfig& b) { b.after_grasp.steps = 0; }, "--after-grasp-steps (after_grasp_steps=)");
+  bad([](TriggerConfig& b) { b.after_grasp.min_closure = 1.5; }, "--after-grasp-closure (after_grasp_closure=)");
 }
 
 }  // namespace

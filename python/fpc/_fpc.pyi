@@ -71,7 +71,8 @@ class Controller:
                  large_step: float = 0.1, settle_steps: int = 0, correction_steps: int = 1,
                  lift: float = 0.0, triggers: Union[str, Sequence[str]] = "gripper", hesitation_steps: int = 8,
                  hesitation_motion: float = 0.01, hesitation_cooldown: int = 20, hesitation_rule: str = "still",
-                 hesitation_agreement: float = 0.0, after_grasp_steps: int = 5, regrasp: bool = False,
+                 hesitation_agreement: float = 0.0, after_grasp_steps: int = 5,
+                 after_grasp_closure: float = 0.0, regrasp: bool = False,
                  regrasp_open_steps: int = 5, regrasp_lift: float = 0.02, regrasp_lift_steps: int = 5,
                  max_regrasps: int = 2, regrasp_close_unasked: bool = False, commit: bool = False) -> None: ...
     def reset(self, instruction: str, seed: int = 0) -> None: ...

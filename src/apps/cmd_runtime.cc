@@ -192,6 +192,10 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
   cmd->add_option("--after-grasp-steps", c.trigger.after_grasp.steps,
                   "after-grasp: asks the close question again this many steps after a close")
       ->capture_default_str();
+  cmd->add_option("--after-grasp-closure", c.trigger.after_grasp.min_closure,
+                  "after-grasp, fpc's closure gate: asks only when the fingers closed at least this far (the "
+                  "measured closure, 1 = shut: nothing between them); 0: always")
+      ->capture_default_str();
   cmd->add_option("--replan", c.replan, "query the policy every N steps")->capture_default_str();
   cmd->add_option("--fusion", r->fusion, "fusion method of the base configuration")->capture_default_str();
   cmd->add_option("--alpha", c.fusion.alpha, "fusion alpha")->capture_default_str();

@@ -56,6 +56,7 @@ const std::map<std::string, Bounds>& bounds() {
       {"--hesitation-agreement", {-1, 1}},
       {"--hesitation-cooldown", {1, 100000}},
       {"--after-grasp-steps", {1, 100000}},
+      {"--after-grasp-closure", {0, 1}},
       {"--regrasp-open-steps", {1, 100000}},
       {"--regrasp-lift", {0, 1}},
       {"--regrasp-lift-steps", {0, 100000}},

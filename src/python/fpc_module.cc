@@ -237,9 +237,9 @@ class PyController {
                double policy_timeout, int policy_retries, const std::string& policy_spec, double small_step,
                double large_step, int settle_steps, int correction_steps, double lift, const py::object& triggers,
                int hesitation_steps, double hesitation_motion, int hesitation_cooldown,
-               const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps, bool regrasp,
-               int regrasp_open_steps, double regrasp_lift, int regrasp_lift_steps, int max_regrasps,
-               bool regrasp_close_unasked, bool commit) {
+               const std::string& hesitation_rule, double hesitation_agreement, int after_grasp_steps,
+               double after_grasp_closure, bool regrasp, int regrasp_open_steps, double regrasp_lift,
+               int regrasp_lift_steps, int max_regrasps, bool regrasp_close_unasked, bool commit) {
     runtime::ControllerConfig c;
     c.trigger.names = trigger_names_of(triggers);
     c.trigger.hesitation.steps = hesitation_steps;
@@ -248,6 +248,7 @@ class PyController {
     c.trigger.hesitation.rule = parse_hesitation_rule(hesitation_rule);
     c.trigger.hesitation.agreement = hesitation_agreement;
     c.trigger.after_grasp.steps = after_grasp_steps;
+    c.trigger.after_grasp.min_closure = after_grasp_closure;
     c.trigger.validate();
     c.settle_steps = settle_steps;
     c.correction_steps = correction_steps;
@@ -704,7 +705,7 @@ PYBIND11_MODULE(_fpc, m) {
           py::init<py::object, std::optional<PySupervisor>, const std::string&, int, double, double, const std::string&,
                    int, int, const std::string&, const std::string&, const std::string&, std::vector<std::string>, int,
                    double, int, const std::string&, double, double, int, int, double, const py::object&, int, double,
-                   int, const std::string&, double, int, bool, int, double, int, int, bool, bool>(),
+                   int, const std::string&, double, int, double, bool, int, double, int, int, bool, bool>(),
           "policy"_a, "supervisor"_a = py::none(), "fusion"_a = "dual-stream", "history"_a = 4, "alpha"_a = 0.1,
           "lam"_a = 0.01, "correction_mode"_a = "hold", "max_retries"_a = 3, "lookahead"_a = 0,
           "on_failure"_a = "fail-open", "on_policy_failure"_a = "fail-safe", "supervisor_camera"_a = "auto",
@@ -712,9 +713,9 @@ PYBIND11_MODULE(_fpc, m) {
           "policy_retries"_a = 1, "policy_spec"_a = "auto", "small_step"_a = 0.01, "large_step"_a = 0.1,
           "settle_steps"_a = 0, "correction_steps"_a = 1, "lift"_a = 0.0, "triggers"_a = "gripper",
           "hesitation_steps"_a = 8, "hesitation_motion"_a = 0.01, "hesitation_cooldown"_a = 20,
-          "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5, "regrasp"_a = false,
-          "regrasp_open_steps"_a = 5, "regrasp_lift"_a = 0.02, "regrasp_lift_steps"_a = 5, "max_regrasps"_a = 2,
-          "regrasp_close_unasked"_a = false, "commit"_a = false,
+          "hesitation_rule"_a = "still", "hesitation_agreement"_a = 0.0, "after_grasp_steps"_a = 5,
+          "after_grasp_closure"_a = 0.0, "regrasp"_a = false, "regrasp_open_steps"_a = 5, "regrasp_lift"_a = 0.02,
+          "regrasp_lift_steps"_a = 5, "max_regrasps"_a = 2, "regrasp_close_unasked"_a = false, "commit"_a = false,
           "small_step / large_step: what a Small / Large clause adds to the action (m, rad; Algorithm 2's step "
           "sizes). settle_steps: hold / still mode, steps of no motion after a corrected No before asking "
           "again. correction_steps: hold / still mode, a corrected No's motion lasts this many steps, the "
@@ -723,7 +724,9 @@ PYBIND11_MODULE(_fpc, m) {
           "\"hesitation\" (the hand stalls with the gripper unchanged for hesitation_steps, its net commanded "
           "motion below hesitation_motion; or, hesitation_rule \"disagree\" / \"either\", the fusion's chunk "
           "agreement below hesitation_agreement; at most once per hesitation_cooldown steps) and \"after-grasp\" "
-          "(the close question again after_grasp_steps after a close), as \"gripper,hesitation\" or a list; "
+          "(the close question again after_grasp_steps after a close; with after_grasp_closure > 0 only when "
+          "the measured closure, state[6], reached it: fingers stopped short hold something), as "
+          "\"gripper,hesitation\" or a list; "
           "log()[\"calls\"] names each call's trigger. fpc's corrections that last (hold / still mode, off by "
           "default): regrasp=True (with the after-grasp trigger), at most max_regrasps times an episode, answers "
           "its No by opening in place for regrasp_open_steps, backing off regrasp_lift_steps of +regrasp_lift (m) "

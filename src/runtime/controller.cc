@@ -500,6 +500,7 @@ std::optional<Controller::Question> Controller::triggers(const Observation& obs,
   in.settling = settling;
   in.can_ask = supervisor_ && have_chunk && !settling;
   in.pose = obs.pose;
+  in.closure = obs.state[6];
   in.executed = executed_;
   if (have_chunk) in.agreement = fusion_->agreement();
   // The paper's trigger first: a keyframe is one whether or not a supervisor is there to ask (it

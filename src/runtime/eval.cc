@@ -485,7 +485,8 @@ nlohmann::json eval_header(const EvalOptions& o, const std::vector<EvalConfig>& 
                                {"cooldown", tc.hesitation.cooldown},
                                {"rule", to_string(tc.hesitation.rule)},
                                {"agreement", tc.hesitation.agreement}};
-    if (tc.uses("after-grasp")) options["after_grasp"] = {{"steps", tc.after_grasp.steps}};
+    if (tc.uses("after-grasp"))
+      options["after_grasp"] = {{"steps", tc.after_grasp.steps}, {"min_closure", tc.after_grasp.min_closure}};
     // fpc's corrections that last, where a configuration carries them out
     const ControllerConfig& cc = cfg.controller;
     if (cc.regrasp)

@@ -69,6 +69,9 @@ void TriggerConfig::validate() const {
   if (after_grasp.steps < 1)
     throw std::invalid_argument("--after-grasp-steps (after_grasp_steps=) must be >= 1, got " +
                                 std::to_string(after_grasp.steps));
+  if (!(after_grasp.min_closure >= 0 && after_grasp.min_closure <= 1))
+    throw std::invalid_argument("--after-grasp-closure (after_grasp_closure=) must be in [0, 1], got " +
+                                std::to_string(after_grasp.min_closure));
 }
 
 std::optional<GripperEvent> GripperTrigger::update(const TriggerInput& in) {
@@ -132,6 +135,8 @@ std::optional<GripperEvent> AfterGraspTrigger::update(const TriggerInput& in) {
   if (due_ < 0 || in.step < due_ || !in.can_ask || !in.proposal) return std::nullopt;
   if (in.proposed.gripper() != in.gripper) return std::nullopt;  // an open: the paper's trigger asks
   due_ = -1;
+  // The closure gate: fingers that stopped short of it hold something (an unknown closure asks).
+  if (c_.min_closure > 0 && std::isfinite(in.closure) && in.closure < c_.min_closure) return std::nullopt;
   return GripperEvent::kClose;
 }
 

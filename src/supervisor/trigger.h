@@ -46,6 +46,9 @@ struct HesitationConfig {
 // fpc's `after-grasp` trigger (the paper's slip case, Limitations): k steps after an executed close.
 struct AfterGraspConfig {
   int steps = 5;  // k
+  // fpc's closure gate (off at 0, the default): ask only when the fingers closed at least this far
+  // (the measured closure, 1 = shut): fingers stopped short hold something, and are not asked.
+  double min_closure = 0;
 };
 
 struct TriggerConfig {
@@ -84,7 +87,9 @@ struct TriggerInput {
                                  // step, no lookahead query in flight. A trigger that limits its own rate
                                  // answers only when true (the gripper trigger's keyframes count regardless)
   std::array<double, 4> pose{};  // end-effector x, y, z, yaw (base frame)
-  Action executed;               // the action executed at the previous step (zero at the first)
+  // The gripper's measured closure (the observation's state[6]: 0 open, 1 shut); NaN when unknown.
+  double closure = std::numeric_limits<double>::quiet_NaN();
+  Action executed;  // the action executed at the previous step (zero at the first)
   // The fusion's agreement: the mean cosine similarity of the older chunks' predictions for this
   // step with the newest one's (Algorithm 1's sim_k, k >= 1, over the pose); NaN when it has none.
   double agreement = std::numeric_limits<double>::quiet_NaN();

@@ -37,6 +37,9 @@ def add_trigger_options(p):
     p.add_argument("--hesitation-agreement", type=float, default=0.0,
                    help="hesitation (disagree rule): the fusion's mean agreement over the window below this")
     p.add_argument("--after-grasp-steps", type=int, default=5, help="after-grasp: asked this many steps after a close")
+    p.add_argument("--after-grasp-closure", type=float, default=0.0,
+                   help="after-grasp, fpc's closure gate: asked only when the fingers closed at least this far (the "
+                        "measured closure, 1 = shut: nothing between them); 0: always")
 
 
 def add_lasting_options(p):
