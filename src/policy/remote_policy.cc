@@ -23,11 +23,15 @@ using Clock = std::chrono::steady_clock;
 
 std::string api_key(const RemoteOptions& o) { return env_value(o.api_key_env); }
 
-// The camera images of one observation, resized as the spec says.
-std::vector<Image> spec_images(const PolicySpec& spec, const learn::PolicyObservation& po) {
+void check_image_count(const PolicySpec& spec, const learn::PolicyObservation& po) {
   if (po.images.size() < spec.images.size())
     throw std::invalid_argument("policy spec '" + spec.name + "': " + std::to_string(spec.images.size()) +
                                 " images, the observation has " + std::to_string(po.images.size()));
+}
+
+// The camera images of one observation, resized as the spec says.
+std::vector<Image> spec_images(const PolicySpec& spec, const learn::PolicyObservation& po) {
+  check_image_count(spec, po);
   std::vector<Image> out;
   for (std::size_t i = 0; i < spec.images.size(); ++i) {
     Image im;
@@ -209,7 +213,7 @@ class RestPolicy final : public learn::PolicyBackend {
       query[spec_.prompt_key] = po.instruction;
       const std::string boundary = "fpc-" + std::to_string(reinterpret_cast<std::uintptr_t>(this)) + "-boundary";
       // zlib's fastest level: the same pixels (PNG is lossless) in a fraction of level 6's time
-      // (a 256 x 258 camera image: 11 ms a step at level 6 on the development VM).
+      // (at level 6, 256 x 258 random pixels took 11 ms of CPU a step on the development VM).
       const std::string png = encode_png(im.rgb.data(), im.width, im.height, 1);
       const std::string json = query.dump();
       req.body.reserve(png.size() + json.size() + 512);
@@ -274,9 +278,7 @@ std::unique_ptr<learn::PolicyBackend> make_remote_policy(const std::string& url,
 
 Value encode_openpi_observation(const PolicySpec& spec, const learn::PolicyObservation& po, std::uint64_t seed) {
   Value v = from_json(spec.extra);
-  if (po.images.size() < spec.images.size())
-    throw std::invalid_argument("policy spec '" + spec.name + "': " + std::to_string(spec.images.size()) +
-                                " images, the observation has " + std::to_string(po.images.size()));
+  check_image_count(spec, po);
   for (std::size_t i = 0; i < spec.images.size(); ++i) {
     const auto* rgb = reinterpret_cast<const char*>(po.images[i]);
     if (keeps_size(spec.images[i], po.width, po.height)) {  // the camera's bytes, one copy
