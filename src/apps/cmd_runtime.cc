@@ -194,7 +194,7 @@ void add_loop_options(CLI::App* cmd, RuntimeOptions* r) {
       ->capture_default_str();
   cmd->add_option("--after-grasp-closure", c.trigger.after_grasp.min_closure,
                   "after-grasp, fpc's closure gate: asks only when the fingers closed at least this far (the "
-                  "measured closure, 1 = shut: nothing between them); 0: always")
+                  "measured closure, 1 = shut: nothing between them; the state must carry the gripper); 0: always")
       ->capture_default_str();
   cmd->add_option("--replan", c.replan, "query the policy every N steps")->capture_default_str();
   cmd->add_option("--fusion", r->fusion, "fusion method of the base configuration")->capture_default_str();

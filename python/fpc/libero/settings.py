@@ -23,8 +23,8 @@ CONFIGS = {"fpc": ("dual-stream", True, False), "no-supervisor": ("dual-stream",
 LOOP_SETTINGS = ("correction_mode", "small_step", "large_step", "settle_steps", "correction_steps", "lift",
                  "max_retries", "triggers", "hesitation_steps", "hesitation_motion", "hesitation_cooldown",
                  "hesitation_rule", "hesitation_agreement", "after_grasp_steps", "after_grasp_closure", "regrasp",
-                 "regrasp_open_steps",
-                 "regrasp_lift", "regrasp_lift_steps", "max_regrasps", "regrasp_close_unasked", "commit")
+                 "regrasp_open_steps", "regrasp_lift", "regrasp_lift_steps", "max_regrasps", "regrasp_close_unasked",
+                 "commit")
 # What only a supervisor reads: a configuration that asks none runs the same episodes whatever they are.
 SUPERVISOR_SETTINGS = ("supervisor", "oracle_tolerance", "oracle_rule") + LOOP_SETTINGS
 # Settings a run from before they were settings had.
@@ -32,8 +32,8 @@ SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step":
                     "oracle_tolerance": 0.01, "oracle_rule": "pose", "correction_steps": 1, "lift": 0.0,
                     "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
                     "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
-                    "after_grasp_steps": 5, "after_grasp_closure": 0.0, "regrasp": False, "regrasp_open_steps": 5, "regrasp_lift": 0.02,
-                    "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False,
+                    "after_grasp_steps": 5, "after_grasp_closure": 0.0, "regrasp": False, "regrasp_open_steps": 5,
+                    "regrasp_lift": 0.02, "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False,
                     "perturb": "0.01:0.1"}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
@@ -63,8 +63,8 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "large_step": NUMBER, "settle_steps": INT, "correction_steps": INT, "lift": NUMBER,
                  "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
                  "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
-                 "after_grasp_steps": INT, "after_grasp_closure": NUMBER, "regrasp": BOOL, "regrasp_open_steps": INT, "regrasp_lift": NUMBER,
-                 "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL,
+                 "after_grasp_steps": INT, "after_grasp_closure": NUMBER, "regrasp": BOOL, "regrasp_open_steps": INT,
+                 "regrasp_lift": NUMBER, "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL,
                  "perturb": STRING}
 
 
