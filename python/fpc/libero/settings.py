@@ -33,7 +33,8 @@ SETTING_DEFAULTS = {"correction_mode": "hold", "small_step": 0.01, "large_step":
                     "max_retries": 3, "triggers": "gripper", "hesitation_steps": 8, "hesitation_motion": 0.01,
                     "hesitation_cooldown": 20, "hesitation_rule": "still", "hesitation_agreement": 0.0,
                     "after_grasp_steps": 5, "after_grasp_closure": 0.0, "regrasp": False, "regrasp_open_steps": 5,
-                    "regrasp_lift": 0.02, "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False, "commit": False,
+                    "regrasp_lift": 0.02, "regrasp_lift_steps": 5, "max_regrasps": 2, "regrasp_close_unasked": False,
+                    "commit": False,
                     "perturb": "0.01:0.1"}
 # results.md's first line names each setting off its default so (the step sizes together).
 SETTING_PHRASES = (("correction_mode", "correction mode {}"), ("settle_steps", "{} settle steps"),
@@ -64,7 +65,8 @@ SETTING_TYPES = {"suite": STRING, "policy": STRING, "policy_spec": STRING, "hori
                  "max_retries": INT, "triggers": STRING, "hesitation_steps": INT, "hesitation_motion": NUMBER,
                  "hesitation_cooldown": INT, "hesitation_rule": STRING, "hesitation_agreement": NUMBER,
                  "after_grasp_steps": INT, "after_grasp_closure": NUMBER, "regrasp": BOOL, "regrasp_open_steps": INT,
-                 "regrasp_lift": NUMBER, "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL, "commit": BOOL,
+                 "regrasp_lift": NUMBER, "regrasp_lift_steps": INT, "max_regrasps": INT, "regrasp_close_unasked": BOOL,
+                 "commit": BOOL,
                  "perturb": STRING}
 
 
