@@ -8,8 +8,10 @@ import importlib.util
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -391,7 +393,7 @@ def test_a_remote_policy_survives_the_servers_keepalive_closing_an_idle_connecti
     server_py = os.path.join(SRC, "tests", "peer_servers.py")
     if not os.path.isfile(os.path.join(PEERS, "openpi", "src", "openpi", "serving", "websocket_policy_server.py")):
         missing_peer(f"no openpi server module under {PEERS} (it is on no registry: set FPC_PEERS)")
-    sock = __import__("socket").socket()
+    sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     sock.close()
@@ -399,10 +401,9 @@ def test_a_remote_policy_survives_the_servers_keepalive_closing_an_idle_connecti
     server = subprocess.Popen([sys.executable, server_py, "openpi-keepalive", str(port), str(log)],
                               env={**os.environ, "FPC_PEERS": PEERS}, stderr=subprocess.DEVNULL)
     try:
-        import time
         for _ in range(200):
             try:
-                __import__("socket").create_connection(("127.0.0.1", port), 0.2).close()
+                socket.create_connection(("127.0.0.1", port), 0.2).close()
                 break
             except OSError:
                 time.sleep(0.05)
