@@ -4,13 +4,18 @@
 #                               Debian packages that build fpc, DuckDB's C library (LeRobot), the build
 #   scripts/setup.sh --libero   and `python -m fpc.libero`: .venv with LIBERO (requirements.txt up to
 #                               its lerobot section; no torch) and Mesa's EGL
+#   scripts/setup.sh --simpler  and `python -m fpc.simpler`: .venv-simpler with SAPIEN 2.2.2 and what
+#                               SIMPLER imports (requirements-simpler.txt, 1.1 GB), SimplerEnv and
+#                               ManiSkill2_real2sim from $FPC_PEERS/simpler, a CPU Vulkan driver
+#                               (SwiftShader, in Debian's chromium) and the loader; the build makes fpc's
+#                               Vulkan layer (src/simpler)
 #   scripts/setup.sh --all      and everything the tests run against (scripts/test.sh): the test
 #                               packages, all of requirements.txt (the lerobot library and PyPI's torch,
-#                               a CUDA build of 5.5 GB), tests/node's npm packages
+#                               a CUDA build of 5.5 GB), tests/node's npm packages, --libero and --simpler
 # .venv is made from Debian's /usr/bin/python3 without its site packages, from requirements.txt
 # (pinned; a section is remade only when its lines change). The package lists below and
 # requirements.txt are the project's dependency lists; docs/design.md names them.
-# Usage: scripts/setup.sh [--libero | --all] [--no-build] [--build-dir DIR] [--type TYPE]
+# Usage: scripts/setup.sh [--libero] [--simpler] [--all] [--no-build] [--build-dir DIR] [--type TYPE]
 set -euo pipefail
 
 # What builds fpc and runs its main job.
@@ -33,6 +38,9 @@ PACKAGES=(
 )
 # python -m fpc.libero: LIBERO (robosuite, in .venv) renders headless through Mesa: EGL, or OSMesa.
 LIBERO_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri python3-venv)
+# python -m fpc.simpler: SAPIEN renders through Vulkan: the loader, the headers fpc's layer is built
+# with, and SwiftShader, the CPU driver Debian ships in chromium (/usr/lib/chromium/libvk_swiftshader.so).
+SIMPLER_PACKAGES=(libvulkan1 libvulkan-dev chromium python3-venv)
 # What only the tests use (--all also builds the tests and benchmarks).
 TEST_PACKAGES=(
   # their frameworks
@@ -51,10 +59,12 @@ build_dir=build
 build_type=Release
 do_build=1
 size=main
+simpler=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --libero) [ "$size" = all ] || size=libero ;;
-    --all) size=all ;;
+    --simpler) simpler=1 ;;
+    --all) size=all; simpler=1 ;;
     --no-build) do_build=0 ;;
     --build-dir) build_dir="$2"; shift ;;
     --type) build_type="$2"; shift ;;
@@ -65,6 +75,7 @@ done
 
 [ "$size" = main ] || PACKAGES+=("${LIBERO_PACKAGES[@]}")
 [ "$size" != all ] || PACKAGES+=("${TEST_PACKAGES[@]}")
+[ "$simpler" = 0 ] || PACKAGES+=("${SIMPLER_PACKAGES[@]}")
 # Node.js and npm (DuckDB comes from npm; the OpenAI Node SDK test): Debian's, unless there already.
 command -v npm >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
 
@@ -121,6 +132,29 @@ if [ "$size" != main ]; then
   # own build (build-asan/python) wins.
   site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
   realpath -m "$build_dir/python" > "$site/fpc-build.pth"
+fi
+# .venv-simpler: SIMPLER's own environment (requirements-simpler.txt says why it is apart), remade
+# when that file changes. SimplerEnv and ManiSkill2_real2sim are on no registry: a .pth file names
+# their folders under $FPC_PEERS (else ../shared/peers), as an editable install would without
+# writing into them; their data stays there (ManiSkill2_real2sim finds data/ beside its package).
+if [ "$simpler" = 1 ]; then
+  want="$(sha256sum requirements-simpler.txt | cut -d' ' -f1)"
+  if [ ! -x .venv-simpler/bin/python ] || [ "$(cat .venv-simpler/requirements.sha256 2>/dev/null)" != "$want" ]; then
+    echo "setup: making .venv-simpler from requirements-simpler.txt (SIMPLER: 1.1 GB)"
+    /usr/bin/python3 -m venv --clear .venv-simpler
+    .venv-simpler/bin/python -m pip install --disable-pip-version-check --no-input -q -r requirements-simpler.txt
+    echo "$want" > .venv-simpler/requirements.sha256
+  fi
+  site="$(.venv-simpler/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  realpath -m "$build_dir/python" > "$site/fpc-build.pth"
+  peers="$(realpath -m "${FPC_PEERS:-../shared/peers}")"
+  if [ -d "$peers/simpler/SimplerEnv/simpler_env" ] && [ -d "$peers/simpler/ManiSkill2_real2sim/mani_skill2_real2sim" ]; then
+    printf '%s\n' "$peers/simpler/ManiSkill2_real2sim" "$peers/simpler/SimplerEnv" > "$site/simpler-peers.pth"
+  else
+    rm -f "$site/simpler-peers.pth"
+    echo "setup: no SimplerEnv and ManiSkill2_real2sim under $peers/simpler (on no registry: set FPC_PEERS);" \
+      "python -m fpc.simpler will say so" >&2
+  fi
 fi
 # tests/node: npm's openai package, at the version tests/node/package-lock.json pins.
 want="$(sha256sum tests/node/package-lock.json | cut -d' ' -f1)"
