@@ -135,6 +135,15 @@ fpc_peer_test(libero_bad_input_test ${CMAKE_CURRENT_SOURCE_DIR}/libero_bad_input
 set_tests_properties(libero_bad_input_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
                      ENVIRONMENT "MUJOCO_GL=egl;PYOPENGL_PLATFORM=egl")
 
+# fpc in SIMPLER (SimplerEnv's WidowX tasks on SAPIEN 2.2.2, rendering on SwiftShader through fpc's
+# Vulkan layer), on .venv-simpler's python (scripts/setup.sh --simpler; skipped without it, failing
+# under CI=true): the layer, the stand-in table, one episode through fpc.Controller in SimplerEnv's loop.
+set(FPC_SIMPLER_PYTHON ${PROJECT_SOURCE_DIR}/.venv-simpler/bin/python CACHE FILEPATH
+    "python with requirements-simpler.txt installed (scripts/setup.sh --simpler makes it)")
+add_test(NAME simpler_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/peer_python.sh ${FPC_SIMPLER_PYTHON}
+         ${CMAKE_CURRENT_SOURCE_DIR}/simpler_test.py ${PROJECT_BINARY_DIR})
+set_tests_properties(simpler_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200)
+
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and
 # #anchors); nothing points outside it (../shared).
 add_test(NAME docs_links_test COMMAND ${FPC_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/docs_links_test.py ${PROJECT_SOURCE_DIR})

@@ -19,14 +19,15 @@ from .taxonomy import failure_picture, failure_table
 class Progress:
     """episodes/s and ETA on a terminal (stderr), nothing otherwise."""
 
-    def __init__(self, what, total):
+    def __init__(self, what, total, tool="fpc.libero"):
         self.what, self.total, self.done, self.t0, self.tty = what, total, 0, time.time(), sys.stderr.isatty()
+        self.tool = tool
 
     def step(self):
         self.done += 1
         if self.tty:
             rate = self.done / max(time.time() - self.t0, 1e-9)
-            print(f"\rfpc.libero {self.what}: {self.done}/{self.total} episodes, {rate:.2f}/s, "
+            print(f"\r{self.tool} {self.what}: {self.done}/{self.total} episodes, {rate:.2f}/s, "
                   f"ETA {(self.total - self.done) / rate:.0f} s ", end="", file=sys.stderr, flush=True)
             if self.done == self.total:
                 print(file=sys.stderr)

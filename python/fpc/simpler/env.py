@@ -5,7 +5,6 @@ table SIMPLER's data lacks here, and the WidowX's actions and observations in fp
 import hashlib
 import os
 import pathlib
-import sys
 
 import numpy as np
 
@@ -105,8 +104,10 @@ def make(task, stand_in=True, **kwargs):
         raise SimplerError(f"SimplerEnv is not importable here ({e}): run python -m fpc.simpler on .venv-simpler's "
                            "python (scripts/setup.sh --simpler makes it; SimplerEnv is on no registry: set FPC_PEERS "
                            "to a folder holding simpler/SimplerEnv and simpler/ManiSkill2_real2sim)") from None
-    if stand_in and task in ON_TABLE and "scene_root" not in kwargs:
-        kwargs["scene_root"] = str(stand_in_scene_root())
+    # scene_root always named: simpler_env.make writes its kwargs into its module's ENVIRONMENT_MAP
+    # entry, so a later make of the task in the same process would inherit an earlier one's.
+    if "scene_root" not in kwargs:
+        kwargs["scene_root"] = str(stand_in_scene_root()) if stand_in and task in ON_TABLE else None
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's about ManiSkill2's own env checker

@@ -6,7 +6,6 @@ fingers turned across its long side, down, close, up, over the target, down, ope
 """
 import numpy as np
 
-from .env import tcp_at_base
 
 STEP = 0.025  # at most this far a step (m): Bridge's teleoperated motions are about 1-2 cm a step at 5 Hz
 TURN = 0.25  # at most this much yaw a step (rad)
@@ -15,6 +14,7 @@ CARRY = 0.10  # the tool point's height over the table while carrying (m)
 TABLE = 0.87  # the tasks' table height (scene_table_height)
 REACHED = 0.015  # a phase's target counts as reached when the hand is this near it (m) and the
 # controller's target is on it (the hand settles up to about 1 cm from its target under load)
+ON_GOAL = 0.005  # and the controller's target this near it (m; fusion smooths the deltas that bring it there)
 ALIGNED = 0.06  # and its yaw within this (rad)
 CLOSE_STEPS, OPEN_STEPS = 3, 3  # the fingers take about 2 steps to shut
 PHASES = ("above", "down", "close", "up", "over", "lower", "open", "retreat", "still")
@@ -68,20 +68,19 @@ class Expert:
             return np.array([here[0], here[1], TABLE + CARRY]), False, 0.0
         return here, False, 0.0
 
-    def _to_target(self, goal):
-        """From the arm controller's target to a world point, in the base frame."""
-        u = self.env.unwrapped
-        return u.agent.robot.pose.inv().transform(sapien_pose(goal)).p - u.agent.controller.controllers["arm"]._target_pose.p
-
     def tcp_world(self):
         return np.asarray(self.env.unwrapped.tcp.pose.p, dtype=np.float64)
 
-    def act(self, env=None):
+    def act(self):
         """fpc's action for this step: [dx, dy, dz, droll, dpitch, dyaw, g], base frame."""
+        return self.plan(1)[0]
+
+    def plan(self, horizon):
+        """This step's action and the `horizon` - 1 after it, as far as this phase goes."""
         goal, turn, g = self._goal()
         error = goal - self.tcp_world()
         yaw = self._yaw_error() if turn else 0.0
-        on_goal = np.linalg.norm(self._to_target(goal)) < 1e-3
+        on_goal = np.linalg.norm(self._to_target(goal)) < ON_GOAL
         reached = on_goal and np.linalg.norm(error) < REACHED and abs(yaw) < ALIGNED
         self.count += 1
         advance = {"above": reached, "down": reached, "close": self.count > CLOSE_STEPS,
@@ -95,18 +94,25 @@ class Expert:
             yaw = self._yaw_error() if turn else 0.0
         # The WidowX's controller moves a target pose by each action's delta (use_target): the delta
         # is taken from that target, not from where the hand lags behind it, so it does not overshoot.
-        move = self._to_target(goal)
-        norm = np.linalg.norm(move)
-        move = move if norm <= STEP else move * (STEP / norm)
-        return np.array([*move, 0.0, 0.0, float(np.clip(yaw, -TURN, TURN)), g])
+        # The chunk is the plan: the way to the phase's goal cut into steps of at most STEP (and TURN),
+        # so that what an earlier call planned for a step is what a later one asks for it.
+        move, chunk = self._to_target(goal), []
+        for _ in range(horizon):
+            norm = np.linalg.norm(move)
+            step = move if norm <= STEP else move * (STEP / norm)
+            turn_step = float(np.clip(yaw, -TURN, TURN))
+            chunk.append([*step, 0.0, 0.0, turn_step, g])
+            move, yaw = move - step, yaw - turn_step
+        return np.array(chunk)
+
+    def _to_target(self, goal):
+        """From the arm controller's target to a world point, in the base frame."""
+        u = self.env.unwrapped
+        target = u.agent.controller.controllers["arm"]._target_pose.p
+        return u.agent.robot.pose.inv().transform(sapien_pose(goal)).p - target
 
 
 def sapien_pose(p):
     import sapien.core as sapien
     return sapien.Pose(np.asarray(p, dtype=np.float64))
 
-
-def tcp_state(env):
-    """The tool point's pose in the base frame, for a record."""
-    p = tcp_at_base(env)
-    return np.array([*p.p, *p.q])

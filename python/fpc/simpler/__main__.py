@@ -1,0 +1,184 @@
+"""python -m fpc.simpler: fpc on SIMPLER's WidowX tasks (run on .venv-simpler's python:
+scripts/setup.sh --simpler).
+
+  python -m fpc.simpler expert --tasks all --episodes 0-23 --out out/simpler/expert [--through fpc] [--jobs 2]
+
+runs the scripted expert (privileged state) in SimplerEnv's evaluation loop on each task's
+episodes (its 24 object placements), alone (--through bare, the default: the expert's own
+success) or as the chunk policy of fpc.Controller (--through fpc: fusion, triggers, safety; no
+supervisor), and writes episodes.jsonl (a record an episode, resumed from
+episodes.partial.jsonl), results.json, results.md (success per task with 95% intervals, what a
+step costs) and results.png. Tasks on bridge_table_1_v1 stand on fpc's stand-in table (SIMPLER's
+own table mesh is not here): every table says so.
+"""
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from fpc.libero.checks import parse_range
+from fpc.libero.report import Progress, wilson
+
+from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError, make
+
+_ENV = {}  # the worker's env, one task at a time
+
+
+def _task_env(task):
+    if task not in _ENV:
+        for old in list(_ENV):
+            _ENV.pop(old).close()
+        _ENV[task] = make(task)
+    return _ENV[task]
+
+
+def _run(job):
+    task, episode_id, through = job
+    from .loop import BareExpert, ExpertPolicy, FpcInference, run_episode
+    env = _task_env(task)
+    if through == "bare":
+        model = BareExpert()
+    else:
+        import fpc
+        policy = ExpertPolicy()
+        model = FpcInference(fpc.Controller(policy, supervisor=None, policy_cameras=("image_0",)), seed=episode_id,
+                             expert=policy)
+    record, _, _ = run_episode(env, model, episode_id)
+    record.update({"task": task, "through": through, "stand_in": task in ON_TABLE})
+    return record
+
+
+def _read_partial(path):
+    done = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                try:
+                    done.append(json.loads(line))
+                except json.JSONDecodeError:
+                    break  # a line cut by a stop: its episode runs again
+    return done
+
+
+def results_tables(records, through):
+    lines = [f"The scripted expert on SIMPLER's WidowX tasks ({'alone' if through == 'bare' else 'through fpc.Controller, no supervisor'}; "
+             "SimplerEnv's evaluation loop, 5 Hz, 60 steps). Tasks marked * stand on fpc's stand-in table "
+             f"(a box, top at {STAND_IN_BOUNDS[1][2]} m: SIMPLER's bridge_table_1_v1 mesh is not here), not on SIMPLER's scene.",
+             "", "| task | success | % [95% CI] | s an episode | s a step |", "| --- | ---: | ---: | ---: | ---: |"]
+    tasks = [t for t in TASKS if any(r["task"] == t for r in records)]
+    for task in tasks + ["all"]:
+        rs = [r for r in records if task in ("all", r["task"])]
+        k, n = sum(r["success"] for r in rs), len(rs)
+        lo, hi = wilson(k, n)
+        ci = f"{100 * k / n:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" if n else "-"
+        name = task if task == "all" else task + (" *" if task in ON_TABLE else "")
+        sec = np.mean([r["seconds"] for r in rs])
+        step = np.sum([r["seconds"] for r in rs]) / max(1, np.sum([r["steps"] for r in rs]))
+        lines.append(f"| {name} | {k}/{n} | {ci} | {sec:.1f} | {step:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def results_picture(records, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    tasks = [t for t in TASKS if any(r["task"] == t for r in records)]
+    rates, errs = [], [[], []]
+    for t in tasks:
+        rs = [r for r in records if r["task"] == t]
+        k, n = sum(r["success"] for r in rs), len(rs)
+        lo, hi = wilson(k, n)
+        rates.append(100 * k / n)
+        errs[0].append(100 * (k / n - lo))
+        errs[1].append(100 * (hi - k / n))
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.bar([t.replace("widowx_", "") + ("*" if t in ON_TABLE else "") for t in tasks], rates, yerr=errs, capsize=4)
+    ax.set_ylabel("success, % (95% CI)")
+    ax.set_ylim(0, 105)
+    ax.set_title("scripted expert on SIMPLER WidowX (* stand-in table)")
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _write_atomic(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def expert_command(args):
+    tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
+    for t in tasks:
+        if t not in TASKS:
+            raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
+    episodes = parse_range(args.episodes, EPISODES, "episodes")
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / "episodes.partial.jsonl"
+    done = [r for r in _read_partial(partial) if r.get("through") == args.through]
+    have = {(r["task"], r["episode_id"]) for r in done}
+    jobs = [(t, e, args.through) for t in tasks for e in episodes if (t, e) not in have]
+    progress = Progress("expert", len(jobs), tool="fpc.simpler")
+    with open(partial, "w") as f:  # what was read back, then each episode as it ends
+        for r in done:
+            f.write(json.dumps(r) + "\n")
+        f.flush()
+        if args.jobs > 1 and len(jobs) > 1:
+            import multiprocessing
+            with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
+                for r in pool.imap_unordered(_run, jobs):
+                    f.write(json.dumps(r) + "\n")
+                    f.flush()
+                    done.append(r)
+                    progress.step()
+        else:
+            for job in jobs:
+                r = _run(job)
+                f.write(json.dumps(r) + "\n")
+                f.flush()
+                done.append(r)
+                progress.step()
+    wanted = {(t, e) for t in tasks for e in episodes}
+    records = sorted([r for r in done if (r["task"], r["episode_id"]) in wanted],
+                     key=lambda r: (TASKS.index(r["task"]), r["episode_id"]))
+    table = results_tables(records, args.through)
+    result = {"through": args.through, "tasks": tasks, "episodes": episodes, "stand_in": STAND_IN_BOUNDS,
+              "success": {t: [r["success"] for r in records if r["task"] == t] for t in tasks},
+              "made": time.strftime("%Y-%m-%d %H:%M:%S")}
+    _write_atomic(out / "results.md", table)
+    _write_atomic(out / "results.json", json.dumps(result, indent=1) + "\n")
+    results_picture(records, out / "results.png")
+    _write_atomic(out / "episodes.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    partial.unlink()
+    print(table, end="")
+    return 0
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m fpc.simpler", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("expert", help="the scripted expert in SimplerEnv's loop, alone or through fpc.Controller")
+    e.add_argument("--tasks", default="all", help=f"all, or a comma list of: {', '.join(TASKS)}")
+    e.add_argument("--episodes", default=f"0-{EPISODES - 1}",
+                   help=f"the episodes of each task (SimplerEnv's episode_id, 0-{EPISODES - 1}), e.g. 0-23 or 0,5")
+    e.add_argument("--through", choices=("bare", "fpc"), default="bare",
+                   help="bare: the expert alone (its success); fpc: as fpc.Controller's chunk policy, no supervisor")
+    e.add_argument("--jobs", type=int, default=1, help="processes (an env each, about 700 MB)")
+    e.add_argument("--out", required=True, help="the folder for episodes.jsonl, results.{json,md,png}")
+    args = p.parse_args(argv)
+    try:
+        return expert_command(args)
+    except SimplerError as err:
+        print(f"python -m fpc.simpler: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
