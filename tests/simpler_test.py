@@ -3,7 +3,8 @@ ManiSkill2_real2sim from $FPC_PEERS/simpler (else ../shared/peers): a SIMPLER pr
 fpc's Vulkan layer finds no device SAPIEN 2.2 accepts on SwiftShader, and with it renders; the
 stand-in table holds the objects where SIMPLER's missing table mesh lets them fall; one WidowX
 episode (the spoon on the towel) runs through fpc.Controller in SimplerEnv's loop and succeeds, its
-outputs complete; bad input is one line and exit 1.
+outputs complete; a demo from a drawn placement is written as RLDS in Bridge's layout that fpc
+inspect and gen-data --spec bridge read; bad input is one line and exit 1.
 Usage: simpler_test.py BUILD_DIR. Skips (77) without the peers; fails under CI=true."""
 import json
 import os
@@ -79,7 +80,23 @@ with tempfile.TemporaryDirectory() as tmp:
     md = open(os.path.join(out, "results.md")).read() if r.returncode == 0 else ""
     check("stand-in table" in md and "widowx_spoon_on_towel *" in md, "results.md names the stand-in table")
 
-    # 4. Bad input: one line, exit 1, nothing made.
+    # 4. A demo from a drawn placement, as RLDS in Bridge's layout, read by fpc inspect and gen-data --spec bridge.
+    demos = os.path.join(tmp, "demos")
+    r = subprocess.run([sys.executable, "-m", "fpc.simpler", "record", "--tasks", "widowx_spoon_on_towel", "--demos", "1",
+                        "--size", "64", "--out", demos], env=ENV, capture_output=True, text=True, timeout=900)
+    check(r.returncode == 0 and "| widowx_spoon_on_towel * | 1 | 1 |" in r.stdout,
+          f"python -m fpc.simpler record: the expert's demo succeeded ({(r.stdout + r.stderr).strip()[-300:]})")
+    check(not os.path.exists(demos + ".partial"), "no staging folder is left once the dataset is complete")
+    fpc_cli = os.path.join(BUILD, "fpc")
+    r = subprocess.run([fpc_cli, "inspect", demos], capture_output=True, text=True, timeout=120)
+    check(r.returncode == 0 and "1 episodes, 60 steps" in r.stdout and "[64x64x3] jpeg" in r.stdout
+          and "open_is_one" in r.stdout, f"fpc inspect reads it as a Bridge-layout RLDS dataset ({r.stdout[-300:]})")
+    r = subprocess.run([fpc_cli, "gen-data", "--rlds", demos, "--spec", "bridge", "--out", os.path.join(tmp, "gd")],
+                       capture_output=True, text=True, timeout=300)
+    check(r.returncode == 0 and "2 keyframes" in r.stdout + r.stderr,
+          f"fpc gen-data --spec bridge finds its grasp and release ({(r.stdout + r.stderr).strip()[-200:]})")
+
+    # 5. Bad input: one line, exit 1, nothing made.
     bad = os.path.join(tmp, "bad")
     r = subprocess.run([sys.executable, "-m", "fpc.simpler", "expert", "--tasks", "widowx_open_drawer", "--out", bad],
                        env=ENV, capture_output=True, text=True, timeout=120)

@@ -6,6 +6,7 @@ from fpc._fpc import (  # noqa: F401
     Controller,
     Ensembler,
     FailureWriter,
+    RldsWriter,
     Supervisor,
     Trigger,
     correct,
@@ -18,7 +19,7 @@ from fpc._fpc import (  # noqa: F401
 from fpc._fpc import eval  # noqa: F401,A004
 from fpc import sim  # noqa: F401
 
-__all__ = ["Answer", "Controller", "Ensembler", "FailureWriter", "Supervisor", "Trigger", "correct", "gen_data", "eval", "parse_answer",
+__all__ = ["Answer", "Controller", "Ensembler", "FailureWriter", "RldsWriter", "Supervisor", "Trigger", "correct", "gen_data", "eval", "parse_answer",
            "prompt", "render_answer", "render_delta", "sim", "DualStreamEnsembler", "LatestEnsembler",
            "MeanEnsembler", "NoDecayEnsembler", "ActEnsembler", "AdaptiveEnsembler"]
 

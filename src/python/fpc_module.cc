@@ -562,8 +562,13 @@ py::object json_to_py(const nlohmann::json& j) {
 using namespace fpc;
 using namespace fpc::python;
 
+namespace fpc {
+void bind_rlds(py::module_& m);  // rlds_module.cc: fpc.RldsWriter
+}  // namespace fpc
+
 PYBIND11_MODULE(_fpc, m) {
   m.doc() = "FPC-VLA in C++: fusion, the supervisor's language and backends, the step-wise controller, fpc's sim.";
+  fpc::bind_rlds(m);
 
   py::class_<Ensembler>(m, "Ensembler", "CogACT's AdaptiveEnsembler interface over any of fpc's fusion methods.")
       .def(py::init<int, const std::string&, double, double, double, double>(), "pred_action_horizon"_a,

@@ -10,11 +10,20 @@ supervisor), and writes episodes.jsonl (a record an episode, resumed from
 episodes.partial.jsonl), results.json, results.md (success per task with 95% intervals, what a
 step costs) and results.png. Tasks on bridge_table_1_v1 stand on fpc's stand-in table (SIMPLER's
 own table mesh is not here): every table says so.
+
+  python -m fpc.simpler record --tasks all --demos 24 --seed 1000 --jobs 2 --out out/simpler/demos
+
+records the expert's demos from object placements drawn (seeded) from the tasks' workspace, not
+SimplerEnv's 24 episodes, and writes the successful ones as an RLDS dataset in the Bridge shard's
+layout (bridge_simpler: image_0 at --size, state, action with gripper 1 open), which `fpc
+gen-data --spec bridge` and `fpc train policy --rlds` read; OUT.partial holds the staged demos
+while it runs (a rerun resumes) and is gone when OUT is complete.
 """
 import argparse
 import json
 import os
 import pathlib
+import shutil
 import sys
 import time
 
@@ -23,34 +32,8 @@ import numpy as np
 from fpc.libero.checks import parse_range
 from fpc.libero.report import Progress, wilson
 
-from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError, make
-
-_ENV = {}  # the worker's env, one task at a time
-
-
-def _task_env(task):
-    if task not in _ENV:
-        for old in list(_ENV):
-            _ENV.pop(old).close()
-        _ENV[task] = make(task)
-    return _ENV[task]
-
-
-def _run(job):
-    task, episode_id, through = job
-    from .loop import BareExpert, ExpertPolicy, FpcInference, run_episode
-    env = _task_env(task)
-    if through == "bare":
-        model = BareExpert()
-    else:
-        import fpc
-        policy = ExpertPolicy()
-        model = FpcInference(fpc.Controller(policy, supervisor=None, policy_cameras=("image_0",)), seed=episode_id,
-                             expert=policy)
-    record, _, _ = run_episode(env, model, episode_id)
-    record.update({"task": task, "through": through, "stand_in": task in ON_TABLE})
-    return record
-
+from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError
+from .loop import run_job
 
 def _read_partial(path):
     done = []
@@ -133,14 +116,14 @@ def expert_command(args):
         if args.jobs > 1 and len(jobs) > 1:
             import multiprocessing
             with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-                for r in pool.imap_unordered(_run, jobs):
+                for r in pool.imap_unordered(run_job, jobs):
                     f.write(json.dumps(r) + "\n")
                     f.flush()
                     done.append(r)
                     progress.step()
         else:
             for job in jobs:
-                r = _run(job)
+                r = run_job(job)
                 f.write(json.dumps(r) + "\n")
                 f.flush()
                 done.append(r)
@@ -161,6 +144,54 @@ def expert_command(args):
     return 0
 
 
+def record_command(args):
+    from .record import record_job, staging_dir, write_dataset
+    tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
+    for t in tasks:
+        if t not in TASKS:
+            raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
+    if args.demos < 1 or args.size < 16:
+        raise SimplerError("--demos: at least 1; --size: at least 16")
+    out = pathlib.Path(args.out)
+    staging = staging_dir(out)
+    staging.mkdir(parents=True, exist_ok=True)
+    log = staging / "demos.partial.jsonl"
+    done = [r for r in _read_partial(log) if r.get("seed") == args.seed]
+    have = {(r["task"], r["index"]) for r in done}
+    jobs = [(t, i, args.seed, args.size, str(staging)) for t in tasks for i in range(args.demos) if (t, i) not in have]
+    progress = Progress("record", len(jobs), tool="fpc.simpler")
+    with open(log, "w") as f:
+        for r in done:
+            f.write(json.dumps(r) + "\n")
+        f.flush()
+        results = []
+        if args.jobs > 1 and len(jobs) > 1:
+            import multiprocessing
+            pool = multiprocessing.get_context("spawn").Pool(args.jobs)
+            results = pool.imap_unordered(record_job, jobs)
+        else:
+            pool = None
+            results = (record_job(j) for j in jobs)
+        for r in results:
+            f.write(json.dumps(r) + "\n")
+            f.flush()
+            done.append(r)
+            progress.step()
+        if pool is not None:
+            pool.close()
+            pool.join()
+    records = sorted([r for r in done if r["task"] in tasks and r["index"] < args.demos],
+                     key=lambda r: (TASKS.index(r["task"]), r["index"]))
+    n = write_dataset(out, staging, records)
+    shutil.rmtree(staging)
+    lines = ["| task | demos | succeeded |", "| --- | ---: | ---: |"]
+    for t in tasks:
+        rs = [r for r in records if r["task"] == t]
+        lines.append(f"| {t}{' *' if t in ON_TABLE else ''} | {len(rs)} | {sum(r['success'] for r in rs)} |")
+    print("\n".join(lines) + f"\n{n} demos in {out} (* on fpc's stand-in table)")
+    return 0
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m fpc.simpler", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -172,9 +203,16 @@ def main(argv=None):
                    help="bare: the expert alone (its success); fpc: as fpc.Controller's chunk policy, no supervisor")
     e.add_argument("--jobs", type=int, default=1, help="processes (an env each, about 700 MB)")
     e.add_argument("--out", required=True, help="the folder for episodes.jsonl, results.{json,md,png}")
+    r = sub.add_parser("record", help="the expert's demos from drawn placements, as RLDS in Bridge's layout")
+    r.add_argument("--tasks", default="all", help=f"all, or a comma list of: {', '.join(TASKS)}")
+    r.add_argument("--demos", type=int, default=24, help="episodes a task (the successful ones are written)")
+    r.add_argument("--seed", type=int, default=1000, help="draws the placements (SimplerEnv's 24 episodes stay the test)")
+    r.add_argument("--size", type=int, default=256, help="the images' side, resized from 640 x 480 (Bridge's: 256)")
+    r.add_argument("--jobs", type=int, default=1, help="processes (an env each, about 700 MB)")
+    r.add_argument("--out", required=True, help="the RLDS dataset's folder (OUT.partial while it runs; resumes)")
     args = p.parse_args(argv)
     try:
-        return expert_command(args)
+        return expert_command(args) if args.command == "expert" else record_command(args)
     except SimplerError as err:
         print(f"python -m fpc.simpler: {err}", file=sys.stderr)
         return 1

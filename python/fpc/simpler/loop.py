@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from .env import env_action, fpc_observation, to_simpler_action
+from .env import ON_TABLE, env_action, fpc_observation, make, to_simpler_action
 from .expert import Expert
 
 
@@ -129,3 +129,31 @@ def run_episode(env, model, episode_id):
         log = model.controller.log()
         record.update({k: log[k] for k in ("keyframes", "corrections", "calls") if k in log})
     return record, np.asarray(actions), image
+
+
+_ENV = {}  # a process's env, one task at a time (python -m fpc.simpler expert --jobs N: a worker's)
+
+
+def _task_env(task):
+    if task not in _ENV:
+        for old in list(_ENV):
+            _ENV.pop(old).close()
+        _ENV[task] = make(task)
+    return _ENV[task]
+
+
+def run_job(job):
+    """One episode of python -m fpc.simpler expert: (task, episode_id, through) -> its record, the
+    expert alone (through "bare") or as fpc.Controller's chunk policy ("fpc", no supervisor)."""
+    task, episode_id, through = job
+    env = _task_env(task)
+    if through == "bare":
+        model = BareExpert()
+    else:
+        import fpc
+        policy = ExpertPolicy()
+        model = FpcInference(fpc.Controller(policy, supervisor=None, policy_cameras=("image_0",)), seed=episode_id,
+                             expert=policy)
+    record, _, _ = run_episode(env, model, episode_id)
+    record.update({"task": task, "through": through, "stand_in": task in ON_TABLE})
+    return record
