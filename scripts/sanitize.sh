@@ -4,8 +4,8 @@
 # libraries run uninstrumented; fpc's own code is checked. Left out: fuzz_smoke (its targets are
 # sanitized builds already), slurm_test (the same fpc runs as in gen_data_cli_test and
 # eval_shard_test, through Slurm), python_module_test, libero_eval_test, libero_taxonomy_test and
-# libero_bad_input_test (a sanitized module inside an uninstrumented python needs the runtime
-# preloaded) and pip_install_test
+# libero_bad_input_test and simpler_test (a sanitized module inside an uninstrumented python needs
+# the runtime preloaded) and pip_install_test
 # (a Release wheel).
 # Usage: scripts/sanitize.sh [ctest arguments...]
 set -euo pipefail
@@ -28,4 +28,4 @@ export ASAN_OPTIONS="detect_leaks=1:intercept_tls_get_addr=0:abort_on_error=0:st
 export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 ctest --test-dir "$dir" --output-on-failure -j"$(nproc)" --timeout 1800 \
-  -E '^(fuzz_smoke|slurm_test|python_module_test|libero_eval_test|libero_taxonomy_test|libero_bad_input_test|pip_install_test)$' "$@"
+  -E '^(fuzz_smoke|slurm_test|python_module_test|libero_eval_test|libero_taxonomy_test|libero_bad_input_test|simpler_test|pip_install_test)$' "$@"
