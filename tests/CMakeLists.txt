@@ -141,7 +141,7 @@ set_tests_properties(libero_bad_input_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOU
 set(FPC_SIMPLER_PYTHON ${PROJECT_SOURCE_DIR}/.venv-simpler/bin/python CACHE FILEPATH
     "python with requirements-simpler.txt installed (scripts/setup.sh --simpler makes it)")
 add_test(NAME simpler_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/peer_python.sh ${FPC_SIMPLER_PYTHON}
-         ${CMAKE_CURRENT_SOURCE_DIR}/simpler_test.py ${PROJECT_BINARY_DIR})
+         ${CMAKE_CURRENT_SOURCE_DIR}/simpler_test.py ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(simpler_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200)
 
 # Every relative link and image in README.md and docs/ resolves inside the repository (files and

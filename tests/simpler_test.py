@@ -5,7 +5,7 @@ stand-in table holds the objects where SIMPLER's missing table mesh lets them fa
 episode (the spoon on the towel) runs through fpc.Controller in SimplerEnv's loop and succeeds, its
 outputs complete; a demo from a drawn placement is written as RLDS in Bridge's layout that fpc
 inspect and gen-data --spec bridge read; bad input is one line and exit 1.
-Usage: simpler_test.py BUILD_DIR. Skips (77) without the peers; fails under CI=true."""
+Usage: simpler_test.py BUILD_DIR SOURCE_DIR. Skips (77) without the peers; fails under CI=true."""
 import json
 import os
 import subprocess
@@ -15,7 +15,7 @@ import tempfile
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from peer_harness import missing_exit, peers_dir  # noqa: E402
 
-BUILD = os.path.abspath(sys.argv[1])
+BUILD, SOURCE = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
 for rel in ("simpler/SimplerEnv/simpler_env/__init__.py",
             "simpler/ManiSkill2_real2sim/mani_skill2_real2sim/__init__.py"):
     if not os.path.isfile(os.path.join(peers_dir(), rel)):
@@ -79,6 +79,21 @@ with tempfile.TemporaryDirectory() as tmp:
           f"its outputs are complete, no partial file left ({sorted(os.listdir(out)) if os.path.isdir(out) else None})")
     md = open(os.path.join(out, "results.md")).read() if r.returncode == 0 else ""
     check("stand-in table" in md and "widowx_spoon_on_towel *" in md, "results.md names the stand-in table")
+
+    # 3b. eval: the expert as fpc.Controller's policy with the shipped embedded supervisor (trained on
+    # fpc's MuJoCo suite, not on SIMPLER: what is checked is that it is asked, not what it answers).
+    ev = os.path.join(tmp, "eval")
+    r = subprocess.run([sys.executable, "-m", "fpc.simpler", "eval", "--policy", "expert", "--supervisor",
+                        os.path.join(SOURCE, "models", "supervisor"), "--configs", "fpc",
+                        "--tasks", "widowx_carrot_on_plate", "--episodes", "5", "--out", ev], env=ENV,
+                       capture_output=True, text=True, timeout=900)
+    check(r.returncode == 0, f"python -m fpc.simpler eval exits 0 ({r.stderr.strip()[-300:]})")
+    recs = [json.loads(x) for x in open(os.path.join(ev, "episodes.jsonl"))] if r.returncode == 0 else []
+    check(len(recs) == 1 and recs[0]["keyframes"] >= 2 and len(recs[0]["calls"]) == recs[0]["keyframes"],
+          f"the supervisor was asked at every keyframe of the carrot's episode ({recs})")
+    check(sorted(os.listdir(ev)) == ["episodes.jsonl", "results.json", "results.md", "results.png"]
+          and "widowx_carrot_on_plate *" in open(os.path.join(ev, "results.md")).read(),
+          "eval's outputs are complete and name the stand-in")
 
     # 4. A demo from a drawn placement, as RLDS in Bridge's layout, read by fpc inspect and gen-data --spec bridge.
     demos = os.path.join(tmp, "demos")

@@ -18,6 +18,12 @@ SimplerEnv's 24 episodes, and writes the successful ones as an RLDS dataset in t
 layout (bridge_simpler: image_0 at --size, state, action with gripper 1 open), which `fpc
 gen-data --spec bridge` and `fpc train policy --rlds` read; OUT.partial holds the staged demos
 while it runs (a rerun resumes) and is gone when OUT is complete.
+
+  python -m fpc.simpler eval --policy out/simpler/policy_s0 --supervisor out/simpler/supervisor \
+      --configs no-supervisor,fpc,latest,mean --episodes 0-23 --jobs 2 --out out/simpler/eval
+
+runs the policy through fpc.Controller in SimplerEnv's loop, each configuration on the same
+episodes (evaluate.py says what it writes).
 """
 import argparse
 import json
@@ -210,8 +216,21 @@ def main(argv=None):
     r.add_argument("--size", type=int, default=256, help="the images' side, resized from 640 x 480 (Bridge's: 256)")
     r.add_argument("--jobs", type=int, default=1, help="processes (an env each, about 700 MB)")
     r.add_argument("--out", required=True, help="the RLDS dataset's folder (OUT.partial while it runs; resumes)")
+    v = sub.add_parser("eval", help="a policy through fpc.Controller in SimplerEnv's loop, Table 7's configurations")
+    v.add_argument("--policy", required=True, help="a model directory (fpc train policy), a served policy's URL, or expert")
+    v.add_argument("--supervisor", default="", help="the embedded supervisor's model directory (fpc train supervisor)")
+    v.add_argument("--configs", default="no-supervisor,fpc,latest,mean",
+                   help="a comma list of: no-supervisor, fpc, latest, mean, latest-no-supervisor, mean-no-supervisor")
+    v.add_argument("--tasks", default="all", help=f"all, or a comma list of: {', '.join(TASKS)}")
+    v.add_argument("--episodes", default=f"0-{EPISODES - 1}", help="SimplerEnv's episodes of each task, e.g. 0-23")
+    v.add_argument("--seed", type=int, default=0, help="the controller's seed (a policy's diffusion noise) + episode")
+    v.add_argument("--jobs", type=int, default=1, help="processes (an env each, about 700 MB)")
+    v.add_argument("--out", required=True, help="the folder for episodes.jsonl, results.{json,md,png} (resumes)")
     args = p.parse_args(argv)
     try:
+        if args.command == "eval":
+            from .evaluate import eval_command
+            return eval_command(args, _read_partial, _write_atomic, parse_range)
         return expert_command(args) if args.command == "expert" else record_command(args)
     except SimplerError as err:
         print(f"python -m fpc.simpler: {err}", file=sys.stderr)
