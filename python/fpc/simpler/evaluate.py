@@ -67,6 +67,8 @@ def eval_table(records, configs, args):
                 lines.append(f"- {c}: {100 * m:+.1f} over 1 pair (too few for an interval)")
             else:
                 lines.append(f"- {c}: {100 * m:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] over {len(pairs)} pairs")
+    grasp = [f"{c} {100 * np.mean([r.get('grasp', False) for r in records if r['config'] == c]):.1f}%" for c in configs]
+    lines += ["", "Grasp success (SimplerEnv's: the source held 5 steps running), all tasks: " + ", ".join(grasp)]
     calls = {c: np.mean([len(r.get("calls", [])) for r in records if r["config"] == c] or [0]) for c in configs}
     lines += ["", "Supervisor calls an episode: " + ", ".join(f"{c} {v:.2f}" for c, v in calls.items()),
               "Seconds an episode: " + ", ".join(

@@ -97,7 +97,7 @@ def run_episode(env, model, episode_id):
     env reset to `episode_id` (one of the task's 24 object placements and orientations), the model
     reset with the task's instruction, then a step per model action until the env's step limit
     (or the model's terminate_episode), success as the env reports it at the last step. Returns
-    the record: success, steps, seconds, the final info and the controller's log where there is one."""
+    the record: success, grasp, steps, seconds, the final info and the controller's log where there is one."""
     from simpler_env.utils.env.observation_utils import get_image_from_maniskill2_obs_dict
     obs, _ = env.reset(options={"obj_init_options": {"episode_id": episode_id}})
     instruction = env.unwrapped.get_language_instruction()
@@ -107,17 +107,21 @@ def run_episode(env, model, episode_id):
     model.reset(instruction)
     image = get_image_from_maniskill2_obs_dict(env.unwrapped, obs)
     terminated = truncated = done = False
-    steps, t0, info, actions = 0, time.perf_counter(), {}, []
+    steps, t0, info, actions, grasped = 0, time.perf_counter(), {}, [], False
     while not (terminated or truncated):
         raw, action = model.step(image, instruction)
         actions.append(raw["action"])
         terminated = bool(action["terminate_episode"][0] > 0)
         obs, _, done, truncated, info = env.step(env_action(action))
+        grasped = grasped or bool(info.get("consecutive_grasp"))
         if hasattr(model, "observe"):
             model.observe(obs)
         image = get_image_from_maniskill2_obs_dict(env.unwrapped, obs)
         steps += 1
-    record = {"episode_id": episode_id, "instruction": instruction, "success": bool(done), "steps": steps,
+    # grasp: SimplerEnv's grasp success (the source held 5 steps running at some step), as the
+    # WidowX tables report it beside task success
+    record = {"episode_id": episode_id, "instruction": instruction, "success": bool(done), "grasp": grasped,
+              "steps": steps,
               "seconds": time.perf_counter() - t0,
               "info": {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in info.items()
                        if isinstance(v, (bool, np.bool_, int, float))}}
