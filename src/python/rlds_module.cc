@@ -1,6 +1,6 @@
 // fpc.RldsWriter: episodes a Python loop made (a harness fpc does not own, SIMPLER's) written as an
 // RLDS dataset in the layout of the bundled Bridge shard, through the same RldsWriter as
-// `fpc sim record`, so that `fpc gen-data --spec bridge`, `fpc train policy --rlds` and any RLDS
+// `fpc sim record`, so that `fpc gen-data --spec bridge`, `fpc train policy --data` and any RLDS
 // reader take them as they take the shard.
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
@@ -156,7 +156,7 @@ class PyRldsWriter {
 void bind_rlds(py::module_& m) {
   py::class_<PyRldsWriter>(m, "RldsWriter",
                            "Episodes written as an RLDS dataset in the Bridge shard's layout (fpc gen-data --spec "
-                           "bridge and fpc train policy --rlds read it); dataset_info.json last, so its presence "
+                           "bridge and fpc train policy --data read it); dataset_info.json last, so its presence "
                            "means the dataset is complete.")
       .def(py::init<const std::string&, const std::string&, std::int64_t, std::int64_t>(), "out"_a, "name"_a,
            "total_episodes"_a, "episodes_per_shard"_a = 100)

@@ -155,19 +155,19 @@ def check_numbers(args):
         raise LiberoError(f"--oracle-tolerance {args.oracle_tolerance}: expected a number >= 0 (m)")
 
 
-def parse_range(text, limit, what):
-    """'0-9' or '0,3,5' -> list of ints below limit."""
+def parse_range(text, limit, what, tool="fpc.libero"):
+    """'0-9' or '0,3,5' -> list of ints below limit; anything else ends the command naming `tool`."""
     out = []
     for part in text.split(","):
         lo, _, hi = part.partition("-")
         try:
             a, b = int(lo), int(hi or lo)
         except ValueError:
-            raise SystemExit(f"fpc.libero: --{what} '{text}': expected N, N-M or a comma list")
+            raise SystemExit(f"{tool}: --{what} '{text}': expected N, N-M or a comma list")
         if a > b:
-            raise SystemExit(f"fpc.libero: --{what} '{text}': {part} is empty (expected N-M with N <= M)")
+            raise SystemExit(f"{tool}: --{what} '{text}': {part} is empty (expected N-M with N <= M)")
         if not 0 <= a <= b < limit:
-            raise SystemExit(f"fpc.libero: --{what} '{text}': outside 0-{limit - 1}")
+            raise SystemExit(f"{tool}: --{what} '{text}': outside 0-{limit - 1}")
         out += range(a, b + 1)
     return out
 

@@ -16,7 +16,7 @@ own table mesh is not here): every table says so.
 records the expert's demos from object placements drawn (seeded) from the tasks' workspace, not
 SimplerEnv's 24 episodes, and writes the successful ones as an RLDS dataset in the Bridge shard's
 layout (bridge_simpler: image_0 at --size, state, action with gripper 1 open), which `fpc
-gen-data --spec bridge` and `fpc train policy --rlds` read; OUT.partial holds the staged demos
+gen-data --spec bridge` and `fpc train policy --data` read; OUT.partial holds the staged demos
 while it runs (a rerun resumes) and is gone when OUT is complete.
 
   python -m fpc.simpler eval --policy out/simpler/policy_s0 --supervisor out/simpler/supervisor \
@@ -40,6 +40,7 @@ from fpc.libero.report import Progress, wilson
 
 from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError
 from .loop import run_job
+
 
 def _read_partial(path):
     done = []
@@ -107,7 +108,7 @@ def expert_command(args):
     for t in tasks:
         if t not in TASKS:
             raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
-    episodes = parse_range(args.episodes, EPISODES, "episodes")
+    episodes = parse_range(args.episodes, EPISODES, "episodes", "python -m fpc.simpler")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     partial = out / "episodes.partial.jsonl"

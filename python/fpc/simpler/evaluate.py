@@ -122,7 +122,7 @@ def eval_command(args, read_partial, write_atomic, parse_range):
                            "or expert)")
     if any(CONFIGS[c][1] for c in configs) and not os.path.isfile(os.path.join(args.supervisor, "model.pt")):
         raise SimplerError(f"--supervisor {args.supervisor}: no model.pt there (fpc train supervisor makes one)")
-    episodes = parse_range(args.episodes, EPISODES, "episodes")
+    episodes = parse_range(args.episodes, EPISODES, "episodes", "python -m fpc.simpler")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     partial = out / "episodes.partial.jsonl"

@@ -1,5 +1,5 @@
 """The scripted expert's demos on SIMPLER's WidowX tasks, written as an RLDS dataset in the Bridge
-shard's layout (fpc.RldsWriter: `fpc gen-data --spec bridge` and `fpc train policy --rlds` read it
+shard's layout (fpc.RldsWriter: `fpc gen-data --spec bridge` and `fpc train policy --data` read it
 as they read the shard). The demos' object placements are drawn, seeded, from the tasks' workspace
 square, not SimplerEnv's 24 episodes, which stay the test: the env's own reset places the objects,
 from a placement list of one entry fpc sets on it for that episode.
