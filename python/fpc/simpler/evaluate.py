@@ -53,7 +53,7 @@ def eval_table(records, configs, args):
             cells.append(f"{100 * k / n:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]" if n else "")
         name = task if task == "all" else task + (" *" if task in ON_TABLE else "")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    if "no-supervisor" in configs:
+    if "no-supervisor" in configs and len(configs) > 1:
         lines += ["", "Paired difference from no-supervisor (same task and episode), points [95% CI]:", ""]
         for c in configs:
             if c == "no-supervisor":
@@ -71,9 +71,18 @@ def eval_table(records, configs, args):
     lines += ["", "Grasp success (SimplerEnv's: the source held 5 steps running), all tasks: " + ", ".join(grasp)]
     calls = {c: np.mean([len(r.get("calls", [])) for r in records if r["config"] == c] or [0]) for c in configs}
     lines += ["", "Supervisor calls an episode: " + ", ".join(f"{c} {v:.2f}" for c, v in calls.items()),
+              "Mean ms a step (this machine): " + "; ".join(
+                  f"{c}: env {_mean_ms(records, c, 'env'):.0f}, policy {_mean_ms(records, c, 'policy'):.1f}, "
+                  f"supervisor {_mean_ms(records, c, 'supervisor'):.1f}, fpc's own "
+                  f"{_mean_ms(records, c, 'controller') - _mean_ms(records, c, 'policy') - _mean_ms(records, c, 'supervisor'):.2f}"
+                  for c in configs),
               "Seconds an episode: " + ", ".join(
                   f"{c} {np.mean([r['seconds'] for r in records if r['config'] == c]):.1f}" for c in configs)]
     return "\n".join(lines) + "\n"
+
+
+def _mean_ms(records, config, part):
+    return float(np.mean([r.get("step_ms", {}).get(part, 0.0) for r in records if r["config"] == config] or [0.0]))
 
 
 def eval_picture(records, configs, path):

@@ -70,8 +70,10 @@ class FpcInference:
     def step(self, image, task_description=None):
         o = fpc_observation(self.env, self.obs)
         o["image_0"] = np.ascontiguousarray(image)
+        t0 = time.perf_counter()
         a = self.controller.step(o)
-        return {"action": a, "info": dict(self.controller.info)}, to_simpler_action(a)
+        info = dict(self.controller.info, controller_ms=1000 * (time.perf_counter() - t0))
+        return {"action": a, "info": info}, to_simpler_action(a)
 
     def visualize_epoch(self, predicted_raw_actions, images, save_path):
         plot_actions([r["action"] for r in predicted_raw_actions], save_path)
@@ -97,7 +99,8 @@ def run_episode(env, model, episode_id):
     env reset to `episode_id` (one of the task's 24 object placements and orientations), the model
     reset with the task's instruction, then a step per model action until the env's step limit
     (or the model's terminate_episode), success as the env reports it at the last step. Returns
-    the record: success, grasp, steps, seconds, the final info and the controller's log where there is one."""
+    the record: success, grasp, steps, seconds, step_ms (what a step costs, by part), the final info
+    and the controller's log where there is one."""
     from simpler_env.utils.env.observation_utils import get_image_from_maniskill2_obs_dict
     obs, _ = env.reset(options={"obj_init_options": {"episode_id": episode_id}})
     instruction = env.unwrapped.get_language_instruction()
@@ -108,11 +111,18 @@ def run_episode(env, model, episode_id):
     image = get_image_from_maniskill2_obs_dict(env.unwrapped, obs)
     terminated = truncated = done = False
     steps, t0, info, actions, grasped = 0, time.perf_counter(), {}, [], False
+    ms = {"model": 0.0, "env": 0.0, "controller": 0.0, "policy": 0.0, "supervisor": 0.0}
     while not (terminated or truncated):
+        c0 = time.perf_counter()
         raw, action = model.step(image, instruction)
+        c1 = time.perf_counter()
         actions.append(raw["action"])
         terminated = bool(action["terminate_episode"][0] > 0)
         obs, _, done, truncated, info = env.step(env_action(action))
+        ms["env"] += 1000 * (time.perf_counter() - c1)
+        ms["model"] += 1000 * (c1 - c0)
+        for part in ("controller", "policy", "supervisor"):
+            ms[part] += float(raw.get("info", {}).get(f"{part}_ms", 0.0))
         grasped = grasped or bool(info.get("consecutive_grasp"))
         if hasattr(model, "observe"):
             model.observe(obs)
@@ -123,6 +133,10 @@ def run_episode(env, model, episode_id):
     record = {"episode_id": episode_id, "instruction": instruction, "success": bool(done), "grasp": grasped,
               "steps": steps,
               "seconds": time.perf_counter() - t0,
+              # mean ms a step: SIMPLER's env.step (physics and drawing), the model's step, the
+              # controller's within it, and of the controller's, the policy's and the supervisor's
+              # (fpc's own: fusion, trigger, correction, safety, the rest)
+              "step_ms": {k: v / max(1, steps) for k, v in ms.items()},
               "info": {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in info.items()
                        if isinstance(v, (bool, np.bool_, int, float))}}
     expert = getattr(model, "expert", None)
