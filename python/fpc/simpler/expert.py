@@ -16,6 +16,7 @@ REACHED = 0.015  # a phase's target counts as reached when the hand is this near
 # controller's target is on it (the hand settles up to about 1 cm from its target under load)
 ON_GOAL = 0.005  # and the controller's target this near it (m; fusion smooths the deltas that bring it there)
 ALIGNED = 0.06  # and its yaw within this (rad)
+RIM_CLEARANCE = 0.05  # over a container's rim while carrying (m)
 CLOSE_STEPS, OPEN_STEPS = 3, 3  # the fingers take about 2 steps to shut
 PHASES = ("above", "down", "close", "up", "over", "lower", "open", "retreat", "still")
 
@@ -31,10 +32,19 @@ class Expert:
     def start(self, env):
         u = env.unwrapped
         self.env, self.phase, self.count = env, "above", 0
+        self.on_table = getattr(u, "sink", None) is None  # the eggplant lies in a sink, lower than the table
         self.source, self.target = u.episode_source_obj, u.episode_target_obj
         self.source_half = np.asarray(u.episode_source_obj_bbox_world) / 2
         self.target_half = np.asarray(u.episode_target_obj_bbox_world) / 2
         self.fingers = u.agent.finger_left_link
+        # The carrying height: over the table, and over the rim of the eggplant task's sink (an
+        # object of that scene, its top from its model's bounding box) with room for what hangs
+        # from the fingers.
+        self.carry_z = TABLE + CARRY
+        sink = getattr(u, "sink", None)
+        if sink is not None:
+            rim = sink.pose.p[2] + u.model_db[u.sink_id]["bbox"]["max"][2]
+            self.carry_z = max(self.carry_z, rim + RIM_CLEARANCE + self.source_half[2])
         self.phases = []  # the phase of each step, for the record
 
     def _yaw_error(self):
@@ -47,17 +57,17 @@ class Expert:
     def _goal(self):
         """The phase's target point of the tool point (world, m), whether to turn, and g."""
         s, t = self.source.pose.p, self.target.pose.p
-        grasp_z = max(s[2], TABLE + 0.012)
+        grasp_z = max(s[2], TABLE + 0.012) if self.on_table else s[2]
         if self.phase == "above":
             return np.array([s[0], s[1], grasp_z + ABOVE]), True, 0.0
         if self.phase == "down":
             return np.array([s[0], s[1], grasp_z]), True, 0.0
         if self.phase in ("close", "up"):
             here = self.tcp_world()
-            z = here[2] if self.phase == "close" else TABLE + CARRY
+            z = here[2] if self.phase == "close" else self.carry_z
             return np.array([here[0], here[1], z]), False, 1.0
         if self.phase == "over":
-            return np.array([t[0], t[1], TABLE + CARRY]), False, 1.0
+            return np.array([t[0], t[1], self.carry_z]), False, 1.0
         if self.phase == "lower":
             z = t[2] + self.target_half[2] + self.source_half[2] + 0.02
             return np.array([t[0], t[1], z]), False, 1.0
@@ -65,7 +75,7 @@ class Expert:
         if self.phase == "open":
             return here, False, 0.0
         if self.phase == "retreat":
-            return np.array([here[0], here[1], TABLE + CARRY]), False, 0.0
+            return np.array([here[0], here[1], self.carry_z]), False, 0.0
         return here, False, 0.0
 
     def tcp_world(self):

@@ -17,10 +17,16 @@ from .expert import Expert
 # SimplerEnv's put-on tasks place the two objects on a 2 x 2 grid around (-0.16, 0.00) m, 0.15 m
 # apart (put_on_in_scene.py); demos draw them anywhere in that square and a little beyond.
 CENTRE, HALF, MIN_APART = np.array([-0.16, 0.0]), 0.09, 0.10
+# The eggplant task's eggplant lies in the sink, on a 2 x 4 grid around (-0.105, 0.206) 0.02 by
+# 0.03 m wide, and its target (the basket, which is in the real overlay image, not in the sim) is
+# fixed at (-0.125, 0.025): demos draw the eggplant from a wider box in the sink, the target stays.
+SINK_CENTRE, SINK_HALF, BASKET = np.array([-0.105, 0.206]), np.array([0.03, 0.04]), np.array([-0.125, 0.025])
 
 
-def placement(rng):
-    """Source and target xy (m, world) at least MIN_APART apart, and the source's yaw (rad)."""
+def placement(rng, task):
+    """Source and target xy (m, world), and the source's yaw (rad), for a demo of `task`."""
+    if task == "widowx_put_eggplant_in_basket":
+        return np.stack([SINK_CENTRE + rng.uniform(-SINK_HALF, SINK_HALF), BASKET]), float(rng.uniform(-np.pi, np.pi))
     while True:
         xy = CENTRE + rng.uniform(-HALF, HALF, size=(2, 2))
         if np.linalg.norm(xy[0] - xy[1]) >= MIN_APART:
@@ -61,7 +67,7 @@ def record_episode(env, task, index, seed, size):
     the arrays (images resized to size x size, state, Bridge action) or None when it failed."""
     import cv2
     rng = np.random.default_rng([seed, index, TASKS.index(task)])
-    xy, yaw = placement(rng)
+    xy, yaw = placement(rng, task)
     obs, _ = reset_at(env, xy, yaw)
     expert = Expert()
     expert.start(env)
