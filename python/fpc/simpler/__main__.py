@@ -190,7 +190,16 @@ def record_command(args):
     records = sorted([r for r in done if r["task"] in tasks and r["index"] < args.demos],
                      key=lambda r: (TASKS.index(r["task"]), r["index"]))
     n = write_dataset(out, staging, records)
-    shutil.rmtree(staging)
+    # The staged demos of other tasks or counts (an earlier, wider run's) stay for a later run: the
+    # staging folder goes only when nothing but this dataset's demos was in it.
+    others = [r for r in done if r not in records]
+    if others:
+        from .record import stage_path
+        for r in records:
+            stage_path(staging, r["task"], r["index"]).unlink(missing_ok=True)
+        _write_atomic(log, "".join(json.dumps(r) + "\n" for r in others))
+    else:
+        shutil.rmtree(staging)
     lines = ["| task | demos | succeeded |", "| --- | ---: | ---: |"]
     for t in tasks:
         rs = [r for r in records if r["task"] == t]
