@@ -56,7 +56,7 @@ def _read_partial(path):
 
 def results_tables(records, through):
     lines = [f"The scripted expert on SIMPLER's WidowX tasks ({'alone' if through == 'bare' else 'through fpc.Controller, no supervisor'}; "
-             "SimplerEnv's evaluation loop, 5 Hz, 60 steps). Tasks marked * stand on fpc's stand-in table "
+             "SimplerEnv's evaluation loop, 5 Hz, each task's step limit: 60, the eggplant's 120). Tasks marked * stand on fpc's stand-in table "
              f"(a box, top at {STAND_IN_BOUNDS[1][2]} m: SIMPLER's bridge_table_1_v1 mesh is not here), not on SIMPLER's scene.",
              "", "| task | success | % [95% CI] | s an episode | s a step |", "| --- | ---: | ---: | ---: | ---: |"]
     tasks = [t for t in TASKS if any(r["task"] == t for r in records)]

@@ -39,7 +39,7 @@ def eval_job(job):
 
 def eval_table(records, configs, args):
     tasks = [t for t in TASKS if any(r["task"] == t for r in records)]
-    lines = [f"fpc in SimplerEnv's evaluation loop (policy {args.policy}, supervisor {args.supervisor}; 5 Hz, 60 steps, "
+    lines = [f"fpc in SimplerEnv's evaluation loop (policy {args.policy}, supervisor {args.supervisor}; 5 Hz, each task's step limit: 60, the eggplant's 120, "
              f"episodes {args.episodes}). Tasks marked * stand on fpc's stand-in table (a box, top at "
              f"{STAND_IN_BOUNDS[1][2]} m: SIMPLER's bridge_table_1_v1 mesh is not here), not on SIMPLER's scene.", "",
              "| task | " + " | ".join(configs) + " |", "| --- |" + " ---: |" * len(configs)]
