@@ -128,14 +128,26 @@ VKAPI_ATTR void VKAPI_CALL GetPhysicalDeviceFeatures(VkPhysicalDevice device, Vk
   report_unused_features(*features);
 }
 
-VKAPI_ATTR void VKAPI_CALL GetPhysicalDeviceFeatures2(VkPhysicalDevice device, VkPhysicalDeviceFeatures2* features) {
-  next_of_instance(device).features2(device, features);
+// Features2 through whichever entry point the next layer or driver has (core 1.1 or the KHR
+// extension's), else the 1.0 query for the core struct, so no call goes to a null pointer.
+void features2_of(VkPhysicalDevice device, VkPhysicalDeviceFeatures2* features) {
+  InstanceNext next = next_of_instance(device);
+  if (next.features2 != nullptr) {
+    next.features2(device, features);
+  } else if (next.features2_khr != nullptr) {
+    next.features2_khr(device, features);
+  } else {
+    next.features(device, &features->features);
+  }
   report_unused_features(features->features);
 }
 
+VKAPI_ATTR void VKAPI_CALL GetPhysicalDeviceFeatures2(VkPhysicalDevice device, VkPhysicalDeviceFeatures2* features) {
+  features2_of(device, features);
+}
+
 VKAPI_ATTR void VKAPI_CALL GetPhysicalDeviceFeatures2KHR(VkPhysicalDevice device, VkPhysicalDeviceFeatures2* features) {
-  next_of_instance(device).features2_khr(device, features);
-  report_unused_features(features->features);
+  features2_of(device, features);
 }
 
 VKAPI_ATTR VkResult VKAPI_CALL CreateDevice(VkPhysicalDevice physical, const VkDeviceCreateInfo* info,
