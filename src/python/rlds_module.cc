@@ -29,8 +29,7 @@ using Floats = py::array_t<float, py::array::c_style | py::array::forcecast>;
 class PyRldsWriter {
  public:
   PyRldsWriter(const std::string& out, const std::string& name, std::int64_t total_episodes,
-               std::int64_t episodes_per_shard)
-      : name_(name) {
+               std::int64_t episodes_per_shard) {
     if (out.empty()) throw py::value_error("out: a folder");
     if (total_episodes < 1) throw py::value_error("total_episodes: at least 1 (the shard names carry it)");
     writer_ = std::make_unique<RldsWriter>(out, name, "train", total_episodes, episodes_per_shard);
@@ -145,7 +144,6 @@ class PyRldsWriter {
   std::int64_t written() const { return writer_ ? writer_->written() : total_; }
 
  private:
-  std::string name_;
   std::unique_ptr<RldsWriter> writer_;
   std::int64_t total_ = 0;
   int height_ = 0, width_ = 0, state_size_ = 0;

@@ -4,7 +4,8 @@ the yellow block, the eggplant in the basket), where the paper measured its abla
 ManiSkill2_real2sim from $FPC_PEERS/simpler), rendering on the CPU through SwiftShader and fpc's
 Vulkan layer (src/simpler/features_layer.cc). Modules: env (making a task's env, the stand-in
 table, the WidowX's units), expert (the scripted expert with privileged state), loop (SimplerEnv's
-policy interface around fpc.Controller, and its evaluation loop); __main__ is the command line.
+policy interface around fpc.Controller, and its evaluation loop), record (demos as RLDS), evaluate
+(Table 7's configurations), runs (--tasks, resumable runs); __main__ is the command line.
 Importing the package imports neither SAPIEN nor SimplerEnv: make() does.
 """
 from .env import EPISODES, ON_TABLE, TASKS, SimplerError, fpc_observation, make, to_simpler_action

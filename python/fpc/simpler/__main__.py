@@ -36,22 +36,11 @@ import time
 import numpy as np
 
 from fpc.libero.checks import parse_range
-from fpc.libero.report import Progress, wilson
+from fpc.libero.report import wilson
 
 from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError
 from .loop import run_job
-
-
-def _read_partial(path):
-    done = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            if line.strip():
-                try:
-                    done.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break  # a line cut by a stop: its episode runs again
-    return done
+from .runs import parse_tasks, read_partial, run_resumable, write_atomic
 
 
 def results_tables(records, through):
@@ -97,44 +86,16 @@ def results_picture(records, path):
     os.replace(tmp, path)
 
 
-def _write_atomic(path, text):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def expert_command(args):
-    tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
-    for t in tasks:
-        if t not in TASKS:
-            raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
+    tasks = parse_tasks(args.tasks)
     episodes = parse_range(args.episodes, EPISODES, "episodes", "python -m fpc.simpler")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     partial = out / "episodes.partial.jsonl"
-    done = [r for r in _read_partial(partial) if r.get("through") == args.through]
+    done = [r for r in read_partial(partial) if r.get("through") == args.through]
     have = {(r["task"], r["episode_id"]) for r in done}
     jobs = [(t, e, args.through) for t in tasks for e in episodes if (t, e) not in have]
-    progress = Progress("expert", len(jobs), tool="fpc.simpler")
-    with open(partial, "w") as f:  # what was read back, then each episode as it ends
-        for r in done:
-            f.write(json.dumps(r) + "\n")
-        f.flush()
-        if args.jobs > 1 and len(jobs) > 1:
-            import multiprocessing
-            with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-                for r in pool.imap_unordered(run_job, jobs):
-                    f.write(json.dumps(r) + "\n")
-                    f.flush()
-                    done.append(r)
-                    progress.step()
-        else:
-            for job in jobs:
-                r = run_job(job)
-                f.write(json.dumps(r) + "\n")
-                f.flush()
-                done.append(r)
-                progress.step()
+    run_resumable(partial, done, jobs, run_job, args.jobs, "expert")
     wanted = {(t, e) for t in tasks for e in episodes}
     records = sorted([r for r in done if (r["task"], r["episode_id"]) in wanted],
                      key=lambda r: (TASKS.index(r["task"]), r["episode_id"]))
@@ -142,10 +103,10 @@ def expert_command(args):
     result = {"through": args.through, "tasks": tasks, "episodes": episodes, "stand_in": STAND_IN_BOUNDS,
               "success": {t: [r["success"] for r in records if r["task"] == t] for t in tasks},
               "made": time.strftime("%Y-%m-%d %H:%M:%S")}
-    _write_atomic(out / "results.md", table)
-    _write_atomic(out / "results.json", json.dumps(result, indent=1) + "\n")
+    write_atomic(out / "results.md", table)
+    write_atomic(out / "results.json", json.dumps(result, indent=1) + "\n")
     results_picture(records, out / "results.png")
-    _write_atomic(out / "episodes.jsonl", "".join(json.dumps(r) + "\n" for r in records))
+    write_atomic(out / "episodes.jsonl", "".join(json.dumps(r) + "\n" for r in records))
     partial.unlink()
     print(table, end="")
     return 0
@@ -153,40 +114,17 @@ def expert_command(args):
 
 def record_command(args):
     from .record import record_job, staging_dir, write_dataset
-    tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
-    for t in tasks:
-        if t not in TASKS:
-            raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
+    tasks = parse_tasks(args.tasks)
     if args.demos < 1 or args.size < 16:
         raise SimplerError("--demos: at least 1; --size: at least 16")
     out = pathlib.Path(args.out)
     staging = staging_dir(out)
     staging.mkdir(parents=True, exist_ok=True)
     log = staging / "demos.partial.jsonl"
-    done = [r for r in _read_partial(log) if r.get("seed") == args.seed]
+    done = [r for r in read_partial(log) if r.get("seed") == args.seed]
     have = {(r["task"], r["index"]) for r in done}
     jobs = [(t, i, args.seed, args.size, str(staging)) for t in tasks for i in range(args.demos) if (t, i) not in have]
-    progress = Progress("record", len(jobs), tool="fpc.simpler")
-    with open(log, "w") as f:
-        for r in done:
-            f.write(json.dumps(r) + "\n")
-        f.flush()
-        results = []
-        if args.jobs > 1 and len(jobs) > 1:
-            import multiprocessing
-            pool = multiprocessing.get_context("spawn").Pool(args.jobs)
-            results = pool.imap_unordered(record_job, jobs)
-        else:
-            pool = None
-            results = (record_job(j) for j in jobs)
-        for r in results:
-            f.write(json.dumps(r) + "\n")
-            f.flush()
-            done.append(r)
-            progress.step()
-        if pool is not None:
-            pool.close()
-            pool.join()
+    run_resumable(log, done, jobs, record_job, args.jobs, "record")
     records = sorted([r for r in done if r["task"] in tasks and r["index"] < args.demos],
                      key=lambda r: (TASKS.index(r["task"]), r["index"]))
     n = write_dataset(out, staging, records)
@@ -197,7 +135,7 @@ def record_command(args):
         from .record import stage_path
         for r in records:
             stage_path(staging, r["task"], r["index"]).unlink(missing_ok=True)
-        _write_atomic(log, "".join(json.dumps(r) + "\n" for r in others))
+        write_atomic(log, "".join(json.dumps(r) + "\n" for r in others))
     else:
         shutil.rmtree(staging)
     lines = ["| task | demos | succeeded |", "| --- | ---: | ---: |"]
@@ -240,7 +178,7 @@ def main(argv=None):
     try:
         if args.command == "eval":
             from .evaluate import eval_command
-            return eval_command(args, _read_partial, _write_atomic, parse_range)
+            return eval_command(args)
         return expert_command(args) if args.command == "expert" else record_command(args)
     except SimplerError as err:
         print(f"python -m fpc.simpler: {err}", file=sys.stderr)

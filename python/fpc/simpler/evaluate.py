@@ -11,9 +11,11 @@ import time
 
 import numpy as np
 
-from fpc.libero.report import Progress, paired_difference, wilson
+from fpc.libero.checks import parse_range
+from fpc.libero.report import paired_difference, wilson
 
 from .env import EPISODES, ON_TABLE, STAND_IN_BOUNDS, TASKS, SimplerError
+from .runs import parse_tasks, read_partial, run_resumable, write_atomic
 
 # (fusion, supervised): the configurations of fpc.libero's table that need no LIBERO oracle.
 CONFIGS = {"no-supervisor": ("dual-stream", False), "fpc": ("dual-stream", True), "latest": ("latest", True),
@@ -116,11 +118,8 @@ def eval_picture(records, configs, path):
     os.replace(tmp, path)
 
 
-def eval_command(args, read_partial, write_atomic, parse_range):
-    tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
-    for t in tasks:
-        if t not in TASKS:
-            raise SimplerError(f"--tasks: unknown task '{t}' (the WidowX tasks: {', '.join(TASKS)})")
+def eval_command(args):
+    tasks = parse_tasks(args.tasks)
     configs = args.configs.split(",")
     for c in configs:
         if c not in CONFIGS:
@@ -140,27 +139,7 @@ def eval_command(args, read_partial, write_atomic, parse_range):
     have = {(r["task"], r["config"], r["episode_id"]) for r in done}
     jobs = [(t, e, c, args.policy, args.supervisor, args.seed) for t in tasks for e in episodes for c in configs
             if (t, c, e) not in have]
-    progress = Progress("eval", len(jobs), tool="fpc.simpler")
-    with open(partial, "w") as f:
-        for r in done:
-            f.write(json.dumps(r) + "\n")
-        f.flush()
-        pool = None
-        if args.jobs > 1 and len(jobs) > 1:
-            import multiprocessing
-            pool = multiprocessing.get_context("spawn").Pool(args.jobs)
-            results = pool.imap_unordered(eval_job, jobs)
-        else:
-            results = (eval_job(j) for j in jobs)
-        for r in results:
-            r["run"] = run
-            f.write(json.dumps(r) + "\n")
-            f.flush()
-            done.append(r)
-            progress.step()
-        if pool is not None:
-            pool.close()
-            pool.join()
+    run_resumable(partial, done, jobs, eval_job, args.jobs, "eval", tag={"run": run})
     wanted = {(t, c, e) for t in tasks for c in configs for e in episodes}
     records = sorted([r for r in done if (r["task"], r["config"], r["episode_id"]) in wanted],
                      key=lambda r: (TASKS.index(r["task"]), r["episode_id"], configs.index(r["config"])))
